@@ -1,0 +1,119 @@
+# rig: the one build and set-up story. `make accept` and `make test` install what is missing
+# (Debian packages, the .venv/ with pinned Python packages), build what they need, then run.
+
+PYTHON_SYSTEM ?= python3
+VENV      := .venv
+PY        := $(VENV)/bin/python
+BUILD     := build
+DEB_PACKAGES := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev avrdude \
+                pkg-config gcc make python3-venv
+SUDO      := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
+# Generated MAVLink code: C headers for the firmware and a Python module for the host.
+MAVGEN_DIR := $(BUILD)/mavlink
+DIALECT_H  := $(MAVGEN_DIR)/c/rig/mavlink.h
+DIALECT_PY := $(MAVGEN_DIR)/python/rig_dialect.py
+
+# Firmware image (contract: build/firmware/ins.elf and build/firmware/ins.hex).
+FW_SRC    := $(strip $(wildcard firmware/*.c) $(wildcard firmware/core/*.c))
+FW_HDR    := $(wildcard firmware/*.h) $(wildcard firmware/core/*.h)
+AVR_CC    := avr-gcc
+AVR_FLAGS := -mmcu=atmega328p -DF_CPU=16000000UL -Os -std=gnu11 -Wall -Wextra -Werror \
+             -ffunction-sections -fdata-sections -fno-fat-lto-objects -flto \
+             -I$(MAVGEN_DIR)/c -Ifirmware -Ifirmware/core
+AVR_LDFLAGS := -Wl,--gc-sections -lm
+
+# Emulator harness (C, against Debian's libsimavr 1.6), sources next to rig.sim.
+HARNESS_SRC := $(wildcard rig/sim/harness/*.c)
+HARNESS_HDR := $(wildcard rig/sim/harness/*.h)
+HARNESS     := $(BUILD)/sim/rig-harness
+
+# Small test firmwares for the harness: one ELF per firmware/testfw/*.c.
+TESTFW_SRC := $(wildcard firmware/testfw/*.c)
+TESTFW_ELF := $(patsubst firmware/testfw/%.c,$(BUILD)/testfw/%.elf,$(TESTFW_SRC))
+
+# Host build of the portable estimation core, loaded by the unit tests through ctypes.
+CORE_SRC := $(wildcard firmware/core/*.c)
+CORE_LIB := $(BUILD)/host/libinscore.so
+
+.PHONY: setup system-deps python-deps build firmware harness testfw core accept test lint bench clean
+
+accept: setup
+	$(VENV)/bin/rig accept
+
+test: setup
+	$(VENV)/bin/pytest -n 2
+
+setup: system-deps python-deps build
+
+system-deps:
+	@missing=$$(for p in $(DEB_PACKAGES); do dpkg-query -W -f='$${Status}\n' $$p 2>/dev/null \
+	  | grep -q 'install ok installed' || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  echo "Installing Debian packages: $$missing"; \
+	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get update -q && \
+	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -q $$missing; \
+	fi
+
+python-deps: $(VENV)/.installed
+
+$(VENV)/.installed: requirements.txt pyproject.toml
+	[ -x $(PY) ] || $(PYTHON_SYSTEM) -m venv $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt
+	$(PY) -m pip install -q --disable-pip-version-check --no-deps -e .
+	touch $@
+
+# Parts whose sources do not exist yet are skipped, so a partial tree still builds.
+build: $(DIALECT_PY) $(if $(FW_SRC),firmware) $(if $(HARNESS_SRC),harness) $(if $(TESTFW_SRC),testfw) \
+       $(if $(CORE_SRC),core)
+
+$(DIALECT_H) $(DIALECT_PY) &: firmware/rig.xml $(VENV)/.installed
+	rm -rf $(MAVGEN_DIR) && mkdir -p $(MAVGEN_DIR)/xml $(MAVGEN_DIR)/c $(MAVGEN_DIR)/python
+	cp "$$($(PY) -c 'import pymavlink,os;print(os.path.dirname(pymavlink.__file__))')/dialects/v20/minimal.xml" \
+	   firmware/rig.xml $(MAVGEN_DIR)/xml/
+	$(PY) -m pymavlink.tools.mavgen --lang=C --wire-protocol=2.0 \
+	   --output=$(MAVGEN_DIR)/c $(MAVGEN_DIR)/xml/rig.xml > /dev/null
+	$(PY) -m pymavlink.tools.mavgen --lang=Python3 --wire-protocol=2.0 \
+	   --output=$(DIALECT_PY) $(MAVGEN_DIR)/xml/rig.xml > /dev/null
+
+firmware: $(BUILD)/firmware/ins.hex
+
+# The build hash names the exact sources of this image; the host checks it against boot info.
+$(BUILD)/firmware/ins.elf: $(FW_SRC) $(FW_HDR) firmware/rig.xml $(DIALECT_H)
+	@mkdir -p $(@D)
+	$(eval FW_HASH := 0x$(shell cat $(FW_SRC) $(FW_HDR) firmware/rig.xml | sha256sum | cut -c1-8))
+	$(eval DIALECT_CRC := $(shell $(PY) -c 'import zlib;print(hex(zlib.crc32(open("firmware/rig.xml","rb").read())))'))
+	$(AVR_CC) $(AVR_FLAGS) -DRIG_FW_HASH=$(FW_HASH)UL -DRIG_DIALECT_HASH=$(DIALECT_CRC)UL \
+	   $(FW_SRC) $(AVR_LDFLAGS) -o $@
+	echo $(FW_HASH) > $(BUILD)/firmware/ins.hash
+	avr-size $@
+
+$(BUILD)/firmware/ins.hex: $(BUILD)/firmware/ins.elf
+	avr-objcopy -O ihex -R .eeprom $< $@
+
+harness: $(HARNESS)
+
+$(HARNESS): $(HARNESS_SRC) $(HARNESS_HDR)
+	@mkdir -p $(@D)
+	gcc -O2 -std=gnu11 -Wall -Wextra -o $@ $(HARNESS_SRC) $$(pkg-config --cflags --libs simavr) -lelf -lm
+
+testfw: $(TESTFW_ELF)
+
+$(BUILD)/testfw/%.elf: firmware/testfw/%.c
+	@mkdir -p $(@D)
+	$(AVR_CC) -mmcu=atmega328p -DF_CPU=16000000UL -Os -std=gnu11 -Wall -Werror $< -o $@
+
+core: $(CORE_LIB)
+
+$(CORE_LIB): $(CORE_SRC) $(wildcard firmware/core/*.h)
+	@mkdir -p $(@D)
+	gcc -O2 -std=gnu11 -Wall -Wextra -Werror -ffp-contract=off -fPIC -shared -o $@ $(CORE_SRC) -lm
+
+lint: $(VENV)/.installed
+	$(VENV)/bin/ruff check rig tests bench
+
+bench: setup
+	$(PY) -m bench
+
+clean:
+	rm -rf $(BUILD)
