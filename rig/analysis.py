@@ -1,0 +1,164 @@
+"""Metrics of a run: telemetry aligned with truth by sample index, judged against limits.
+
+Every function takes plain numpy arrays so that the same analysis serves the emulator and a
+bench run. Windows (still before motion, move, hold after it) come from the truth itself.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+G0 = 9.80665
+
+
+@dataclass(frozen=True)
+class Windows:
+    """Index ranges into the aligned arrays: [start, stop)."""
+
+    still: slice  # before the first motion
+    move: slice  # first to last moving sample
+    hold: slice  # after the last motion
+
+    @property
+    def has_motion(self) -> bool:
+        return self.move.stop > self.move.start
+
+
+def windows(moving: np.ndarray) -> Windows:
+    """Split a run at its first and last moving sample."""
+    idx = np.flatnonzero(moving)
+    n = len(moving)
+    if idx.size == 0:
+        return Windows(slice(0, n), slice(n, n), slice(n, n))
+    return Windows(slice(0, idx[0]), slice(idx[0], idx[-1] + 1), slice(idx[-1] + 1, n))
+
+
+def up_from_roll_pitch(roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+    """Unit 'up' vector in sensor axes from roll and pitch (a flat sensor reads +1 g on z)."""
+    cp = np.cos(pitch)
+    return np.stack([-np.sin(pitch), np.sin(roll) * cp, np.cos(roll) * cp], axis=-1)
+
+
+def tilt_error_deg(up_est: np.ndarray, up_true: np.ndarray) -> np.ndarray:
+    """Angle between estimated and true gravity directions, per sample (no Euler singularity)."""
+    a = up_est / np.linalg.norm(up_est, axis=-1, keepdims=True)
+    b = up_true / np.linalg.norm(up_true, axis=-1, keepdims=True)
+    cross = np.linalg.norm(np.cross(a, b), axis=-1)
+    dot = np.sum(a * b, axis=-1)
+    return np.degrees(np.arctan2(cross, dot))
+
+
+def percentile(values: np.ndarray, q: float) -> float | None:
+    """Nearest-rank percentile of integer-valued data (a value that occurred), None if empty."""
+    if values.size == 0:
+        return None
+    v = np.sort(values)
+    rank = int(np.ceil(q / 100.0 * v.size)) - 1
+    return float(v[max(rank, 0)])
+
+
+def latency(compute_cycles: np.ndarray, latency_cycles: np.ndarray, f_cpu: float = 16e6,
+            duty: float | None = None) -> dict:
+    """Per-sample compute and latency statistics (the metrics JSON's `latency` block)."""
+    p99 = percentile(latency_cycles, 99)
+    return {
+        "compute_cycles_p50": percentile(compute_cycles, 50),
+        "compute_cycles_p99": percentile(compute_cycles, 99),
+        "compute_cycles_max": float(compute_cycles.max()) if compute_cycles.size else None,
+        "p99_us": None if p99 is None else p99 / f_cpu * 1e6,
+        "cpu_duty": duty,
+    }
+
+
+def duty_from_pin(pin_cycles: np.ndarray, pin_levels: np.ndarray) -> float | None:
+    """Fraction of time the debug pin was high, between its first and last rising edge."""
+    rises = np.flatnonzero(pin_levels == 1)
+    if rises.size < 2:
+        return None
+    first, last = rises[0], rises[-1]
+    high = 0
+    for i in range(first, last):
+        if pin_levels[i] == 1:
+            high += pin_cycles[i + 1] - pin_cycles[i]
+    return float(high / (pin_cycles[last] - pin_cycles[first]))
+
+
+def noise(acc: np.ndarray, gyro: np.ndarray, still: slice) -> dict:
+    """Raw-count standard deviation per axis over the still window."""
+    if still.stop - still.start < 10:
+        return {"accel_lsb_sigma": None, "gyro_lsb_sigma": None}
+    return {
+        "accel_lsb_sigma": np.std(acc[still].astype(float), axis=0).tolist(),
+        "gyro_lsb_sigma": np.std(gyro[still].astype(float), axis=0).tolist(),
+    }
+
+
+def displacement(pos_est: np.ndarray, pos_true: np.ndarray, w: Windows, rate_hz: float,
+                 settle_s: float = 0.5) -> dict:
+    """Rail metrics: the move's displacement `settle_s` after it ended, and drift after that.
+
+    The estimate is read a little after the stop because drift control (stillness detection,
+    zero-velocity update, velocity-drift removal) acts only once the unit is still again.
+    """
+    keys = ("truth_m", "estimate_m", "error_m", "error_pct", "hold_drift_m")
+    settle = int(round(settle_s * rate_hz))
+    if not w.has_motion or w.hold.stop - w.hold.start <= settle:
+        return dict.fromkeys(keys)
+    start, end = w.move.start, w.hold.start + settle
+    d_true = pos_true[end] - pos_true[start]
+    d_est = pos_est[end] - pos_est[start]
+    truth_m = float(np.linalg.norm(d_true))
+    if truth_m < 1e-3:
+        return dict.fromkeys(keys)
+    error_m = float(np.linalg.norm(d_est - d_true))
+    drift = np.linalg.norm(pos_est[end:w.hold.stop] - pos_est[end], axis=1)
+    return {
+        "truth_m": truth_m,
+        "estimate_m": float(np.linalg.norm(d_est)),
+        "error_m": error_m,
+        "error_pct": 100.0 * error_m / truth_m,
+        "hold_drift_m": float(drift.max()),
+    }
+
+
+def angle(up_est: np.ndarray, up_true: np.ndarray, w: Windows, rotating: np.ndarray,
+          rate_hz: float, steady_skip_s: float = 1.0) -> dict:
+    """Tilt metrics: mean error while still, peak during rotation, mean in the steady hold."""
+    err = tilt_error_deg(up_est, up_true)
+    out = {"tilt_err_still_deg": None, "tilt_err_peak_deg": None, "tilt_err_steady_deg": None}
+    if w.still.stop - w.still.start > 0:
+        out["tilt_err_still_deg"] = float(err[w.still].mean())
+    if rotating.any():
+        out["tilt_err_peak_deg"] = float(err[rotating].max())
+        skip = int(round(steady_skip_s * rate_hz))
+        steady = err[w.hold.start + skip:w.hold.stop]
+        if steady.size:
+            out["tilt_err_steady_deg"] = float(steady.mean())
+    return out
+
+
+def judge(metrics: dict, limits: dict) -> list[dict]:
+    """Compare metrics with limits: one item per limit that applies.
+
+    A limit named `<metric>_max` (or `_min`) in section S applies to `metrics[S][<metric>]`, to
+    every element of it when it is a list. A metric that is null does not apply.
+    """
+    items = []
+    for section, table in limits.items():
+        for key, limit in table.items():
+            name, bound = key.rsplit("_", 1)
+            value = metrics.get(section, {}).get(name) if isinstance(metrics.get(section), dict) \
+                else None
+            if value is None:
+                continue
+            worst = max(np.abs(value)) if isinstance(value, list) else value
+            if bound == "min":
+                worst = min(value) if isinstance(value, list) else value
+                passed = worst >= limit
+                margin = worst - limit
+            else:
+                passed = worst <= limit
+                margin = limit - worst
+            items.append({"item": f"{section}.{name}", "value": value, "limit": limit,
+                          "bound": bound, "passed": bool(passed), "margin": float(margin)})
+    return items
