@@ -1,0 +1,148 @@
+"""The `rig` command: acceptance check, profile runs, an emulated Uno for ground stations."""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from rig import RigError
+
+EXIT_PASS, EXIT_FAIL, EXIT_ERROR = 0, 1, 2
+
+
+def _param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"--param {text!r} is not NAME=VALUE (e.g. ACC_FS=8)")
+    try:
+        return name.strip().upper(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--param {name}: {value!r} is not a number") from None
+
+
+def _rig_spec(text: str) -> str:
+    if text == "sim" or (text.startswith("serial:") and len(text) > len("serial:")):
+        return text
+    raise argparse.ArgumentTypeError(
+        f"--rig {text!r}: use `sim` (the emulator) or `serial:PORT` (e.g. serial:/dev/ttyACM0)")
+
+
+def _add_target_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--rig", type=_rig_spec, default="sim",
+                   help="sim (emulated Uno, default) or serial:PORT (a real Uno)")
+    p.add_argument("--baud", type=int, default=1_000_000, help="serial baud rate (bench)")
+    p.add_argument("--seed", type=int, default=1,
+                   help="seed of the emulated unit and its noise (default 1)")
+    p.add_argument("--imu", default="typical",
+                   help="sensor error preset of fixtures/imu (ideal, typical, worst)")
+    p.add_argument("--firmware", type=Path, default=None,
+                   help="firmware ELF to run (default build/firmware/ins.elf)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="rig", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("accept", help="calibration acceptance check of one unit",
+                       description="Calibrate one unit on the still fixture and verify it "
+                       "against fixtures/limits.toml. Exit 0 pass, 1 fail, 2 could not test.")
+    _add_target_options(p)
+    p.add_argument("--unit-id", default=None, help="unit identifier written into the record")
+    p.add_argument("--store", action="store_true",
+                   help="save the calibration to EEPROM, reboot, and re-measure")
+    p.add_argument("--json", type=Path, help="write the acceptance record as JSON")
+    p.add_argument("--report", type=Path, help="write an HTML report with plots into DIR")
+
+    p = sub.add_parser("run", help="run a motion profile and print its metrics",
+                       description="Run a built-in profile (still, rail, tilt, tilt-roll, ...) "
+                       "or a profile file, and print the metrics.")
+    p.add_argument("profile", help="built-in profile name or path to a .toml profile")
+    _add_target_options(p)
+    p.add_argument("--rate", type=int, default=None, help="sample rate in Hz (100..1000)")
+    p.add_argument("--filter", default=None, help="accel noise filter: none, kalman, noise, sma")
+    p.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
+                   help="set a firmware parameter for this run (repeatable)")
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="inject a fault (emulator only), e.g. nack@2.0")
+    p.add_argument("--no-calibrate", action="store_true",
+                   help="skip the unit's calibration before the run")
+    p.add_argument("--json", type=Path, help="write the metrics JSON here")
+    p.add_argument("--tlog", type=Path, help="record the MAVLink stream as a .tlog here")
+    p.add_argument("--report", type=Path, help="write plots and the metrics into DIR")
+
+    p = sub.add_parser("sim", help="the emulated Uno")
+    simsub = p.add_subparsers(dest="sim_command", required=True, metavar="SIMCOMMAND")
+    s = simsub.add_parser("serve", help="serve an emulated Uno on TCP for ground stations")
+    s.add_argument("--tcp", default="127.0.0.1:5760",
+                   help="address to listen on (default 127.0.0.1:5760)")
+    s.add_argument("--profile", default="still", help="profile streamed in a loop (default still)")
+    s.add_argument("--seed", type=int, default=1, help="seed of the emulated unit")
+    s.add_argument("--imu", default="typical", help="sensor error preset")
+    s.add_argument("--realtime", action="store_true", help="pace the emulator at real time")
+
+    p = sub.add_parser("flash", help="flash the firmware onto a Uno with avrdude")
+    p.add_argument("--port", required=True, help="serial port of the Uno, e.g. /dev/ttyACM0")
+    p.add_argument("--hex", type=Path, default=None, help="image (default build/firmware/ins.hex)")
+
+    sub.add_parser("ports", help="list serial ports and guess which are Unos")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "ports":
+            from rig import bench
+            for line in bench.describe_ports():
+                print(line)
+            return EXIT_PASS
+        if args.command == "flash":
+            from rig import bench
+            bench.flash(args.port, args.hex)
+            return EXIT_PASS
+        if args.command == "run":
+            return _run(args)
+        if args.command == "accept":
+            return _accept(args)
+        if args.command == "sim":
+            from rig import serve
+            return serve.serve(args)
+    except RigError as err:
+        print(f"rig: {err}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        print("rig: interrupted", file=sys.stderr)
+        return EXIT_ERROR
+    return EXIT_ERROR
+
+
+def _run(args) -> int:
+    from rig import report, runner
+    options = runner.RunOptions(
+        profile=args.profile, seed=args.seed, imu=args.imu, rate_hz=args.rate,
+        filter=args.filter, params=dict(args.param), faults=args.fault,
+        calibrate=not args.no_calibrate, tlog=args.tlog, firmware=args.firmware)
+    with runner.open_target(args.rig, baud=args.baud, firmware=args.firmware) as target:
+        result = runner.run_profile(target, options, progress=sys.stdout.isatty())
+    if args.json:
+        args.json.write_text(json.dumps(result.metrics, indent=2) + "\n")
+    if args.report:
+        report.write_run(args.report, result)
+    report.print_metrics(result.metrics)
+    if result.error:
+        print(f"rig: {result.error}", file=sys.stderr)
+        return EXIT_FAIL
+    return EXIT_PASS
+
+
+def _accept(args) -> int:
+    from rig import accept, report
+    with accept.open_unit(args) as unit:
+        record = accept.accept(unit, unit_id=args.unit_id, store=args.store)
+    if args.json:
+        args.json.write_text(json.dumps(record, indent=2) + "\n")
+    if args.report:
+        report.write_accept(args.report, record)
+    report.print_accept(record)
+    return EXIT_PASS if record["passed"] else EXIT_FAIL
