@@ -1,5 +1,171 @@
-"""rig's pytest plugin: options, markers and fixtures for the HIL suite."""
+"""rig's pytest plugin: options, markers and fixtures for the HIL suite.
+
+The same test body runs against the emulated Uno (default) or a real one (`--rig=serial:PORT`),
+with the same stimulus and the same limits.
+"""
+
+import json
+import re
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from rig import paths
+
+def pytest_addoption(parser):
+    group = parser.getgroup("rig", "hardware-in-the-loop rig")
+    group.addoption("--rig", default="sim", metavar="TARGET",
+                    help="sim (emulated Uno, default) or serial:PORT (a real Uno)")
+    group.addoption("--rig-baud", type=int, default=1_000_000, metavar="BAUD",
+                    help="baud rate of the Uno's serial link (default 1000000)")
+    group.addoption("--rig-firmware", type=Path, default=None, metavar="PATH",
+                    help="firmware ELF (default build/firmware/ins.elf)")
+    group.addoption("--rig-flash", action="store_true",
+                    help="flash the firmware onto the Uno with avrdude before the session")
+    group.addoption("--rig-seed", type=int, action="append", default=None, metavar="N",
+                    help="seed(s) of the emulated unit and its noise (repeatable; default 1 2 3)")
+    group.addoption("--rig-seeds", type=int, default=None, metavar="COUNT",
+                    help="run the seed-parametrised tests on seeds 1..COUNT")
+    group.addoption("--rig-imu", default="typical", metavar="PRESET",
+                    help="sensor error preset of fixtures/imu (ideal, typical, worst)")
+    group.addoption("--rig-mode", choices=("inject", "physical"), default="inject",
+                    help="bench: inject the profile as raw counts, or a person moves the unit")
+    group.addoption("--rig-report", type=Path, default=None, metavar="DIR",
+                    help="write .tlog, metrics JSON and plots of every HIL test into DIR")
 
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "hil: runs against the selected rig (emulator by default)")
+    config.addinivalue_line(
+        "markers", "sim_only: needs emulator-only features (fault injection); skipped on a bench")
+    config.addinivalue_line(
+        "markers", "physical: a person performs the motion; runs only with --rig-mode physical")
+
+
+def _on_bench(config) -> bool:
+    return config.getoption("--rig") != "sim"
+
+
+def pytest_collection_modifyitems(config, items):
+    bench = _on_bench(config)
+    physical = config.getoption("--rig-mode") == "physical"
+    for item in items:
+        if item.get_closest_marker("sim_only") and bench:
+            item.add_marker(pytest.mark.skip(reason="needs the emulator (sim_only)"))
+        if item.get_closest_marker("physical") and not physical:
+            item.add_marker(pytest.mark.skip(reason="a person performs it: --rig-mode physical"))
+
+
+def seeds(config) -> list[int]:
+    """The seeds a seed-parametrised test runs on."""
+    if config.getoption("--rig-seeds"):
+        return list(range(1, config.getoption("--rig-seeds") + 1))
+    return config.getoption("--rig-seed") or [1, 2, 3]
+
+
+def pytest_generate_tests(metafunc):
+    if "seed" in metafunc.fixturenames:
+        metafunc.parametrize("seed", seeds(metafunc.config), ids=lambda s: f"seed{s}")
+
+
+@pytest.fixture(scope="session")
+def limits() -> dict:
+    """The pass/fail limits of fixtures/limits.toml."""
+    with paths.LIMITS.open("rb") as f:
+        return tomllib.load(f)
+
+
+@pytest.fixture(scope="session")
+def rig(request):
+    """The target of this session, emulated or bench, behind one interface.
+
+    Under pytest-xdist every worker gets its own emulator (ports are picked free)."""
+    from rig import runner
+    config = request.config
+    if config.getoption("--rig-flash"):
+        if not _on_bench(config):
+            raise pytest.UsageError("--rig-flash needs --rig=serial:PORT")
+        from rig import bench
+        bench.flash(config.getoption("--rig").split(":", 1)[1])
+    with runner.open_target(config.getoption("--rig"), baud=config.getoption("--rig-baud"),
+                            firmware=config.getoption("--rig-firmware"),
+                            mode=config.getoption("--rig-mode")) as target:
+        yield target
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+
+
+@pytest.fixture
+def run_profile(request, rig, record_property):
+    """Run a profile on the rig: `run_profile("rail", seed=2, params={...})` -> RunResult.
+
+    Metrics go into the JUnit XML as properties; on failure, or always with --rig-report, the
+    .tlog, the metrics JSON and plots are kept, named after the test."""
+    from rig import report, runner
+    config = request.config
+    report_dir = config.getoption("--rig-report") or (paths.BUILD / "hil-failures")
+    results = []
+
+    def run(profile, **kwargs):
+        kwargs.setdefault("imu", config.getoption("--rig-imu"))
+        tlog = report_dir / f"{_safe(request.node.name)}-{len(results)}.tlog"
+        tlog.parent.mkdir(parents=True, exist_ok=True)
+        result = runner.run_profile(rig, runner.RunOptions(profile=profile, tlog=tlog, **kwargs))
+        results.append((tlog, result))
+        for key, value in report.flatten(result.metrics).items():
+            record_property(key, value)
+        return result
+
+    yield run
+    failed = getattr(request.node, "rig_failed", False)
+    for i, (tlog, result) in enumerate(results):
+        name = f"{_safe(request.node.name)}-{i}"
+        if failed or config.getoption("--rig-report"):
+            (report_dir / f"{name}-metrics.json").write_text(
+                json.dumps(result.metrics, indent=2) + "\n")
+            if result.run is not None:
+                report.plot_run(report_dir, name, result.run)
+        else:
+            tlog.unlink(missing_ok=True)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    rep = yield
+    if rep.when == "call" and rep.failed:
+        item.rig_failed = True
+    return rep
+
+
+_SUMMARY_COLUMNS = ("calibration.iterations", "latency.compute_cycles_p99", "latency.cpu_duty",
+                    "displacement.error_pct", "displacement.hold_drift_m",
+                    "angle.tilt_err_peak_deg", "angle.tilt_err_steady_deg", "samples.lost")
+
+
+def pytest_runtest_logreport(report):
+    # Metrics travel as JUnit properties, which pytest-xdist carries back from its workers.
+    if report.when == "call" and report.user_properties:
+        props = dict(report.user_properties)
+        if "profile" in props:
+            _rows.append((report.nodeid.split("::")[-1], props))
+
+
+_rows: list = []
+
+
+def pytest_terminal_summary(terminalreporter, config):
+    from rig import report
+    if not _rows:
+        return
+    terminalreporter.section("rig metrics")
+    header = ["test", "profile"] + [c.split(".")[1] for c in _SUMMARY_COLUMNS]
+    lines = [header]
+    for name, props in _rows:
+        lines.append([name, str(props["profile"])]
+                     + [report._fmt(props.get(c)) for c in _SUMMARY_COLUMNS])
+    widths = [max(len(r[i]) for r in lines) for i in range(len(header))]
+    for r in lines:
+        terminalreporter.write_line("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
