@@ -13,6 +13,7 @@ import pytest
 
 from rig import paths
 
+
 def pytest_addoption(parser):
     group = parser.getgroup("rig", "hardware-in-the-loop rig")
     group.addoption("--rig", default="sim", metavar="TARGET",

@@ -138,10 +138,11 @@ def write_accept(directory: Path, record: dict) -> Path:
         for i in record["items"])
     imgs = "".join(f'<img src="{p.name}">' for p in plots)
     verdict = "pass" if record["passed"] else "fail"
-    page = f"""<!doctype html><meta charset="utf-8"><title>unit {html.escape(str(record['unit_id']))}</title>
+    unit = html.escape(str(record["unit_id"]))
+    page = f"""<!doctype html><meta charset="utf-8"><title>unit {unit}</title>
 <style>body{{font-family:sans-serif}} .pass{{background:#dfd}} .fail{{background:#fdd}}
 h1.pass,h1.fail{{padding:.3em}} td,th{{padding:.2em .6em;text-align:left}}</style>
-<h1 class={verdict}>Unit {html.escape(str(record['unit_id']))}: {verdict.upper()}</h1>
+<h1 class={verdict}>Unit {unit}: {verdict.upper()}</h1>
 <p>{html.escape(record['verdict'])}</p>
 <table><tr><th>item</th><th>measured</th><th>limit</th><th>margin</th><th>result</th></tr>{rows}</table>
 <p>firmware {record.get('fw_hash')} dialect {record.get('dialect_hash')}</p>{imgs}"""

@@ -1,0 +1,59 @@
+"""The .tlog writer: [8-byte big-endian microseconds][raw MAVLink frame] per frame.
+
+This is the layout MAVProxy writes and `pymavlink.mavutil.mavlink_connection(path)`,
+mavlogdump.py and MAVExplorer read. The timestamp comes from a caller-supplied clock so that
+emulated runs can stamp simulated time and give byte-identical logs.
+"""
+
+import struct
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+from rig import RigError
+
+Clock = Callable[[object], int]
+"""Microseconds to stamp a received message with (the message is the argument)."""
+
+_STAMP = struct.Struct(">Q")
+
+
+def wall_clock_us(_msg=None) -> int:
+    """Wall-clock time in microseconds since the Unix epoch: the stamp for a real board."""
+    return time.time_ns() // 1000
+
+
+class TlogWriter:
+    """Appends frames to a .tlog file, flushed after every batch so a crash loses nothing."""
+
+    def __init__(self, path: str | Path, clock: Clock = wall_clock_us):
+        self.path = Path(path)
+        self.clock = clock
+        try:
+            self._file = open(self.path, "wb")
+        except OSError as e:
+            raise RigError(
+                f"cannot write the .tlog {self.path}: {e.strerror}; choose a writable path"
+            ) from e
+        self.frames = 0
+
+    def write(self, msgs: Iterable) -> None:
+        """Log messages (their raw received frames), then flush to the OS."""
+        parts = []
+        for msg in msgs:
+            us = self.clock(msg)
+            if not 0 <= us < 1 << 64:
+                raise RigError(f".tlog clock returned {us} µs for {msg.get_type()}: out of range")
+            parts.append(_STAMP.pack(us))
+            parts.append(msg.get_msgbuf())
+        if parts:
+            self._file.write(b"".join(parts))
+            # Flushed per batch, not per process exit: what was received is on disk even if
+            # the run crashes right after.
+            self._file.flush()
+            self.frames += len(parts) // 2
+
+    def close(self) -> None:
+        """Flush and close the file (idempotent)."""
+        if not self._file.closed:
+            self._file.close()
