@@ -145,20 +145,18 @@ def judge(metrics: dict, limits: dict) -> list[dict]:
     """
     items = []
     for section, table in limits.items():
+        values = metrics.get(section) or {}
         for key, limit in table.items():
             name, bound = key.rsplit("_", 1)
-            value = metrics.get(section, {}).get(name) if isinstance(metrics.get(section), dict) \
-                else None
+            value = values.get(name)
             if value is None:
                 continue
-            worst = max(np.abs(value)) if isinstance(value, list) else value
             if bound == "min":
                 worst = min(value) if isinstance(value, list) else value
-                passed = worst >= limit
                 margin = worst - limit
             else:
-                passed = worst <= limit
+                worst = max(np.abs(value)) if isinstance(value, list) else value
                 margin = limit - worst
             items.append({"item": f"{section}.{name}", "value": value, "limit": limit,
-                          "bound": bound, "passed": bool(passed), "margin": float(margin)})
+                          "bound": bound, "passed": bool(margin >= 0), "margin": float(margin)})
     return items

@@ -1,0 +1,120 @@
+"""rig.analysis: the metrics every HIL assertion rests on."""
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from rig import analysis
+
+angles = st.floats(-np.pi, np.pi, allow_nan=False)
+
+
+@given(angles, st.floats(-np.pi / 2, np.pi / 2), st.floats(0.0, np.pi * 0.99),
+       st.floats(0, 2 * np.pi))
+def test_tilt_error_equals_the_rotation_between_gravity_vectors(roll, pitch, delta, axis_phi):
+    up = analysis.up_from_roll_pitch(np.array([roll]), np.array([pitch]))[0]
+    assert np.isclose(np.linalg.norm(up), 1.0)
+    # rotate `up` by `delta` about an axis perpendicular to it
+    helper = np.array([1.0, 0, 0]) if abs(up[0]) < 0.9 else np.array([0, 1.0, 0])
+    e1 = np.cross(up, helper)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(up, e1)
+    axis = np.cos(axis_phi) * e1 + np.sin(axis_phi) * e2
+    rotated = (up * np.cos(delta) + np.cross(axis, up) * np.sin(delta)
+               + axis * np.dot(axis, up) * (1 - np.cos(delta)))
+    err = analysis.tilt_error_deg(up[None], rotated[None])[0]
+    assert np.isclose(err, np.degrees(delta), atol=1e-6)
+
+
+def test_up_vector_convention_matches_a_flat_and_a_pitched_sensor():
+    # A flat MPU6050 reads +1 g on z; pitched nose-up by 90 degrees its x axis points up, so a
+    # TKJ-style pitch = atan2(-ax, az) is +90 degrees with ax = -1 g.
+    assert np.allclose(analysis.up_from_roll_pitch(np.array([0.0]), np.array([0.0])), [0, 0, 1])
+    assert np.allclose(analysis.up_from_roll_pitch(np.array([0.0]), np.array([np.pi / 2])),
+                       [-1, 0, 0])
+    assert np.allclose(analysis.up_from_roll_pitch(np.array([np.pi / 2]), np.array([0.0])),
+                       [0, 1, 0])
+
+
+@given(hnp.arrays(bool, st.integers(0, 200)))
+def test_windows_partition_the_run_around_the_motion(moving):
+    w = analysis.windows(moving)
+    n = len(moving)
+    assert w.still.start == 0 and w.hold.stop == n
+    assert w.still.stop == w.move.start and w.move.stop == w.hold.start
+    assert not moving[w.still].any() and not moving[w.hold].any()
+    assert w.has_motion == bool(moving.any())
+    if moving.any():
+        assert moving[w.move.start] and moving[w.move.stop - 1]
+
+
+@given(hnp.arrays(np.int64, st.integers(1, 300), elements=st.integers(0, 60000)),
+       st.sampled_from([50, 90, 99, 100]))
+def test_percentile_is_numpy_nearest_rank(values, q):
+    assert analysis.percentile(values, q) == np.percentile(values, q, method="inverted_cdf")
+
+
+def test_percentile_of_nothing_is_null():
+    assert analysis.percentile(np.array([], dtype=int), 99) is None
+
+
+def test_duty_from_pin_edges():
+    # high 1000 of every 16000 cycles
+    cycles = np.array([0, 1000, 16000, 17000, 32000, 33000, 48000])
+    levels = np.array([1, 0, 1, 0, 1, 0, 1])
+    assert np.isclose(analysis.duty_from_pin(cycles, levels), 1000 / 16000)
+
+
+def _rail(n_still=1000, n_move=2500, n_hold=3000, distance=1.2):
+    n = n_still + n_move + n_hold
+    s = np.clip((np.arange(n) - n_still) / n_move, 0, 1)
+    x = distance * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    pos = np.zeros((n, 3))
+    pos[:, 0] = x
+    moving = np.zeros(n, bool)
+    moving[n_still:n_still + n_move] = True
+    return pos, moving
+
+
+def test_displacement_of_a_perfect_estimate_is_exact():
+    pos, moving = _rail()
+    m = analysis.displacement(pos, pos, analysis.windows(moving), 1000)
+    assert np.isclose(m["truth_m"], 1.2) and m["error_m"] == 0 and m["hold_drift_m"] == 0
+
+
+def test_displacement_sees_scale_error_and_drift():
+    pos, moving = _rail()
+    w = analysis.windows(moving)
+    est = pos * 1.02
+    est[w.hold.start:, 0] += np.linspace(0, 0.01, w.hold.stop - w.hold.start)
+    m = analysis.displacement(est, pos, w, 1000)
+    assert 1.9 < m["error_pct"] < 2.3
+    assert 0.008 < m["hold_drift_m"] < 0.01
+
+
+def test_displacement_is_null_without_motion():
+    pos = np.zeros((100, 3))
+    m = analysis.displacement(pos, pos, analysis.windows(np.zeros(100, bool)), 1000)
+    assert all(v is None for v in m.values())
+
+
+def test_judge_applies_each_limit_to_its_metric():
+    metrics = {"calibration": {"iterations": 2, "residual_accel_mg": [0.1, -0.6, 0.2]},
+               "displacement": {"error_pct": None}, "noise": {"accel_density_ug_rthz": 700}}
+    limits = {"calibration": {"iterations_max": 2, "residual_accel_mg_max": 0.5},
+              "displacement": {"error_pct_max": 1.0},
+              "noise": {"accel_density_ug_rthz_max": 600.0},
+              "temperature": {"die_c_min": 0.0}}
+    items = {i["item"]: i for i in analysis.judge(metrics, limits)}
+    assert set(items) == {"calibration.iterations", "calibration.residual_accel_mg",
+                          "noise.accel_density_ug_rthz"}
+    assert items["calibration.iterations"]["passed"]
+    assert not items["calibration.residual_accel_mg"]["passed"]  # |-0.6| > 0.5
+    assert np.isclose(items["calibration.residual_accel_mg"]["margin"], -0.1)
+    assert not items["noise.accel_density_ug_rthz"]["passed"]
+
+
+def test_judge_lower_bounds():
+    items = analysis.judge({"temperature": {"die_c": -5.0}}, {"temperature": {"die_c_min": 0.0}})
+    assert len(items) == 1 and not items[0]["passed"] and items[0]["margin"] == -5.0
