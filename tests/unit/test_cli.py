@@ -1,0 +1,63 @@
+"""The `rig` command's surface: help, argument errors, bench commands without a board."""
+
+import subprocess
+import sys
+
+import pytest
+
+from rig import bench
+
+
+def rig(*args, timeout=60):
+    return subprocess.run([sys.executable, "-m", "rig", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.mark.parametrize("command", [[], ["run"], ["accept"], ["sim", "serve"], ["flash"],
+                                     ["ports"]])
+def test_every_command_has_help(command):
+    proc = rig(*command, "--help")
+    assert proc.returncode == 0
+    assert "usage: rig" in proc.stdout
+
+
+@pytest.mark.parametrize("args, named", [
+    (["run", "still", "--param", "ACC_FS"], "--param 'ACC_FS' is not NAME=VALUE"),
+    (["run", "still", "--param", "ACC_FS=eight"], "--param ACC_FS: 'eight' is not a number"),
+    (["run", "still", "--rig", "usb"], "--rig 'usb': use `sim`"),
+    (["accept", "--rig", "serial:"], "--rig 'serial:'"),
+    (["bogus"], "invalid choice: 'bogus'"),
+])
+def test_bad_arguments_get_one_clear_sentence_and_exit_2(args, named):
+    proc = rig(*args)
+    assert proc.returncode == 2
+    assert named in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_flash_names_a_missing_port(tmp_path):
+    hex_file = tmp_path / "fw.hex"
+    hex_file.write_text(":00000001FF\n")
+    proc = rig("flash", "--port", "/dev/ttyNOPE", "--hex", str(hex_file))
+    assert proc.returncode == 2
+    assert "--port /dev/ttyNOPE: no such port" in proc.stderr
+    assert "rig ports" in proc.stderr
+
+
+def test_flash_names_a_missing_image():
+    proc = rig("flash", "--port", "/dev/null", "--hex", "/nonexistent/fw.hex")
+    assert proc.returncode == 2
+    assert "--hex /nonexistent/fw.hex: no such file" in proc.stderr
+
+
+def test_ports_lists_or_says_none():
+    proc = rig("ports")
+    assert proc.returncode == 0
+    assert proc.stdout.strip()
+
+
+def test_uno_bridges_are_recognised():
+    assert "Uno" in bench.guess_uno(0x2341, 0x0043)
+    assert "CH340" in bench.guess_uno(0x1A86, 0x7523)
+    assert bench.guess_uno(0x046D, 0xC52B) is None
+    assert bench.guess_uno(None, None) is None
