@@ -1,0 +1,162 @@
+/* ins.h - the portable estimation core: noise filter, attitude, gravity removal, integration.
+ *
+ * One sample flows through three stages, kept separate so the firmware can stamp Timer1
+ * between them:  ins_filter() -> ins_fuse() -> ins_integrate().
+ * Two pipelines, selectable at run time in the config:
+ *  - INS_PIPELINE_DEFAULT: fixed point, calibrated (matrix + residual), gravity-vector attitude
+ *    (2-state Kalman per tangent axis, steady-state gains), accel correction only while still,
+ *    stillness detection + zero-velocity update + linear removal of the velocity drift.
+ *  - INS_PIPELINE_SEED: the thesis in float: its filters, TKJ Kalman on Euler angles,
+ *    g*sin/cos gravity removal, trapezoid with its slow-pass drift removal, no ZUPT.
+ * Frames: sensor axes as the MPU6050 prints them. Velocity/position are integrated in the
+ * sensor frame as it was when last still (valid while the attitude does not change during a
+ * move, as on the rail).
+ * Attitude convention (both pipelines): unit gravity (specific force at rest) in sensor axes
+ *   g = (-sin(pitch) cos(roll), sin(roll), cos(pitch) cos(roll)),
+ *   pitch = atan2(-gx, gz) in (-pi, pi], roll = atan2(gy, hypot(gx, gz)) in [-pi/2, pi/2].
+ * Pitch is defined through +-90 deg and beyond; roll through +-90 deg (pitch is then
+ * undefined, but the gravity vector is not): compare tilts as angles between gravity vectors.
+ * No globals, no statics holding state: everything is in ins_t. */
+#ifndef INS_H
+#define INS_H
+
+#include <stdint.h>
+#include "ins_cal.h"
+
+typedef enum { INS_PIPELINE_DEFAULT = 0, INS_PIPELINE_SEED = 1 } ins_pipeline_t;
+
+typedef enum {
+    INS_FILTER_NONE = 0,
+    INS_FILTER_KALMAN = 1, /* the thesis's 1-D Kalman per accel axis */
+    INS_FILTER_NOISE = 2,  /* the thesis's threshold noise filter */
+    INS_FILTER_SMA = 3     /* simple moving average of sma_n samples */
+} ins_filter_kind_t;
+
+typedef enum {
+    INS_DRIFT_NONE = 0,
+    INS_DRIFT_SLOWPASS = 1, /* thesis eq. 3.10-3.11 between the integration steps */
+    INS_DRIFT_ZUPT = 2      /* stillness -> zero velocity, linear velocity-drift removal */
+} ins_drift_t;
+
+#define INS_SMA_MAX 16
+
+typedef struct {
+    uint8_t pipeline;        /* ins_pipeline_t */
+    uint8_t filter;          /* ins_filter_kind_t */
+    uint8_t sma_n;           /* 1..INS_SMA_MAX, default 3 */
+    uint8_t drift;           /* ins_drift_t (default pipeline: ZUPT; seed: SLOWPASS) */
+    uint8_t acc_fs_g;        /* 2, 4, 8, 16 */
+    uint16_t gyro_fs_dps;    /* 250, 500, 1000, 2000 */
+    uint16_t rate_hz;        /* sample rate */
+    float kalman_q;          /* 1-D Kalman, LSB^2 at +-8 g (thesis: 13^2) */
+    float kalman_r;          /* thesis: 13 */
+    int16_t noise_big;       /* noise filter: jumps above pass through (LSB at +-8 g, 200) */
+    int16_t noise_small;     /* jumps above are averaged, below low-passed (150) */
+    float noise_npl;         /* low-pass factor for small jumps (0.01) */
+    float att_q_angle;       /* attitude Kalman (thesis 0.001, 0.003, 0.03) */
+    float att_q_bias;
+    float att_r;
+    float still_acc_mg;      /* stillness: low-passed free acceleration below, per axis */
+    float still_gyro_dps;    /* and low-passed rate below, per axis */
+    uint16_t still_n;        /* for this many consecutive samples */
+    float slowpass_alpha;    /* thesis eq. 3.10 alpha */
+    ins_cal_result_t cal;    /* from calibration (EEPROM) */
+} ins_config_t;
+
+/* Defaults: default pipeline, SMA n=3, ZUPT, +-2 g, +-250 dps, 1 kHz, thesis constants. */
+void ins_config_default(ins_config_t *cfg);
+/* The thesis's configuration: seed pipeline, Kalman filter, slow-pass drift removal. */
+void ins_config_seed(ins_config_t *cfg);
+
+/* Outputs in the units of the RIG_SAMPLE message. */
+typedef struct {
+    int16_t acc_f[3];  /* calibrated, filtered acceleration, accel counts */
+    int16_t vel[3];    /* 0.1 mm/s */
+    int32_t pos[3];    /* um */
+    float roll;        /* rad, convention above */
+    float pitch;       /* rad */
+    uint8_t still;     /* stillness detector holds the unit still */
+} ins_output_t;
+
+/* Fixed-point state of the default pipeline. Units are documented in ins.c. */
+typedef struct {
+    int32_t mat_a[9];        /* accel correction, counts(Q4) -> internal accel units */
+    int32_t mat_w[9];        /* gyro correction, counts(Q4) -> internal rate units */
+    int32_t off_a[3];        /* residual term of the accel correction, internal units */
+    int32_t off_w[3];
+    int32_t acc[3];          /* calibrated filtered accel, internal units (1 g = 2^20) */
+    int32_t rate[3];         /* calibrated rate minus bias estimate, internal rate units */
+    int32_t grav[3];         /* estimated unit gravity, Q30 */
+    int32_t bias[3];         /* gyro bias estimate, internal rate units << 8 */
+    int32_t free_prev[3];    /* previous free acceleration, internal accel units */
+    int32_t vsum[3];         /* velocity accumulator (trapezoid sums of free accel) */
+    int32_t vsum_prev[3];
+    int64_t psum[3];         /* position accumulator (trapezoid sums of vsum) */
+    int32_t lp_free[3];      /* low-passed free acceleration (stillness) */
+    int32_t lp_rate[3];      /* low-passed rate (stillness) */
+    int32_t move_vsum[3];    /* velocity accumulator at the first quiet sample of a still run */
+    int64_t move_psum[3];
+    uint32_t move_start;     /* sample index where the current move started */
+    uint32_t quiet_start;    /* sample index of the first quiet sample of the current run */
+    uint32_t n;              /* samples processed */
+    uint16_t quiet_count;
+    int16_t k_att0;          /* attitude gains, Q15 / internal units */
+    int16_t k_att1;
+    int16_t still_acc;       /* thresholds, internal units */
+    int16_t still_rate;
+    uint8_t pos_shift;       /* psum >> pos_shift = um */
+    int16_t vel_mul;         /* vel = (vsum >> 14) * vel_mul >> 15 */
+} ins_fix_t;
+
+/* Float state of the seed pipeline. */
+typedef struct {
+    float acc[3];            /* filtered accel, g */
+    float angle[2];          /* TKJ roll, pitch (rad) */
+    float bias[2];
+    float p[2][2][2];        /* TKJ covariance per axis */
+    float lin_prev[3];       /* previous free acceleration, m/s^2 */
+    float vel[3];            /* m/s */
+    float vel_prev[3];
+    float pos[3];            /* m */
+    float slow_a[3];         /* slow-pass states of eq. 3.10 */
+    float slow_v[3];
+    float acc_prev_in[3];    /* x_{n-1} of eq. 3.10 */
+    float vel_prev_in[3];
+} ins_flt_t;
+
+/* State of the accel noise filter (both pipelines; counts domain, before calibration). */
+typedef struct {
+    int16_t ring[3][INS_SMA_MAX];  /* SMA window */
+    int32_t sum[3];
+    uint8_t idx;
+    uint16_t recip;          /* 65536 / sma_n, rounded */
+    int32_t x[3];            /* Kalman/noise filter estimate, counts Q8 */
+    int32_t gain;            /* current 1-D Kalman gain, Q16 (shared by the three axes) */
+    float p;                 /* 1-D Kalman error covariance while the gain still changes */
+    uint8_t gain_settled;
+    uint8_t started;
+} ins_noise_t;
+
+typedef struct {
+    ins_config_t cfg;
+    ins_noise_t nf;
+    int32_t acc_q4[3];       /* filter stage output: filtered counts, Q4 */
+    union {                  /* only the configured pipeline's state exists: SRAM is 2 KB */
+        ins_fix_t fx;
+        ins_flt_t fl;
+    } u;
+    /* outputs, updated by ins_integrate() (roll/pitch: by ins_output()) */
+    int16_t acc_f[3];
+    int16_t vel[3];
+    int32_t pos[3];
+    uint8_t still;
+} ins_t;
+
+void ins_init(ins_t *s, const ins_config_t *cfg);
+void ins_filter(ins_t *s, const ins_raw_t *raw);   /* calibration residual/scale + noise filter */
+void ins_fuse(ins_t *s, const ins_raw_t *raw);     /* attitude */
+void ins_integrate(ins_t *s);                      /* gravity removal, trapezoid, ZUPT / drift */
+void ins_zero_position(ins_t *s);                  /* velocity and position to zero */
+void ins_output(const ins_t *s, ins_output_t *out);/* fills all outputs, computes roll/pitch */
+
+#endif
