@@ -340,7 +340,8 @@ def from_dict(data, source: str = "<profile>", name: str | None = None) -> Profi
 def _no_unknown_keys(table: dict, allowed: set[str], where: str):
     unknown = sorted(str(k) for k in table if k not in allowed)
     if unknown:
-        raise RigError(f"{where}: unknown key {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
+        raise RigError(f"{where}: unknown key {unknown[0]!r}; allowed: "
+                       f"{', '.join(sorted(allowed))}")
 
 
 def _number(table: dict, key: str, where: str, *, default=None, low=-math.inf,

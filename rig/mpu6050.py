@@ -77,10 +77,15 @@ def temperature_c(temp_out):
     return np.asarray(temp_out, dtype=float) / TEMP_LSB_PER_C + TEMP_OFFSET_C
 
 
-def _int16(value: int) -> int:
+def to_int16(value: int) -> int:
     """A register pair's 16 bits as a signed value (accepts signed or unsigned input)."""
     value &= 0xFFFF
     return value - 0x10000 if value & 0x8000 else value
+
+
+def accel_offset_g(register: int) -> float:
+    """What an accel offset register value adds to the output, in g (bit 0 is reserved)."""
+    return to_int16(register & 0xFFFE) / ACCEL_OFFSET_LSB_PER_G
 
 
 def dlpf_coefficient(dlpf_cfg: int) -> float:
@@ -121,7 +126,7 @@ class ChipSettings:
             ):
                 raise RigError(
                     f"MPU6050 {name}={values!r}: give three 16-bit register values (x, y, z)")
-            object.__setattr__(self, name, tuple(_int16(int(v)) for v in values))
+            object.__setattr__(self, name, tuple(to_int16(int(v)) for v in values))
 
     @classmethod
     def from_registers(cls, regs: dict[int, int]) -> "ChipSettings":
@@ -152,12 +157,12 @@ class ChipSettings:
     def accel_offset_counts(self) -> np.ndarray:
         """What the accel offset registers add to the output, in counts of the current range."""
         s_a = self.accel_lsb_per_g
-        return np.array([_int16(v & 0xFFFE) * s_a / 2048.0 for v in self.accel_offsets])
+        return np.array([to_int16(v & 0xFFFE) * s_a / 2048.0 for v in self.accel_offsets])
 
     def gyro_offset_counts(self) -> np.ndarray:
         """What the gyro offset registers add to the output, in counts of the current range."""
         s_g = self.gyro_lsb_per_dps
-        return np.array([_int16(v) * s_g / 32.8 for v in self.gyro_offsets])
+        return np.array([to_int16(v) * s_g / 32.8 for v in self.gyro_offsets])
 
 
 @dataclass
