@@ -34,9 +34,13 @@ def windows(moving: np.ndarray) -> Windows:
 
 
 def up_from_roll_pitch(roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:
-    """Unit 'up' vector in sensor axes from roll and pitch (a flat sensor reads +1 g on z)."""
-    cp = np.cos(pitch)
-    return np.stack([-np.sin(pitch), np.sin(roll) * cp, np.cos(roll) * cp], axis=-1)
+    """Unit 'up' vector in sensor axes from the firmware's roll and pitch (RIG_SAMPLE).
+
+    The convention (firmware/core/ins.h) is defined through +-90 degrees about either axis:
+    up = (-sin(pitch) cos(roll), sin(roll), cos(pitch) cos(roll)); a flat sensor reads +1 g on z.
+    """
+    cr = np.cos(roll)
+    return np.stack([-np.sin(pitch) * cr, np.sin(roll), np.cos(pitch) * cr], axis=-1)
 
 
 def tilt_error_deg(up_est: np.ndarray, up_true: np.ndarray) -> np.ndarray:

@@ -28,13 +28,16 @@ def test_tilt_error_equals_the_rotation_between_gravity_vectors(roll, pitch, del
 
 
 def test_up_vector_convention_matches_a_flat_and_a_pitched_sensor():
-    # A flat MPU6050 reads +1 g on z; pitched nose-up by 90 degrees its x axis points up, so a
-    # TKJ-style pitch = atan2(-ax, az) is +90 degrees with ax = -1 g.
+    # A flat MPU6050 reads +1 g on z; the firmware's pitch = atan2(-gx, gz) is +90 degrees with
+    # ax = -1 g, and its roll = atan2(gy, hypot(gx, gz)) is +90 degrees with ay = +1 g.
     assert np.allclose(analysis.up_from_roll_pitch(np.array([0.0]), np.array([0.0])), [0, 0, 1])
     assert np.allclose(analysis.up_from_roll_pitch(np.array([0.0]), np.array([np.pi / 2])),
                        [-1, 0, 0])
     assert np.allclose(analysis.up_from_roll_pitch(np.array([np.pi / 2]), np.array([0.0])),
                        [0, 1, 0])
+    # roll is defined at 90 degrees of pitch too
+    assert np.allclose(analysis.up_from_roll_pitch(np.array([np.pi / 6]), np.array([np.pi / 2])),
+                       [-np.cos(np.pi / 6), 0.5, 0])
 
 
 @given(hnp.arrays(bool, st.integers(0, 200)))
