@@ -95,11 +95,12 @@ harness: $(HARNESS)
 
 $(HARNESS): $(HARNESS_SRC) $(HARNESS_HDR)
 	@mkdir -p $(@D)
-	gcc -O2 -std=gnu11 -Wall -Wextra -o $@ $(HARNESS_SRC) $$(pkg-config --cflags --libs simavr) -lelf -lm
+	gcc -O2 -std=gnu11 -Wall -Wextra -ffp-contract=off -o $@ $(HARNESS_SRC) $$(pkg-config --cflags --libs simavr) -lelf -lm
 
 testfw: $(TESTFW_ELF)
 
-$(BUILD)/testfw/%.elf: firmware/testfw/%.c
+# Every test firmware depends on all of them: some include another (mpu_poll.c is mpu_raw.c).
+$(BUILD)/testfw/%.elf: firmware/testfw/%.c $(TESTFW_SRC)
 	@mkdir -p $(@D)
 	$(AVR_CC) -mmcu=atmega328p -DF_CPU=16000000UL -Os -std=gnu11 -Wall -Werror $< -o $@
 

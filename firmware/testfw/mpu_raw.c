@@ -1,0 +1,211 @@
+/* Test firmware for the harness: reads the MPU6050's raw counts and sends them on the UART.
+ * Boot: reads WHO_AM_I and the factory accel offsets, sends a 'B' frame, waits for a config
+ * command ('C' + 17 register bytes) on the UART, writes it, wakes the chip, sends 'A'.
+ * Then on each INT0 edge: PB0 high, burst-read 0x3B..0x48, queue an 'S' frame, PB0 low.
+ * TWI is interrupt-driven here; mpu_poll.c builds the same code as a polled TWI master.
+ * Frames out: 0x5A, type, len, payload, sum8(type, len, payload). UART 1 Mbaud, U2X. */
+#include <avr/interrupt.h>
+#include <avr/io.h>
+#include <avr/sleep.h>
+#include <stdint.h>
+
+#ifndef TWI_POLLED
+#define TWI_POLLED 0
+#endif
+#define TWIE_BIT (TWI_POLLED ? 0 : _BV(TWIE))
+#define MPU 0x68
+
+/* --- UART: TX ring drained by UDRE, RX ring filled by RXC ---------------------------------- */
+static volatile uint8_t txb[128], txh, txt, rxb[32], rxh, rxt;
+
+ISR(USART_UDRE_vect)
+{
+	UDR0 = txb[txt];
+	txt = (txt + 1) & 127;
+	if (txt == txh)
+		UCSR0B &= ~_BV(UDRIE0);
+}
+
+ISR(USART_RX_vect)
+{
+	rxb[rxh] = UDR0;
+	rxh = (rxh + 1) & 31;
+}
+
+static void put(uint8_t b)
+{
+	while (((txh + 1) & 127) == txt)
+		;
+	txb[txh] = b;
+	txh = (txh + 1) & 127;
+	UCSR0B |= _BV(UDRIE0);
+}
+
+static uint8_t get(void)
+{
+	while (rxh == rxt)
+		sleep_mode();
+	uint8_t b = rxb[rxt];
+	rxt = (rxt + 1) & 31;
+	return b;
+}
+
+static void frame(uint8_t type, const uint8_t *p, uint8_t n)
+{
+	uint8_t sum = type + n;
+	put(0x5A);
+	put(type);
+	put(n);
+	for (uint8_t i = 0; i < n; i++) {
+		put(p[i]);
+		sum += p[i];
+	}
+	put(sum);
+}
+
+/* --- TWI master: one register transfer at a time, stepped by status code ----------------- */
+static volatile uint8_t tw_busy, tw_err, tw_read, tw_reg, tw_step, tw_n, tw_i;
+static uint8_t *volatile tw_buf;
+
+static void tw_cr(uint8_t bits) { TWCR = _BV(TWINT) | _BV(TWEN) | TWIE_BIT | bits; }
+
+static void tw_stop(uint8_t err)
+{
+	TWCR = _BV(TWINT) | _BV(TWEN) | _BV(TWSTO);
+	tw_err = err;
+	tw_busy = 0;
+}
+
+/* One bus event. simavr 1.6 reports SLA+W ACK as 0x28 instead of 0x18: both mean "sent, ACKed",
+ * so the step counter, not the code, says what comes next. */
+static void tw_event(void)
+{
+	switch (TWSR & 0xF8) {
+	case 0x08: /* START */
+		TWDR = MPU << 1;
+		tw_cr(0);
+		break;
+	case 0x10: /* repeated START: now read */
+		TWDR = MPU << 1 | 1;
+		tw_cr(0);
+		break;
+	case 0x18:
+	case 0x28:
+		if (tw_step++ == 0) {
+			TWDR = tw_reg;
+			tw_cr(0);
+		} else if (tw_read)
+			tw_cr(_BV(TWSTA));
+		else if (tw_i < tw_n) {
+			TWDR = tw_buf[tw_i++];
+			tw_cr(0);
+		} else
+			tw_stop(0);
+		break;
+	case 0x40: /* SLA+R ACK */
+		tw_cr(tw_n > 1 ? _BV(TWEA) : 0);
+		break;
+	case 0x50: /* byte in, ACKed: more follow */
+		tw_buf[tw_i++] = TWDR;
+		tw_cr(tw_i + 1 < tw_n ? _BV(TWEA) : 0);
+		break;
+	case 0x58: /* last byte in */
+		tw_buf[tw_i++] = TWDR;
+		tw_stop(0);
+		break;
+	default: /* NACK or bus error */
+		tw_stop(TWSR);
+	}
+}
+
+#if !TWI_POLLED
+ISR(TWI_vect) { tw_event(); }
+#endif
+
+static uint8_t tw_xfer(uint8_t reg, uint8_t *buf, uint8_t n, uint8_t read)
+{
+	tw_reg = reg, tw_buf = buf, tw_n = n, tw_read = read;
+	tw_i = tw_step = tw_err = 0;
+	tw_busy = 1;
+	tw_cr(_BV(TWSTA));
+	while (tw_busy) {
+#if TWI_POLLED
+		while (!(TWCR & _BV(TWINT)))
+			;
+		tw_event();
+#endif
+	}
+	while (TWCR & _BV(TWSTO))
+		;
+	return tw_err;
+}
+
+static uint8_t wr(uint8_t reg, uint8_t *buf, uint8_t n) { return tw_xfer(reg, buf, n, 0); }
+static uint8_t rd(uint8_t reg, uint8_t *buf, uint8_t n) { return tw_xfer(reg, buf, n, 1); }
+
+/* --- main ---------------------------------------------------------------------------------- */
+static volatile uint8_t ints;
+
+ISR(INT0_vect) { ints++; }
+
+int main(void)
+{
+	DDRB = _BV(PB0);
+	UBRR0 = 1; /* 1 Mbaud with U2X at 16 MHz */
+	UCSR0A = _BV(U2X0);
+	UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
+	UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
+	TWBR = 12; /* 400 kHz */
+	set_sleep_mode(SLEEP_MODE_IDLE);
+	sei();
+
+	uint8_t boot[7];
+	rd(0x75, boot, 1);
+	rd(0x06, boot + 1, 6);
+	frame('B', boot, 7);
+
+	while (get() != 'C')
+		;
+	uint8_t c[17]; /* SMPLRT_DIV, CONFIG, GYRO_CONFIG, ACCEL_CONFIG, INT_PIN_CFG, XA..ZA, XG..ZG */
+	for (uint8_t i = 0; i < 17; i++)
+		c[i] = get();
+	uint8_t err = wr(0x19, c, 4) | wr(0x37, c + 4, 1) | wr(0x06, c + 5, 6) | wr(0x13, c + 11, 6);
+	uint8_t one = 1, zero = 0;
+	err |= wr(0x38, &one, 1);
+	uint8_t back[13];
+	err |= rd(0x06, back, 6) | rd(0x13, back + 6, 6);
+	back[12] = err;
+	/* INT0 on the active edge of INT (INT_PIN_CFG bit 7: active low) */
+	EICRA = (c[4] & 0x80) ? _BV(ISC01) : _BV(ISC01) | _BV(ISC00);
+	EIFR = _BV(INTF0);
+	EIMSK = _BV(INT0);
+	frame('A', back, 13);
+	wr(0x6B, &zero, 1); /* wake: data from now on */
+
+	uint8_t handled = 0;
+	uint16_t seq = 0;
+	for (;;) {
+		cli();
+		if (ints == handled) {
+			sleep_enable();
+			sei();
+			sleep_cpu();
+			sleep_disable();
+		}
+		sei();
+		if (ints == handled)
+			continue;
+		handled++;
+		PORTB |= _BV(PB0);
+		uint8_t s[16];
+		s[0] = seq, s[1] = seq >> 8;
+		seq++;
+		rd(0x3B, s + 2, 14);
+		if ((c[4] & 0x30) == 0x20) { /* latched, cleared by reading INT_STATUS */
+			uint8_t st;
+			rd(0x3A, &st, 1);
+		}
+		frame('S', s, 16);
+		PORTB &= ~_BV(PB0);
+	}
+}

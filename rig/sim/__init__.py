@@ -1,0 +1,350 @@
+"""rig.sim: the emulated Uno. Runs `build/sim/rig-harness` (simavr 1.6 + an emulated MPU6050)
+on an ELF and talks to it through the seams in docs/interfaces.md: the stimulus stream on its
+stdin, the UART as a pyserial URL, the events file.
+
+The harness runs in lockstep with the stimulus: it blocks whenever it needs a sample the host
+has not sent yet. So the stimulus is written by a background thread, and whoever reads the UART
+must do so in another thread (or use `capture_uart`); writing the stream and then reading the
+UART from one thread can deadlock once the buffers between them fill.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import select
+import shutil
+import signal
+import socket
+import struct
+import subprocess
+import tempfile
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rig import RigError
+from rig.paths import HARNESS, ROOT, TESTFW
+
+CPU_HZ = 16_000_000
+CYCLES_PER_SAMPLE = 16_000  # one stimulus sample: 1 ms of simulated time
+
+HEADER = b"RIGS" + struct.pack("<HH", 1, 0)
+_SAMPLE = np.dtype([("type", "u1"), ("v", "<f8", (7,))])
+
+EXIT_MESSAGES = {
+    2: "the harness rejected its arguments or the input",
+    3: "the stimulus stream ended without an E record (call end())",
+    4: "the firmware crashed",
+    5: "the UART client disconnected before the stimulus ended",
+}
+
+
+def encode_samples(samples) -> bytes:
+    """`S` records for an (N, 7) array: ax ay az (m/s²), wx wy wz (rad/s), T (°C) per row."""
+    arr = np.asarray(samples, dtype=float).reshape(-1, 7)
+    rec = np.empty(len(arr), dtype=_SAMPLE)
+    rec["type"] = ord("S")
+    rec["v"] = arr
+    return rec.tobytes()
+
+
+def encode_uart(data: bytes) -> bytes:
+    """`U` records carrying bytes for the firmware's UART RX (split at 65535 bytes)."""
+    out = bytearray()
+    for i in range(0, len(data), 0xFFFF):
+        chunk = data[i : i + 0xFFFF]
+        out += b"U" + struct.pack("<H", len(chunk)) + chunk
+    return bytes(out)
+
+
+def encode_fault(fault: int, value: float) -> bytes:
+    """An `F` record: fault id (rig/sim/faults.py) with its value, from now on."""
+    return b"F" + struct.pack("<Bd", fault, value)
+
+
+@dataclass
+class Events:
+    """The harness's side channel, parsed. Cycles are absolute simulated cycles (16 MHz)."""
+
+    int_cycles: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """Cycle at which the MPU6050 asserted data-ready, one per latched sample."""
+    pin_cycles: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """Cycles of the debug pin (PB0) edges; `pin_levels` holds the level after each."""
+    pin_levels: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
+    resets: list[tuple[int, str]] = field(default_factory=list)
+    """(cycle, cause): power-on, watchdog, brown-out or external."""
+    faults: list[tuple[int, int, float]] = field(default_factory=list)
+    """(cycle, fault id, value) as applied from the stimulus."""
+    crash: tuple[int, int] | None = None
+    """(cycle, program counter) if the firmware crashed."""
+    exit_cycle: int | None = None
+    exit_status: int | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> Events:
+        ints, pins, ev = [], [], cls()
+        for line in text.splitlines():
+            kind, *f = line.split()
+            if kind == "int":
+                ints.append(int(f[0]))
+            elif kind == "pin":
+                pins.append((int(f[0]), int(f[1])))
+            elif kind == "reset":
+                ev.resets.append((int(f[0]), f[1]))
+            elif kind == "fault":
+                ev.faults.append((int(f[0]), int(f[1]), float(f[2])))
+            elif kind == "crash":
+                ev.crash = (int(f[0]), int(f[1], 16))
+            elif kind == "exit":
+                ev.exit_cycle, ev.exit_status = int(f[0]), int(f[1])
+        ev.int_cycles = np.array(ints, dtype=np.int64)
+        pa = np.array(pins, dtype=np.int64).reshape(-1, 2)
+        ev.pin_cycles, ev.pin_levels = pa[:, 0], pa[:, 1].astype(np.int8)
+        return ev
+
+
+def testfw(name: str) -> Path:
+    """Path of a test firmware ELF (firmware/testfw/NAME.c), built on demand."""
+    return TESTFW / f"{name}.elf"
+
+
+def _sources_newer(target: Path, *globs: str) -> bool:
+    if not target.exists():
+        return True
+    t = target.stat().st_mtime
+    return any(p.stat().st_mtime > t for g in globs for p in ROOT.glob(g))
+
+
+def ensure_built() -> None:
+    """Build the harness and the test firmwares if they are missing or older than sources."""
+    stale = _sources_newer(HARNESS, "rig/sim/harness/*.[ch]") or any(
+        _sources_newer(testfw(src.stem), "firmware/testfw/*.c")
+        for src in (ROOT / "firmware" / "testfw").glob("*.c")
+    )
+    if not stale:
+        return
+    r = subprocess.run(["make", "-s", "-C", str(ROOT), "harness", "testfw"],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RigError(f"building the emulator harness failed; run `make harness testfw` in "
+                       f"{ROOT} and fix the errors:\n{r.stderr.strip()}")
+
+
+class Harness:
+    """One emulated Uno running `elf`, as a context manager that always reaps the process.
+
+    Typical use::
+
+        with Harness(elf) as h:
+            h.capture_uart()              # or: serial.serial_for_url(h.url) in your own thread
+            h.send_samples(samples)       # (N, 7): a[3] m/s², w[3] rad/s, T °C
+            h.send_uart(b"...")           # reaches the firmware at the next sample, in order
+            h.end()
+            h.wait()                      # RigError on a non-zero exit
+        h.events.int_cycles, h.uart_bytes
+    """
+
+    def __init__(self, elf, *, uart: str = "tcp", eeprom=None, mpu_addr: int = 0x68,
+                 who_am_i: int = 0x68, accel_factory=None, realtime: bool = False,
+                 drain_ms: int = 20, extra_args=(), start_timeout: float = 10.0):
+        self.elf = Path(elf)
+        self.uart = uart
+        self.eeprom = Path(eeprom) if eeprom else None
+        self.mpu_addr, self.who_am_i = mpu_addr, who_am_i
+        self.accel_factory = accel_factory
+        self.realtime, self.drain_ms = realtime, drain_ms
+        self.extra_args = list(extra_args)
+        self.start_timeout = start_timeout
+        self.url: str | None = None
+        """The UART as a pyserial URL: socket://127.0.0.1:PORT, or a /dev/pts/N path."""
+        self.events: Events | None = None
+        """Parsed side channel, available after wait()."""
+        self.returncode: int | None = None
+        self.stderr = ""
+        self._proc: subprocess.Popen | None = None
+        self._tmp: str | None = None
+        self._q: queue.Queue = queue.Queue()
+        self._feeder: threading.Thread | None = None
+        self._feed_error: BaseException | None = None
+        self._uart_buf = bytearray()
+        self._uart_thread: threading.Thread | None = None
+        self._serial = None
+
+    # --- life cycle ------------------------------------------------------------------------
+    def __enter__(self) -> Harness:
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def command(self) -> list[str]:
+        """The harness command line this object runs."""
+        cmd = [str(HARNESS), "--elf", str(self.elf), "--events", self.events_path,
+               "--drain-ms", str(self.drain_ms), "--mpu-addr", hex(self.mpu_addr),
+               "--who-am-i", hex(self.who_am_i),
+               "--uart", "pty" if self.uart == "pty" else "tcp:127.0.0.1:0"]
+        if self.eeprom:
+            cmd += ["--eeprom", str(self.eeprom)]
+        if self.accel_factory is not None:
+            cmd += ["--accel-factory", ",".join(str(int(v)) for v in self.accel_factory)]
+        if self.realtime:
+            cmd.append("--realtime")
+        return cmd + self.extra_args
+
+    @property
+    def events_path(self) -> str:
+        return os.path.join(self._tmp, "events.txt")
+
+    def start(self) -> None:
+        """Start the harness and wait for its `uart ...` line; self.url is then set."""
+        ensure_built()
+        self._tmp = tempfile.mkdtemp(prefix="rig-sim-")
+        self._stderr_file = open(os.path.join(self._tmp, "stderr.txt"), "w+b")
+        try:
+            self._proc = subprocess.Popen(self.command(), stdin=subprocess.PIPE,
+                                          stdout=subprocess.PIPE, stderr=self._stderr_file,
+                                          start_new_session=True)  # Ctrl-C is ours to handle
+            ready, _, _ = select.select([self._proc.stdout], [], [], self.start_timeout)
+            line = self._proc.stdout.readline().decode() if ready else ""
+            if not line.startswith("uart "):
+                self._proc.wait(timeout=self.start_timeout)
+                self._raise_for_status()
+                raise RigError(f"rig-harness did not announce its UART within "
+                               f"{self.start_timeout} s; run `{' '.join(self.command())}` by hand")
+            where = line.split(None, 1)[1].strip()
+            self.url = where
+            self._proc.stdin.write(HEADER)
+            self._feeder = threading.Thread(target=self._feed, name="rig-sim-stimulus",
+                                            daemon=True)
+            self._feeder.start()
+        except BaseException:
+            self.close()
+            raise
+
+    def _feed(self) -> None:
+        """Background writer: the harness reads stdin only as simulated time needs it."""
+        stdin = self._proc.stdin
+        try:
+            while (chunk := self._q.get()) is not None:
+                stdin.write(chunk)
+            stdin.close()
+        except (BrokenPipeError, ValueError, OSError) as e:  # harness gone: wait() says why
+            self._feed_error = e
+
+    # --- stimulus ------------------------------------------------------------------------------
+    def send_samples(self, samples) -> None:
+        """Queue stimulus samples, (N, 7): a[3] m/s², w[3] rad/s, T °C; one row per 1 ms."""
+        self._q.put(encode_samples(samples))
+
+    def send_uart(self, data: bytes) -> None:
+        """Queue bytes for the firmware's UART RX, in stream order with the samples: they are
+        delivered from the start of the next sample sent after them."""
+        self._q.put(encode_uart(bytes(data)))
+
+    def send_fault(self, fault: int, value: float) -> None:
+        """Queue a fault record (ids in rig/sim/faults.py)."""
+        self._q.put(encode_fault(fault, value))
+
+    def send_raw(self, data: bytes) -> None:
+        """Queue raw stream bytes (for tests of the stream format itself)."""
+        self._q.put(bytes(data))
+
+    def end(self, *, close: bool = True) -> None:
+        """End the stimulus (`E`); the harness drains --drain-ms, saves EEPROM and exits 0.
+        close=False only closes stdin (no `E`), which the harness reports as exit 3."""
+        if close:
+            self._q.put(b"E")
+        self._q.put(None)
+
+    # --- UART ----------------------------------------------------------------------------------
+    def open_uart(self, timeout: float = 1.0):
+        """A pyserial object connected to the firmware's UART (closed by close())."""
+        import serial
+
+        self._serial = serial.serial_for_url(self.url, timeout=timeout)
+        return self._serial
+
+    def capture_uart(self) -> None:
+        """Connect to the UART and collect everything the firmware sends, in a thread, until
+        the harness closes it; read it as `uart_bytes` after wait(). (A plain socket or fd:
+        pyserial's socket read drops the bytes it holds when the peer closes.)"""
+        if self.url.startswith("socket://"):
+            host, port = self.url[len("socket://"):].rsplit(":", 1)
+            sock = socket.create_connection((host, int(port)))
+            recv, done = (lambda: sock.recv(65536)), sock.close
+        else:
+            fd = os.open(self.url, os.O_RDONLY | os.O_NOCTTY)
+            recv, done = (lambda: os.read(fd, 65536)), (lambda: os.close(fd))
+
+        def reader():
+            try:
+                while chunk := recv():
+                    self._uart_buf += chunk
+            except OSError:
+                pass  # connection reset or the pty gone: the harness ended
+            finally:
+                done()
+
+        self._uart_thread = threading.Thread(target=reader, name="rig-sim-uart", daemon=True)
+        self._uart_thread.start()
+
+    @property
+    def uart_bytes(self) -> bytes:
+        """What the firmware sent on its UART (with capture_uart)."""
+        return bytes(self._uart_buf)
+
+    # --- ending -------------------------------------------------------------------------------
+    def wait(self, timeout: float | None = 60.0) -> Events:
+        """Wait for the harness to exit, parse the events; RigError on a non-zero status."""
+        try:
+            self._proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.close()
+            raise RigError(f"rig-harness did not finish within {timeout} s; is the stimulus "
+                           f"ended with end() and the UART read?") from None
+        if self._uart_thread:
+            self._uart_thread.join(timeout=5)
+        self._raise_for_status()
+        return self.events
+
+    def _raise_for_status(self) -> None:
+        self.returncode = self._proc.returncode
+        self._stderr_file.seek(0)
+        self.stderr = self._stderr_file.read().decode(errors="replace").strip()
+        if os.path.exists(self.events_path):
+            with open(self.events_path) as f:
+                self.events = Events.parse(f.read())
+        if self.returncode == 0:
+            return
+        what = EXIT_MESSAGES.get(self.returncode)
+        if what is None and self.returncode < 0:
+            what = f"rig-harness was killed by signal {signal.Signals(-self.returncode).name}"
+        raise RigError(f"{what or f'rig-harness exited with {self.returncode}'}: "
+                       f"{self.stderr or '(no message)'}")
+
+    def close(self) -> None:
+        """Kill the harness if it still runs, reap it, release its port and files."""
+        if self._proc is not None:
+            if self._proc.poll() is None:
+                self._proc.kill()
+            self._proc.wait()
+            self._q.put(None)
+            if self._feeder:
+                self._feeder.join(timeout=5)
+            for f in (self._proc.stdin, self._proc.stdout):
+                try:
+                    f.close()
+                except (BrokenPipeError, OSError):
+                    pass
+        if self._serial is not None:
+            self._serial.close()
+        if self._uart_thread:
+            self._uart_thread.join(timeout=5)
+        if self._tmp:
+            self._stderr_file.close()
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None

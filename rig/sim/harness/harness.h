@@ -1,0 +1,78 @@
+/* rig-harness: shared declarations of the emulator harness (simavr 1.6 + emulated MPU6050).
+ * simavr is single threaded and so is the harness: all I/O is polled from the simulation thread. */
+#ifndef RIG_HARNESS_H
+#define RIG_HARNESS_H
+
+#include <stdint.h>
+#include <simavr/sim_avr.h>
+
+#define CPU_HZ 16000000u
+#define CYCLES_PER_SAMPLE 16000u /* one stimulus sample = 1 ms at 16 MHz */
+
+/* Exit statuses (docs/interfaces.md). */
+enum { EXIT_OK = 0, EXIT_USAGE = 2, EXIT_STREAM = 3, EXIT_CRASH = 4, EXIT_CLIENT = 5 };
+
+/* One internal sample of physical input: specific force, angular rate, temperature. */
+typedef struct stim_sample_t {
+	double a[3]; /* m/s^2, sensor axes */
+	double w[3]; /* rad/s, sensor axes */
+	double t;    /* degrees C */
+} stim_sample_t;
+
+/* main.c */
+extern avr_t *g_avr;
+extern int g_exiting; /* harness_exit is running: errors no longer end the run */
+extern int g_realtime; /* --realtime */
+/* Ends the run if SIGINT/SIGTERM arrived (checked wherever the harness blocks). */
+void harness_check_signal(void);
+/* Called on `E`: run --drain-ms more, then exit 0. */
+void harness_begin_drain(void);
+/* Ends the run: flushes the UART, saves the EEPROM, writes the exit event, exits. */
+void harness_exit(int status) __attribute__((noreturn));
+/* One sentence on stderr, then exit 2 (before the simulation started). */
+void die_usage(const char *fmt, ...) __attribute__((noreturn, format(printf, 1, 2)));
+
+/* events.c: the side channel file (--events); all calls are no-ops without one. */
+void events_open(const char *path);
+void event(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+void events_close(void);
+
+/* stimulus.c: the RIGS stream on stdin. */
+/* Consumes records up to and including the next sample, applying U/F records on the way.
+ * Blocks (servicing the UART) until it arrives. Returns 0 after `E` (no more samples). */
+int stim_next_sample(stim_sample_t *s);
+/* Reads what stdin has without blocking (timeout_ms 0) or up to timeout_ms; -1 = forever. */
+void stim_poll(int timeout_ms);
+int stim_ended(void); /* `E` seen */
+int stim_eof(void);   /* stdin closed */
+
+/* uart.c: UART0 <-> TCP client or pty. */
+#include <stdio.h>
+void uart_open(const char *spec, FILE *announce); /* prints the `uart ...` line there */
+void uart_wait_client(void);       /* TCP: blocks until the first client connects */
+void uart_attach(avr_t *avr);      /* hooks UART0's IRQs */
+void uart_queue_rx(const uint8_t *data, size_t n); /* host -> firmware, fed under XON */
+void uart_feed(void);              /* feeds queued bytes while simavr's FIFO has room */
+int uart_fd(void);                 /* fd to poll for client input, -1 if none */
+int uart_want_write(void);         /* output pending */
+void uart_service(int readable, int writable); /* after poll() */
+void uart_flush_all(void);         /* blocking flush, at exit */
+void uart_close(void);
+
+/* mpu6050.c: the emulated chip. */
+typedef struct mpu_config_t {
+	uint8_t addr;            /* 7-bit I2C address, 0x68 or 0x69 */
+	uint8_t who_am_i;
+	int16_t accel_factory[3]; /* XA/YA/ZA_OFFS reset values (register units) */
+} mpu_config_t;
+void mpu_init(avr_t *avr, const mpu_config_t *cfg);
+/* Consumes sample 0 and arms the internal sample clock; call once before running. */
+void mpu_start(void);
+void mpu_reset_timers(void); /* after an AVR reset (cycle timers were deleted) */
+
+/* Pacing for --realtime: sleeps so that simulated time does not run ahead of wall time. */
+void pace_realtime(void);
+/* Wall-clock rate limiter: true at most once per millisecond of wall time. */
+int wall_tick(void);
+
+#endif

@@ -1,0 +1,293 @@
+/* rig-harness: runs an ATmega328P ELF at 16 MHz on simavr 1.6 with an emulated MPU6050 on its
+ * TWI bus, UART0 bridged to TCP or a pty, in lockstep with a stimulus stream on stdin.
+ * The command line, stream and events format are specified in docs/interfaces.md. */
+#include <errno.h>
+#include <fcntl.h>
+#include <getopt.h>
+#include <signal.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+#include <simavr/avr_eeprom.h>
+#include <simavr/avr_ioport.h>
+#include <simavr/sim_cycle_timers.h>
+#include <simavr/sim_elf.h>
+#include <simavr/sim_io.h>
+#include "harness.h"
+
+#define TWCR_ADDR 0xBC
+#define TWINT_BIT 0x80
+#define TWEN_BIT 0x04
+#define MCUSR_ADDR 0x54
+#define EEPROM_SIZE 1024
+
+avr_t *g_avr;
+int g_exiting;
+static const char *eeprom_path;
+static unsigned drain_ms = 20;
+int g_realtime;
+static volatile sig_atomic_t signalled;
+static avr_cycle_count_t finished; /* cycle at which the drain ended */
+static avr_cycle_count_t drain_end;
+
+void die_usage(const char *fmt, ...)
+{
+	va_list ap;
+	va_start(ap, fmt);
+	fputs("rig-harness: ", stderr);
+	vfprintf(stderr, fmt, ap);
+	fputs("\n", stderr);
+	va_end(ap);
+	exit(EXIT_USAGE);
+}
+
+static void usage_error(const char *what)
+{
+	die_usage("%s; usage: rig-harness --elf FILE [--uart tcp:127.0.0.1:PORT | --uart pty] "
+			"[--eeprom FILE] [--events FILE] [--mpu-addr 0x68|0x69] [--who-am-i 0x68] "
+			"[--accel-factory X,Y,Z] [--realtime] [--drain-ms N]", what);
+}
+
+/* --- EEPROM file -------------------------------------------------------------------------- */
+
+static void eeprom_load(void)
+{
+	uint8_t ee[EEPROM_SIZE];
+	FILE *f = fopen(eeprom_path, "rb");
+	if (!f)
+		return; /* first power-up: erased (or the ELF's .eeprom section) */
+	size_t n = fread(ee, 1, sizeof(ee), f);
+	fclose(f);
+	avr_eeprom_desc_t d = { .ee = ee, .offset = 0, .size = n };
+	avr_ioctl(g_avr, AVR_IOCTL_EEPROM_SET, &d); /* 1.6 returns -1 even on success */
+}
+
+static void eeprom_save(void)
+{
+	if (!eeprom_path)
+		return;
+	avr_eeprom_desc_t d = { .offset = 0, .size = EEPROM_SIZE };
+	avr_ioctl(g_avr, AVR_IOCTL_EEPROM_GET, &d);
+	if (!d.ee)
+		return;
+	char tmp[4096];
+	snprintf(tmp, sizeof(tmp), "%s.tmp", eeprom_path);
+	FILE *f = fopen(tmp, "wb");
+	if (!f || fwrite(d.ee, 1, EEPROM_SIZE, f) != EEPROM_SIZE || fclose(f) || rename(tmp, eeprom_path))
+		fprintf(stderr, "rig-harness: could not save the EEPROM to %s (%s)\n", eeprom_path,
+				strerror(errno));
+}
+
+/* --- ending the run ---------------------------------------------------------------------- */
+
+void harness_exit(int status)
+{
+	if (g_exiting)
+		exit(status);
+	g_exiting = 1;
+	uart_flush_all();
+	uart_close();
+	eeprom_save();
+	event("exit %llu %d", (unsigned long long)(finished ? finished : g_avr->cycle), status);
+	events_close();
+	exit(status);
+}
+
+static avr_cycle_count_t drain_done(avr_t *avr, avr_cycle_count_t when, void *p)
+{
+	(void)avr; (void)when; (void)p;
+	finished = when;
+	return 0;
+}
+
+void harness_begin_drain(void)
+{
+	drain_end = g_avr->cycle + (avr_cycle_count_t)drain_ms * (CPU_HZ / 1000);
+	avr_cycle_timer_register(g_avr, drain_end - g_avr->cycle, drain_done, NULL);
+}
+
+static void on_signal(int sig) { signalled = sig; }
+
+void harness_check_signal(void)
+{
+	if (signalled)
+		harness_exit(128 + signalled);
+}
+
+/* --- hooks into simavr ---------------------------------------------------------------------- */
+
+static void noop_sleep(avr_t *avr, avr_cycle_count_t howlong) { (void)avr; (void)howlong; }
+
+/* simavr 1.6 leaves TWINT set after the firmware writes 1 to it ("sticky"), so a polled master
+ * never waits. Runs after simavr's own TWCR handler: clear the flag as the hardware does; the
+ * TWI's state timer sets it again when the bus operation completes. */
+static void twcr_write(avr_t *avr, avr_io_addr_t addr, uint8_t v, void *p)
+{
+	(void)addr; (void)p;
+	if ((v & TWINT_BIT) && (v & TWEN_BIT))
+		avr->data[TWCR_ADDR] &= ~TWINT_BIT;
+}
+
+/* avr_reset() deletes every cycle timer: this IO module's reset re-arms ours. */
+static void on_reset(avr_io_t *io)
+{
+	(void)io;
+	uint8_t mcusr = g_avr->data[MCUSR_ADDR];
+	event("reset %llu %s", (unsigned long long)g_avr->cycle,
+			mcusr & 0x08 ? "watchdog" : mcusr & 0x04 ? "brown-out" : "external");
+	mpu_reset_timers();
+	if (drain_end)
+		avr_cycle_timer_register(g_avr, drain_end > g_avr->cycle ? drain_end - g_avr->cycle : 1,
+				drain_done, NULL);
+}
+
+static avr_io_t reset_io = { .kind = "rig-reset", .reset = on_reset };
+
+static void pin_hook(avr_irq_t *irq, uint32_t value, void *p)
+{
+	(void)irq; (void)p;
+	event("pin %llu %u", (unsigned long long)g_avr->cycle, value ? 1 : 0);
+}
+
+static void quiet_logger(avr_t *avr, const int level, const char *fmt, va_list ap)
+{
+	(void)avr;
+	if (level <= LOG_WARNING)
+		vfprintf(stderr, fmt, ap);
+}
+
+static void check_elf(const char *path)
+{
+	unsigned char h[20];
+	int fd = open(path, O_RDONLY);
+	if (fd < 0)
+		die_usage("cannot open the firmware %s (%s); build it or pass the right --elf", path,
+				strerror(errno));
+	ssize_t n = read(fd, h, sizeof(h));
+	close(fd);
+	if (n < 20 || memcmp(h, "\177ELF", 4))
+		die_usage("%s is not an ELF file; pass the firmware's .elf (not .hex)", path);
+	if ((h[18] | h[19] << 8) != 83 /* EM_AVR */)
+		die_usage("%s is an ELF for another machine, not AVR; build it with avr-gcc "
+				"-mmcu=atmega328p", path);
+}
+
+int main(int argc, char **argv)
+{
+	/* stdout carries exactly one line (`uart ...`); anything simavr prints goes to stderr. */
+	int out = dup(1);
+	dup2(2, 1);
+	FILE *announce = fdopen(out, "w");
+
+	const char *elf = NULL, *uart_spec = "tcp:127.0.0.1:0", *events_path = NULL;
+	mpu_config_t cfg = { .addr = 0x68, .who_am_i = 0x68, .accel_factory = { -2408, 1046, 1241 } };
+	static const struct option opts[] = {
+		{ "elf", required_argument, 0, 'e' }, { "uart", required_argument, 0, 'u' },
+		{ "eeprom", required_argument, 0, 'p' }, { "events", required_argument, 0, 'v' },
+		{ "mpu-addr", required_argument, 0, 'a' }, { "who-am-i", required_argument, 0, 'w' },
+		{ "accel-factory", required_argument, 0, 'f' }, { "realtime", no_argument, 0, 'r' },
+		{ "drain-ms", required_argument, 0, 'd' }, { 0, 0, 0, 0 } };
+	opterr = 0;
+	int c;
+	char *end;
+	while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
+		switch (c) {
+		case 'e': elf = optarg; break;
+		case 'u': uart_spec = optarg; break;
+		case 'p': eeprom_path = optarg; break;
+		case 'v': events_path = optarg; break;
+		case 'r': g_realtime = 1; break;
+		case 'a': {
+			long a = strtol(optarg, &end, 0);
+			if (*end || (a != 0x68 && a != 0x69))
+				usage_error("--mpu-addr must be 0x68 or 0x69");
+			cfg.addr = a;
+			break;
+		}
+		case 'w': {
+			long w = strtol(optarg, &end, 0);
+			if (*end || w < 0 || w > 255)
+				usage_error("--who-am-i must be a byte, e.g. 0x68");
+			cfg.who_am_i = w;
+			break;
+		}
+		case 'f': {
+			int x, y, z;
+			char extra;
+			if (sscanf(optarg, "%d,%d,%d%c", &x, &y, &z, &extra) != 3 || x < -32768 ||
+					x > 32767 || y < -32768 || y > 32767 || z < -32768 || z > 32767)
+				usage_error("--accel-factory must be three int16 register values X,Y,Z");
+			cfg.accel_factory[0] = x, cfg.accel_factory[1] = y, cfg.accel_factory[2] = z;
+			break;
+		}
+		case 'd': {
+			long d = strtol(optarg, &end, 10);
+			if (*end || d < 0 || d > 600000)
+				usage_error("--drain-ms must be a number of milliseconds");
+			drain_ms = d;
+			break;
+		}
+		default: {
+			char what[256];
+			snprintf(what, sizeof(what), "unknown or incomplete option %s", argv[optind - 1]);
+			usage_error(what);
+		}
+		}
+	}
+	if (optind < argc)
+		usage_error("unexpected argument (options start with --)");
+	if (!elf)
+		usage_error("--elf FILE is required");
+	check_elf(elf);
+
+	avr_global_logger_set(quiet_logger);
+	elf_firmware_t fw;
+	memset(&fw, 0, sizeof(fw));
+	if (elf_read_firmware(elf, &fw) != 0 || !fw.flash)
+		die_usage("%s has no loadable AVR program; build it with avr-gcc -mmcu=atmega328p", elf);
+	strcpy(fw.mmcu, "atmega328p"); /* 1.6 clears the struct: the harness names the part */
+	fw.frequency = CPU_HZ;
+	g_avr = avr_make_mcu_by_name("atmega328p");
+	avr_init(g_avr);
+	avr_load_firmware(g_avr, &fw);
+	g_avr->frequency = CPU_HZ;
+	g_avr->gdb_port = 0; /* a crash ends the run instead of waiting for a debugger */
+	g_avr->sleep = noop_sleep; /* jump over sleep at once; --realtime paces per sample instead */
+	g_avr->log = LOG_WARNING;
+	if (eeprom_path)
+		eeprom_load();
+
+	avr_register_io(g_avr, &reset_io);
+	avr_register_io_write(g_avr, TWCR_ADDR, twcr_write, NULL);
+	avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ('B'), 0), pin_hook, NULL);
+	mpu_init(g_avr, &cfg);
+	uart_attach(g_avr);
+	if (events_path)
+		events_open(events_path);
+
+	struct sigaction sa = { .sa_handler = on_signal };
+	sigaction(SIGINT, &sa, NULL);
+	sigaction(SIGTERM, &sa, NULL);
+	signal(SIGPIPE, SIG_IGN);
+
+	uart_open(uart_spec, announce);
+	uart_wait_client();
+	event("reset 0 power-on");
+	mpu_start();
+
+	for (;;) {
+		int state = avr_run(g_avr);
+		if (state == cpu_Crashed || state == cpu_Done) {
+			fprintf(stderr, "rig-harness: the firmware %s at PC 0x%04x (cycle %llu)\n",
+					state == cpu_Crashed ? "crashed" : "halted (sleep with interrupts off)",
+					g_avr->pc, (unsigned long long)g_avr->cycle);
+			event("crash %llu 0x%04x", (unsigned long long)g_avr->cycle, g_avr->pc);
+			harness_exit(EXIT_CRASH);
+		}
+		if (finished)
+			harness_exit(EXIT_OK);
+		harness_check_signal();
+	}
+}

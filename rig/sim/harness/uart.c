@@ -1,0 +1,263 @@
+#define _GNU_SOURCE /* accept4 */
+/* UART0 bridge: firmware output is buffered and written in chunks; host input (TCP/pty client
+ * and stimulus `U` records) is queued and fed only while simavr's 64-byte RX FIFO has room, so
+ * nothing is dropped. Everything runs on the simulation thread. */
+#include <arpa/inet.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <poll.h>
+#include <pty.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/socket.h>
+#include <termios.h>
+#include <unistd.h>
+#include <simavr/avr_uart.h>
+#include <simavr/sim_io.h>
+#include "harness.h"
+
+DEFINE_FIFO(uint16_t, uart_fifo); /* accessors for simavr's RX FIFO, declared in avr_uart.h */
+
+#define CHUNK 4096            /* write once this much is pending */
+#define BACKPRESSURE (1 << 20) /* block the simulation if a TCP client lags this far */
+
+typedef struct bytebuf_t {
+	uint8_t *d;
+	size_t off, len, cap; /* valid bytes are d[off..len) */
+} bytebuf_t;
+
+static void buf_push(bytebuf_t *b, const uint8_t *p, size_t n)
+{
+	if (b->off && b->off == b->len)
+		b->off = b->len = 0;
+	if (b->len + n > b->cap) {
+		if (b->off) { /* compact before growing */
+			memmove(b->d, b->d + b->off, b->len - b->off);
+			b->len -= b->off;
+			b->off = 0;
+		}
+		while (b->len + n > b->cap)
+			b->cap = b->cap ? b->cap * 2 : 8192;
+		b->d = realloc(b->d, b->cap);
+		if (!b->d) {
+			fprintf(stderr, "rig-harness: out of memory for UART buffers\n");
+			exit(EXIT_CRASH);
+		}
+	}
+	memcpy(b->d + b->len, p, n);
+	b->len += n;
+}
+
+static size_t buf_size(const bytebuf_t *b) { return b->len - b->off; }
+
+static enum { MODE_TCP, MODE_PTY } mode;
+static int listen_fd = -1;
+static int client_fd = -1; /* TCP client or pty master; -1: output is discarded */
+static int pty_slave = -1; /* held open so the master never sees a hangup */
+static bytebuf_t out, rx;
+static avr_uart_t *uart;
+static avr_irq_t *rx_irq;
+
+static void set_nonblock(int fd) { fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) | O_NONBLOCK); }
+
+void uart_open(const char *spec, FILE *announce)
+{
+	if (!strcmp(spec, "pty")) {
+		char name[128];
+		int m, s;
+		if (openpty(&m, &s, name, NULL, NULL) < 0)
+			die_usage("cannot create a pty (%s); use --uart tcp:127.0.0.1:0", strerror(errno));
+		struct termios tio;
+		tcgetattr(s, &tio);
+		cfmakeraw(&tio);
+		tcsetattr(s, TCSANOW, &tio);
+		set_nonblock(m);
+		mode = MODE_PTY;
+		client_fd = m;
+		pty_slave = s;
+		fprintf(announce, "uart %s\n", name);
+		fflush(announce);
+		return;
+	}
+	char host[64];
+	unsigned port;
+	if (sscanf(spec, "tcp:%63[^:]:%u", host, &port) != 2 || port > 65535)
+		die_usage("--uart %s is not tcp:HOST:PORT or pty; use e.g. --uart tcp:127.0.0.1:0", spec);
+	struct sockaddr_in sa = { .sin_family = AF_INET, .sin_port = htons(port) };
+	if (inet_pton(AF_INET, host, &sa.sin_addr) != 1)
+		die_usage("--uart host %s is not an IPv4 address; use 127.0.0.1", host);
+	listen_fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+	int one = 1;
+	setsockopt(listen_fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof(one));
+	if (bind(listen_fd, (struct sockaddr *)&sa, sizeof(sa)) < 0 || listen(listen_fd, 1) < 0)
+		die_usage("cannot listen on %s:%u (%s); use port 0 to pick a free one", host, port,
+				strerror(errno));
+	socklen_t sl = sizeof(sa);
+	getsockname(listen_fd, (struct sockaddr *)&sa, &sl);
+	mode = MODE_TCP;
+	fprintf(announce, "uart socket://%s:%u\n", host, ntohs(sa.sin_port));
+	fflush(announce);
+}
+
+void uart_wait_client(void)
+{
+	if (listen_fd < 0)
+		return;
+	/* While no client is connected, keep reading stdin: a complete stream that ends (EOF)
+	 * before anyone connects runs without a UART client, its output discarded. */
+	for (;;) {
+		struct pollfd p[2] = { { listen_fd, POLLIN, 0 }, { 0, POLLIN, 0 } };
+		int n = poll(p, stim_eof() ? 1 : 2, -1);
+		harness_check_signal();
+		if (n < 0 && errno == EINTR)
+			continue;
+		if (p[0].revents & POLLIN) {
+			client_fd = accept4(listen_fd, NULL, NULL, SOCK_CLOEXEC | SOCK_NONBLOCK);
+			if (client_fd >= 0)
+				break;
+		}
+		if (!stim_eof() && (p[1].revents & (POLLIN | POLLHUP))) {
+			stim_poll(0);
+			if (stim_eof())
+				break;
+		}
+	}
+	/* One client per run: stop listening so the port is released at once. */
+	close(listen_fd);
+	listen_fd = -1;
+	if (client_fd >= 0) {
+		int one = 1;
+		setsockopt(client_fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof(one));
+	}
+}
+
+static void client_lost(void)
+{
+	close(client_fd);
+	client_fd = -1;
+	out.off = out.len = 0;
+	if (!stim_ended() && !g_exiting) {
+		fprintf(stderr, "rig-harness: the UART client disconnected before the stimulus ended\n");
+		harness_exit(EXIT_CLIENT);
+	}
+}
+
+static void try_write(void)
+{
+	while (client_fd >= 0 && buf_size(&out)) {
+		ssize_t n = mode == MODE_TCP
+			? send(client_fd, out.d + out.off, buf_size(&out), MSG_NOSIGNAL)
+			: write(client_fd, out.d + out.off, buf_size(&out));
+		if (n > 0) {
+			out.off += n;
+			continue;
+		}
+		if (n < 0 && (errno == EAGAIN || errno == EINTR))
+			break;
+		client_lost();
+	}
+	if (buf_size(&out) < BACKPRESSURE)
+		return;
+	if (mode == MODE_PTY) { /* nobody is reading the pty: drop, like an unplugged cable */
+		out.off = out.len = 0;
+		return;
+	}
+	/* A lagging TCP client: wait for it rather than grow without bound. */
+	while (client_fd >= 0 && buf_size(&out) > BACKPRESSURE / 4) {
+		struct pollfd p = { client_fd, POLLOUT, 0 };
+		poll(&p, 1, -1);
+		ssize_t n = send(client_fd, out.d + out.off, buf_size(&out), MSG_NOSIGNAL);
+		if (n > 0)
+			out.off += n;
+		else if (n < 0 && errno != EAGAIN && errno != EINTR)
+			client_lost();
+	}
+}
+
+static void out_hook(avr_irq_t *irq, uint32_t value, void *param)
+{
+	(void)irq; (void)param;
+	if (client_fd < 0)
+		return;
+	uint8_t b = value;
+	buf_push(&out, &b, 1);
+	if (buf_size(&out) >= CHUNK)
+		try_write();
+}
+
+void uart_feed(void)
+{
+	while (uart && buf_size(&rx) && avr_regbit_get(g_avr, uart->rxen) &&
+			!uart_fifo_isfull(&uart->input))
+		avr_raise_irq(rx_irq, rx.d[rx.off++]);
+}
+
+static void xon_hook(avr_irq_t *irq, uint32_t value, void *param)
+{
+	(void)irq; (void)value; (void)param;
+	uart_feed();
+}
+
+void uart_queue_rx(const uint8_t *data, size_t n)
+{
+	buf_push(&rx, data, n);
+	uart_feed();
+}
+
+void uart_attach(avr_t *avr)
+{
+	uint32_t flags = 0; /* no stdio echo, no usleep on polled RX */
+	avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+	for (avr_io_t *io = avr->io_port; io; io = io->next)
+		if (!strcmp(io->kind, "uart") && ((avr_uart_t *)io)->name == '0')
+			uart = (avr_uart_t *)io;
+	rx_irq = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+	avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
+			out_hook, NULL);
+	avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON),
+			xon_hook, NULL);
+}
+
+int uart_fd(void) { return client_fd; }
+int uart_want_write(void) { return client_fd >= 0 && buf_size(&out) > 0; }
+
+void uart_service(int readable, int writable)
+{
+	if (readable && client_fd >= 0) {
+		uint8_t tmp[4096];
+		ssize_t n = read(client_fd, tmp, sizeof(tmp));
+		if (n > 0)
+			uart_queue_rx(tmp, n);
+		else if (mode == MODE_TCP && (n == 0 || (errno != EAGAIN && errno != EINTR)))
+			client_lost();
+	}
+	if (writable || buf_size(&out) >= CHUNK)
+		try_write();
+}
+
+void uart_flush_all(void)
+{
+	while (client_fd >= 0 && buf_size(&out)) {
+		struct pollfd p = { client_fd, POLLOUT, 0 };
+		if (poll(&p, 1, 1000) <= 0) /* a client that stopped reading: give up */
+			break;
+		try_write();
+	}
+}
+
+void uart_close(void)
+{
+	if (client_fd >= 0) {
+		if (mode == MODE_TCP)
+			shutdown(client_fd, SHUT_WR);
+		close(client_fd);
+	}
+	if (pty_slave >= 0)
+		close(pty_slave);
+	if (listen_fd >= 0)
+		close(listen_fd);
+	client_fd = pty_slave = listen_fd = -1;
+}
