@@ -23,6 +23,22 @@ def wall_clock_us(_msg=None) -> int:
     return time.time_ns() // 1000
 
 
+class SampleClock:
+    """Simulated time for emulated runs, from the firmware's own sample index: a RIG_SAMPLE is
+    stamped start_us + sample / rate_hz; any other message gets the stamp of the last
+    RIG_SAMPLE before it (start_us before the first). Same frames, same log, byte for byte."""
+
+    def __init__(self, rate_hz: float, start_us: int = 0):
+        self.rate_hz = rate_hz
+        self.now_us = start_us
+        self._start_us = start_us
+
+    def __call__(self, msg) -> int:
+        if msg.get_type() == "RIG_SAMPLE":
+            self.now_us = self._start_us + round(msg.sample * 1e6 / self.rate_hz)
+        return self.now_us
+
+
 class TlogWriter:
     """Appends frames to a .tlog file, flushed after every batch so a crash loses nothing."""
 

@@ -370,7 +370,8 @@ def _sent_ack(command):
 def test_second_rig_run_on_the_same_port_is_refused(pty_port):
     _, path = pty_port
     with Link(path):
-        with pytest.raises(RigError, match=rf"{path} is in use by another rig run \(pid {os.getpid()}"):
+        in_use = rf"{path} is in use by another rig run \(pid {os.getpid()}"
+        with pytest.raises(RigError, match=in_use):
             Link(path)
     with Link(path):  # released on close
         pass
