@@ -76,6 +76,11 @@ class Stats:
     last_seq: dict = field(default_factory=dict, repr=False)
     """Last sequence number seen per (system id, component id)."""
 
+    def restart(self, sender: tuple[int, int]) -> None:
+        """Forget a sender's sequence, e.g. after a known firmware reset (its numbering starts
+        again at 0, which would otherwise count as a gap)."""
+        self.last_seq.pop(sender, None)
+
     def as_dict(self) -> dict:
         """The counters as plain JSON-ready values."""
         return {

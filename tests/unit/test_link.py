@@ -210,6 +210,28 @@ def test_sequence_wrap_and_gap():
     assert p.stats.lost_by_sender == {(1, 1): 2}
 
 
+def test_restart_forgets_a_senders_sequence():
+    p = Parser()
+    hb = MOD.MAVLink_heartbeat_message
+    p.feed(frame(hb, b"\1", 41))
+    p.stats.restart((1, 1))  # the firmware rebooted: numbering starts again
+    p.feed(frame(hb, b"\1", 0) + frame(hb, b"\1", 1))
+    assert p.stats.lost == 0 and p.stats.frames == 3
+
+
+def test_signed_frames_are_framed_by_their_length():
+    # Signing is compiled out of the firmware, but a signed frame (13 more bytes) must not
+    # desynchronise the parser.
+    mav = MOD.MAVLink(None, 1, 1)
+    mav.signing.secret_key = bytes(32)
+    mav.signing.sign_outgoing = True
+    signed = heartbeat().pack(mav)
+    assert signed[2] == 1 and len(signed) == 12 + 9 + 13
+    plain = frame(MOD.MAVLink_heartbeat_message, bytes(9), 1)
+    p, out = parse_all(signed + plain, [5])
+    assert [bytes(m.get_msgbuf()) for m in out] == [signed, plain]
+
+
 # -- the Link on real ports -----------------------------------------------------------------
 
 
