@@ -36,7 +36,7 @@ trusts a nominal 1 kHz sees on a real unit. Sensor.stream() evaluates truth at t
 import math
 import tomllib
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -110,6 +110,17 @@ class ChipParams:
     accel: DrawnErrors
     gyro: DrawnErrors
     clock_ppm: float
+
+
+@dataclass
+class _GaussMarkovBlock:
+    """Where the bias-instability recursion stands inside its current closed-form block."""
+
+    start: np.ndarray  # b at the sample before the block
+    sum: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    decay: float = 1.0  # phi^filled
+    growth: float = 1.0  # phi^-filled
+    filled: int = 0
 
 
 @dataclass
@@ -235,8 +246,10 @@ class Sensor:
                      for name, child in zip(self._STREAMS, children, strict=True)}
         self.chip = self._draw_chip()
         self._next_index = 0
-        self._gm_state = {
-            sensor: self._rng[f"{sensor}_gm"].standard_normal(3) * errors.instability
+        # bias instability starts from its stationary distribution
+        self._gm = {
+            sensor: _GaussMarkovBlock(
+                start=self._rng[f"{sensor}_gm"].standard_normal(3) * errors.instability)
             for sensor, errors in (("accel", self.preset.accel), ("gyro", self.preset.gyro))
         }
 
@@ -273,13 +286,13 @@ class Sensor:
                           accel=accel, gyro=gyro, clock_ppm=clock_ppm)
 
     @property
-    def sample_period(self) -> float:
-        """Physical seconds between the chip's internal samples (nominal 1 ms)."""
-        return 1.0 / (INTERNAL_RATE_HZ * (1.0 + self.chip.clock_ppm * 1e-6))
+    def sample_rate(self) -> float:
+        """The chip's true internal sample rate in physical time (nominal 1000 Hz)."""
+        return INTERNAL_RATE_HZ * (1.0 + self.chip.clock_ppm * 1e-6)
 
     def samples(self, profile: Profile) -> int:
         """How many internal samples the chip takes during the profile."""
-        return math.ceil(profile.duration / self.sample_period - 1e-9)
+        return math.ceil(profile.duration * self.sample_rate - 1e-9)
 
     def apply(self, truth: Truth) -> SensorInputs:
         """Physical chip inputs for the next consecutive chunk of truth (at 1 kHz)."""
@@ -315,8 +328,10 @@ class Sensor:
     def _gauss_markov(self, sensor: str, n: int, errors: SensorErrors) -> np.ndarray:
         """b_k = phi b_(k-1) + sigma sqrt(1 - phi²) e_k, phi = exp(-dt / tau), in closed form.
 
-        Per block: b_k = phi^k (b_0 + sum_j<=k phi^-j drive_j); blocks are kept short enough
-        (phi^-L <= e^20) that phi^-j stays far from overflow and precision loss.
+        Within a block starting at b_0: b_m = phi^m (b_0 + sum_(j<=m) phi^-j drive_j). Blocks
+        are short enough (phi^-L <= e^20) to keep phi^-j far from overflow and precision loss,
+        and fixed in sample numbers, with the running products and sums carried over, so any
+        chunking gives the same bits (cumsum and cumprod are sequential).
         """
         drive = self._rng[f"{sensor}_gm"].standard_normal((n, 3))
         if errors.instability == 0.0:
@@ -325,16 +340,22 @@ class Sensor:
         phi = math.exp(-step)
         drive *= errors.instability * math.sqrt(1.0 - phi * phi)
         block = max(1, int(20.0 / step))
+        gm = self._gm[sensor]
         out = np.empty((n, 3))
-        state = self._gm_state[sensor]
-        for start in range(0, n, block):
-            part = drive[start:start + block]
-            m = len(part)
-            decay = np.cumprod(np.full(m, phi))[:, None]
-            growth = np.cumprod(np.full(m, 1.0 / phi))[:, None]
-            out[start:start + m] = decay * (state + np.cumsum(growth * part, axis=0))
-            state = out[start + m - 1]
-        self._gm_state[sensor] = state
+        i = 0
+        while i < n:
+            take = min(n - i, block - gm.filled)
+            decay = np.cumprod(np.concatenate([[gm.decay], np.full(take, phi)]))[1:]
+            growth = np.cumprod(np.concatenate([[gm.growth], np.full(take, 1.0 / phi)]))[1:]
+            sums = np.cumsum(np.vstack([gm.sum, growth[:, None] * drive[i:i + take]]),
+                             axis=0)[1:]
+            out[i:i + take] = decay[:, None] * (gm.start + sums)
+            gm.decay, gm.growth, gm.sum = decay[-1], growth[-1], sums[-1]
+            gm.filled += take
+            i += take
+            if gm.filled == block:
+                self._gm[sensor] = _GaussMarkovBlock(start=out[i - 1])
+                gm = self._gm[sensor]
         return out
 
     def stream(self, profile: Profile, chunk: int = 1000) -> Iterator[tuple[Truth, SensorInputs]]:
@@ -352,7 +373,8 @@ class Sensor:
         n = self.samples(profile)
         for start in range(0, n, chunk):
             k = np.arange(start, min(start + chunk, n), dtype=np.int64)
-            t = k * self.sample_period + jitter.standard_normal(len(k)) * self.preset.jitter
+            # k / rate, as Profile.truth does: an exact clock gives exactly the nominal grid
+            t = k / self.sample_rate + jitter.standard_normal(len(k)) * self.preset.jitter
             truth = profile.evaluate(t, k)
             yield truth, self.apply(truth)
 

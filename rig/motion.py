@@ -395,16 +395,17 @@ def _segment(raw, where: str, index: int) -> Segment:
     if not isinstance(raw, dict):
         raise RigError(f"{where}: a segment is a table with a `type`, got {raw!r}")
     kind = raw.get("type")
-    if kind not in _SEGMENT_KEYS:
+    if not isinstance(kind, str) or kind not in _SEGMENT_KEYS:
         raise RigError(f"{where}: unknown segment type {kind!r}; "
                        f"use one of {', '.join(sorted(_SEGMENT_KEYS))}")
     where = f"{where} ({kind})"
     _no_unknown_keys(raw, _SEGMENT_KEYS[kind], where)
     if "duration" not in raw:
         raise RigError(f"{where}: missing `duration` (seconds)")
-    duration = _number(raw, "duration", where, low=0.0, high=MAX_SEGMENT_S)
-    if duration <= 0.0:
-        raise RigError(f"{where}: `duration` = {duration!r} must be positive (seconds)")
+    duration = _number(raw, "duration", where)
+    if not 0.0 < duration <= MAX_SEGMENT_S:
+        raise RigError(f"{where}: `duration` = {duration!r} must be positive (seconds), "
+                       f"at most {MAX_SEGMENT_S:g}")
     temperature = None
     if "temperature" in raw:
         temperature = _number(raw, "temperature", where, low=-40.0, high=85.0)
