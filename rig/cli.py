@@ -119,11 +119,12 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(args) -> int:
     from rig import report, runner
+    from rig.target import open_target
     options = runner.RunOptions(
         profile=args.profile, seed=args.seed, imu=args.imu, rate_hz=args.rate,
         filter=args.filter, params=dict(args.param), faults=args.fault,
         calibrate=not args.no_calibrate, tlog=args.tlog, firmware=args.firmware)
-    with runner.open_target(args.rig, baud=args.baud, firmware=args.firmware) as target:
+    with open_target(args.rig, baud=args.baud, firmware=args.firmware) as target:
         result = runner.run_profile(target, options, progress=sys.stdout.isatty())
     if args.json:
         args.json.write_text(json.dumps(result.metrics, indent=2) + "\n")

@@ -82,14 +82,14 @@ def rig(request):
     """The target of this session, emulated or bench, behind one interface.
 
     Under pytest-xdist every worker gets its own emulator (ports are picked free)."""
-    from rig import runner
+    from rig.target import open_target
     config = request.config
     if config.getoption("--rig-flash"):
         if not _on_bench(config):
             raise pytest.UsageError("--rig-flash needs --rig=serial:PORT")
         from rig import bench
         bench.flash(config.getoption("--rig").split(":", 1)[1])
-    with runner.open_target(config.getoption("--rig"), baud=config.getoption("--rig-baud"),
+    with open_target(config.getoption("--rig"), baud=config.getoption("--rig-baud"),
                             firmware=config.getoption("--rig-firmware"),
                             mode=config.getoption("--rig-mode")) as target:
         yield target

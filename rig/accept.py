@@ -1,0 +1,160 @@
+"""`rig accept`: the calibration acceptance check of one unit, for the production line.
+
+The unit sits on the still fixture: it is calibrated, then verified over a further still
+window — residual bias per axis re-measured after calibration, noise density per axis against
+the datasheet, die temperature — each item against fixtures/limits.toml with its margin. With
+`store`, the calibration is saved to EEPROM and proven: the unit is power-cycled, must report
+the record loaded, and its residuals are measured again.
+"""
+
+import tempfile
+import tomllib
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from rig import RigError, analysis, dialect, motion, paths, runner
+from rig.mpu6050 import dlpf_coefficient
+from rig.target import INTERNAL_RATE_HZ, Plan, Unit, open_target
+
+ACCEPT_SECTIONS = ("calibration", "noise", "temperature")
+
+
+def load_limits(path: Path = paths.LIMITS) -> dict:
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise RigError(f"limits file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as e:
+        raise RigError(f"limits file {path} is not valid TOML: {e}") from None
+
+
+def dlpf_noise_bandwidth_hz(dlpf_cfg: int) -> float:
+    """Equivalent noise bandwidth of the chip's DLPF model at the 1 kHz internal rate:
+    white noise of density N leaves it with variance N² x this."""
+    k = dlpf_coefficient(dlpf_cfg)
+    h = np.zeros(4000)
+    y1 = y2 = 0.0
+    for i in range(h.size):  # impulse response of the two cascaded sections
+        y1 += k * ((1.0 if i == 0 else 0.0) - y1)
+        y2 += k * (y1 - y2)
+        h[i] = y2
+    return float(np.sum(h**2) * INTERNAL_RATE_HZ / 2)
+
+
+def noise_metrics(samples: dict, sel: np.ndarray, params: dict) -> dict:
+    """Noise per axis over the still window: raw-count sigma and the density it implies."""
+    acc_lsb, gyro_lsb = runner.sensitivities(params)
+    bw = dlpf_noise_bandwidth_hz(int(params.get("DLPF_CFG", 1)))
+    acc_sigma = np.std(samples["acc"][sel].astype(float), axis=0)
+    gyro_sigma = np.std(samples["gyro"][sel].astype(float), axis=0)
+    return {
+        "accel_lsb_sigma": acc_sigma.tolist(),
+        "gyro_lsb_sigma": gyro_sigma.tolist(),
+        "accel_density_ug_rthz": (acc_sigma / acc_lsb * 1e6 / np.sqrt(bw)).tolist(),
+        "gyro_density_mdps_rthz": (gyro_sigma / gyro_lsb * 1e3 / np.sqrt(bw)).tolist(),
+    }
+
+
+def acceptance_plan(fixture: motion.Profile, store: bool) -> Plan:
+    """Calibrate on the fixture, then keep still for the verification window."""
+    cal_at = int(runner.BOOT_S * INTERNAL_RATE_HZ)
+    messages = [(cal_at // 3, _request_params()), (cal_at, runner.calibrate_command())]
+    if store:
+        messages.append((int((runner.BOOT_S + runner.CAL_S) * INTERNAL_RATE_HZ),
+                         runner.store_command()))
+    return Plan(runner.prefixed(fixture, runner.BOOT_S), messages)
+
+
+def _request_params():
+    m = dialect.module()
+    return m.MAVLink_param_request_list_message(runner.FIRMWARE_SYSTEM, runner.FIRMWARE_COMPONENT)
+
+
+def verify_window(capture, from_s: float) -> np.ndarray:
+    return capture.sample_stim >= int(from_s * INTERNAL_RATE_HZ)
+
+
+class AcceptUnit:
+    """The unit under acceptance: a target plus the unit's identity and EEPROM."""
+
+    def __init__(self, target, unit: Unit, fixture: motion.Profile, unit_id: str):
+        self.target, self.unit, self.fixture, self.unit_id = target, unit, fixture, unit_id
+
+
+@contextmanager
+def open_unit(args):
+    """The unit `rig accept` names: an emulated one (fresh EEPROM) or the board on a port."""
+    fixture = motion.load(getattr(args, "fixture", None) or "still")
+    with tempfile.TemporaryDirectory(prefix="rig-accept-") as tmp:
+        target = open_target(args.rig, baud=args.baud, firmware=args.firmware)
+        try:
+            unit = Unit(preset=args.imu, seed=args.seed, eeprom=Path(tmp) / "eeprom.bin")
+            unit_id = args.unit_id or (f"sim-{Path(args.imu).stem}-{args.seed}"
+                                       if target.emulated else args.rig.split(":", 1)[1])
+            yield AcceptUnit(target, unit, fixture, unit_id)
+        finally:
+            target.close()
+
+
+def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
+           limits: dict | None = None) -> dict:
+    """Run the acceptance check; the record says pass or fail per item and overall."""
+    limits = limits or load_limits()
+    capture = au.target.execute(acceptance_plan(au.fixture, store), au.unit)
+    runner.check_boot(capture)
+    params = runner.params_of(capture)
+    verify_from = runner.BOOT_S + runner.CAL_S
+    cal = runner.calibration_metrics(capture, verify_from)
+    offsets = cal.pop("offsets", None)
+    cal.pop("state", None)
+    sel = verify_window(capture, verify_from)
+    s = runner.samples_of(capture)
+    metrics = {"calibration": cal,
+               "noise": noise_metrics(s, sel, params) if sel.sum() >= 100 else {},
+               "temperature": {"die_c": _die_temperature(capture)}}
+    judged = analysis.judge(metrics, {k: limits[k] for k in ACCEPT_SECTIONS if k in limits})
+    judged.insert(0, {"item": "calibration.converged", "value": bool(cal["converged"]),
+                      "limit": True, "bound": "eq", "passed": bool(cal["converged"]),
+                      "margin": None})
+    if store:
+        judged += _prove_store(au, params, offsets, limits)
+    boot = capture.of_type("RIG_BOOT_INFO")[0]
+    failed = [i["item"] for i in judged if not i["passed"]]
+    verdict = (f"Unit {unit_id or au.unit_id} passes all {len(judged)} acceptance items."
+               if not failed else
+               f"Unit {unit_id or au.unit_id} FAILS acceptance: {', '.join(failed)}.")
+    return {"unit_id": unit_id or au.unit_id, "rig": au.target.name, "seed": au.unit.seed,
+            "imu": au.unit.preset, "fw_hash": f"{boot.fw_hash:#010x}",
+            "dialect_hash": f"{boot.dialect_hash:#010x}", "limits": limits,
+            "measured": metrics, "offsets": offsets, "items": judged,
+            "passed": not failed, "verdict": verdict}
+
+
+def _die_temperature(capture) -> float | None:
+    raw = capture.of_type("RAW_IMU")
+    temps = [m.temperature for m in raw if getattr(m, "temperature", 0)]
+    return float(np.mean(temps)) / 100.0 if temps else None
+
+
+def _prove_store(au: AcceptUnit, params: dict, offsets: dict | None, limits: dict) -> list:
+    """Power-cycle the unit with the EEPROM it saved; it must load the record and hold."""
+    plan = Plan(runner.still_profile(runner.BOOT_S + runner.VERIFY_S, au.fixture),
+                [(int(runner.BOOT_S * INTERNAL_RATE_HZ) // 3, _request_params())])
+    capture = au.target.execute(plan, au.unit)
+    runner.check_boot(capture)
+    boot = capture.of_type("RIG_BOOT_INFO")[0]
+    loaded = boot.eeprom_state == 0
+    items = [{"item": "store.loaded", "value": bool(loaded), "limit": True, "bound": "eq",
+              "passed": bool(loaded), "margin": None}]
+    sel = verify_window(capture, runner.BOOT_S)
+    if loaded and offsets is not None and sel.sum() >= 100:
+        res = runner.residuals(capture, sel, runner.params_of(capture) or params,
+                               offsets["gyro_residual"])
+        for item in analysis.judge({"calibration": res},
+                                   {"calibration": limits.get("calibration", {})}):
+            item["item"] = "store." + item["item"].split(".", 1)[1]
+            items.append(item)
+    return items

@@ -1,0 +1,373 @@
+"""Strategies: bring a unit to a state (booted, calibrated) and run a profile on it.
+
+`run_profile` is what `rig run` and the pytest fixture `run_profile` call. On the emulator a
+unit is first calibrated the way one coming off the line would be (offsets and residuals kept
+in its EEPROM), once per firmware, preset and seed; the EEPROM image is cached in build/sim/units.
+"""
+
+import json
+import shutil
+import tempfile
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rig import RigError, analysis, dialect, motion, paths
+from rig.mpu6050 import ACCEL_LSB_PER_G, ACCEL_RANGE_G, GYRO_LSB_PER_DPS, GYRO_RANGE_DPS
+from rig.target import INTERNAL_RATE_HZ, Capture, Plan, Unit
+
+BOOT_S = 0.3  # firmware boot and sensor bring-up before the host talks to it
+CAL_S = 4.0  # still time given to calibration (the default procedure needs at most 3 s)
+VERIFY_S = 1.5  # still time after calibration over which residuals are re-measured
+FIRMWARE_SYSTEM, FIRMWARE_COMPONENT = 1, 1
+FILTERS = {"none": 0, "kalman": 1, "noise": 2, "sma": 3}
+RATES = (100, 200, 250, 500, 1000)
+UNITS = paths.BUILD / "sim" / "units"
+
+
+@dataclass
+class RunOptions:
+    """One `rig run`: what to run and how."""
+
+    profile: str | motion.Profile
+    seed: int = 1
+    imu: str = "typical"
+    rate_hz: int | None = None
+    filter: str | None = None
+    params: dict = field(default_factory=dict)
+    faults: list = field(default_factory=list)
+    calibrate: bool = True
+    tlog: Path | None = None
+    firmware: Path | None = None
+
+
+@dataclass
+class Run:
+    """Telemetry aligned with truth by sample index (one row per RIG_SAMPLE), SI units."""
+
+    t: np.ndarray
+    acc: np.ndarray
+    gyro: np.ndarray
+    acc_f: np.ndarray
+    vel: np.ndarray
+    pos: np.ndarray
+    roll: np.ndarray
+    pitch: np.ndarray
+    compute_cycles: np.ndarray
+    latency_cycles: np.ndarray
+    flags: np.ndarray
+    truth_pos: np.ndarray
+    truth_vel: np.ndarray
+    truth_roll: np.ndarray
+    truth_pitch: np.ndarray
+    truth_up: np.ndarray
+    moving: np.ndarray
+    rotating: np.ndarray
+
+
+@dataclass
+class RunResult:
+    metrics: dict
+    run: Run | None
+    capture: Capture
+    error: str | None
+
+
+# ---- messages the host sends ------------------------------------------------------------
+
+def _mav():
+    return dialect.module()
+
+
+def param_set(name: str, value: float):
+    m = _mav()
+    return m.MAVLink_param_set_message(FIRMWARE_SYSTEM, FIRMWARE_COMPONENT, name.encode(),
+                                       float(value), m.MAV_PARAM_TYPE_REAL32)
+
+
+def command(cmd: int, *params: float):
+    p = list(params) + [0.0] * (7 - len(params))
+    return _mav().MAVLink_command_long_message(FIRMWARE_SYSTEM, FIRMWARE_COMPONENT, cmd, 0, *p)
+
+
+def calibrate_command():
+    # MAVLink: param1 = 1 gyro calibration, param5 = 1 accelerometer calibration
+    return command(_mav().MAV_CMD_PREFLIGHT_CALIBRATION, 1, 0, 0, 0, 1)
+
+
+def store_command():
+    # MAV_CMD_PREFLIGHT_STORAGE param1 = 1: write parameters (and calibration) to EEPROM
+    return command(_mav().MAV_CMD_PREFLIGHT_STORAGE, 1)
+
+
+def firmware_params(options: RunOptions) -> dict:
+    """The firmware parameters a run sets: --rate, --filter and every --param."""
+    params = {}
+    if options.rate_hz is not None:
+        if options.rate_hz not in RATES:
+            raise RigError(f"--rate {options.rate_hz}: the firmware samples at "
+                           f"{', '.join(map(str, RATES))} Hz")
+        params["RATE_HZ"] = options.rate_hz
+    if options.filter is not None:
+        if options.filter not in FILTERS:
+            raise RigError(f"--filter {options.filter!r}: choose one of {', '.join(FILTERS)}")
+        params["FILTER"] = FILTERS[options.filter]
+    params.update(options.params)
+    return params
+
+
+def still_profile(seconds: float, template: motion.Profile | None = None) -> motion.Profile:
+    """A still fixture for `seconds`, at the template's attitude (flat by default)."""
+    data = {"name": "still-fixture", "segments": [{"type": "still", "duration": seconds}]}
+    if template is not None:
+        roll, pitch, yaw = np.degrees(motion.euler_from_quat(template.attitude))
+        data["attitude"] = {"roll": float(roll), "pitch": float(pitch), "yaw": float(yaw)}
+    return motion.from_dict(data, source="<still fixture>")
+
+
+def prefixed(profile: motion.Profile, seconds: float) -> motion.Profile:
+    """The profile with `seconds` of still before it (boot time of the session)."""
+    first = motion.Segment(kind="still", duration=seconds)
+    return motion.Profile(profile.name, [first, *profile.segments],
+                          description=profile.description, gravity=profile.gravity,
+                          temperature=float(profile.evaluate([0.0]).temperature[0]),
+                          attitude=profile.attitude, mount=profile.mount)
+
+
+# ---- sessions -----------------------------------------------------------------------------
+
+def samples_of(capture: Capture) -> dict:
+    """RIG_SAMPLE fields as arrays, one row per record."""
+    recs = capture.of_type("RIG_SAMPLE")
+    names = ("sample", "acc", "gyro", "acc_f", "vel", "pos", "roll", "pitch",
+             "compute_cycles", "latency_cycles", "flags")
+    return {n: np.array([getattr(r, n) for r in recs]) for n in names}
+
+
+def check_boot(capture: Capture) -> None:
+    """Fail with the reason when the firmware did not come up."""
+    if capture.error:
+        raise RigError(capture.error)
+    boots = capture.of_type("RIG_BOOT_INFO")
+    if not boots:
+        raise RigError("the firmware sent no RIG_BOOT_INFO: it did not boot, or it is not the "
+                       "rig firmware (flash it with `rig flash`)")
+    if boots[0].dialect_hash != dialect.dialect_hash():
+        raise RigError(f"the firmware speaks another dialect (hash {boots[0].dialect_hash:#x}, "
+                       f"host {dialect.dialect_hash():#x}): rebuild and flash it")
+    for text in capture.of_type("STATUSTEXT"):
+        if text.severity <= _mav().MAV_SEVERITY_ERROR:
+            raise RigError(f"the firmware reported: {text.text}")
+
+
+def calibration_plan(extra_still_s: float = VERIFY_S, store: bool = True) -> Plan:
+    profile = still_profile(BOOT_S + CAL_S + extra_still_s)
+    messages = [(int(BOOT_S * INTERNAL_RATE_HZ), calibrate_command())]
+    if store:
+        messages.append((int((BOOT_S + CAL_S) * INTERNAL_RATE_HZ), store_command()))
+    return Plan(profile, messages)
+
+
+def params_of(capture: Capture) -> dict:
+    """The firmware's parameters as it reported them (PARAM_VALUE), by name."""
+    return {m.param_id: m.param_value for m in capture.of_type("PARAM_VALUE")}
+
+
+def sensitivities(params: dict) -> tuple[float, float]:
+    """Counts per g and per deg/s at the ranges the firmware reported (defaults: 2 g, 250)."""
+    acc_fs, gyro_fs = int(params.get("ACC_FS", 2)), int(params.get("GYR_FS", 250))
+    acc = ACCEL_LSB_PER_G[ACCEL_RANGE_G.index(acc_fs)] if acc_fs in ACCEL_RANGE_G \
+        else ACCEL_LSB_PER_G[0]
+    gyro = GYRO_LSB_PER_DPS[GYRO_RANGE_DPS.index(gyro_fs)] if gyro_fs in GYRO_RANGE_DPS \
+        else GYRO_LSB_PER_DPS[0]
+    return acc, gyro
+
+
+def residuals(capture: Capture, sel: np.ndarray, params: dict, gyro_residual) -> dict:
+    """Mean calibrated error per axis over the selected records, against the truth at rest:
+    accel from the calibrated filtered output, gyro from the counts plus the software
+    residual calibration reported."""
+    s = samples_of(capture)
+    stim = capture.sample_stim[sel]
+    acc_lsb, gyro_lsb = sensitivities(params)
+    expected_g = capture.truth.specific_force[stim] / motion.STANDARD_GRAVITY
+    acc_mg = (s["acc_f"][sel] / acc_lsb - expected_g).mean(axis=0) * 1000
+    gyro_dps = ((s["gyro"][sel] + np.asarray(gyro_residual)) / gyro_lsb).mean(axis=0) \
+        - np.degrees(capture.truth.rate[stim]).mean(axis=0)
+    return {"residual_accel_mg": acc_mg.tolist(), "residual_gyro_dps": gyro_dps.tolist()}
+
+
+def calibration_metrics(capture: Capture, verify_from_s: float) -> dict:
+    """The metrics JSON's `calibration` block from a calibration session: the last status,
+    and the residuals re-measured from `verify_from_s` on."""
+    status = capture.of_type("RIG_CAL_STATUS")
+    block = {"converged": False, "iterations": None, "still_s": None,
+             "residual_accel_mg": None, "residual_gyro_dps": None}
+    if not status:
+        return block
+    last = status[-1]
+    block.update(converged=bool(last.state == _mav().RIG_CAL_CONVERGED),
+                 iterations=int(last.iteration), still_s=last.samples / INTERNAL_RATE_HZ,
+                 state=int(last.state),
+                 offsets={"acc_offset": list(last.acc_offset),
+                          "gyro_offset": list(last.gyro_offset),
+                          "acc_residual": list(last.acc_residual),
+                          "gyro_residual": list(last.gyro_residual)})
+    sel = capture.sample_stim >= int(verify_from_s * INTERNAL_RATE_HZ)
+    if block["converged"] and sel.sum() >= 100:
+        block.update(residuals(capture, sel, params_of(capture), last.gyro_residual))
+    return block
+
+
+def calibrated_unit(target, preset: str, seed: int) -> tuple[Unit, dict]:
+    """An emulated unit of this preset and seed that went through calibration, with the
+    calibration metrics; its EEPROM image is cached per firmware build."""
+    fw = paths.FIRMWARE_HASH.read_text().strip() if paths.FIRMWARE_HASH.exists() else "dev"
+    UNITS.mkdir(parents=True, exist_ok=True)
+    stem = UNITS / f"{fw}-{Path(preset).stem}-{seed}"
+    eeprom, record = stem.with_suffix(".eeprom"), stem.with_suffix(".json")
+    if not (eeprom.exists() and record.exists()):
+        work = Path(tempfile.mkdtemp(prefix="rig-unit-")) / "eeprom.bin"
+        unit = Unit(preset=preset, seed=seed, eeprom=work)
+        capture = target.execute(calibration_plan(), unit)
+        check_boot(capture)
+        cal = calibration_metrics(capture, BOOT_S + CAL_S)
+        if not cal["converged"]:
+            raise RigError(f"calibration of the emulated {preset} unit (seed {seed}) did not "
+                           f"converge (state {cal.get('state')}); see `rig accept --seed {seed}`")
+        shutil.move(work, eeprom)
+        record.write_text(json.dumps(cal))
+    return Unit(preset=preset, seed=seed, eeprom=eeprom), json.loads(record.read_text())
+
+
+@contextmanager
+def _private_copy(unit: Unit):
+    """The unit with a throw-away copy of its EEPROM, so a run never changes the cached one."""
+    if unit.eeprom is None:
+        yield unit
+        return
+    with tempfile.TemporaryDirectory(prefix="rig-run-") as tmp:
+        copy = Path(tmp) / "eeprom.bin"
+        shutil.copy(unit.eeprom, copy)
+        yield Unit(unit.preset, unit.seed, copy, unit.who_am_i)
+
+
+def run_profile(target, options: RunOptions, progress: bool = False) -> RunResult:
+    """Run a profile on a (calibrated) unit and compute its metrics."""
+    profile = options.profile if isinstance(options.profile, motion.Profile) \
+        else motion.load(options.profile)
+    params = firmware_params(options)
+    rate = int(params.get("RATE_HZ", 1000))
+    cal = None
+    if options.calibrate and target.emulated:
+        unit, cal = calibrated_unit(target, options.imu, options.seed)
+    else:
+        unit = Unit(preset=options.imu, seed=options.seed)
+    boot = int(BOOT_S * INTERNAL_RATE_HZ)
+    plan = Plan(prefixed(profile, BOOT_S),
+                [(boot // 2, param_set(k, v)) for k, v in params.items()])
+    if options.faults:
+        from rig.sim import faults
+        plan.faults = faults.parse_all(options.faults, offset_s=BOOT_S)
+    total_s = profile.duration + BOOT_S
+    with _private_copy(unit) as session_unit, _progress(progress, total_s) as tick:
+        capture = target.execute(plan, session_unit, rate_hz=rate, tlog=options.tlog,
+                                 progress=tick)
+    check_boot(capture)
+    run = align(capture, boot, rate)
+    metrics = metrics_of(capture, run, profile, options, target, rate, cal)
+    return RunResult(metrics=metrics, run=run, capture=capture, error=capture.error)
+
+
+@contextmanager
+def _progress(enabled: bool, total_s: float):
+    """A progress bar in simulated seconds when the output is a terminal."""
+    if not enabled:
+        yield None
+        return
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    with Progress(TextColumn("simulated"), BarColumn(),
+                  TextColumn("{task.completed:.1f}/{task.total:.1f} s"),
+                  TimeElapsedColumn(), transient=True) as bar:
+        task = bar.add_task("run", total=total_s)
+        last = [0.0]
+
+        def tick(sim_s: float):
+            if sim_s - last[0] >= 0.1:
+                last[0] = sim_s
+                bar.update(task, completed=sim_s)
+        yield tick
+
+
+def align(capture: Capture, start: int, rate_hz: int) -> Run | None:
+    """Telemetry from stimulus sample `start` on, aligned with truth by sample index."""
+    s = samples_of(capture)
+    stim = capture.sample_stim
+    truth = capture.truth
+    sel = (stim >= start) & (stim < len(truth))
+    if not sel.any():
+        return None
+    k = stim[sel]
+    rate = truth.rate[k]
+    speed = np.linalg.norm(truth.vel[k], axis=1)
+    rotating = np.linalg.norm(rate, axis=1) > 1e-9
+    return Run(
+        t=(k - start) / INTERNAL_RATE_HZ,
+        acc=s["acc"][sel], gyro=s["gyro"][sel], acc_f=s["acc_f"][sel],
+        vel=s["vel"][sel] * 1e-4, pos=s["pos"][sel] * 1e-6,
+        roll=s["roll"][sel], pitch=s["pitch"][sel],
+        compute_cycles=s["compute_cycles"][sel], latency_cycles=s["latency_cycles"][sel],
+        flags=s["flags"][sel],
+        truth_pos=truth.pos[k] - truth.pos[k[0]], truth_vel=truth.vel[k],
+        truth_roll=truth.rpy[k, 0], truth_pitch=truth.rpy[k, 1], truth_up=truth.up()[k],
+        moving=(speed > 1e-9) | rotating, rotating=rotating)
+
+
+def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
+               options: RunOptions, target, rate_hz: int, cal: dict | None) -> dict:
+    """The metrics JSON (contract in the README): every key present, null where it does not
+    apply."""
+    s = samples_of(capture)
+    n_expected = int(profile.duration * rate_hz)
+    received = 0 if run is None else len(run.t)
+    overrun_flag = _mav().RIG_SAMPLE_OVERRUN
+    timing = capture.of_type("RIG_TIMING")
+    metrics = {
+        "profile": profile.name, "seed": options.seed, "rig": target.name, "rate_hz": rate_hz,
+        "filter": options.filter or "default", "imu": options.imu,
+        "samples": {"sent": n_expected, "received": received,
+                    "lost": int(capture.link["lost"]),
+                    "overruns": int(((s["flags"] & overrun_flag) != 0).sum())
+                    if s["flags"].size else 0},
+        "calibration": cal or {"converged": None, "iterations": None, "still_s": None,
+                               "residual_accel_mg": None, "residual_gyro_dps": None},
+        "latency": dict.fromkeys(("compute_cycles_p50", "compute_cycles_p99",
+                                  "compute_cycles_max", "p99_us", "cpu_duty")),
+        "displacement": dict.fromkeys(("truth_m", "estimate_m", "error_m", "error_pct",
+                                       "hold_drift_m")),
+        "angle": dict.fromkeys(("tilt_err_still_deg", "tilt_err_peak_deg",
+                                "tilt_err_steady_deg")),
+        "noise": {"accel_lsb_sigma": None, "gyro_lsb_sigma": None},
+        "link": capture.link,
+        "sim": {"sim_s": capture.sim_s, "wall_s": capture.wall_s,
+                "rtf": capture.sim_s / capture.wall_s if capture.wall_s else None},
+    }
+    if run is None:
+        return metrics
+    duty = None
+    if capture.events is not None and capture.events.pin_cycles.size:
+        duty = analysis.duty_from_pin(capture.events.pin_cycles, capture.events.pin_levels)
+    elif timing:
+        duty = timing[-1].duty_permille / 1000
+    metrics["latency"] = analysis.latency(run.compute_cycles, run.latency_cycles, duty=duty)
+    w = analysis.windows(run.moving)
+    metrics["noise"] = analysis.noise(run.acc, run.gyro, w.still)
+    translating = np.linalg.norm(run.truth_vel, axis=1) > 1e-9
+    if translating.any():
+        metrics["displacement"] = analysis.displacement(run.pos, run.truth_pos, w, rate_hz)
+    if run.rotating.any() or not w.has_motion:
+        metrics["angle"] = analysis.angle(analysis.up_from_roll_pitch(run.roll, run.pitch),
+                                          run.truth_up, w, run.rotating, rate_hz)
+    return metrics

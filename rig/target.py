@@ -1,0 +1,193 @@
+"""Targets: an emulated or a real Uno behind one interface.
+
+As in labgrid, three things are kept apart: the resource (where the board is: the emulator, or
+a serial port), the driver (how to talk to it: rig.sim.Harness + rig.link.Link, or Link alone)
+and the strategy (how to bring it to a state: rig.runner builds the plans). A target executes
+a `Plan` — motion, and host-to-firmware messages at given sample indices — and returns what
+came back as a `Capture`.
+
+Emulated sessions are deterministic: every host-to-firmware byte travels in the stimulus
+stream at a fixed sample index, so a run is a pure function of firmware, plan, preset and seed.
+"""
+
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rig import RigError, imu, motion, paths
+from rig.link import Link, LinkClosed
+
+INTERNAL_RATE_HZ = 1000  # the MPU6050's internal sample clock with the DLPF on
+CYCLES_PER_SAMPLE = 16_000  # at 16 MHz
+CHUNK = 50  # stimulus samples per stream write: the granularity of message placement
+
+
+@dataclass(frozen=True)
+class Unit:
+    """One unit under test: the emulated chip is drawn from preset and seed; eeprom is the
+    file its EEPROM lives in (None: erased)."""
+
+    preset: str = "typical"
+    seed: int = 1
+    eeprom: Path | None = None
+    who_am_i: int = 0x68
+
+
+@dataclass
+class Plan:
+    """What a session does. Indices count the chip's internal 1 kHz samples from the start."""
+
+    profile: motion.Profile
+    messages: list = field(default_factory=list)
+    """(sample index, MAVLink message) sent to the firmware at that sample."""
+    faults: list = field(default_factory=list)
+    """(sample index, fault id, value), emulator only."""
+
+
+@dataclass
+class Capture:
+    """What came back from one session."""
+
+    messages: list
+    """Every message received, in order."""
+    truth: motion.Truth
+    """Truth of the session at the chip's sample indices."""
+    sample_stim: np.ndarray
+    """For each RIG_SAMPLE in messages order: the stimulus sample index it was computed from."""
+    link: dict
+    events: object | None
+    sim_s: float
+    wall_s: float
+    error: str | None = None
+    """Why the session ended early, or None."""
+
+    def of_type(self, name: str) -> list:
+        return [m for m in self.messages if m.get_type() == name]
+
+
+def concat_truth(parts: list) -> motion.Truth:
+    """One Truth from consecutive chunks."""
+    fields = motion.Truth.__dataclass_fields__
+    return motion.Truth(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in fields})
+
+
+class SampleClock:
+    """Simulated microseconds for .tlog stamps: the newest RIG_SAMPLE's index at the firmware's
+    sample rate. A function of the byte stream alone, so logs are byte-identical across runs."""
+
+    def __init__(self, rate_hz: int):
+        self.period_us = 1_000_000 // rate_hz
+        self.now_us = 0
+
+    def __call__(self, msg) -> int:
+        if msg.get_type() == "RIG_SAMPLE":
+            self.now_us = msg.sample * self.period_us
+        return self.now_us
+
+
+class SimTarget:
+    """The emulated Uno: simavr running the firmware, an emulated MPU6050 fed by the plan."""
+
+    name = "sim"
+    emulated = True
+
+    def __init__(self, firmware: Path | None = None, uart: str = "tcp"):
+        self.elf = Path(firmware) if firmware else paths.built(paths.FIRMWARE_ELF)
+        if not self.elf.is_file():
+            raise RigError(f"firmware {self.elf} does not exist; build it with `make firmware`")
+        self.uart = uart
+
+    def close(self) -> None:
+        """Nothing to release between sessions: each session's harness is reaped at its end."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def execute(self, plan: Plan, unit: Unit, *, rate_hz: int = 1000, tlog: Path | None = None,
+                progress=None, idle_timeout: float = 30.0) -> Capture:
+        """Run one session to its end; the harness process is always reaped."""
+        from rig.sim import Harness
+
+        sensor = imu.Sensor(unit.preset, unit.seed)
+        truth_parts: list = []
+        messages: list = []
+        started = time.monotonic()
+        error = None
+        with Harness(self.elf, uart=self.uart, eeprom=unit.eeprom, who_am_i=unit.who_am_i,
+                     accel_factory=sensor.chip.accel_factory_offsets) as harness:
+            clock = SampleClock(rate_hz)
+            link = Link(harness.url, tlog=tlog, clock=clock, writer=harness.send_uart)
+            producer = threading.Thread(target=self._produce, name="rig-plan", daemon=True,
+                                        args=(plan, sensor, harness, link, truth_parts))
+            producer.start()
+            try:
+                for msg in link.messages(timeout=idle_timeout):
+                    messages.append(msg)
+                    if progress is not None and msg.get_type() == "RIG_SAMPLE":
+                        progress(msg.sample / rate_hz)
+                else:
+                    error = (f"the emulator sent nothing for {idle_timeout:g} s of wall time "
+                             "(firmware hung or harness stalled)")
+            except LinkClosed:
+                pass  # the harness closes the UART when the plan has ended
+            finally:
+                link.close()
+            producer.join(timeout=10)
+            try:
+                events = harness.wait(timeout=30)
+            except RigError as e:
+                events, error = harness.events, str(e)
+        truth = concat_truth(truth_parts)
+        sample_stim = self._align(messages, events)
+        return Capture(messages=messages, truth=truth, sample_stim=sample_stim,
+                       link=link.stats.as_dict(), events=events,
+                       sim_s=len(truth) / INTERNAL_RATE_HZ,
+                       wall_s=time.monotonic() - started, error=error)
+
+    @staticmethod
+    def _produce(plan: Plan, sensor, harness, link, truth_parts: list) -> None:
+        """Stream the plan: samples in chunks, each message and fault just before the chunk
+        that holds its sample index."""
+        pending = sorted(plan.messages, key=lambda m: m[0])
+        faults = sorted(plan.faults)
+        for truth, inputs in sensor.stream(plan.profile, chunk=CHUNK):
+            last = int(truth.index[-1])
+            while pending and pending[0][0] <= last:
+                link.send(pending.pop(0)[1])
+            while faults and faults[0][0] <= last:
+                _, fault, value = faults.pop(0)
+                harness.send_fault(fault, value)
+            harness.send_samples(inputs.stimulus())
+            truth_parts.append(truth)
+        harness.end()
+
+    @staticmethod
+    def _align(messages: list, events) -> np.ndarray:
+        """Stimulus index of each RIG_SAMPLE: its sample number counts the chip's data-ready
+        edges since boot, and the harness logged the cycle of each edge."""
+        index = np.array([m.sample for m in messages if m.get_type() == "RIG_SAMPLE"],
+                         dtype=np.int64)
+        if events is None or index.size == 0:
+            return np.full(index.shape, -1)
+        ints = events.int_cycles
+        ok = index < len(ints)
+        out = np.full(index.shape, -1)
+        out[ok] = ints[index[ok]] // CYCLES_PER_SAMPLE
+        return out
+
+
+def open_target(spec: str, *, baud: int = 1_000_000, firmware: Path | None = None,
+                mode: str = "inject"):
+    """The target a `--rig` value names: `sim` or `serial:PORT`."""
+    if spec == "sim":
+        return SimTarget(firmware)
+    if spec.startswith("serial:"):
+        from rig.bench_target import SerialTarget
+        return SerialTarget(spec.split(":", 1)[1], baud=baud, firmware=firmware, mode=mode)
+    raise RigError(f"--rig {spec!r}: use `sim` or `serial:PORT`")
