@@ -19,6 +19,7 @@ import numpy as np
 
 from rig import RigError, imu, motion, paths
 from rig.link import Link, LinkClosed
+from rig.tlog import SampleClock
 
 INTERNAL_RATE_HZ = 1000  # the MPU6050's internal sample clock with the DLPF on
 CYCLES_PER_SAMPLE = 16_000  # at 16 MHz
@@ -72,20 +73,6 @@ def concat_truth(parts: list) -> motion.Truth:
     """One Truth from consecutive chunks."""
     fields = motion.Truth.__dataclass_fields__
     return motion.Truth(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in fields})
-
-
-class SampleClock:
-    """Simulated microseconds for .tlog stamps: the newest RIG_SAMPLE's index at the firmware's
-    sample rate. A function of the byte stream alone, so logs are byte-identical across runs."""
-
-    def __init__(self, rate_hz: int):
-        self.period_us = 1_000_000 // rate_hz
-        self.now_us = 0
-
-    def __call__(self, msg) -> int:
-        if msg.get_type() == "RIG_SAMPLE":
-            self.now_us = msg.sample * self.period_us
-        return self.now_us
 
 
 class SimTarget:
