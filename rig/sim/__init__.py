@@ -106,7 +106,7 @@ class Events:
         return ev
 
 
-def testfw(name: str) -> Path:
+def fw_elf(name: str) -> Path:
     """Path of a test firmware ELF (firmware/testfw/NAME.c), built on demand."""
     return TESTFW / f"{name}.elf"
 
@@ -121,7 +121,7 @@ def _sources_newer(target: Path, *globs: str) -> bool:
 def ensure_built() -> None:
     """Build the harness and the test firmwares if they are missing or older than sources."""
     stale = _sources_newer(HARNESS, "rig/sim/harness/*.[ch]") or any(
-        _sources_newer(testfw(src.stem), "firmware/testfw/*.c")
+        _sources_newer(fw_elf(src.stem), "firmware/testfw/*.c")
         for src in (ROOT / "firmware" / "testfw").glob("*.c")
     )
     if not stale:

@@ -25,8 +25,8 @@ extern int g_exiting; /* harness_exit is running: errors no longer end the run *
 extern int g_realtime; /* --realtime */
 /* Ends the run if SIGINT/SIGTERM arrived (checked wherever the harness blocks). */
 void harness_check_signal(void);
-/* Called on `E`: run --drain-ms more, then exit 0. */
-void harness_begin_drain(void);
+/* Called on `E` (found at the sample boundary `at`): run --drain-ms more, then exit 0. */
+void harness_begin_drain(avr_cycle_count_t at);
 /* Ends the run: flushes the UART, saves the EEPROM, writes the exit event, exits. */
 void harness_exit(int status) __attribute__((noreturn));
 /* One sentence on stderr, then exit 2 (before the simulation started). */

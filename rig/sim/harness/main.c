@@ -102,9 +102,9 @@ static avr_cycle_count_t drain_done(avr_t *avr, avr_cycle_count_t when, void *p)
 	return 0;
 }
 
-void harness_begin_drain(void)
+void harness_begin_drain(avr_cycle_count_t at)
 {
-	drain_end = g_avr->cycle + (avr_cycle_count_t)drain_ms * (CPU_HZ / 1000);
+	drain_end = at + (avr_cycle_count_t)drain_ms * (CPU_HZ / 1000);
 	avr_cycle_timer_register(g_avr, drain_end - g_avr->cycle, drain_done, NULL);
 }
 
@@ -130,13 +130,25 @@ static void twcr_write(avr_t *avr, avr_io_addr_t addr, uint8_t v, void *p)
 		avr->data[TWCR_ADDR] &= ~TWINT_BIT;
 }
 
+static avr_cycle_count_t reset_cycle;
+
+/* Logs the cause one cycle after the reset: the watchdog sets WDRF in its own reset hook,
+ * which simavr may call after ours. */
+static avr_cycle_count_t log_reset(avr_t *avr, avr_cycle_count_t when, void *p)
+{
+	(void)when; (void)p;
+	uint8_t mcusr = avr->data[MCUSR_ADDR];
+	event("reset %llu %s", (unsigned long long)reset_cycle,
+			mcusr & 0x08 ? "watchdog" : mcusr & 0x04 ? "brown-out" : "external");
+	return 0;
+}
+
 /* avr_reset() deletes every cycle timer: this IO module's reset re-arms ours. */
 static void on_reset(avr_io_t *io)
 {
 	(void)io;
-	uint8_t mcusr = g_avr->data[MCUSR_ADDR];
-	event("reset %llu %s", (unsigned long long)g_avr->cycle,
-			mcusr & 0x08 ? "watchdog" : mcusr & 0x04 ? "brown-out" : "external");
+	reset_cycle = g_avr->cycle;
+	avr_cycle_timer_register(g_avr, 1, log_reset, NULL);
 	mpu_reset_timers();
 	if (drain_end)
 		avr_cycle_timer_register(g_avr, drain_end > g_avr->cycle ? drain_end - g_avr->cycle : 1,

@@ -171,8 +171,10 @@ static void tick(avr_cycle_count_t at)
 		if (stim_next_sample(&m.in)) {
 			m.have_input = 1;
 			dlpf_step(&m.in);
-		} else
+		} else {
 			m.have_input = 0; /* `E`: the chip has no more input, no more samples */
+			harness_begin_drain(at);
+		}
 	}
 	uint64_t n = at / tick_cycles();
 	if (m.have_input && !(m.reg[PWR_MGMT_1] & SLEEP) && n % (1u + m.reg[SMPLRT_DIV]) == 0)

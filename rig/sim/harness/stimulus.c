@@ -132,7 +132,6 @@ int stim_next_sample(stim_sample_t *s)
 		case 'E':
 			take(1);
 			ended = 1;
-			harness_begin_drain();
 			break;
 		default:
 			bad_stream("has an unknown record type");

@@ -1,0 +1,282 @@
+"""The emulator harness (rig.sim + build/sim/rig-harness), end to end: real simavr, real test
+firmwares from firmware/testfw/, no mocks. The raw-count tests compare the emulated chip with
+rig.mpu6050's quantiser, the other implementation of the same spec."""
+
+import os
+import socket
+import struct
+import time
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from rig import RigError
+from rig.mpu6050 import ChipSettings, Quantiser
+from rig.sim import CYCLES_PER_SAMPLE, Harness, fw_elf
+
+fixed = settings(derandomize=True, database=None, deadline=None, max_examples=12,
+                 suppress_health_check=[HealthCheck.too_slow])
+
+SETTLE = 20  # constant samples while the firmware boots and configures the chip (~3 ms)
+
+
+def frames(data: bytes) -> list[tuple[str, bytes]]:
+    """Split the test firmwares' framing: 0x5A, type, len, payload, sum8(type, len, payload)."""
+    out, i = [], 0
+    while i + 3 <= len(data):
+        assert data[i] == 0x5A, f"lost frame sync at byte {i}"
+        t, n = data[i + 1], data[i + 2]
+        body = data[i + 1 : i + 3 + n]
+        assert len(body) == n + 2 and data[i + 3 + n] == sum(body) & 0xFF, "bad frame checksum"
+        out.append((chr(t), bytes(data[i + 3 : i + 3 + n])))
+        i += 4 + n
+    assert i == len(data), "truncated frame at the end"
+    return out
+
+
+def config_cmd(smplrt_div=0, dlpf=1, fs=0, afs=0, int_pin_cfg=0, accel_offs=(0, 0, 0),
+               gyro_offs=(0, 0, 0)) -> bytes:
+    """mpu_raw's config command: 'C', SMPLRT_DIV, CONFIG, GYRO_CONFIG, ACCEL_CONFIG,
+    INT_PIN_CFG, XA..ZA_OFFS and XG..ZG_OFFS_USR (big-endian register pairs)."""
+    return (b"C" + bytes([smplrt_div, dlpf, fs << 3, afs << 3, int_pin_cfg])
+            + struct.pack(">3h3h", *accel_offs, *gyro_offs))
+
+
+def run_mpu(samples, cmd, fw="mpu_raw", **kw):
+    """Run a test firmware on `samples` with `cmd` sent after sample 0; (harness, frames)."""
+    with Harness(fw_elf(fw), **kw) as h:
+        h.capture_uart()
+        h.send_samples(samples[:1])
+        h.send_uart(cmd)
+        h.send_samples(samples[1:])
+        h.end()
+        h.wait()
+    return h, frames(h.uart_bytes)
+
+
+def sample_frames(fr):
+    """'S' frames -> (seq, accel (M,3), temp (M,), gyro (M,3)) as int16."""
+    s = [p for t, p in fr if t == "S"]
+    seq = np.array([struct.unpack("<H", p[:2])[0] for p in s])
+    raw = np.array([struct.unpack(">7h", p[2:]) for p in s], dtype=np.int16).reshape(-1, 7)
+    return seq, raw[:, :3], raw[:, 3], raw[:, 4:]
+
+
+def stimulus(rng, n, scale_a, scale_w):
+    """SETTLE constant samples, then random ones (some beyond full scale, to saturate)."""
+    x = np.column_stack([rng.uniform(-scale_a, scale_a, (n, 3)),
+                         rng.uniform(-scale_w, scale_w, (n, 3)), rng.uniform(-40, 85, n)])
+    x[:SETTLE] = x[SETTLE]
+    return x
+
+
+@fixed
+@given(afs=st.integers(0, 3), fs=st.integers(0, 3), dlpf=st.integers(0, 6),
+       div=st.integers(0, 3), accel_offs=st.tuples(*[st.integers(-32768, 32767)] * 3),
+       gyro_offs=st.tuples(*[st.integers(-32768, 32767)] * 3),
+       int_pin_cfg=st.sampled_from([0x00, 0x80, 0x20, 0x30, 0xA0, 0xC0]),
+       seed=st.integers(0, 2**32 - 1))
+def test_counts_equal_the_quantiser(afs, fs, dlpf, div, accel_offs, gyro_offs, int_pin_cfg,
+                                    seed):
+    div += 7 if dlpf == 0 else 0  # 8 kHz gyro clock: keep the rate one firmware can follow
+    rng = np.random.default_rng(seed)
+    x = stimulus(rng, SETTLE + 40, 20 * 9.80665 / (1 << (3 - afs)),
+                 np.radians(300 * (1 << fs)))
+    h, fr = run_mpu(x, config_cmd(div, dlpf, fs, afs, int_pin_cfg, accel_offs, gyro_offs))
+    ack = [p for t, p in fr if t == "A"][0]
+    assert ack[12] == 0, "a TWI transfer to the emulated chip failed"
+    assert struct.unpack(">3h3h", ack[:12]) == (*accel_offs, *gyro_offs)  # reserved bit kept
+
+    seq, accel, temp, gyro = sample_frames(fr)
+    ints = h.events.int_cycles
+    assert len(seq) == len(ints) > 0 and (seq == np.arange(len(seq))).all()
+    # The gyro clock is 8 kHz with the DLPF off: each 1 kHz stimulus sample is held 8 ticks.
+    tick = 2000 if dlpf == 0 else CYCLES_PER_SAMPLE
+    assert (ints % (tick * (1 + div)) == 0).all()
+    index = ints // CYCLES_PER_SAMPLE
+
+    chip = ChipSettings(afs_sel=afs, fs_sel=fs, dlpf_cfg=dlpf, smplrt_div=0,
+                        accel_offsets=accel_offs, gyro_offsets=gyro_offs)
+    ref = Quantiser(chip).push(x[:, :3], x[:, 3:6], x[:, 6])
+    assert (accel == ref.accel[index]).all()
+    assert (gyro == ref.gyro[index]).all()
+    assert (temp == ref.temp[index]).all()
+
+
+@pytest.mark.parametrize("dlpf,div,period", [(1, 0, 16000), (1, 1, 32000), (3, 4, 80000),
+                                             (0, 7, 16000), (0, 3, 8000)])
+def test_int_period_and_debug_pin(dlpf, div, period):
+    x = np.tile([0, 0, 9.80665, 0, 0, 0, 25.0], (200, 1))
+    h, fr = run_mpu(x, config_cmd(div, dlpf))
+    ints, ev = h.events.int_cycles, h.events
+    assert len(ints) >= (200 - SETTLE) * 16000 // period
+    assert (np.diff(ints) == period).all()
+    # PB0 rises after each INT and falls before the next: latency measured from outside.
+    rises = ev.pin_cycles[ev.pin_levels == 1]
+    falls = ev.pin_cycles[ev.pin_levels == 0]
+    falls = falls[falls > rises[0]]
+    assert len(rises) == len(ints)
+    lat = rises - ints
+    assert (lat > 0).all() and (lat < 400).all()
+    assert (falls[: len(rises)] > rises).all()
+    if period >= 16000:
+        assert (falls[: len(rises) - 1] < ints[1:]).all()
+
+
+def test_polled_twi_master_reads_the_same_counts():
+    rng = np.random.default_rng(7)
+    x = stimulus(rng, 80, 30.0, 5.0)
+    cmd = config_cmd(0, 2, 1, 1, 0, (-2408, 1046, 1241), (12, -7, 300))
+    _, irq = run_mpu(x, cmd, fw="mpu_raw")
+    _, polled = run_mpu(x, cmd, fw="mpu_poll")
+    assert [p for t, p in polled if t == "S"] == [p for t, p in irq if t == "S"]
+    assert len([t for t, _ in polled if t == "S"]) >= 80 - SETTLE
+
+
+def test_identity_factory_offsets_and_address():
+    x = np.tile([0, 0, 9.80665, 0, 0, 0, 25.0], (40, 1))
+    _, fr = run_mpu(x, config_cmd(), who_am_i=0x98, accel_factory=(-1000, 77, 5001))
+    assert fr[0] == ("B", bytes([0x98]) + struct.pack(">3h", -1000, 77, 5001))
+    # A chip at 0x69 does not answer the firmware's 0x68: every transfer is NACKed.
+    _, fr = run_mpu(x, config_cmd(), mpu_addr=0x69)
+    assert [p[12] for t, p in fr if t == "A"] != [0]
+    assert not [t for t, _ in fr if t == "S"]
+
+
+def test_chip_sleeps_until_woken():
+    """Reset value PWR_MGMT_1 = 0x40: no samples and no INT before the firmware wakes it."""
+    x = np.tile([1.0, 2.0, 3.0, 0.1, 0.2, 0.3, 25.0], (40, 1))
+    with Harness(fw_elf("mpu_raw")) as h:  # no config command: the firmware never wakes it
+        h.capture_uart()
+        h.send_samples(x)
+        h.end()
+        h.wait()
+    fr = frames(h.uart_bytes)
+    assert [t for t, _ in fr] == ["B"] and len(h.events.int_cycles) == 0
+
+
+def test_two_runs_give_identical_bytes():
+    rng = np.random.default_rng(3)
+    x = stimulus(rng, 60, 15.0, 3.0)
+    cmd = config_cmd(1, 4, 2, 2, 0x20, (5, -5, 1), (-100, 0, 100))
+    (a, fa), (b, fb) = run_mpu(x, cmd), run_mpu(x, cmd)
+    assert a.uart_bytes == b.uart_bytes and len(fa) > 10
+    assert (a.events.int_cycles == b.events.int_cycles).all()
+    assert (a.events.pin_cycles == b.events.pin_cycles).all()
+    assert a.events.exit_cycle == b.events.exit_cycle
+
+
+def test_eeprom_persists_across_a_restart(tmp_path):
+    ee = tmp_path / "eeprom.bin"
+    counts = []
+    for _ in range(3):
+        with Harness(fw_elf("eeprom_count"), eeprom=ee) as h:
+            h.capture_uart()
+            h.send_samples(np.zeros((30, 7)))
+            h.end()
+            h.wait()
+        (t, p), = frames(h.uart_bytes)
+        counts.append(struct.unpack("<I", p)[0])
+    assert counts == [1, 2, 3]
+    assert ee.stat().st_size == 1024
+
+
+def test_watchdog_reset_keeps_the_lockstep():
+    """avr_reset() deletes all cycle timers; the harness re-arms its own, so the run still
+    ends exactly at the end of the stimulus plus the drain."""
+    with Harness(fw_elf("watchdog"), drain_ms=5) as h:
+        h.capture_uart()
+        h.send_samples(np.zeros((100, 7)))
+        h.end()
+        h.wait()
+    causes = [p[0] for t, p in frames(h.uart_bytes)]
+    resets = h.events.resets
+    assert resets[0] == (0, "power-on") and len(resets) >= 5
+    assert all(cause == "watchdog" for _, cause in resets[1:])
+    assert causes[0] == 0x01 and all(c == 0x08 for c in causes[1:])  # MCUSR: PORF, WDRF
+    assert len(causes) == len(resets)
+    assert h.events.exit_cycle == 100 * CYCLES_PER_SAMPLE + 5 * 16000
+
+
+def test_uart_bytes_are_not_lost_under_xon_xoff():
+    """1020 bytes at once for simavr's 64-byte RX FIFO, then the config command: unpaced, the
+    FIFO would overflow and drop the command; paced, the firmware skips the junk (no 'C') and
+    gets the command intact."""
+    junk = bytes(range(256)).replace(b"C", b"") * 4
+    x = np.tile([0, 0, 9.80665, 0, 0, 0, 25.0], (60, 1))
+    _, fr = run_mpu(x, junk + config_cmd(0, 1, 0, 0, 0, (1, 2, 3), (4, 5, 6)))
+    ack = [p for t, p in fr if t == "A"]
+    assert ack and struct.unpack(">3h3h", ack[0][:12]) == (1, 2, 3, 4, 5, 6)
+
+
+def test_pyserial_url_and_tcp_client_input():
+    """The announced URL works with pyserial; bytes from the TCP client reach the firmware."""
+    x = np.tile([0, 0, 9.80665, 0, 0, 0, 25.0], (100, 1))
+    with Harness(fw_elf("mpu_raw")) as h:
+        ser = h.open_uart(timeout=5)
+        h.send_samples(x)
+        boot = ser.read(11)
+        assert frames(boot)[0][0] == "B"
+        ser.write(config_cmd())  # lockstep: the host keeps streaming while it waits
+        time.sleep(0.05)
+        h.send_samples(x)
+        ack = ser.read(17)
+        assert frames(ack)[0][0] == "A"
+        h.end()
+        h.wait()  # the rest of the output waits in the socket buffer
+
+
+def test_bad_elf_and_options_are_clear_errors(tmp_path):
+    with pytest.raises(RigError, match="cannot open the firmware .*missing.elf"):
+        Harness(tmp_path / "missing.elf").start()
+    hexfile = tmp_path / "fw.hex"
+    hexfile.write_text(":00000001FF\n")
+    with pytest.raises(RigError, match="not an ELF file"):
+        Harness(hexfile).start()
+    with pytest.raises(RigError, match="for another machine, not AVR"):
+        Harness("/bin/true").start()
+    with pytest.raises(RigError, match="unknown or incomplete option --bogus"):
+        Harness(fw_elf("idle"), extra_args=["--bogus"]).start()
+    with pytest.raises(RigError, match="--mpu-addr must be 0x68 or 0x69"):
+        Harness(fw_elf("idle"), mpu_addr=0x50).start()
+
+
+def test_stream_ending_early_is_exit_3():
+    with Harness(fw_elf("idle")) as h:
+        h.capture_uart()
+        h.send_samples(np.zeros((10, 7)))
+        h.end(close=False)
+        with pytest.raises(RigError, match="ended without an E record .*after 10 samples"):
+            h.wait()
+    assert h.returncode == 3 and h.events.exit_status == 3
+
+
+def test_bad_stream_header_and_crash():
+    with Harness(fw_elf("idle")) as h:
+        h.capture_uart()
+        h.send_raw(b"X")
+        h.end()
+        with pytest.raises(RigError, match="unknown record type"):
+            h.wait()
+    with Harness(fw_elf("crash")) as h:
+        h.capture_uart()
+        h.send_samples(np.zeros((10, 7)))
+        h.end()
+        with pytest.raises(RigError, match="crashed at PC 0x"):
+            h.wait()
+    assert h.returncode == 4 and h.events.crash is not None
+
+
+def test_cleanup_kills_the_harness_and_frees_the_port():
+    h = Harness(fw_elf("idle"))
+    with pytest.raises(KeyboardInterrupt), h:
+        port = int(h.url.rsplit(":", 1)[1])
+        pid = h._proc.pid
+        raise KeyboardInterrupt
+    assert h._proc.returncode is not None  # reaped
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
+    with pytest.raises(ConnectionRefusedError):
+        socket.create_connection(("127.0.0.1", port), timeout=1)
