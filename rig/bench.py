@@ -54,3 +54,130 @@ def flash(port: str, hex_file: Path | None = None) -> None:
         tail = "\n".join(proc.stderr.strip().splitlines()[-5:])
         raise RigError(f"avrdude failed to flash {port}:\n{tail}\nhint: check the port, press "
                        "reset just before flashing, or close any program holding the port")
+
+
+class SerialTarget:
+    """A real Uno on a serial port (or anything that speaks like one: the emulator on a pty).
+
+    `inject` mode streams the plan's sensor data as RIG_INJECT raw counts at the profile's rate,
+    quantised on the host by rig.mpu6050 exactly as the emulated chip would; `physical` mode
+    prompts a person through the fixture instead.
+    """
+
+    emulated = False
+
+    def __init__(self, port: str, *, baud: int = 1_000_000, firmware=None, mode: str = "inject",
+                 handshake_s: float = 5.0, prompt=input):
+        from rig.link import Link
+        self.name = f"serial:{port}"
+        self.port, self.mode, self.prompt = port, mode, prompt
+        self.link = Link(port, baud=baud)
+        try:
+            self.boot = self._handshake(handshake_s, firmware)
+        except BaseException:
+            self.link.close()
+            raise
+
+    def _handshake(self, timeout: float, firmware):
+        """Opening the port resets a Uno (DTR): Optiboot runs about a second, then the firmware
+        boots and announces itself; its hashes must match this build."""
+        from rig import dialect
+        boot = self.link.wait_for("RIG_BOOT_INFO", timeout=timeout)
+        if boot.dialect_hash != dialect.dialect_hash():
+            raise RigError(f"the Uno on {self.port} speaks another MAVLink dialect "
+                           f"({boot.dialect_hash:#010x}, host {dialect.dialect_hash():#010x}); "
+                           "flash this build with --rig-flash or `rig flash`")
+        expected = _build_hash(firmware)
+        if expected is not None and boot.fw_hash != expected:
+            raise RigError(f"the Uno on {self.port} runs firmware {boot.fw_hash:#010x}, this "
+                           f"build is {expected:#010x}; flash it with --rig-flash or `rig flash`")
+        return boot
+
+    def close(self) -> None:
+        self.link.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def execute(self, plan, unit, *, rate_hz: int = 1000, tlog=None, progress=None):
+        """Stream the plan as injected raw counts in real time and collect what comes back."""
+        import threading
+        import time
+
+        import numpy as np
+
+        from rig import dialect, imu, mpu6050
+        from rig.target import Capture, concat_truth
+        from rig.tlog import TlogWriter
+
+        if self.mode == "physical":
+            raise RigError("physical mode needs a person at the fixture; run the suite with "
+                           "--rig-mode physical at the bench")
+        m = dialect.module()
+        sensor = imu.Sensor(unit.preset, unit.seed)
+        quantiser = mpu6050.Quantiser(mpu6050.ChipSettings(
+            accel_offsets=sensor.chip.accel_factory_offsets))
+        messages, truth_parts, stop = [], [], threading.Event()
+        log = TlogWriter(tlog) if tlog else None
+
+        def reader():
+            while not stop.is_set():
+                got = self.link.recv(0.05)
+                messages.extend(got)
+                if log is not None and got:
+                    log.write(got)
+
+        thread = threading.Thread(target=reader, name="rig-bench-reader", daemon=True)
+        thread.start()
+        started = time.monotonic()
+        error = None
+        try:
+            self.link.send(m.MAVLink_command_long_message(
+                1, 1, m.MAV_CMD_RIG_SET_SOURCE, 0, m.RIG_SOURCE_INJECTION, 0, 0, 0, 0, 0, 0))
+            pending = sorted(plan.messages, key=lambda x: x[0])
+            for truth, inputs in sensor.stream(plan.profile, chunk=50):
+                counts = quantiser.push(inputs.accel, inputs.gyro, inputs.temperature)
+                for i, k in enumerate(counts.index):
+                    while pending and pending[0][0] <= k:
+                        self.link.send(pending.pop(0)[1])
+                    self.link.send(m.MAVLink_rig_inject_message(
+                        int(k), counts.accel[i].tolist(), counts.gyro[i].tolist(),
+                        int(counts.temp[i])))
+                    delay = started + (k + 1) / 1000 - time.monotonic()
+                    if delay > 0:
+                        time.sleep(delay)
+                truth_parts.append(truth)
+                if progress is not None:
+                    progress(float(truth.t[-1]))
+            time.sleep(0.2)  # the last records on their way
+        except RigError as e:
+            error = str(e)
+        finally:
+            stop.set()
+            thread.join(timeout=2)
+            try:
+                self.link.send(m.MAVLink_command_long_message(
+                    1, 1, m.MAV_CMD_RIG_SET_SOURCE, 0, m.RIG_SOURCE_SENSOR, 0, 0, 0, 0, 0, 0))
+            except RigError:
+                pass
+            if log is not None:
+                log.close()
+        truth = concat_truth(truth_parts)
+        # injected samples carry the host's index, and the firmware echoes it in RIG_SAMPLE
+        stim = np.array([r.sample for r in messages if r.get_type() == "RIG_SAMPLE"],
+                        dtype=np.int64)
+        return Capture(messages=messages, truth=truth, sample_stim=stim,
+                       link=self.link.stats.as_dict(), events=None, sim_s=len(truth) / 1000,
+                       wall_s=time.monotonic() - started, error=error)
+
+
+def _build_hash(firmware) -> int | None:
+    """The build hash of the image the host expects on the board, if it was built here."""
+    if firmware is not None:
+        hash_file = Path(firmware).with_suffix(".hash")
+    else:
+        hash_file = paths.FIRMWARE_HASH
+    return int(hash_file.read_text().strip(), 16) if hash_file.exists() else None

@@ -175,6 +175,6 @@ def open_target(spec: str, *, baud: int = 1_000_000, firmware: Path | None = Non
     if spec == "sim":
         return SimTarget(firmware)
     if spec.startswith("serial:"):
-        from rig.bench_target import SerialTarget
+        from rig.bench import SerialTarget
         return SerialTarget(spec.split(":", 1)[1], baud=baud, firmware=firmware, mode=mode)
     raise RigError(f"--rig {spec!r}: use `sim` or `serial:PORT`")
