@@ -95,6 +95,21 @@ def rig(request):
         yield target
 
 
+@pytest.fixture
+def within_limits(limits):
+    """`within_limits(metrics, "angle", ...)`: every limit of those sections holds; the
+    failure names each item outside its limit."""
+    from rig import analysis
+
+    def check(metrics: dict, *sections: str) -> None:
+        items = analysis.judge(metrics, {s: limits[s] for s in sections})
+        assert items, f"no metric of {sections} applies to this run"
+        failed = [f"{i['item']} = {i['value']} (limit {i['bound']} {i['limit']})"
+                  for i in items if not i["passed"]]
+        assert not failed, "; ".join(failed)
+    return check
+
+
 def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
 

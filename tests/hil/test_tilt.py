@@ -1,0 +1,9 @@
+"""90 degree tilts about y (pitch) and x (roll): peak and steady tilt error."""
+
+import pytest
+
+
+@pytest.mark.parametrize("profile", ["tilt", "tilt-roll"])
+def test_tilt_error(run_profile, within_limits, seed, profile):
+    metrics = run_profile(profile, seed=seed).metrics
+    within_limits(metrics, "angle")
