@@ -66,12 +66,15 @@ def _min_jerk(u: np.ndarray):
     return s, ds, dds
 
 
-def _sincos(x: np.ndarray):
-    # libm through math, not numpy's ufuncs: numpy picks SIMD sin/cos per CPU, which can differ
-    # in the last bit, and the sensor output must be the same on every machine.
-    flat = x.ravel().tolist()
-    return (np.array([math.sin(v) for v in flat]).reshape(x.shape),
-            np.array([math.cos(v) for v in flat]).reshape(x.shape))
+def _libm(fn, *args: np.ndarray) -> np.ndarray:
+    """fn from math applied elementwise.
+
+    Why not numpy's ufuncs: numpy picks SIMD sin/cos/atan2 per CPU, which can differ in the
+    last bit, and truth and sensor output must be the same bits on every machine.
+    """
+    arrays = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in args))
+    values = [fn(*v) for v in zip(*(a.ravel().tolist() for a in arrays), strict=True)]
+    return np.array(values, dtype=float).reshape(arrays[0].shape)
 
 
 def quat_multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -119,9 +122,9 @@ def quat_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
 def euler_from_quat(q: np.ndarray) -> np.ndarray:
     """(..., 3) roll, pitch, yaw in radians (Z-Y-X) of (..., 4) unit quaternions."""
     w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - x * z), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    roll = _libm(math.atan2, 2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = _libm(math.asin, np.clip(2 * (w * y - x * z), -1.0, 1.0))
+    yaw = _libm(math.atan2, 2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return np.stack([roll, pitch, yaw], axis=-1)
 
 
@@ -131,7 +134,9 @@ class Truth:
 
     index: (N,) int64 sample number; t: (N,) s since the profile's start.
     pos, vel, acc: (N, 3) m, m/s, m/s², navigation frame (x along the rail, z up).
-    quat: (N, 4) w, x, y, z, sensor -> navigation. rpy: (N, 3) roll, pitch, yaw, rad.
+    quat: (N, 4) w, x, y, z, sensor -> navigation, continuous in time (after a full turn it
+    may be the equivalent -q). rpy: (N, 3) roll, pitch, yaw, rad (roll and yaw are arbitrary
+    near pitch ±90°: measure tilt with up()).
     rate: (N, 3) rad/s, angular rate of the sensor, sensor axes.
     specific_force: (N, 3) m/s², acc minus gravity, sensor axes (flat and still: (0, 0, +g)).
     temperature: (N,) °C. segment: (N,) index into Profile.segments.
@@ -211,7 +216,7 @@ class Profile:
 
     @staticmethod
     def _rotated(q0: np.ndarray, axis: np.ndarray, angle: np.ndarray, frame: str) -> np.ndarray:
-        s, c = _sincos(angle / 2)
+        s, c = _libm(math.sin, angle / 2), _libm(math.cos, angle / 2)
         turn = np.column_stack([c, s[:, None] * axis])
         # about a fixed fixture axis the turn applies on the navigation side, about a body
         # axis on the sensor side
@@ -238,10 +243,9 @@ class Profile:
         quat = self._attitudes[seg_of].copy()
         rate_fixture = np.zeros((n, 3))
         temp = np.empty(n)
-        for i, seg in enumerate(self.segments):
+        for i in np.unique(seg_of).tolist():
+            seg = self.segments[i]
             sel = np.flatnonzero(seg_of == i)
-            if not len(sel):
-                continue
             u = np.clip((t[sel] - self._starts[i]) / seg.duration, 0.0, 1.0)
             t0, t1 = self._temperatures[i], self._temperatures[i + 1]
             temp[sel] = t0 + (t1 - t0) * u
