@@ -1,0 +1,143 @@
+"""`rig sim serve`: an emulated Uno on TCP for standard MAVLink tools.
+
+The harness talks to one private loopback socket; this process owns the public listening
+socket and relays between the two, so ground stations can disconnect, reconnect or race each
+other without disturbing the emulator: one client is served at a time, a second one is told no
+by having its connection closed, and while nobody listens the output is dropped.
+"""
+
+import selectors
+import socket
+import threading
+
+from rig import RigError, imu, motion, runner
+from rig.target import CHUNK, SimTarget
+
+LOOP_HOURS = 24  # the profile repeats for this long: a day of a ground station's attention
+
+
+def parse_address(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise RigError(f"--tcp {text!r}: give HOST:PORT, e.g. 127.0.0.1:5760")
+    return host, int(port)
+
+
+def looped(profile: motion.Profile, hours: float = LOOP_HOURS) -> motion.Profile:
+    """The profile repeated back to back for `hours` (its motion must end where it began to
+    be seamless; a one-way push simply restarts from the rail's end)."""
+    repeats = max(1, int(hours * 3600 / profile.duration))
+    return motion.Profile(profile.name, profile.segments * repeats,
+                          description=profile.description, gravity=profile.gravity,
+                          temperature=float(profile.evaluate([0.0]).temperature[0]),
+                          attitude=profile.attitude, mount=profile.mount)
+
+
+def listen(host: str, port: int) -> socket.socket:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+    except OSError as e:
+        sock.close()
+        raise RigError(f"cannot listen on {host}:{port} ({e.strerror}); is another `rig sim "
+                       "serve` running? choose another port with --tcp HOST:PORT") from None
+    sock.listen(2)
+    return sock
+
+
+class Relay:
+    """Bytes between the harness's UART socket and at most one ground station."""
+
+    def __init__(self, upstream: socket.socket, server: socket.socket, log=print):
+        self.upstream, self.server, self.log = upstream, server, log
+        self.client: socket.socket | None = None
+        self.sel = selectors.DefaultSelector()
+        self.sel.register(upstream, selectors.EVENT_READ, "up")
+        self.sel.register(server, selectors.EVENT_READ, "accept")
+
+    def run(self, stop: threading.Event) -> None:
+        while not stop.is_set():
+            for key, _ in self.sel.select(timeout=0.2):
+                if key.data == "accept":
+                    self._accept()
+                elif key.data == "up":
+                    data = self.upstream.recv(65536)
+                    if not data:
+                        self.log("the emulator closed its UART")
+                        return
+                    self._to_client(data)
+                else:
+                    self._from_client()
+
+    def _accept(self) -> None:
+        conn, addr = self.server.accept()
+        if self.client is not None:
+            self.log(f"refused {addr[0]}:{addr[1]}: one ground station at a time")
+            conn.close()
+            return
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.client = conn
+        self.sel.register(conn, selectors.EVENT_READ, "client")
+        self.log(f"client {addr[0]}:{addr[1]} connected")
+
+    def _drop_client(self) -> None:
+        self.sel.unregister(self.client)
+        self.client.close()
+        self.client = None
+        self.log("client disconnected; waiting for the next one")
+
+    def _to_client(self, data: bytes) -> None:
+        if self.client is None:
+            return
+        try:
+            self.client.sendall(data)
+        except OSError:
+            self._drop_client()
+
+    def _from_client(self) -> None:
+        try:
+            data = self.client.recv(65536)
+        except OSError:
+            data = b""
+        if not data:
+            self._drop_client()
+            return
+        self.upstream.sendall(data)
+
+
+def serve(args) -> int:
+    from rig.sim import Harness
+
+    host, port = parse_address(args.tcp)
+    profile = looped(motion.load(args.profile))
+    target = SimTarget()
+    unit, _ = runner.calibrated_unit(target, args.imu, args.seed)
+    sensor = imu.Sensor(args.imu, args.seed)
+    server = listen(host, port)
+    stop = threading.Event()
+    with Harness(target.elf, eeprom=unit.eeprom, realtime=args.realtime,
+                 accel_factory=sensor.chip.accel_factory_offsets) as harness:
+        up_host, up_port = harness.url.removeprefix("socket://").rsplit(":", 1)
+        upstream = socket.create_connection((up_host, int(up_port)))
+
+        def produce():
+            for _, inputs in sensor.stream(profile, chunk=CHUNK):
+                if stop.is_set():
+                    return
+                harness.send_samples(inputs.stimulus())
+
+        threading.Thread(target=produce, name="rig-serve-stimulus", daemon=True).start()
+        bound = server.getsockname()
+        print(f"rig: an emulated Uno ({args.profile}, seed {args.seed}) serves MAVLink on "
+              f"tcp:{bound[0]}:{bound[1]}; Ctrl-C stops", flush=True)
+        try:
+            Relay(upstream, server, log=lambda m: print(f"rig: {m}", flush=True)).run(stop)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            stop.set()
+            upstream.close()
+            server.close()
+    return 0
+
