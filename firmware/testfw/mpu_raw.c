@@ -64,7 +64,7 @@ static void frame(uint8_t type, const uint8_t *p, uint8_t n)
 }
 
 /* --- TWI master: one register transfer at a time, stepped by status code ----------------- */
-static volatile uint8_t tw_busy, tw_err, tw_read, tw_reg, tw_step, tw_n, tw_i;
+static volatile uint8_t tw_busy, tw_err, tw_read, tw_reg, tw_n, tw_i;
 static uint8_t *volatile tw_buf;
 
 static void tw_cr(uint8_t bits) { TWCR = _BV(TWINT) | _BV(TWEN) | TWIE_BIT | bits; }
@@ -76,8 +76,7 @@ static void tw_stop(uint8_t err)
 	tw_busy = 0;
 }
 
-/* One bus event. simavr 1.6 reports SLA+W ACK as 0x28 instead of 0x18: both mean "sent, ACKed",
- * so the step counter, not the code, says what comes next. */
+/* One bus event, by the datasheet's status codes (the harness corrects simavr 1.6's). */
 static void tw_event(void)
 {
 	switch (TWSR & 0xF8) {
@@ -89,12 +88,12 @@ static void tw_event(void)
 		TWDR = MPU << 1 | 1;
 		tw_cr(0);
 		break;
-	case 0x18:
-	case 0x28:
-		if (tw_step++ == 0) {
-			TWDR = tw_reg;
-			tw_cr(0);
-		} else if (tw_read)
+	case 0x18: /* SLA+W ACK: send the register pointer */
+		TWDR = tw_reg;
+		tw_cr(0);
+		break;
+	case 0x28: /* data ACK */
+		if (tw_read)
 			tw_cr(_BV(TWSTA));
 		else if (tw_i < tw_n) {
 			TWDR = tw_buf[tw_i++];
@@ -113,7 +112,7 @@ static void tw_event(void)
 		tw_buf[tw_i++] = TWDR;
 		tw_stop(0);
 		break;
-	default: /* NACK or bus error */
+	default: /* NACK (0x20, 0x30, 0x48) or bus error */
 		tw_stop(TWSR);
 	}
 }
@@ -125,7 +124,7 @@ ISR(TWI_vect) { tw_event(); }
 static uint8_t tw_xfer(uint8_t reg, uint8_t *buf, uint8_t n, uint8_t read)
 {
 	tw_reg = reg, tw_buf = buf, tw_n = n, tw_read = read;
-	tw_i = tw_step = tw_err = 0;
+	tw_i = tw_err = 0;
 	tw_busy = 1;
 	tw_cr(_BV(TWSTA));
 	while (tw_busy) {

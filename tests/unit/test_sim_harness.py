@@ -89,6 +89,11 @@ def test_counts_equal_the_quantiser(afs, fs, dlpf, div, accel_offs, gyro_offs, i
     assert ack[12] == 0, "a TWI transfer to the emulated chip failed"
     assert struct.unpack(">3h3h", ack[:12]) == (*accel_offs, *gyro_offs)  # reserved bit kept
 
+    assert_counts_match(h, fr, x, afs, fs, dlpf, div, accel_offs, gyro_offs)
+
+
+def assert_counts_match(h, fr, x, afs, fs, dlpf, div, accel_offs, gyro_offs):
+    """Each 'S' frame holds the reference quantiser's counts for the sample its INT marked."""
     seq, accel, temp, gyro = sample_frames(fr)
     ints = h.events.int_cycles
     assert len(seq) == len(ints) > 0 and (seq == np.arange(len(seq))).all()
@@ -125,14 +130,16 @@ def test_int_period_and_debug_pin(dlpf, div, period):
         assert (falls[: len(rises) - 1] < ints[1:]).all()
 
 
-def test_polled_twi_master_reads_the_same_counts():
+@pytest.mark.parametrize("fw", ["mpu_poll", "mpu_raw"])
+def test_polled_and_interrupt_twi_masters(fw):
+    """mpu_poll waits on TWINT and checks the datasheet's status codes (0x18 after SLA+W)."""
     rng = np.random.default_rng(7)
     x = stimulus(rng, 80, 30.0, 5.0)
-    cmd = config_cmd(0, 2, 1, 1, 0, (-2408, 1046, 1241), (12, -7, 300))
-    _, irq = run_mpu(x, cmd, fw="mpu_raw")
-    _, polled = run_mpu(x, cmd, fw="mpu_poll")
-    assert [p for t, p in polled if t == "S"] == [p for t, p in irq if t == "S"]
-    assert len([t for t, _ in polled if t == "S"]) >= 80 - SETTLE
+    offs = (-2408, 1046, 1241), (12, -7, 300)
+    h, fr = run_mpu(x, config_cmd(0, 2, 1, 1, 0, *offs), fw=fw)
+    assert [p[12] for t, p in fr if t == "A"] == [0]
+    assert len(h.events.int_cycles) >= 80 - SETTLE
+    assert_counts_match(h, fr, x, 1, 1, 2, 0, *offs)
 
 
 def test_identity_factory_offsets_and_address():

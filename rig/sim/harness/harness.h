@@ -59,6 +59,9 @@ void uart_service(int readable, int writable); /* after poll() */
 void uart_flush_all(void);         /* blocking flush, at exit */
 void uart_close(void);
 
+/* twi_fix.c: simavr 1.6 TWI master corrections (sticky TWINT, SLA+W status codes). */
+void twi_fix_attach(avr_t *avr);
+
 /* mpu6050.c: the emulated chip. */
 typedef struct mpu_config_t {
 	uint8_t addr;            /* 7-bit I2C address, 0x68 or 0x69 */

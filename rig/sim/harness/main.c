@@ -17,9 +17,6 @@
 #include <simavr/sim_io.h>
 #include "harness.h"
 
-#define TWCR_ADDR 0xBC
-#define TWINT_BIT 0x80
-#define TWEN_BIT 0x04
 #define MCUSR_ADDR 0x54
 #define EEPROM_SIZE 1024
 
@@ -119,16 +116,6 @@ void harness_check_signal(void)
 /* --- hooks into simavr ---------------------------------------------------------------------- */
 
 static void noop_sleep(avr_t *avr, avr_cycle_count_t howlong) { (void)avr; (void)howlong; }
-
-/* simavr 1.6 leaves TWINT set after the firmware writes 1 to it ("sticky"), so a polled master
- * never waits. Runs after simavr's own TWCR handler: clear the flag as the hardware does; the
- * TWI's state timer sets it again when the bus operation completes. */
-static void twcr_write(avr_t *avr, avr_io_addr_t addr, uint8_t v, void *p)
-{
-	(void)addr; (void)p;
-	if ((v & TWINT_BIT) && (v & TWEN_BIT))
-		avr->data[TWCR_ADDR] &= ~TWINT_BIT;
-}
 
 static avr_cycle_count_t reset_cycle;
 
@@ -272,7 +259,7 @@ int main(int argc, char **argv)
 		eeprom_load();
 
 	avr_register_io(g_avr, &reset_io);
-	avr_register_io_write(g_avr, TWCR_ADDR, twcr_write, NULL);
+	twi_fix_attach(g_avr);
 	avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ('B'), 0), pin_hook, NULL);
 	mpu_init(g_avr, &cfg);
 	uart_attach(g_avr);
