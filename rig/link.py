@@ -16,6 +16,7 @@ very next good frame.
 import errno
 import fcntl
 import os
+import select
 import struct
 import termios
 import time
@@ -103,7 +104,8 @@ class Parser:
 
     A candidate frame is accepted only if it is complete, has a dialect message id and a correct
     CRC; otherwise its start byte is discarded and the scan resumes at the next byte. The result
-    does not depend on how the stream is cut into chunks.
+    does not depend on how the stream is cut into chunks (barring a 2^-16 CRC coincidence in
+    noise), which keeps emulated logs reproducible.
     """
 
     def __init__(self, mav=None, stats: Stats | None = None):
@@ -289,6 +291,10 @@ class Link:
             them in its stimulus stream instead, so it passes its own.
     Messages are sent as system 255, component 190 (`link.mav` is the generated MAVLink object:
     `link.mav.command_long_send(...)` works too).
+
+    Receive from one thread; sending from another is fine. Opening a Uno's USB port pulses DTR
+    and resets the board: bytes sent before its bootloader hands over (~1 s) are lost, so wait
+    for RIG_BOOT_INFO or a HEARTBEAT first.
     """
 
     def __init__(self, url: str, *, baud: int = DEFAULT_BAUD, tlog: str | Path | None = None,
@@ -308,7 +314,7 @@ class Link:
         if local:
             self._lock = _PortLock(url)
         try:
-            kwargs = {"baudrate": baud, "timeout": 0}
+            kwargs = {"baudrate": baud, "timeout": 0}  # never blocks: waits are done here
             if local:
                 kwargs["exclusive"] = True
             self.port = serial.serial_for_url(url, **kwargs)
@@ -318,8 +324,11 @@ class Link:
         except ValueError as e:  # unknown URL scheme, bad baud rate
             self._release()
             raise RigError(f"cannot open {url}: {e}") from e
-        # pyserial's socket in_waiting is only "readable or not"; the kernel knows the count.
-        self._fd = self.port.fileno() if isinstance(self.port, protocol_socket.Serial) else None
+        # Ports backed by a file descriptor (a tty, the emulator's socket) are waited on with
+        # select and sized with FIONREAD: pyserial's socket in_waiting is only "readable or
+        # not", and changing a tty's timeout per call would reprogram the port (tcsetattr).
+        fd_backed = type(self.port) in (serial.Serial, protocol_socket.Serial)
+        self._fd = self.port.fileno() if fd_backed else None
         self._writer = writer if writer is not None else self._port_write
         if tlog is not None:
             try:
@@ -434,19 +443,23 @@ class Link:
         return _FIONREAD.unpack(buf)[0]
 
     def _read(self, timeout: float) -> bytes:
-        # Reads only what is already there after the first byte: pyserial's read loop drops
-        # the bytes it gathered when the peer closes mid-call, and these must reach the log.
+        # Asks pyserial only for bytes already there: its read loop drops what it gathered
+        # when the peer closes mid-call, and those bytes must reach the caller and the log.
         port = self.port
         n = self._available()
         if n:
             return port.read(min(n, _READ_MAX))
-        if port.timeout != timeout:
-            port.timeout = timeout
-        first = port.read(1)
-        if not first:
-            return first
-        n = self._available()
-        return first + port.read(min(n, _READ_MAX)) if n else first
+        if self._fd is None:
+            if port.timeout != timeout:
+                port.timeout = timeout
+            first = port.read(1)
+            n = self._available() if first else 0
+            return first + port.read(min(n, _READ_MAX)) if n else first
+        if not select.select([self._fd], [], [], timeout)[0]:
+            return b""
+        # Readable with nothing to read is the end of the stream: pyserial's read raises its
+        # disconnect error (unless bytes slipped in meanwhile).
+        return port.read(max(1, min(self._available(), _READ_MAX)))
 
     def _peer_closed(self, e: Exception) -> None:
         self._closed_by_peer = str(e)
