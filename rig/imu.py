@@ -165,10 +165,16 @@ def load_preset(name_or_path: str | Path) -> Preset:
 
 
 def preset_from_dict(data: dict, source: str = "<preset>", name: str = "preset") -> Preset:
+    """Validate a parsed preset; every problem is a RigError naming source, table and key."""
+    if not isinstance(data, dict):
+        raise RigError(f"{source}: a preset is a table of keys, got {type(data).__name__}")
     allowed = {"name", "description", "draw", "accel", "gyro", "clock"}
     _no_unknown(data, allowed, source)
+    for key in ("name", "description"):
+        if not isinstance(data.get(key, ""), str):
+            raise RigError(f"{source}: `{key}` must be a string")
     draw = data.get("draw")
-    if draw not in DRAWS:
+    if not isinstance(draw, str) or draw not in DRAWS:
         raise RigError(f"{source}: `draw` = {draw!r}; use one of {', '.join(DRAWS)}")
     sensors = {}
     for sensor, unit_keys in _SENSOR_KEYS.items():
@@ -207,12 +213,24 @@ def _no_unknown(table: dict, allowed: set[str], where: str):
                        f"{', '.join(sorted(allowed))}")
 
 
+# Upper bounds of preset values, in the preset's units: far beyond any real MPU6050, they only
+# catch typos (and keep samples in time order: jitter well under the 1 ms period).
+_MAXIMA = {
+    "noise_ug_rthz": 1e5, "bias_mg": 2000.0, "bias_tempco_mg_per_c": 100.0,
+    "instability_mg": 2000.0, "noise_dps_rthz": 10.0, "bias_dps": 500.0,
+    "bias_tempco_dps_per_c": 50.0, "instability_dps": 500.0, "scale": 0.5,
+    "scale_tempco_per_c": 0.01, "cross_axis": 0.5, "nonlinearity": 0.5,
+    "instability_tau_s": 1e6, "ppm": 1e5, "jitter_us": 100.0,
+}
+
+
 def _value(table: dict, key: str, where: str, positive: bool = False) -> float:
     value = table.get(key)
+    high = _MAXIMA[key]
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(
-            value) or value < 0 or (positive and value == 0):
-        need = "a positive number" if positive else "a non-negative number"
-        raise RigError(f"{where}: `{key}` must be {need}, got {value!r}")
+            value) or not 0 <= value <= high or (positive and value == 0):
+        low = "above 0" if positive else "from 0"
+        raise RigError(f"{where}: `{key}` must be a number {low} to {high:g}, got {value!r}")
     return float(value)
 
 

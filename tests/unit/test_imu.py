@@ -7,6 +7,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rig import RigError, imu, motion, paths
 from rig import mpu6050 as m
@@ -211,7 +213,8 @@ def test_thesis_still_sensor_at_8g_dlpf_3_has_about_13_lsb_of_noise():
     (lambda d: d.update(draw="uniform"), ["draw"]),
     (lambda d: d["accel"].update(wobble=1.0), ["[accel]", "wobble"]),
     (lambda d: d["gyro"].update(bias_dps=[1.0, 2.0]), ["[gyro]", "bias_dps"]),
-    (lambda d: d["gyro"].update(instability_tau_s=0), ["instability_tau_s", "positive"]),
+    (lambda d: d["gyro"].update(instability_tau_s=0), ["instability_tau_s", "above 0"]),
+    (lambda d: d["accel"].update(scale=3.0), ["[accel]", "scale", "0.5"]),
     (lambda d: d["accel"].update(scale=-0.1), ["[accel]", "scale"]),
     (lambda d: d.pop("clock"), ["[clock]"]),
 ])
@@ -222,6 +225,38 @@ def test_bad_presets_name_file_and_field(tmp_path, change, pieces):
         imu.preset_from_dict(data, source="mine.toml")
     for piece in ["mine.toml", *pieces]:
         assert piece in str(err.value)
+
+
+_leaves = (st.none() | st.booleans() | st.floats() | st.floats(0, 1e6) | st.integers(-5, 5)
+           | st.text(max_size=3) | st.lists(st.floats(0, 1e4), max_size=4))
+
+
+@st.composite
+def mangled_preset(draw):
+    """typical.toml with some keys dropped, replaced or added, at any level."""
+    data = tomllib.loads((paths.IMU_PRESETS / "typical.toml").read_text())
+    for table in [data, data["accel"], data["gyro"], data["clock"]]:
+        for key in list(table):
+            action = draw(st.sampled_from(["keep"] * 6 + ["drop", "replace"]))
+            if action == "drop":
+                del table[key]
+            elif action == "replace":
+                table[key] = draw(_leaves)
+        if draw(st.booleans()) and draw(st.booleans()):
+            table[draw(st.text(max_size=4))] = draw(_leaves)
+    return data
+
+
+@settings(max_examples=200, deadline=None)
+@given(mangled_preset() | _leaves)
+def test_preset_fuzz_raises_only_rig_errors(data):
+    try:
+        preset = imu.preset_from_dict(data, source="fuzz.toml")
+    except RigError as err:
+        assert "fuzz.toml" in str(err)
+        return
+    truth = motion.load("still").evaluate(np.arange(10) / 1000, np.arange(10))
+    assert np.isfinite(imu.Sensor(preset, seed=0).apply(truth).stimulus()).all()
 
 
 def test_unknown_preset_and_bad_seed_are_rig_errors():
