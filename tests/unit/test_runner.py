@@ -1,0 +1,50 @@
+"""rig.runner's plan building: parameters, prefixes, the messages it sends."""
+
+import numpy as np
+import pytest
+
+from rig import RigError, motion, runner
+
+
+def test_rate_filter_and_params_become_firmware_parameters():
+    opts = runner.RunOptions("rail", rate_hz=500, filter="kalman", params={"ACC_FS": 8.0})
+    assert runner.firmware_params(opts) == {"RATE_HZ": 500, "FILTER": 1, "ACC_FS": 8.0}
+
+
+@pytest.mark.parametrize("opts, named", [
+    (runner.RunOptions("rail", rate_hz=300), "--rate 300"),
+    (runner.RunOptions("rail", filter="median"), "--filter 'median'"),
+])
+def test_bad_run_options_are_named(opts, named):
+    with pytest.raises(RigError, match=named):
+        runner.firmware_params(opts)
+
+
+def test_prefix_delays_the_profile_by_exactly_the_boot_time():
+    rail = motion.load("rail")
+    session = runner.prefixed(rail, runner.BOOT_S)
+    assert session.duration == pytest.approx(rail.duration + runner.BOOT_S)
+    t = np.linspace(0, rail.duration - 1e-3, 500)
+    a, b = rail.evaluate(t), session.evaluate(t + runner.BOOT_S)
+    np.testing.assert_allclose(b.pos, a.pos, atol=1e-9)
+    np.testing.assert_allclose(b.specific_force, a.specific_force, atol=1e-9)
+    np.testing.assert_allclose(b.quat, a.quat, atol=1e-12)
+
+
+def test_still_fixture_keeps_the_templates_attitude():
+    tilt = motion.load("tilt")
+    still = runner.still_profile(1.0, tilt)
+    np.testing.assert_allclose(still.evaluate([0.5]).quat, tilt.evaluate([0.0]).quat, atol=1e-12)
+    assert np.linalg.norm(still.evaluate([0.5]).vel) == 0
+
+
+def test_host_messages_are_addressed_to_the_firmware_and_pack():
+    from rig import dialect
+    m = dialect.module()
+    mav = m.MAVLink(None, 255, 190)
+    for msg in (runner.param_set("RATE_HZ", 500), runner.calibrate_command(),
+                runner.store_command()):
+        assert (msg.target_system, msg.target_component) == (1, 1)
+        frame = msg.pack(mav)
+        assert mav.decode(bytearray(frame)).get_type() == msg.get_type()
+    assert runner.calibrate_command().command == m.MAV_CMD_PREFLIGHT_CALIBRATION
