@@ -466,9 +466,10 @@ class Link:
         self._parser.flush()
 
     def _closed_error(self) -> LinkClosed:
+        logged = f", all in {self._tlog.path}" if self._tlog is not None else ""
         return LinkClosed(
             f"link closed by the other end ({self.url}: {self._closed_by_peer}); "
-            f"{self.stats.frames} frames were received and logged. Was the board unplugged or "
+            f"{self.stats.frames} frames were received{logged}. Was the board unplugged or "
             "reset, or did the emulator exit? See its exit status"
         )
 
