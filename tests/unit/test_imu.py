@@ -209,6 +209,16 @@ def test_thesis_still_sensor_at_8g_dlpf_3_has_about_13_lsb_of_noise():
     np.testing.assert_allclose(sigma, 13.0, rtol=0.10)  # the thesis's §3.3.1
 
 
+def test_gyro_rms_noise_at_dlpf_2_is_near_the_datasheet_figure():
+    # PS-MPU-6000A: "total RMS noise, DLPFCFG = 2 (100 Hz): 0.05 °/s". The model's two-pole
+    # DLPF passes a little more than a 100 Hz brick wall would: 0.056 °/s.
+    sensor = imu.Sensor("typical", seed=2)
+    _, inputs = sensor.run(still_profile(20.0))
+    raw = m.raw_counts(inputs, m.ChipSettings(dlpf_cfg=2))
+    sigma_dps = raw.gyro[100:].astype(float).std(axis=0) / 131.0
+    np.testing.assert_allclose(sigma_dps, 0.05, rtol=0.15)
+
+
 @pytest.mark.parametrize("change, pieces", [
     (lambda d: d.update(draw="uniform"), ["draw"]),
     (lambda d: d["accel"].update(wobble=1.0), ["[accel]", "wobble"]),
