@@ -294,7 +294,8 @@ class Link:
 
     Receive from one thread; sending from another is fine. Opening a Uno's USB port pulses DTR
     and resets the board: bytes sent before its bootloader hands over (~1 s) are lost, so wait
-    for RIG_BOOT_INFO or a HEARTBEAT first.
+    for RIG_BOOT_INFO or a HEARTBEAT first. On a pty, Linux discards input not yet read when
+    the other end closes; over TCP everything sent before the close is delivered.
     """
 
     def __init__(self, url: str, *, baud: int = DEFAULT_BAUD, tlog: str | Path | None = None,
