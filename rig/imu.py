@@ -313,7 +313,11 @@ class Sensor:
         return math.ceil(profile.duration * self.sample_rate - 1e-9)
 
     def apply(self, truth: Truth) -> SensorInputs:
-        """Physical chip inputs for the next consecutive chunk of truth (at 1 kHz)."""
+        """Physical chip inputs for the next consecutive chunk of truth (one row per 1 kHz sample).
+
+        The sample-clock error lives in *when* truth is sampled, so it is applied only when
+        truth comes from stream() or run(); truth from Profile.truth() gets the nominal grid.
+        """
         n = len(truth)
         if n and int(truth.index[0]) != self._next_index:
             raise RigError(f"Sensor.apply got samples from {int(truth.index[0])}, expected "
