@@ -128,6 +128,8 @@ class SensorInputs:
     """The chip's physical inputs per internal 1 kHz sample, sensor axes.
 
     index: (N,) sample number. accel: (N, 3) specific force m/s². gyro: (N, 3) rad/s.
+    accel already carries minus the factory trim: quantise it with the chip's factory offset
+    registers (ChipParams.accel_factory_offsets) set, or the counts are off by up to 1.5 g.
     temperature: (N,) °C.
     """
 
