@@ -20,6 +20,7 @@ import struct
 import subprocess
 import tempfile
 import threading
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -106,6 +107,12 @@ class Events:
         return ev
 
 
+def _kill(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+
+
 def fw_elf(name: str) -> Path:
     """Path of a test firmware ELF (firmware/testfw/NAME.c), built on demand."""
     return TESTFW / f"{name}.elf"
@@ -147,6 +154,10 @@ class Harness:
         h.events.int_cycles, h.uart_bytes
     """
 
+    QUEUE_CHUNKS = 64
+    """Stimulus chunks queued ahead of the harness: send_* blocks beyond, so long profiles
+    stream instead of piling up in memory."""
+
     def __init__(self, elf, *, uart: str = "tcp", eeprom=None, mpu_addr: int = 0x68,
                  who_am_i: int = 0x68, accel_factory=None, realtime: bool = False,
                  drain_ms: int = 20, extra_args=(), start_timeout: float = 10.0):
@@ -166,9 +177,8 @@ class Harness:
         self.stderr = ""
         self._proc: subprocess.Popen | None = None
         self._tmp: str | None = None
-        self._q: queue.Queue = queue.Queue()
+        self._q: queue.Queue = queue.Queue(self.QUEUE_CHUNKS)
         self._feeder: threading.Thread | None = None
-        self._feed_error: BaseException | None = None
         self._uart_buf = bytearray()
         self._uart_thread: threading.Thread | None = None
         self._serial = None
@@ -186,7 +196,7 @@ class Harness:
         cmd = [str(HARNESS), "--elf", str(self.elf), "--events", self.events_path,
                "--drain-ms", str(self.drain_ms), "--mpu-addr", hex(self.mpu_addr),
                "--who-am-i", hex(self.who_am_i),
-               "--uart", "pty" if self.uart == "pty" else "tcp:127.0.0.1:0"]
+               "--uart", {"pty": "pty", "tcp": "tcp:127.0.0.1:0"}.get(self.uart, self.uart)]
         if self.eeprom:
             cmd += ["--eeprom", str(self.eeprom)]
         if self.accel_factory is not None:
@@ -208,16 +218,21 @@ class Harness:
             self._proc = subprocess.Popen(self.command(), stdin=subprocess.PIPE,
                                           stdout=subprocess.PIPE, stderr=self._stderr_file,
                                           start_new_session=True)  # Ctrl-C is ours to handle
+            # Even a Harness nobody closes is killed when it is collected or Python exits.
+            self._finalizer = weakref.finalize(self, _kill, self._proc)
             ready, _, _ = select.select([self._proc.stdout], [], [], self.start_timeout)
             line = self._proc.stdout.readline().decode() if ready else ""
             if not line.startswith("uart "):
-                self._proc.wait(timeout=self.start_timeout)
-                self._raise_for_status()
+                try:
+                    self._proc.wait(timeout=1)
+                except subprocess.TimeoutExpired:
+                    pass
+                else:
+                    self._raise_for_status()
                 raise RigError(f"rig-harness did not announce its UART within "
                                f"{self.start_timeout} s; run `{' '.join(self.command())}` by hand")
-            where = line.split(None, 1)[1].strip()
-            self.url = where
-            self._proc.stdin.write(HEADER)
+            self.url = line.split(None, 1)[1].strip()
+            self._q.put(HEADER)
             self._feeder = threading.Thread(target=self._feed, name="rig-sim-stimulus",
                                             daemon=True)
             self._feeder.start()
@@ -231,9 +246,12 @@ class Harness:
         try:
             while (chunk := self._q.get()) is not None:
                 stdin.write(chunk)
+                stdin.flush()  # a record left in the buffer would stall the lockstep
             stdin.close()
-        except (BrokenPipeError, ValueError, OSError) as e:  # harness gone: wait() says why
-            self._feed_error = e
+        except (BrokenPipeError, ValueError, OSError):
+            # The harness has gone (wait() says why): keep draining so senders never block.
+            while self._q.get() is not None:
+                pass
 
     # --- stimulus ------------------------------------------------------------------------------
     def send_samples(self, samples) -> None:
@@ -329,11 +347,9 @@ class Harness:
     def close(self) -> None:
         """Kill the harness if it still runs, reap it, release its port and files."""
         if self._proc is not None:
-            if self._proc.poll() is None:
-                self._proc.kill()
-            self._proc.wait()
-            self._q.put(None)
-            if self._feeder:
+            _kill(self._proc)
+            if self._feeder and self._feeder.is_alive():
+                self._q.put(None)  # it is writing (now failing) or waiting: either way it ends
                 self._feeder.join(timeout=5)
             for f in (self._proc.stdin, self._proc.stdout):
                 try:

@@ -22,17 +22,20 @@ fixed = settings(derandomize=True, database=None, deadline=None, max_examples=12
 SETTLE = 20  # constant samples while the firmware boots and configures the chip (~3 ms)
 
 
-def frames(data: bytes) -> list[tuple[str, bytes]]:
-    """Split the test firmwares' framing: 0x5A, type, len, payload, sum8(type, len, payload)."""
+def frames(data: bytes, cut_ok=False) -> list[tuple[str, bytes]]:
+    """Split the test firmwares' framing: 0x5A, type, len, payload, sum8(type, len, payload).
+    cut_ok: the run ended while the firmware was sending (a backlog), drop the cut frame."""
     out, i = [], 0
     while i + 3 <= len(data):
+        if cut_ok and i + 4 + data[i + 2] > len(data):
+            break
         assert data[i] == 0x5A, f"lost frame sync at byte {i}"
         t, n = data[i + 1], data[i + 2]
         body = data[i + 1 : i + 3 + n]
         assert len(body) == n + 2 and data[i + 3 + n] == sum(body) & 0xFF, "bad frame checksum"
         out.append((chr(t), bytes(data[i + 3 : i + 3 + n])))
         i += 4 + n
-    assert i == len(data), "truncated frame at the end"
+    assert cut_ok or i == len(data), "truncated frame at the end"
     return out
 
 
@@ -44,7 +47,7 @@ def config_cmd(smplrt_div=0, dlpf=1, fs=0, afs=0, int_pin_cfg=0, accel_offs=(0, 
             + struct.pack(">3h3h", *accel_offs, *gyro_offs))
 
 
-def run_mpu(samples, cmd, fw="mpu_raw", **kw):
+def run_mpu(samples, cmd, fw="mpu_raw", cut_ok=False, **kw):
     """Run a test firmware on `samples` with `cmd` sent after sample 0; (harness, frames)."""
     with Harness(fw_elf(fw), **kw) as h:
         h.capture_uart()
@@ -53,7 +56,7 @@ def run_mpu(samples, cmd, fw="mpu_raw", **kw):
         h.send_samples(samples[1:])
         h.end()
         h.wait()
-    return h, frames(h.uart_bytes)
+    return h, frames(h.uart_bytes, cut_ok)
 
 
 def sample_frames(fr):
@@ -140,6 +143,53 @@ def test_polled_and_interrupt_twi_masters(fw):
     assert [p[12] for t, p in fr if t == "A"] == [0]
     assert len(h.events.int_cycles) >= 80 - SETTLE
     assert_counts_match(h, fr, x, 1, 1, 2, 0, *offs)
+
+
+def test_burst_reads_are_one_consistent_sample():
+    """At 8 kHz a new sample latches during every 14-byte read (~170 us on simavr's bus): each
+    read must still return all seven values of one sample (the shadow copy)."""
+    rng = np.random.default_rng(11)
+    x = stimulus(rng, 60, 15.0, 3.0)
+    h, fr = run_mpu(x, config_cmd(0, 0), cut_ok=True)
+    ref = Quantiser(ChipSettings()).push(x[:, :3], x[:, 3:6], x[:, 6])
+    valid = {(*a, t, *g) for a, t, g in zip(ref.accel.tolist(), ref.temp.tolist(),
+                                             ref.gyro.tolist())}
+    _, accel, temp, gyro = sample_frames(fr)
+    got = [(*a, t, *g) for a, t, g in zip(accel.tolist(), temp.tolist(), gyro.tolist())]
+    assert len(got) > 100 and all(v in valid for v in got)
+    assert len(set(got)) >= 60 - SETTLE  # and it did read every stimulus sample
+
+
+def test_pty_uart():
+    with Harness(fw_elf("eeprom_count"), uart="pty") as h:
+        assert h.url.startswith("/dev/pts/")
+        h.capture_uart()
+        h.send_samples(np.zeros((30, 7)))
+        h.end()
+        h.wait()
+    assert frames(h.uart_bytes) == [("B", struct.pack("<I", 1))]
+
+
+def test_realtime_paces_to_the_wall_clock():
+    with Harness(fw_elf("idle"), realtime=True, drain_ms=0) as h:
+        h.capture_uart()
+        t0 = time.monotonic()
+        h.send_samples(np.zeros((300, 7)))
+        h.end()
+        h.wait()
+        wall = time.monotonic() - t0
+    assert 0.29 < wall < 1.0
+
+
+def test_fault_records_are_logged_at_their_sample():
+    with Harness(fw_elf("idle")) as h:
+        h.capture_uart()
+        h.send_samples(np.zeros((5, 7)))
+        h.send_fault(3, 0.25)
+        h.send_samples(np.zeros((5, 7)))
+        h.end()
+        h.wait()
+    assert h.events.faults == [(5 * CYCLES_PER_SAMPLE, 3, 0.25)]
 
 
 def test_identity_factory_offsets_and_address():

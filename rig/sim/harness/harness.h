@@ -38,9 +38,10 @@ void event(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
 void events_close(void);
 
 /* stimulus.c: the RIGS stream on stdin. */
-/* Consumes records up to and including the next sample, applying U/F records on the way.
- * Blocks (servicing the UART) until it arrives. Returns 0 after `E` (no more samples). */
-int stim_next_sample(stim_sample_t *s);
+/* Consumes records up to and including the next sample, applying U/F records on the way at
+ * the sample boundary `at`. Blocks (servicing the UART) until it arrives. Returns 0 after `E`
+ * (no more samples). */
+int stim_next_sample(stim_sample_t *s, uint64_t at);
 /* Reads what stdin has without blocking (timeout_ms 0) or up to timeout_ms; -1 = forever. */
 void stim_poll(int timeout_ms);
 int stim_ended(void); /* `E` seen */

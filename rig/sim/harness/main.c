@@ -147,7 +147,11 @@ static avr_io_t reset_io = { .kind = "rig-reset", .reset = on_reset };
 static void pin_hook(avr_irq_t *irq, uint32_t value, void *p)
 {
 	(void)irq; (void)p;
-	event("pin %llu %u", (unsigned long long)g_avr->cycle, value ? 1 : 0);
+	static unsigned level; /* simavr also notifies writes that leave the pin unchanged */
+	if (!!value == level)
+		return;
+	level = !!value;
+	event("pin %llu %u", (unsigned long long)g_avr->cycle, level);
 }
 
 static void quiet_logger(avr_t *avr, const int level, const char *fmt, va_list ap)

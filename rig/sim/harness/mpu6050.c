@@ -168,7 +168,7 @@ static void latch_sample(avr_cycle_count_t at)
 static void tick(avr_cycle_count_t at)
 {
 	if (at % CYCLES_PER_SAMPLE == 0 && !stim_ended()) {
-		if (stim_next_sample(&m.in)) {
+		if (stim_next_sample(&m.in, at)) {
 			m.have_input = 1;
 			dlpf_step(&m.in);
 		} else {

@@ -101,7 +101,7 @@ static void check_header(void)
 	header_ok = 1;
 }
 
-int stim_next_sample(stim_sample_t *s)
+int stim_next_sample(stim_sample_t *s, uint64_t at)
 {
 	if (!header_ok)
 		check_header();
@@ -125,7 +125,7 @@ int stim_next_sample(stim_sample_t *s)
 			const uint8_t *p = need(10);
 			double v;
 			memcpy(&v, p + 2, 8);
-			event("fault %llu %u %.17g", (unsigned long long)g_avr->cycle, p[1], v);
+			event("fault %llu %u %.17g", (unsigned long long)at, p[1], v);
 			take(10);
 			break;
 		}

@@ -12,6 +12,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/ioctl.h>
 #include <sys/socket.h>
 #include <termios.h>
 #include <unistd.h>
@@ -250,6 +251,16 @@ void uart_flush_all(void)
 
 void uart_close(void)
 {
+	/* Closing a pty master discards what its reader has not read yet: give it a moment
+	 * (first for the kernel to move the last write into the slave's queue). */
+	if (pty_slave >= 0)
+		usleep(20000);
+	for (int i = 0; pty_slave >= 0 && i < 100; i++) {
+		int pending = 0;
+		if (ioctl(pty_slave, TIOCINQ, &pending) < 0 || !pending)
+			break;
+		usleep(10000);
+	}
 	if (client_fd >= 0) {
 		if (mode == MODE_TCP)
 			shutdown(client_fd, SHUT_WR);
