@@ -22,6 +22,8 @@
 
 #include <stdint.h>
 #include "ins_cal.h"
+#include "ins_noise.h"
+#include "ins_att.h"
 
 typedef enum { INS_PIPELINE_DEFAULT = 0, INS_PIPELINE_SEED = 1 } ins_pipeline_t;
 
@@ -37,8 +39,6 @@ typedef enum {
     INS_DRIFT_SLOWPASS = 1, /* thesis eq. 3.10-3.11 between the integration steps */
     INS_DRIFT_ZUPT = 2      /* stillness -> zero velocity, linear velocity-drift removal */
 } ins_drift_t;
-
-#define INS_SMA_MAX 16
 
 typedef struct {
     uint8_t pipeline;        /* ins_pipeline_t */
@@ -76,71 +76,66 @@ typedef struct {
     float roll;        /* rad, convention above */
     float pitch;       /* rad */
     uint8_t still;     /* stillness detector holds the unit still */
+    int32_t acc[3];    /* calibrated filtered acceleration, 1 g = 2^20 */
+    int32_t grav[3];   /* estimated unit gravity in sensor axes, Q30 */
 } ins_output_t;
 
-/* Fixed-point state of the default pipeline. Units are documented in ins.c. */
+/* Fixed-point state of the default pipeline. Units: accel 1 g = 2^20, rate 2^-rate_k rad
+ * per sample, velocity sums in (accel unit) * dt/2, position sums in (velocity unit) * dt/2. */
 typedef struct {
-    int32_t mat_a[9];        /* accel correction, counts(Q4) -> internal accel units */
-    int32_t mat_w[9];        /* gyro correction, counts(Q4) -> internal rate units */
-    int32_t off_a[3];        /* residual term of the accel correction, internal units */
+    int16_t mat_a[9];        /* accel correction, filter output -> accel units, Q(acc_q) */
+    int16_t mat_w[9];        /* gyro correction, counts -> rate units, Q14 */
+    int32_t off_a[3];        /* residual terms of the corrections */
     int32_t off_w[3];
-    int32_t acc[3];          /* calibrated filtered accel, internal units (1 g = 2^20) */
-    int32_t rate[3];         /* calibrated rate minus bias estimate, internal rate units */
-    int32_t grav[3];         /* estimated unit gravity, Q30 */
-    int32_t bias[3];         /* gyro bias estimate, internal rate units << 8 */
-    int32_t free_prev[3];    /* previous free acceleration, internal accel units */
-    int32_t vsum[3];         /* velocity accumulator (trapezoid sums of free accel) */
+    int32_t acc[3];          /* calibrated filtered accel */
+    int32_t rate[3];         /* calibrated rate (bias not removed) */
+    int32_t rate_free[3];    /* rate minus the bias estimate */
+    ins_att_t att;
+    int32_t free_prev[3];    /* previous free acceleration */
+    int32_t vsum[3];         /* velocity: trapezoid sums of free acceleration */
     int32_t vsum_prev[3];
-    int64_t psum[3];         /* position accumulator (trapezoid sums of vsum) */
-    int32_t lp_free[3];      /* low-passed free acceleration (stillness) */
-    int32_t lp_rate[3];      /* low-passed rate (stillness) */
-    int32_t move_vsum[3];    /* velocity accumulator at the first quiet sample of a still run */
+    int64_t psum[3];         /* position: trapezoid sums of vsum */
+    int32_t lp_free[3];      /* low-passed free acceleration and rate (stillness) */
+    int32_t lp_rate[3];
+    int32_t move_vsum[3];    /* vsum and psum at the first quiet sample of a quiet run */
     int64_t move_psum[3];
-    uint32_t move_start;     /* sample index where the current move started */
-    uint32_t quiet_start;    /* sample index of the first quiet sample of the current run */
-    uint32_t n;              /* samples processed */
+    uint32_t n;              /* samples integrated */
+    uint32_t move_start;     /* sample where the current move started */
+    uint32_t quiet_start;    /* first sample of the current quiet run */
     uint16_t quiet_count;
-    int16_t k_att0;          /* attitude gains, Q15 / internal units */
-    int16_t k_att1;
-    int16_t still_acc;       /* thresholds, internal units */
-    int16_t still_rate;
-    uint8_t pos_shift;       /* psum >> pos_shift = um */
-    int16_t vel_mul;         /* vel = (vsum >> 14) * vel_mul >> 15 */
+    int32_t still_acc;       /* stillness thresholds, internal units */
+    int32_t still_rate;
+    uint16_t vel_mul;        /* vel = ((vsum * vel_mul) >> 16) >> vel_shift */
+    uint16_t pos_mul;        /* pos = (((psum >> pos_shift) * pos_mul) >> 16) */
+    uint8_t vel_shift;
+    uint8_t pos_shift;
+    uint8_t acc_q;           /* fraction bits of mat_a */
+    uint8_t acc_f_shift;     /* acc >> acc_f_shift = counts */
+    uint8_t started;
 } ins_fix_t;
 
-/* Float state of the seed pipeline. */
+/* Float state of the seed pipeline (the thesis). */
 typedef struct {
-    float acc[3];            /* filtered accel, g */
+    float acc[3];            /* filtered accel, counts */
+    float kx[3];             /* its 1-D Kalman estimates */
+    float kp[3];
     float angle[2];          /* TKJ roll, pitch (rad) */
     float bias[2];
     float p[2][2][2];        /* TKJ covariance per axis */
-    float lin_prev[3];       /* previous free acceleration, m/s^2 */
+    float free_prev[3];      /* previous drift-removed free acceleration, m/s^2 */
     float vel[3];            /* m/s */
-    float vel_prev[3];
+    float vel_prev[3];       /* previous drift-removed velocity */
     float pos[3];            /* m */
-    float slow_a[3];         /* slow-pass states of eq. 3.10 */
+    float slow_a[3];         /* eq. 3.10 drift states and previous inputs */
     float slow_v[3];
-    float acc_prev_in[3];    /* x_{n-1} of eq. 3.10 */
-    float vel_prev_in[3];
+    float in_prev_a[3];
+    float in_prev_v[3];
 } ins_flt_t;
-
-/* State of the accel noise filter (both pipelines; counts domain, before calibration). */
-typedef struct {
-    int16_t ring[3][INS_SMA_MAX];  /* SMA window */
-    int32_t sum[3];
-    uint8_t idx;
-    uint16_t recip;          /* 65536 / sma_n, rounded */
-    int32_t x[3];            /* Kalman/noise filter estimate, counts Q8 */
-    int32_t gain;            /* current 1-D Kalman gain, Q16 (shared by the three axes) */
-    float p;                 /* 1-D Kalman error covariance while the gain still changes */
-    uint8_t gain_settled;
-    uint8_t started;
-} ins_noise_t;
 
 typedef struct {
     ins_config_t cfg;
     ins_noise_t nf;
-    int32_t acc_q4[3];       /* filter stage output: filtered counts, Q4 */
+    int32_t acc_x[3];        /* filter stage output: filtered counts * nf.scale */
     union {                  /* only the configured pipeline's state exists: SRAM is 2 KB */
         ins_fix_t fx;
         ins_flt_t fl;

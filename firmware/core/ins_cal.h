@@ -32,6 +32,10 @@ typedef struct {
 
 void ins_cal_result_default(ins_cal_result_t *r);
 
+/* Sensitivities: counts per g for 2/4/8/16 g, counts per deg/s for 250..2000 deg/s. */
+uint16_t ins_acc_lsb_per_g(uint8_t fs_g);
+float ins_gyro_lsb_per_dps(uint16_t fs_dps);
+
 /* Procedures. Values match RIG_CAL_STATUS.mode. */
 typedef enum {
     INS_CAL_MODE_DEFAULT = 0, /* <= 2 iterations, <= 3 s still data, registers + residual */
@@ -75,16 +79,20 @@ typedef struct {
     ins_cal_status_t status;
     ins_cal_result_t result;
     /* accumulation of the current iteration */
-    int32_t acc_sum[3];
+    int32_t acc_sum[3];      /* accel z relative to 1 g */
     int32_t gyro_sum[3];
-    int16_t first_acc[3];    /* reference for motion detection */
-    uint16_t discard;        /* samples still to skip after a register write */
+    int16_t ref_acc[3];      /* motion reference: mean of the first samples */
+    int16_t ref_gyro[3];
+    float mean1_a[3];        /* default mode: iteration 1's means and the register change */
+    float mean1_g[3];
+    float shift_a[3];        /* counts */
+    float shift_g[3];
+    uint16_t n1;
+    uint16_t discard;        /* samples still to skip (settling, after a register write) */
     uint16_t count;
-    uint16_t n_avg;          /* samples averaged per iteration */
+    uint16_t n_avg;          /* samples averaged in this iteration */
     uint8_t max_iter;
-    uint8_t acc_shift;       /* counts -> +-2 g counts is << acc_shift */
-    uint8_t gyro_shift;      /* counts -> +-250 dps counts is << gyro_shift */
-    int16_t move_acc;        /* |sample - first| beyond this (counts) means moved */
+    int16_t move_acc;        /* |sample - reference| beyond this (counts) means moved */
     int16_t move_gyro;
 } ins_cal_t;
 

@@ -1,0 +1,98 @@
+/* ins_noise.c - see ins_noise.h. */
+#include "ins_noise.h"
+#include "ins.h"
+
+#define ONE_Q2 (1L << INS_NOISE_Q)
+
+float ins_kalman1_gain(float *p, float q, float r)
+{
+    float pp = *p + q;          /* eq. 3.2 */
+    float k = pp / (pp + r);    /* eq. 3.3 */
+    *p = (1.0f - k) * pp;       /* eq. 3.6 */
+    return k;
+}
+
+void ins_noise_init(ins_noise_t *f, uint8_t kind, uint8_t sma_n, float q, float r,
+                    int16_t big, int16_t small, float npl)
+{
+    uint8_t *b = (uint8_t *)f;
+    for (uint16_t i = 0; i < sizeof(*f); i++)
+        b[i] = 0;
+    f->kind = kind;
+    f->n = sma_n < 1 ? 1 : sma_n > INS_SMA_MAX ? INS_SMA_MAX : sma_n;
+    f->scale = kind == INS_FILTER_SMA ? f->n : (uint8_t)ONE_Q2;
+    f->q = q;
+    f->r = r;
+    f->p = 1.0f;                /* the thesis starts from P = 1 */
+    f->big = (int16_t)(big * ONE_Q2);
+    f->small = (int16_t)(small * ONE_Q2);
+    f->npl = (uint16_t)(npl * 65536.0f + 0.5f);
+}
+
+/* Gain sequence: a float step per sample (shared by the axes) until the Q12 gain stops
+ * changing, then nothing: the steady state costs no arithmetic at all. */
+static void kalman_gain_advance(ins_noise_t *f)
+{
+    if (f->gain_settled)
+        return;
+    int16_t g = (int16_t)(ins_kalman1_gain(&f->p, f->q, f->r) * 4096.0f + 0.5f);
+    if (g == f->gain)
+        f->gain_settled = 1;
+    f->gain = g;
+}
+
+void ins_noise_step(ins_noise_t *f, const int16_t in[3], int32_t out[3])
+{
+    if (!f->started) {
+        /* start from the first sample: no start-up transient to integrate */
+        for (uint8_t i = 0; i < 3; i++) {
+            f->x[i] = (int32_t)in[i] * ONE_Q2;
+            f->sum[i] = 0;
+            for (uint8_t j = 0; j < f->n; j++) {
+                f->ring[i][j] = in[i];
+                f->sum[i] += in[i];
+            }
+        }
+        f->started = 1;
+    }
+    switch (f->kind) {
+    case INS_FILTER_SMA: {
+        uint8_t j = f->idx;
+        for (uint8_t i = 0; i < 3; i++) {
+            f->sum[i] += (int32_t)in[i] - f->ring[i][j];
+            f->ring[i][j] = in[i];
+            out[i] = f->sum[i];
+        }
+        f->idx = (uint8_t)(j + 1 == f->n ? 0 : j + 1);
+        break;
+    }
+    case INS_FILTER_KALMAN:
+        kalman_gain_advance(f);
+        for (uint8_t i = 0; i < 3; i++) {
+            int32_t d = (int32_t)in[i] * ONE_Q2 - f->x[i];   /* eq. 3.4 innovation */
+            f->x[i] += (d * f->gain + 2048) >> 12;          /* |d| < 2^18: no overflow */
+            out[i] = f->x[i];
+        }
+        break;
+    case INS_FILTER_NOISE:
+        /* the evident intent of the thesis's pseudo-code: a large jump is a real change and
+         * passes, a medium one is averaged with the previous output, a small one is noise
+         * and is low-passed with NPL */
+        for (uint8_t i = 0; i < 3; i++) {
+            int32_t d = (int32_t)in[i] * ONE_Q2 - f->x[i];
+            int32_t ad = d < 0 ? -d : d;
+            if (ad > f->big)
+                f->x[i] += d;
+            else if (ad > f->small)
+                f->x[i] += d / 2;
+            else
+                f->x[i] += (d * (int32_t)f->npl + 32768) >> 16;
+            out[i] = f->x[i];
+        }
+        break;
+    default:
+        for (uint8_t i = 0; i < 3; i++)
+            out[i] = (int32_t)in[i] * ONE_Q2;
+        break;
+    }
+}
