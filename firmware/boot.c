@@ -1,0 +1,51 @@
+#include "boot.h"
+
+#include "config.h"
+#include "mav.h"
+#include "sensor.h"
+#include "uart.h"
+
+#include <avr/interrupt.h>
+#include <avr/wdt.h>
+
+uint8_t boot_reset_cause __attribute__((section(".noinit")));
+uint16_t boot_count;
+uint8_t boot_eeprom_state;
+uint16_t boot_stack_free;
+
+/* Before anything else: a watchdog reset leaves the watchdog running at 15 ms, so it must go
+ * off here. Optiboot clears MCUSR itself and passes the old value in r2. */
+void boot_early(void) __attribute__((naked, used, section(".init3")));
+void boot_early(void)
+{
+	uint8_t cause = MCUSR, r2;
+	__asm__ volatile("mov %0, r2" : "=r"(r2));
+	MCUSR = 0;
+	wdt_disable();
+	boot_reset_cause = cause ? cause : r2;
+}
+
+void boot_send_info(void)
+{
+	mavlink_rig_boot_info_t p = {
+		.fw_hash = RIG_FW_HASH,
+		.dialect_hash = RIG_DIALECT_HASH,
+		.boot_count = boot_count,
+		.rate_hz = config_ins.rate_hz,
+		.stack_free = boot_stack_free,
+		.reset_cause = boot_reset_cause,
+		.who_am_i = sensor_who_am_i(),
+		.eeprom_state = boot_eeprom_state,
+	};
+	MAV_SEND(RIG_BOOT_INFO, &p);
+}
+
+void boot_reboot(void)
+{
+	while (!uart_tx_idle())
+		;
+	cli();
+	wdt_enable(WDTO_15MS);
+	for (;;)
+		;
+}

@@ -1,0 +1,111 @@
+#include "cal.h"
+
+#include "config.h"
+#include "mav.h"
+#include "sample.h"
+#include "sensor.h"
+
+#include <string.h>
+
+static ins_cal_t cal;
+static bool cal_on;
+static ins_cal_event_t cal_ev;        /* last event the sample path saw, for cal_poll() */
+static bool cal_ev_new;
+static uint8_t cal_sys, cal_comp;
+static int16_t cal_prev[6];           /* registers before the start, restored on failure */
+
+bool cal_running(void)
+{
+	return cal_on;
+}
+
+static void cal_offsets_to_chip(const int16_t acc[3], const int16_t gyro[3])
+{
+	memcpy(config_ins.cal.acc_offset, acc, 3 * sizeof(int16_t));
+	memcpy(config_ins.cal.gyro_offset, gyro, 3 * sizeof(int16_t));
+	sensor_write_offsets();
+}
+
+bool cal_start(uint8_t sys, uint8_t comp)
+{
+	if (cal_on)
+		return false;
+	memcpy(cal_prev, config_ins.cal.acc_offset, 3 * sizeof(int16_t));
+	memcpy(cal_prev + 3, config_ins.cal.gyro_offset, 3 * sizeof(int16_t));
+	ins_cal_start(&cal, (ins_cal_mode_t)config_fw.cal_mode, config_ins.cal.acc_offset,
+		      config_ins.cal.gyro_offset, config_ins.acc_fs_g, config_ins.gyro_fs_dps);
+	cal_sys = sys;
+	cal_comp = comp;
+	cal_ev_new = false;
+	cal_on = true;
+	mav_command_ack(MAV_CMD_PREFLIGHT_CALIBRATION, MAV_RESULT_IN_PROGRESS, 0, sys, comp);
+	return true;
+}
+
+void cal_cancel(void)
+{
+	if (!cal_on)
+		return;
+	cal_on = false;
+	cal_offsets_to_chip(cal_prev, cal_prev + 3);
+}
+
+void cal_feed(const ins_raw_t *raw)
+{
+	/* One event per sample at most; the main loop handles it before the next sample. */
+	ins_cal_event_t ev = ins_cal_feed(&cal, raw);
+	if (ev != INS_CAL_EV_RUNNING) {
+		cal_ev = ev;
+		cal_ev_new = true;
+	}
+}
+
+static void cal_send_status(void)
+{
+	const ins_cal_status_t *st = &cal.status;
+	mavlink_rig_cal_status_t p;
+	p.samples = st->samples;
+	memcpy(p.acc_mean, st->acc_mean, sizeof p.acc_mean);
+	memcpy(p.gyro_mean, st->gyro_mean, sizeof p.gyro_mean);
+	memcpy(p.acc_residual, st->acc_residual, sizeof p.acc_residual);
+	memcpy(p.gyro_residual, st->gyro_residual, sizeof p.gyro_residual);
+	memcpy(p.acc_offset, st->acc_offset, sizeof p.acc_offset);
+	memcpy(p.gyro_offset, st->gyro_offset, sizeof p.gyro_offset);
+	p.state = st->state;
+	p.mode = st->mode;
+	p.iteration = st->iteration;
+	p.ready = st->ready;
+	MAV_SEND(RIG_CAL_STATUS, &p);
+}
+
+void cal_poll(void)
+{
+	if (!cal_on || !cal_ev_new)
+		return;
+	cal_ev_new = false;
+	switch (cal_ev) {
+	case INS_CAL_EV_ITERATION_DONE:
+		cal_offsets_to_chip(cal.status.acc_offset, cal.status.gyro_offset);
+		cal_send_status();
+		return;
+	case INS_CAL_EV_CONVERGED:
+		config_ins.cal = cal.result;
+		cal_offsets_to_chip(cal.result.acc_offset, cal.result.gyro_offset);
+		sample_restart();   /* the core starts over with the new calibration */
+		cal_on = false;
+		cal_send_status();
+		mav_command_ack(MAV_CMD_PREFLIGHT_CALIBRATION, MAV_RESULT_ACCEPTED, 100, cal_sys,
+				cal_comp);
+		return;
+	default:   /* failed: moved or no convergence */
+		cal_cancel();
+		cal_send_status();
+		mav_statustext_P(MAV_SEVERITY_WARNING,
+				 cal_ev == INS_CAL_EV_FAILED_MOVED ?
+					 PSTR("calibration failed: the unit moved") :
+					 PSTR("calibration failed: no convergence"));
+		mav_command_ack(MAV_CMD_PREFLIGHT_CALIBRATION, MAV_RESULT_FAILED, 0, cal_sys,
+				cal_comp);
+		return;
+	}
+}

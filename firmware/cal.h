@@ -1,0 +1,21 @@
+/* MAV_CMD_PREFLIGHT_CALIBRATION: drives the core's calibration (ins_cal) with the samples of
+ * the active source and puts its offsets into the chip's registers. */
+#ifndef CAL_H
+#define CAL_H
+
+#include "ins_cal.h"
+
+#include <stdbool.h>
+#include <stdint.h>
+
+/* Start with CAL_MODE; the final COMMAND_ACK goes to sys/comp. False if one is running. */
+bool cal_start(uint8_t sys, uint8_t comp);
+/* Stop a running calibration and restore the registers it started from. */
+void cal_cancel(void);
+bool cal_running(void);
+/* Sample path: one sample's counts. Only bookkeeping here; bus writes wait for cal_poll(). */
+void cal_feed(const ins_raw_t *raw);
+/* Main loop, between samples: register writes, RIG_CAL_STATUS, COMMAND_ACK. */
+void cal_poll(void);
+
+#endif

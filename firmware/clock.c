@@ -1,0 +1,93 @@
+#include "clock.h"
+
+#include <avr/interrupt.h>
+#include <avr/sleep.h>
+#include <util/atomic.h>
+
+volatile uint8_t clock_tick;
+volatile uint8_t clock_asleep;
+volatile uint16_t clock_woke;
+static uint32_t clock_idle;
+static volatile uint16_t clock_ovf;     /* upper word of the cycle counter */
+static volatile uint32_t clock_ms_ovf;  /* whole ms at the last overflow */
+static volatile uint16_t clock_frac;    /* cycles beyond clock_ms_ovf */
+
+#define CLOCK_OVF_FRAC ((uint16_t)(65536UL - 4 * CLOCK_CYCLES_PER_MS))   /* 65536 = 4 ms + this */
+
+void clock_init(void)
+{
+	TCCR1A = 0;
+	TCCR1B = _BV(CS10);   /* normal mode, clk/1: one count per CPU cycle */
+	TIMSK1 = _BV(TOIE1);
+	set_sleep_mode(SLEEP_MODE_IDLE);
+}
+
+ISR(TIMER1_OVF_vect)
+{
+	CLOCK_WAKE();
+	uint16_t f = clock_frac + CLOCK_OVF_FRAC;
+	uint32_t ms = clock_ms_ovf + 4;
+	if (f >= CLOCK_CYCLES_PER_MS) {
+		f -= CLOCK_CYCLES_PER_MS;
+		ms++;
+	}
+	clock_frac = f;
+	clock_ms_ovf = ms;
+	clock_ovf++;
+	clock_tick++;
+}
+
+/* Both readers fold in an overflow that is pending but not yet served (TCNT1 then reads
+ * small). */
+uint32_t clock_cycles(void)
+{
+	uint16_t t, o;
+	ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+		t = TCNT1;
+		o = clock_ovf;
+		if ((TIFR1 & _BV(TOV1)) && t < 0x8000)
+			o++;
+	}
+	return ((uint32_t)o << 16) | t;
+}
+
+uint32_t clock_ms(void)
+{
+	uint16_t t, f;
+	uint32_t m;
+	ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+		t = TCNT1;
+		m = clock_ms_ovf;
+		f = clock_frac;
+		if ((TIFR1 & _BV(TOV1)) && t < 0x8000) {
+			f += CLOCK_OVF_FRAC;
+			m += 4;
+		}
+	}
+	return m + ((uint32_t)f + t) / CLOCK_CYCLES_PER_MS;
+}
+
+void clock_sleep(void)
+{
+	uint16_t t0 = TCNT1;
+	clock_asleep = 1;
+	sleep_enable();
+	sei();
+	sleep_cpu();
+	sleep_disable();
+	/* The waking ISR has run and stamped clock_woke. Sleeps never outlast an overflow. */
+	cli();
+	uint16_t t1 = clock_asleep ? TCNT1 : clock_woke;
+	clock_asleep = 0;
+	clock_idle += (uint16_t)(t1 - t0);
+	sei();
+}
+
+uint32_t clock_take_idle(void)
+{
+	cli();
+	uint32_t n = clock_idle;
+	clock_idle = 0;
+	sei();
+	return n;
+}

@@ -1,0 +1,31 @@
+#include "config.h"
+
+#include "uart.h"
+
+struct config_fw config_fw;
+
+void config_default(void)
+{
+	ins_config_default(&config_ins);
+	config_fw.baud = UART_BAUD_DEFAULT;
+	config_fw.stuck_n = 500;
+	config_fw.dlpf_cfg = 3;   /* 44 Hz: the thesis's setting */
+	config_fw.tlm_div = 1;
+	config_fw.cal_mode = INS_CAL_MODE_DEFAULT;
+}
+
+static uint8_t config_log2(uint16_t v)
+{
+	uint8_t n = 0;
+	while (v >>= 1)
+		n++;
+	return n;
+}
+
+void config_chip(struct mpu_config *c)
+{
+	c->rate_hz = config_ins.rate_hz;
+	c->dlpf_cfg = config_fw.dlpf_cfg;
+	c->afs_sel = (uint8_t)(config_log2(config_ins.acc_fs_g) - 1);        /* 2 g -> 0 */
+	c->fs_sel = (uint8_t)(config_log2(config_ins.gyro_fs_dps / 125) - 1); /* 250 -> 0 */
+}

@@ -1,0 +1,29 @@
+/* The live configuration: the estimation core's ins_config_t plus the platform's own settings.
+ * Parameters (param.c) and the EEPROM record (store.c) read and write these. */
+#ifndef CONFIG_H
+#define CONFIG_H
+
+#include "ins.h"
+#include "mpu6050.h"
+
+#include <stdint.h>
+
+struct config_fw {
+	uint32_t baud;       /* BAUD: 1000000 or 115200 */
+	uint16_t stuck_n;    /* STUCK_N: identical samples in a row that make a stuck-data fault */
+	uint8_t dlpf_cfg;    /* DLPF_CFG: MPU6050 CONFIG.DLPF_CFG, 0..6 */
+	uint8_t tlm_div;     /* TLM_DIV: one RIG_SAMPLE every tlm_div samples */
+	uint8_t cal_mode;    /* CAL_MODE: ins_cal_mode_t used by MAV_CMD_PREFLIGHT_CALIBRATION */
+};
+
+/* Rate, ranges and everything the core uses: the core keeps its configuration inside its
+ * state, and that copy is the live one (no second copy in 2 KB of SRAM). */
+extern ins_t sample_ins;
+#define config_ins (sample_ins.cfg)
+extern struct config_fw config_fw;
+
+void config_default(void);
+/* The chip settings that follow from the configuration. */
+void config_chip(struct mpu_config *c);
+
+#endif

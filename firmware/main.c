@@ -1,0 +1,82 @@
+/* rig firmware: MPU6050 -> estimation core -> MAVLink, on an ATmega328P at 16 MHz.
+ * One loop: serve the sensor first, then the link, then the slow periodic messages; sleep
+ * whenever nothing is pending so that an emulator runs as fast as the firmware is lean. */
+#include "board.h"
+#include "boot.h"
+#include "cal.h"
+#include "clock.h"
+#include "cmd.h"
+#include "config.h"
+#include "mav.h"
+#include "param.h"
+#include "sample.h"
+#include "sensor.h"
+#include "stack.h"
+#include "store.h"
+#include "twi.h"
+#include "uart.h"
+
+#include <avr/interrupt.h>
+#include <avr/wdt.h>
+
+static uint32_t main_next_hb, main_next_timing;
+
+static void main_periodic(void)
+{
+	uint32_t now = clock_ms();
+	if ((int32_t)(now - main_next_hb) >= 0) {
+		main_next_hb += 1000;
+		bool bad = sample_source() == RIG_SOURCE_SENSOR && sensor_fault() != SENSOR_FAULT_NONE;
+		mav_heartbeat(bad ? MAV_STATE_CRITICAL : MAV_STATE_ACTIVE);
+	}
+	if ((int32_t)(now - main_next_timing) >= 0) {
+		main_next_timing += 1000;
+		sample_send_timing();
+		uint16_t drops = mav_take_drops();
+		if (drops)
+			mav_statustext_P(MAV_SEVERITY_WARNING, PSTR("link full: %u frames dropped"),
+					 drops);
+	}
+}
+
+int main(void)
+{
+	BOARD_DBG_DDR |= _BV(BOARD_DBG_BIT);
+	clock_init();
+	config_default();
+	boot_eeprom_state = store_load();
+	boot_count = store_count_boot();
+	uart_init(config_fw.baud);
+	sei();
+	sensor_init(boot_eeprom_state == STORE_LOADED);
+	sample_restart();
+	sensor_listen(true);
+	boot_stack_free = stack_free();
+	boot_send_info();
+	main_next_hb = main_next_timing = clock_ms();
+	wdt_enable(WDTO_500MS);
+
+	for (;;) {
+		struct mpu_sample s;
+		uint16_t t_drdy, t_read;
+		bool overrun;
+		wdt_reset();
+		if (sensor_poll(&s, &t_drdy, &t_read, &overrun)) {
+			sample_process(&s, t_drdy, t_read, sample_count(),
+				       overrun ? RIG_SAMPLE_OVERRUN : 0);
+			continue;
+		}
+		/* While a read is in flight the bus is taken: handlers may reconfigure the chip. */
+		if (!sensor_reading()) {
+			mav_poll();
+			cal_poll();
+			cmd_poll();
+			param_poll();
+			main_periodic();
+		}
+		cli();
+		if (!sensor_pending_work() && (sensor_reading() || !uart_rx_ready()))
+			clock_sleep();
+		sei();
+	}
+}

@@ -1,0 +1,182 @@
+#include "mpu6050.h"
+
+#include "clock.h"
+#include "twi.h"
+
+#include <avr/interrupt.h>
+#include <util/delay.h>
+
+static uint8_t mpu_addr = MPU6050_ADDR;
+
+static enum mpu_err mpu_err_of(enum twi_state st)
+{
+	switch (st) {
+	case TWI_IDLE:
+		return MPU_OK;
+	case TWI_ERR_NACK:
+		return MPU_ERR_NACK;
+	default:
+		return MPU_ERR_BUS;
+	}
+}
+
+int8_t mpu_read_poll(uint8_t started)
+{
+	enum twi_state st = twi_state();
+	if (st != TWI_BUSY)
+		return (int8_t)mpu_err_of(st);
+	if ((uint8_t)(clock_tick - started) < 2)
+		return -1;
+	twi_recover();
+	return MPU_ERR_TIMEOUT;
+}
+
+/* Configuration-path transfer: sleeps until the TWI interrupt ends it (Timer1 overflows wake
+ * the CPU every 4 ms for the timeout). */
+static enum mpu_err mpu_xfer(uint8_t reg, uint8_t *buf, uint8_t n, bool read)
+{
+	uint8_t t0 = clock_tick;
+	int8_t r;
+	twi_start(mpu_addr, reg, buf, n, read);
+	while ((r = mpu_read_poll(t0)) < 0) {
+		cli();
+		if (twi_state() == TWI_BUSY)
+			clock_sleep();
+		sei();
+	}
+	return (enum mpu_err)r;
+}
+
+static enum mpu_err mpu_write_reg(uint8_t reg, uint8_t val)
+{
+	return mpu_xfer(reg, &val, 1, false);
+}
+
+enum mpu_err mpu_probe(uint8_t *who)
+{
+	enum mpu_err e = MPU_ERR_NACK;
+	*who = 0;
+	for (uint8_t i = 0; i < 2 && e != MPU_OK; i++) {
+		mpu_addr = i ? MPU6050_ADDR_ALT : MPU6050_ADDR;
+		e = mpu_xfer(MPU6050_REG_WHO_AM_I, who, 1, true);
+	}
+	if (e != MPU_OK)
+		return e;
+	/* WHO_AM_I holds AD0-independent bits 6:1 = 0x34, i.e. 0x68 on a genuine part. */
+	return *who == MPU6050_WHO_AM_I_VALUE ? MPU_OK : MPU_ERR_ID;
+}
+
+enum mpu_err mpu_reset(void)
+{
+	enum mpu_err e = mpu_write_reg(MPU6050_REG_PWR_MGMT_1, MPU6050_PWR_MGMT_1_DEVICE_RESET);
+	if (e == MPU_OK)
+		_delay_ms(MPU6050_RESET_MS);
+	return e;
+}
+
+enum mpu_err mpu_configure(const struct mpu_config *cfg)
+{
+	/* Gyro output is 8 kHz with the DLPF off (0 or 7), else 1 kHz. */
+	uint16_t gyro_hz = (cfg->dlpf_cfg == 0 || cfg->dlpf_cfg == 7) ? 8000 : 1000;
+	const uint8_t seq[][2] = {
+		{ MPU6050_REG_PWR_MGMT_1, MPU6050_PWR_MGMT_1_CLKSEL_PLL_XGYRO },  /* wake, PLL */
+		{ MPU6050_REG_INT_ENABLE, 0 },   /* quiet while the rate changes */
+		{ MPU6050_REG_SMPLRT_DIV, (uint8_t)(gyro_hz / cfg->rate_hz - 1) },
+		{ MPU6050_REG_CONFIG, MPU6050_CONFIG_DLPF_CFG(cfg->dlpf_cfg) },
+		{ MPU6050_REG_GYRO_CONFIG, MPU6050_GYRO_CONFIG_FS_SEL(cfg->fs_sel) },
+		{ MPU6050_REG_ACCEL_CONFIG, MPU6050_ACCEL_CONFIG_AFS_SEL(cfg->afs_sel) },
+		{ MPU6050_REG_INT_PIN_CFG, MPU6050_INT_PIN_CFG_INT_RD_CLEAR },
+		{ MPU6050_REG_INT_ENABLE, MPU6050_INT_ENABLE_DATA_RDY_EN },
+	};
+	for (uint8_t i = 0; i < sizeof seq / sizeof seq[0]; i++) {
+		enum mpu_err e = mpu_write_reg(seq[i][0], seq[i][1]);
+		if (e != MPU_OK)
+			return e;
+	}
+	return MPU_OK;
+}
+
+/* Offsets live in two register blocks (accel at 0x06, gyro at 0x13), 3 big-endian words each. */
+static enum mpu_err mpu_offs_block(uint8_t reg, uint8_t b[6], bool read)
+{
+	return mpu_xfer(reg, b, 6, read);
+}
+
+enum mpu_err mpu_read_offsets(int16_t off[MPU6050_N_OFFS])
+{
+	uint8_t b[6];
+	for (uint8_t blk = 0; blk < 2; blk++) {
+		enum mpu_err e = mpu_offs_block(blk ? MPU6050_REG_XG_OFFS_USRH : MPU6050_REG_XA_OFFS_H,
+						b, true);
+		if (e != MPU_OK)
+			return e;
+		for (uint8_t i = 0; i < 3; i++)
+			off[blk * 3 + i] = (int16_t)((uint16_t)b[2 * i] << 8 | b[2 * i + 1]);
+	}
+	return MPU_OK;
+}
+
+enum mpu_err mpu_write_offsets(const int16_t off[MPU6050_N_OFFS])
+{
+	uint8_t b[6];
+	/* Accel bit 0 is reserved: keep what the chip has there. */
+	enum mpu_err e = mpu_offs_block(MPU6050_REG_XA_OFFS_H, b, true);
+	for (uint8_t blk = 0; blk < 2 && e == MPU_OK; blk++) {
+		for (uint8_t i = 0; i < 3; i++) {
+			uint16_t v = (uint16_t)off[blk * 3 + i];
+			if (!blk)
+				v = (v & 0xFFFE) | (b[2 * i + 1] & 1);
+			b[2 * i] = (uint8_t)(v >> 8);
+			b[2 * i + 1] = (uint8_t)v;
+		}
+		e = mpu_offs_block(blk ? MPU6050_REG_XG_OFFS_USRH : MPU6050_REG_XA_OFFS_H, b, false);
+	}
+	return e;
+}
+
+void mpu_read_start(uint8_t buf[MPU6050_DATA_LEN])
+{
+	twi_start(mpu_addr, MPU6050_REG_ACCEL_XOUT_H, buf, MPU6050_DATA_LEN, true);
+}
+
+void mpu_decode(const uint8_t buf[MPU6050_DATA_LEN], struct mpu_sample *s)
+{
+	int16_t *w = s->acc;   /* acc[3], temp, gyro[3] are laid out as on the wire */
+	for (uint8_t i = 0; i < MPU6050_DATA_LEN / 2; i++)
+		w[i] = (int16_t)((uint16_t)buf[2 * i] << 8 | buf[2 * i + 1]);
+}
+
+uint16_t mpu_accel_lsb_per_g(uint8_t afs_sel)
+{
+	return (uint16_t)(16384u >> afs_sel);
+}
+
+uint16_t mpu_gyro_lsb_per_dps_x10(uint8_t fs_sel)
+{
+	static const uint16_t lsb[4] = { 1310, 655, 328, 164 };
+	return lsb[fs_sel & 3];
+}
+
+static int16_t mpu_sat(int32_t v)
+{
+	return v > INT16_MAX ? INT16_MAX : v < INT16_MIN ? INT16_MIN : (int16_t)v;
+}
+
+void mpu_apply_offsets(struct mpu_sample *s, const int16_t reg[MPU6050_N_OFFS],
+		       const int16_t base[MPU6050_N_OFFS], const struct mpu_config *cfg)
+{
+	/* Accel: one register LSB is S_a / 2048 = 8 >> AFS_SEL counts, an integer, so adding it
+	 * after the chip's rounding is exact. Bit 0 does not count. */
+	for (uint8_t i = 0; i < 3; i++) {
+		int32_t d = (int32_t)(reg[i] & ~1) - (base[i] & ~1);
+		s->acc[i] = mpu_sat(s->acc[i] + d * (8 >> cfg->afs_sel));
+	}
+	/* Gyro: one LSB is S_g / 32.8 counts (3.994 at ±250 °/s): round half up as the chip does,
+	 * in integers: floor(d * S_g10 / 328 + 1/2) = floor((2 d S_g10 + 328) / 656). */
+	int32_t k = mpu_gyro_lsb_per_dps_x10(cfg->fs_sel);
+	for (uint8_t i = 0; i < 3; i++) {
+		int32_t n = 2 * ((int32_t)reg[3 + i] - base[3 + i]) * k + 328;
+		int32_t q = n >= 0 ? n / 656 : -((-n + 655) / 656);
+		s->gyro[i] = mpu_sat(s->gyro[i] + q);
+	}
+}

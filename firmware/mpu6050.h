@@ -1,0 +1,89 @@
+/* MPU6050: the one place that knows the chip. Register names follow the InvenSense register
+ * map RM-MPU-6000A (offset registers: the undocumented ones every calibration sketch uses). */
+#ifndef MPU6050_H
+#define MPU6050_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#define MPU6050_ADDR            0x68    /* AD0 low; 0x69 with AD0 high */
+#define MPU6050_ADDR_ALT        0x69
+#define MPU6050_WHO_AM_I_VALUE  0x68
+
+#define MPU6050_REG_XA_OFFS_H       0x06    /* X/Y/Z at 0x06/0x08/0x0A, ±16 g units, bit 0 reserved */
+#define MPU6050_REG_XG_OFFS_USRH    0x13    /* X/Y/Z at 0x13/0x15/0x17, ±1000 °/s units */
+#define MPU6050_REG_SMPLRT_DIV      0x19
+#define MPU6050_REG_CONFIG          0x1A
+#define MPU6050_REG_GYRO_CONFIG     0x1B
+#define MPU6050_REG_ACCEL_CONFIG    0x1C
+#define MPU6050_REG_INT_PIN_CFG     0x37
+#define MPU6050_REG_INT_ENABLE      0x38
+#define MPU6050_REG_INT_STATUS      0x3A
+#define MPU6050_REG_ACCEL_XOUT_H    0x3B    /* ACCEL XYZ, TEMP, GYRO XYZ: 14 bytes, big-endian */
+#define MPU6050_REG_PWR_MGMT_1      0x6B
+#define MPU6050_REG_WHO_AM_I        0x75
+
+#define MPU6050_CONFIG_DLPF_CFG(x)      ((x) & 7)
+#define MPU6050_GYRO_CONFIG_FS_SEL(x)   (((x) & 3) << 3)
+#define MPU6050_ACCEL_CONFIG_AFS_SEL(x) (((x) & 3) << 3)
+#define MPU6050_INT_PIN_CFG_INT_RD_CLEAR 0x10   /* others 0: active high, push-pull, 50 us pulse */
+#define MPU6050_INT_ENABLE_DATA_RDY_EN   0x01
+#define MPU6050_PWR_MGMT_1_DEVICE_RESET  0x80
+#define MPU6050_PWR_MGMT_1_CLKSEL_PLL_XGYRO 0x01
+#define MPU6050_RESET_MS            100     /* PS-MPU-6000A: registers valid 100 ms after reset */
+#define MPU6050_DATA_LEN            14
+
+/* Full-scale settings in the units the parameters use. */
+#define MPU6050_ACCEL_FS_G(afs_sel)   (2u << (afs_sel))       /* 2, 4, 8, 16 g */
+#define MPU6050_GYRO_FS_DPS(fs_sel)   (250u << (fs_sel))      /* 250 ... 2000 °/s */
+
+enum mpu_err {
+	MPU_OK,
+	MPU_ERR_NACK,       /* no device answered / data not acknowledged */
+	MPU_ERR_TIMEOUT,    /* the transfer never completed: bus hung */
+	MPU_ERR_BUS,        /* bus error or lost arbitration */
+	MPU_ERR_ID,         /* WHO_AM_I is not 0x68 */
+};
+
+struct mpu_config {
+	uint16_t rate_hz;   /* 1000 / (1 + SMPLRT_DIV) with the DLPF on; 8000 / (...) off */
+	uint8_t dlpf_cfg;   /* 0..6 */
+	uint8_t afs_sel;    /* 0..3 */
+	uint8_t fs_sel;     /* 0..3 */
+};
+
+struct mpu_sample {
+	int16_t acc[3];
+	int16_t temp;
+	int16_t gyro[3];
+};
+
+/* Offset registers in chip order: accel X, Y, Z, then gyro X, Y, Z. */
+#define MPU6050_N_OFFS 6
+
+/* Find the chip at 0x68 or 0x69 and read WHO_AM_I into *who (0 if nobody answered).
+ * MPU_ERR_ID if it answered with another value: the caller decides whether to go on. */
+enum mpu_err mpu_probe(uint8_t *who);
+enum mpu_err mpu_reset(void);
+enum mpu_err mpu_configure(const struct mpu_config *cfg);
+enum mpu_err mpu_read_offsets(int16_t off[MPU6050_N_OFFS]);
+enum mpu_err mpu_write_offsets(const int16_t off[MPU6050_N_OFFS]);
+
+/* Non-blocking burst read of the 14 data bytes; poll mpu_read_poll(). */
+void mpu_read_start(uint8_t buf[MPU6050_DATA_LEN]);
+/* MPU_OK when done, another error if the transfer failed, or -1 while still in flight.
+ * started: clock_tick when the transfer began; still busy two ticks later (4 to 8 ms, a
+ * 14-byte read takes 0.4 ms) is MPU_ERR_TIMEOUT, and the bus is then recovered. */
+int8_t mpu_read_poll(uint8_t started);
+void mpu_decode(const uint8_t buf[MPU6050_DATA_LEN], struct mpu_sample *s);
+
+/* In injection mode the firmware is the chip: add what moving the offset registers from base
+ * to reg would add to the output, with the chip's scaling and rounding (docs/interfaces.md). */
+void mpu_apply_offsets(struct mpu_sample *s, const int16_t reg[MPU6050_N_OFFS],
+		       const int16_t base[MPU6050_N_OFFS], const struct mpu_config *cfg);
+
+/* Counts per g / per (°/s) x 10 at the configured ranges. */
+uint16_t mpu_accel_lsb_per_g(uint8_t afs_sel);
+uint16_t mpu_gyro_lsb_per_dps_x10(uint8_t fs_sel);
+
+#endif

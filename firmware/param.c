@@ -1,0 +1,270 @@
+#include "param.h"
+
+#include "config.h"
+#include "mav.h"
+#include "cal.h"
+#include "sample.h"
+#include "sensor.h"
+#include "uart.h"
+
+#include <avr/pgmspace.h>
+#include <string.h>
+#include <util/crc16.h>
+
+/* What a change needs redone. */
+#define PA_CHIP  1   /* MPU6050 registers */
+#define PA_CORE  2   /* the estimation core restarts from the new config */
+#define PA_BAUD  4
+
+/* Value checks beyond [lo, hi]. */
+enum { PC_RANGE, PC_RATE, PC_ACC_FS, PC_GYR_FS, PC_BAUD };
+
+struct param_def {
+	char name[16];       /* MAVLink param_id: no terminator needed at 16 chars */
+	void *var;
+	float lo, hi;
+	uint8_t type;        /* MAV_PARAM_TYPE_*; integers travel as their value in the float */
+	uint8_t check;
+	uint8_t apply;
+};
+
+#define P(name, var, type, lo, hi, check, apply) \
+	{ name, (void *)&(var), lo, hi, MAV_PARAM_TYPE_##type, check, apply }
+
+static const struct param_def param_table[] PROGMEM = {
+	P("RATE_HZ", config_ins.rate_hz, UINT16, 100, 1000, PC_RATE, PA_CHIP | PA_CORE),
+	P("ACC_FS", config_ins.acc_fs_g, UINT8, 2, 16, PC_ACC_FS, PA_CHIP | PA_CORE),
+	P("GYR_FS", config_ins.gyro_fs_dps, UINT16, 250, 2000, PC_GYR_FS, PA_CHIP | PA_CORE),
+	P("DLPF_CFG", config_fw.dlpf_cfg, UINT8, 0, 6, PC_RANGE, PA_CHIP),
+	P("PIPELINE", config_ins.pipeline, UINT8, 0, 1, PC_RANGE, PA_CORE),
+	P("FILTER", config_ins.filter, UINT8, 0, 3, PC_RANGE, PA_CORE),
+	P("SMA_N", config_ins.sma_n, UINT8, 1, INS_SMA_MAX, PC_RANGE, PA_CORE),
+	P("KF_Q", config_ins.kalman_q, REAL32, 1e-6f, 1e6f, PC_RANGE, PA_CORE),
+	P("KF_R", config_ins.kalman_r, REAL32, 1e-6f, 1e6f, PC_RANGE, PA_CORE),
+	P("NF_HI", config_ins.noise_big, INT16, 1, 32767, PC_RANGE, PA_CORE),
+	P("NF_LO", config_ins.noise_small, INT16, 0, 32767, PC_RANGE, PA_CORE),
+	P("NF_NPL", config_ins.noise_npl, REAL32, 0, 1, PC_RANGE, PA_CORE),
+	P("ATT_Q_ANG", config_ins.att_q_angle, REAL32, 1e-9f, 10, PC_RANGE, PA_CORE),
+	P("ATT_Q_BIAS", config_ins.att_q_bias, REAL32, 1e-9f, 10, PC_RANGE, PA_CORE),
+	P("ATT_R", config_ins.att_r, REAL32, 1e-9f, 100, PC_RANGE, PA_CORE),
+	P("ZUPT_ACC_MG", config_ins.still_acc_mg, REAL32, 0.1f, 1000, PC_RANGE, PA_CORE),
+	P("ZUPT_GYR_DPS", config_ins.still_gyro_dps, REAL32, 0.01f, 100, PC_RANGE, PA_CORE),
+	P("ZUPT_N", config_ins.still_n, UINT16, 1, 10000, PC_RANGE, PA_CORE),
+	P("DRIFT_MODE", config_ins.drift, UINT8, 0, 2, PC_RANGE, PA_CORE),
+	P("DRIFT_ALPHA", config_ins.slowpass_alpha, REAL32, 0, 1, PC_RANGE, PA_CORE),
+	P("CAL_MODE", config_fw.cal_mode, UINT8, 0, 1, PC_RANGE, 0),
+	P("TLM_DIV", config_fw.tlm_div, UINT8, 1, 255, PC_RANGE, 0),
+	P("STUCK_N", config_fw.stuck_n, UINT16, 0, 60000, PC_RANGE, 0),
+	P("BAUD", config_fw.baud, UINT32, 115200, 1000000, PC_BAUD, PA_BAUD),
+};
+
+#define PARAM_N (sizeof param_table / sizeof param_table[0])
+
+static int16_t param_list_next = -1;   /* next index a list request still owes, or -1 */
+
+static void param_def(uint8_t i, struct param_def *d)
+{
+	memcpy_P(d, &param_table[i], sizeof *d);
+}
+
+uint8_t param_count(void)
+{
+	return PARAM_N;
+}
+
+uint16_t param_layout(void)
+{
+	uint16_t crc = 0xFFFF;
+	for (uint8_t i = 0; i < PARAM_N; i++) {
+		struct param_def d;
+		param_def(i, &d);
+		for (uint8_t k = 0; k < sizeof d.name; k++)
+			crc = _crc16_update(crc, (uint8_t)d.name[k]);
+		crc = _crc16_update(crc, d.type);
+	}
+	return crc;
+}
+
+static float param_read(const struct param_def *d)
+{
+	switch (d->type) {
+	case MAV_PARAM_TYPE_UINT8:
+		return *(uint8_t *)d->var;
+	case MAV_PARAM_TYPE_INT16:
+		return *(int16_t *)d->var;
+	case MAV_PARAM_TYPE_UINT16:
+		return *(uint16_t *)d->var;
+	case MAV_PARAM_TYPE_UINT32:
+		return *(uint32_t *)d->var;
+	default:
+		return *(float *)d->var;
+	}
+}
+
+float param_get(uint8_t i)
+{
+	struct param_def d;
+	param_def(i, &d);
+	return param_read(&d);
+}
+
+static const char param_why_nan[] PROGMEM = "not a number";
+static const char param_why_int[] PROGMEM = "not an integer";
+static const char param_why_range[] PROGMEM = "out of range";
+static const char param_why_rate[] PROGMEM = "not 100/200/250/500/1000";
+static const char param_why_acc[] PROGMEM = "not 2/4/8/16 g";
+static const char param_why_gyr[] PROGMEM = "not 250/500/1000/2000 dps";
+static const char param_why_baud[] PROGMEM = "not 115200/1000000";
+
+static bool param_in(float v, const uint16_t *set_P, uint8_t n)
+{
+	for (uint8_t i = 0; i < n; i++)
+		if (v == pgm_read_word(&set_P[i]))
+			return true;
+	return false;
+}
+
+static const uint16_t param_rates[] PROGMEM = { 100, 200, 250, 500, 1000 };
+static const uint16_t param_acc_fs[] PROGMEM = { 2, 4, 8, 16 };
+static const uint16_t param_gyr_fs[] PROGMEM = { 250, 500, 1000, 2000 };
+
+static const char *param_check_def(const struct param_def *d, float v)
+{
+	if (v != v)
+		return param_why_nan;
+	if (v < d->lo || v > d->hi)
+		return param_why_range;
+	if (d->type != MAV_PARAM_TYPE_REAL32 && v != (float)(int32_t)v)
+		return param_why_int;
+	switch (d->check) {
+	case PC_RATE:
+		return param_in(v, param_rates, 5) ? NULL : param_why_rate;
+	case PC_ACC_FS:
+		return param_in(v, param_acc_fs, 4) ? NULL : param_why_acc;
+	case PC_GYR_FS:
+		return param_in(v, param_gyr_fs, 4) ? NULL : param_why_gyr;
+	case PC_BAUD:
+		return uart_baud_valid((uint32_t)v) ? NULL : param_why_baud;
+	}
+	return NULL;
+}
+
+const char *param_check(uint8_t i, float v)
+{
+	struct param_def d;
+	param_def(i, &d);
+	return param_check_def(&d, v);
+}
+
+static void param_write(const struct param_def *d, float v)
+{
+	switch (d->type) {
+	case MAV_PARAM_TYPE_UINT8:
+		*(uint8_t *)d->var = (uint8_t)v;
+		break;
+	case MAV_PARAM_TYPE_INT16:
+		*(int16_t *)d->var = (int16_t)v;
+		break;
+	case MAV_PARAM_TYPE_UINT16:
+		*(uint16_t *)d->var = (uint16_t)v;
+		break;
+	case MAV_PARAM_TYPE_UINT32:
+		*(uint32_t *)d->var = (uint32_t)v;
+		break;
+	default:
+		*(float *)d->var = v;
+	}
+}
+
+void param_store_value(uint8_t i, float v)
+{
+	struct param_def d;
+	param_def(i, &d);
+	param_write(&d, v);
+}
+
+void param_apply_all(void)
+{
+	sensor_configure();
+	sample_restart();
+}
+
+static void param_send(uint8_t i)
+{
+	struct param_def d;
+	mavlink_param_value_t p;
+	param_def(i, &d);
+	memcpy(p.param_id, d.name, sizeof p.param_id);
+	p.param_value = param_read(&d);
+	p.param_type = d.type;
+	p.param_count = PARAM_N;
+	p.param_index = i;
+	MAV_SEND(PARAM_VALUE, &p);
+}
+
+static int16_t param_find(const char *id)
+{
+	for (uint8_t i = 0; i < PARAM_N; i++)
+		if (!strncmp_P(id, param_table[i].name, sizeof param_table[i].name))
+			return i;
+	return -1;
+}
+
+void param_on_request_list(void)
+{
+	param_list_next = 0;
+}
+
+void param_poll(void)
+{
+	/* Leave room for a RIG_SAMPLE so the list never starves the stream. */
+	if (param_list_next < 0 ||
+	    !mav_room(MAVLINK_MSG_ID_PARAM_VALUE_LEN + MAVLINK_NUM_NON_PAYLOAD_BYTES +
+		      MAVLINK_MSG_ID_RIG_SAMPLE_LEN))
+		return;
+	param_send((uint8_t)param_list_next);
+	if (++param_list_next == PARAM_N)
+		param_list_next = -1;
+}
+
+void param_on_request_read(const char *id, int16_t index)
+{
+	if (index < 0)
+		index = param_find(id);
+	if (index >= 0 && index < (int16_t)PARAM_N)
+		param_send((uint8_t)index);
+	else
+		mav_statustext_P(MAV_SEVERITY_WARNING, PSTR("PARAM_REQUEST_READ: no %s / %d"),
+				 id, index);
+}
+
+void param_on_set(const char *id, float value)
+{
+	int16_t i = param_find(id);
+	struct param_def d;
+	if (i < 0) {
+		mav_statustext_P(MAV_SEVERITY_WARNING, PSTR("PARAM_SET: no parameter %s"), id);
+		return;
+	}
+	param_def((uint8_t)i, &d);
+	const char *why = param_check_def(&d, value);
+	if (!why && (d.apply & (PA_CHIP | PA_CORE)) && cal_running())
+		why = PSTR("calibration running");
+	if (why) {
+		mav_statustext_P(MAV_SEVERITY_WARNING, PSTR("%s refused: %S"), d.name, why);
+		param_send((uint8_t)i);   /* the unchanged value */
+		return;
+	}
+	param_write(&d, value);
+	if (d.apply & PA_CHIP)
+		sensor_configure();
+	if (d.apply & PA_CORE)
+		sample_restart();
+	param_send((uint8_t)i);
+	if (d.apply & PA_BAUD) {
+		/* The reply goes out at the old rate; the host follows once it has it. */
+		while (!uart_tx_idle())
+			;
+		uart_init(config_fw.baud);
+	}
+}

@@ -1,0 +1,37 @@
+/* The per-sample path shared by both sources: after the read, through the estimation core's
+ * stages, to the telemetry; Timer1 stamps between stages; per-stage statistics. */
+#ifndef SAMPLE_H
+#define SAMPLE_H
+
+#include "mav.h"
+#include "mpu6050.h"
+
+#include <stdbool.h>
+#include <stdint.h>
+
+/* RIG_TIMING stage order. */
+enum { SAMPLE_ST_READ, SAMPLE_ST_FILTER, SAMPLE_ST_FUSE, SAMPLE_ST_INTEGRATE, SAMPLE_ST_TLM,
+       SAMPLE_ST_TOTAL, SAMPLE_N_ST };
+
+/* One sample: its counts (as the chip would give them), data-ready and read-done stamps,
+ * the sample index for the record, flags known so far (RIG_SAMPLE_FLAGS). */
+void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
+		    uint8_t flags);
+
+/* Restart the estimation core from config_ins (parameters changed, calibration done). */
+void sample_restart(void);
+void sample_zero_position(void);
+
+/* RIG_SOURCE_SENSOR or RIG_SOURCE_INJECTION; switching restarts the core so both sources
+ * start from the same state. */
+void sample_set_source(uint8_t src);
+uint8_t sample_source(void);
+void sample_on_inject(const mavlink_rig_inject_t *m);
+
+void sample_stream(bool on);
+
+/* RIG_TIMING for the period since the last call. */
+void sample_send_timing(void);
+uint32_t sample_count(void);
+
+#endif

@@ -1,0 +1,301 @@
+#include "sensor.h"
+
+#include "board.h"
+#include "clock.h"
+#include "config.h"
+#include "mav.h"
+#include "twi.h"
+
+#include <avr/interrupt.h>
+#include <avr/io.h>
+#include <avr/pgmspace.h>
+#include <string.h>
+
+#define SENSOR_DRDY_MAX_MS    50    /* 5 periods at the slowest rate */
+#define SENSOR_RETRY_MS       250   /* re-initialisation attempts while down */
+#define SENSOR_ERRS_DOWN      3     /* failed reads in a row before re-initialising */
+#define SENSOR_GOOD_UP        100   /* good samples in a row that end a fault */
+
+static uint8_t sensor_who;
+static bool sensor_have_base, sensor_have_cal, sensor_on;
+static int16_t sensor_base[MPU6050_N_OFFS];   /* offset registers at power-on (factory) */
+static struct mpu_config sensor_cfg;          /* as last written to the chip */
+static uint8_t sensor_buf[MPU6050_DATA_LEN];
+static enum { SENSOR_IDLE, SENSOR_READING, SENSOR_DOWN } sensor_st;
+static uint8_t sensor_t0;
+static uint16_t sensor_cur_stamp;
+static bool sensor_cur_ovr;
+static uint8_t sensor_errs;
+static uint16_t sensor_good;
+static uint32_t sensor_last_ms;
+static enum sensor_fault sensor_flt;
+
+/* Shared with the data-ready interrupt. */
+static volatile bool sensor_pending, sensor_inproc;
+static volatile uint16_t sensor_stamp;
+static volatile bool sensor_ovr_new;      /* for the sample whose data-ready is pending */
+static volatile uint32_t sensor_ovr_total;
+
+ISR(INT0_vect)
+{
+	uint16_t t = clock_stamp();
+	CLOCK_WAKE();
+	if (sensor_inproc) {
+		sensor_ovr_total++;
+		sensor_ovr_new = true;
+	} else {
+		sensor_inproc = true;
+		board_dbg_high();
+	}
+	sensor_stamp = t;
+	sensor_pending = true;
+}
+
+void sensor_sample_begin(void)
+{
+	sensor_inproc = true;
+	board_dbg_high();
+}
+
+void sensor_sample_end(void)
+{
+	cli();
+	/* A data-ready that came meanwhile keeps the next sample in process at once. */
+	if (!sensor_pending) {
+		sensor_inproc = false;
+		board_dbg_low();
+	}
+	sei();
+}
+
+uint32_t sensor_overruns(void)
+{
+	cli();
+	uint32_t n = sensor_ovr_total;
+	sei();
+	return n;
+}
+
+uint8_t sensor_who_am_i(void)
+{
+	return sensor_who;
+}
+
+enum sensor_fault sensor_fault(void)
+{
+	return sensor_flt;
+}
+
+static const char sensor_fault_names[][18] PROGMEM = {
+	"",
+	"no answer",
+	"I2C timeout",
+	"I2C NACK",
+	"I2C bus error",
+	"no data-ready",
+	"stuck data",
+};
+
+static void sensor_raise(enum sensor_fault f)
+{
+	sensor_good = 0;
+	if (f == sensor_flt)
+		return;
+	sensor_flt = f;
+	mav_statustext_P(MAV_SEVERITY_CRITICAL, PSTR("MPU6050 fault: %S%S"), sensor_fault_names[f],
+			 f == SENSOR_FAULT_TIMEOUT ? PSTR(", bus recovered") : PSTR(""));
+}
+
+static enum sensor_fault sensor_fault_of(enum mpu_err e)
+{
+	switch (e) {
+	case MPU_ERR_TIMEOUT:
+		return SENSOR_FAULT_TIMEOUT;
+	case MPU_ERR_NACK:
+		return SENSOR_FAULT_NACK;
+	default:
+		return SENSOR_FAULT_BUS;
+	}
+}
+
+static enum mpu_err sensor_offsets_out(void)
+{
+	int16_t off[MPU6050_N_OFFS];
+	memcpy(off, config_ins.cal.acc_offset, sizeof config_ins.cal.acc_offset);
+	memcpy(off + 3, config_ins.cal.gyro_offset, sizeof config_ins.cal.gyro_offset);
+	return mpu_write_offsets(off);
+}
+
+/* Everything the chip must hold; run at boot and after a fault. */
+static bool sensor_bringup(void)
+{
+	enum mpu_err e = mpu_probe(&sensor_who);
+	if (e == MPU_ERR_ID) {
+		/* Clones answer with other values and mostly work: say so and go on. */
+		mav_statustext_P(MAV_SEVERITY_WARNING, PSTR("MPU6050 WHO_AM_I 0x%x, expected 0x%x"),
+				 sensor_who, MPU6050_WHO_AM_I_VALUE);
+		e = MPU_OK;
+	}
+	if (e == MPU_OK && !sensor_have_base) {
+		e = mpu_reset();
+		if (e == MPU_OK)
+			e = mpu_read_offsets(sensor_base);
+		if (e == MPU_OK) {
+			sensor_have_base = true;
+			if (!sensor_have_cal) {
+				memcpy(config_ins.cal.acc_offset, sensor_base, 3 * sizeof(int16_t));
+				memcpy(config_ins.cal.gyro_offset, sensor_base + 3, 3 * sizeof(int16_t));
+			}
+		}
+	}
+	if (e == MPU_OK) {
+		config_chip(&sensor_cfg);
+		e = mpu_configure(&sensor_cfg);
+	}
+	if (e == MPU_OK)
+		e = sensor_offsets_out();
+	sensor_last_ms = clock_ms();
+	if (e != MPU_OK) {
+		sensor_raise(e == MPU_ERR_NACK ? SENSOR_FAULT_ABSENT : sensor_fault_of(e));
+		sensor_st = SENSOR_DOWN;
+		return false;
+	}
+	sensor_errs = 0;
+	sensor_st = SENSOR_IDLE;
+	return true;
+}
+
+void sensor_init(bool have_cal)
+{
+	/* PD2 plain input: with the pull-up on, simavr 1.6 re-raises the pin on any PORTD write. */
+	DDRD &= ~_BV(BOARD_INT_BIT);
+	PORTD &= ~_BV(BOARD_INT_BIT);
+	EICRA = _BV(ISC01) | _BV(ISC00);   /* INT0 on the rising edge of the 50 us pulse */
+	sensor_have_cal = have_cal;
+	twi_init();
+	sensor_bringup();
+}
+
+void sensor_configure(void)
+{
+	if (sensor_st == SENSOR_DOWN)
+		return;   /* the next bring-up writes it */
+	config_chip(&sensor_cfg);
+	enum mpu_err e = mpu_configure(&sensor_cfg);
+	sensor_last_ms = clock_ms();
+	if (e != MPU_OK) {
+		sensor_raise(sensor_fault_of(e));
+		sensor_st = SENSOR_DOWN;
+	}
+}
+
+void sensor_write_offsets(void)
+{
+	if (sensor_st != SENSOR_DOWN && sensor_offsets_out() != MPU_OK)
+		sensor_st = SENSOR_DOWN;
+}
+
+void sensor_factory_offsets(void)
+{
+	memcpy(config_ins.cal.acc_offset, sensor_base, 3 * sizeof(int16_t));
+	memcpy(config_ins.cal.gyro_offset, sensor_base + 3, 3 * sizeof(int16_t));
+	sensor_write_offsets();
+}
+
+void sensor_listen(bool on)
+{
+	cli();
+	sensor_on = on;
+	sensor_pending = false;
+	EIFR = _BV(INTF0);
+	if (on)
+		EIMSK |= _BV(INT0);
+	else
+		EIMSK &= ~_BV(INT0);
+	sei();
+	sensor_last_ms = clock_ms();
+}
+
+void sensor_stuck(bool stuck)
+{
+	if (stuck && config_fw.stuck_n) {
+		sensor_raise(SENSOR_FAULT_STUCK);
+	} else if (sensor_flt != SENSOR_FAULT_NONE && ++sensor_good >= SENSOR_GOOD_UP) {
+		sensor_flt = SENSOR_FAULT_NONE;
+		mav_statustext_P(MAV_SEVERITY_INFO, PSTR("MPU6050 recovered"));
+	}
+}
+
+bool sensor_reading(void)
+{
+	return sensor_st == SENSOR_READING;
+}
+
+bool sensor_pending_work(void)
+{
+	return sensor_pending || (sensor_st == SENSOR_READING && twi_state() != TWI_BUSY);
+}
+
+bool sensor_poll(struct mpu_sample *s, uint16_t *t_drdy, uint16_t *t_read, bool *overrun)
+{
+	uint32_t now = clock_ms();
+	switch (sensor_st) {
+	case SENSOR_IDLE:
+		if (!sensor_on)
+			return false;
+		if (sensor_pending) {
+			cli();
+			sensor_pending = false;
+			sensor_cur_stamp = sensor_stamp;
+			sensor_cur_ovr = sensor_ovr_new;
+			sensor_ovr_new = false;
+			sei();
+			sensor_t0 = clock_tick;
+			mpu_read_start(sensor_buf);
+			sensor_st = SENSOR_READING;
+		} else if (now - sensor_last_ms > SENSOR_DRDY_MAX_MS) {
+			sensor_raise(SENSOR_FAULT_NO_DRDY);
+			sensor_st = SENSOR_DOWN;
+		}
+		return false;
+	case SENSOR_READING: {
+		int8_t r = mpu_read_poll(sensor_t0);
+		if (r < 0)
+			return false;
+		sensor_st = SENSOR_IDLE;
+		if (r == MPU_OK) {
+			sensor_errs = 0;
+			sensor_last_ms = now;
+			mpu_decode(sensor_buf, s);
+			*t_drdy = sensor_cur_stamp;
+			*t_read = twi_done_stamp();
+			*overrun = sensor_cur_ovr;
+			return true;
+		}
+		/* The sample is lost; the next data-ready retries. */
+		sensor_raise(sensor_fault_of((enum mpu_err)r));
+		sensor_sample_end();
+		if (++sensor_errs >= SENSOR_ERRS_DOWN)
+			sensor_st = SENSOR_DOWN;
+		return false;
+	}
+	default:
+		if (sensor_pending) {
+			sensor_pending = false;
+			sensor_sample_end();
+		}
+		if (now - sensor_last_ms >= SENSOR_RETRY_MS && sensor_bringup())
+			mav_statustext_P(MAV_SEVERITY_NOTICE, PSTR("MPU6050 re-initialised"));
+		return false;
+	}
+}
+
+void sensor_apply_offsets(struct mpu_sample *s)
+{
+	int16_t reg[MPU6050_N_OFFS];
+	memcpy(reg, config_ins.cal.acc_offset, 3 * sizeof(int16_t));
+	memcpy(reg + 3, config_ins.cal.gyro_offset, 3 * sizeof(int16_t));
+	struct mpu_config c;
+	config_chip(&c);   /* the chip may be absent on a bench that only injects */
+	mpu_apply_offsets(s, reg, sensor_base, &c);
+}

@@ -1,0 +1,58 @@
+/* The MPU6050 as a sample source: bring-up, data-ready, burst reads, offsets, and the fault
+ * supervision (bus timeout and recovery, NACK, silent data-ready, stuck data). */
+#ifndef SENSOR_H
+#define SENSOR_H
+
+#include "mpu6050.h"
+
+#include <stdbool.h>
+#include <stdint.h>
+
+enum sensor_fault {
+	SENSOR_FAULT_NONE,
+	SENSOR_FAULT_ABSENT,      /* nobody answers at 0x68 / 0x69 */
+	SENSOR_FAULT_TIMEOUT,     /* a transfer never completed: bus hung, recovered */
+	SENSOR_FAULT_NACK,
+	SENSOR_FAULT_BUS,
+	SENSOR_FAULT_NO_DRDY,     /* data-ready stopped */
+	SENSOR_FAULT_STUCK,       /* identical samples for STUCK_N in a row */
+};
+
+/* Bring-up: probe, reset, read the factory offsets, configure; then put the calibration's
+ * offsets into the registers if there is one, else adopt the chip's as the current ones. */
+void sensor_init(bool have_cal);
+uint8_t sensor_who_am_i(void);
+/* Rate, DLPF, ranges, interrupt from the configuration. */
+void sensor_configure(void);
+/* config_ins.cal's offsets into the registers (and the injection image). */
+void sensor_write_offsets(void);
+/* The power-on (factory) offsets back into config_ins.cal and the registers. */
+void sensor_factory_offsets(void);
+
+/* Sensor mode takes data-ready; injection mode leaves the chip running unheard. */
+void sensor_listen(bool on);
+
+/* Start a read on data-ready, finish it, supervise. True when *s holds a new sample; then
+ * *t_drdy and *t_read are its Timer1 stamps and *overrun tells whether its data-ready came
+ * while the previous sample was in process. */
+bool sensor_poll(struct mpu_sample *s, uint16_t *t_drdy, uint16_t *t_read, bool *overrun);
+/* A read is in flight: the bus is taken. */
+bool sensor_reading(void);
+/* Something for sensor_poll(): a data-ready to serve or a read that has ended. */
+bool sensor_pending_work(void);
+
+/* A sample is in process from its data-ready (or injection) until sensor_sample_end(); the
+ * debug pin shows it, and a data-ready meanwhile is an overrun. */
+void sensor_sample_begin(void);
+void sensor_sample_end(void);
+/* Overruns since boot. */
+uint32_t sensor_overruns(void);
+
+/* Stuck-data verdict from the sample path. */
+void sensor_stuck(bool stuck);
+enum sensor_fault sensor_fault(void);
+
+/* Injection: what the offset registers add beyond their power-on values. */
+void sensor_apply_offsets(struct mpu_sample *s);
+
+#endif

@@ -1,0 +1,36 @@
+#include "stack.h"
+
+#include <avr/io.h>
+
+#define STACK_PAINT 0xC5
+
+extern uint8_t _end;          /* end of .bss (no heap: malloc is not used) */
+extern uint8_t __stack;       /* RAMEND */
+
+/* Runs from .init1, before the C runtime has a stack frame worth keeping: paint up to the
+ * current stack pointer. Naked and inline-free so it uses no stack itself. */
+void stack_paint(void) __attribute__((naked, used, section(".init1")));
+void stack_paint(void)
+{
+	__asm__ volatile(
+		"	ldi r30, lo8(_end)\n"
+		"	ldi r31, hi8(_end)\n"
+		"	ldi r24, %0\n"
+		"	ldi r25, hi8(__stack)\n"
+		"1:	st Z+, r24\n"
+		"	cpi r30, lo8(__stack)\n"
+		"	cpc r31, r25\n"
+		"	brlo 1b\n"
+		"	breq 1b\n"
+		:
+		: "i"(STACK_PAINT)
+		: "memory");
+}
+
+uint16_t stack_free(void)
+{
+	const uint8_t *p = &_end;
+	while (p <= &__stack && *p == STACK_PAINT)
+		p++;
+	return (uint16_t)(p - &_end);
+}

@@ -1,0 +1,116 @@
+#include "uart.h"
+
+#include "clock.h"
+
+#include <avr/interrupt.h>
+#include <avr/io.h>
+
+/* 256-byte TX ring indexed by uint8_t: wrap-around is free. A 1 kHz RIG_SAMPLE stream plus the
+ * 50 Hz messages averages ~72 bytes/ms against ~100 bytes/ms of line. */
+static uint8_t uart_tx_buf[256];
+static volatile uint8_t uart_tx_head, uart_tx_tail;
+
+/* RX holds two RIG_INJECT frames: the loop parses one message per turn between samples. */
+#define UART_RX_SIZE 64
+static uint8_t uart_rx_buf[UART_RX_SIZE];
+static volatile uint8_t uart_rx_head, uart_rx_tail;
+static volatile uint16_t uart_rx_lost;
+
+bool uart_baud_valid(uint32_t baud)
+{
+	return baud == 1000000UL || baud == 115200UL;
+}
+
+void uart_init(uint32_t baud)
+{
+	UCSR0B = 0;
+	UCSR0A = _BV(U2X0);
+	/* U2X: UBRR = F_CPU / (8 * baud) - 1; 1 Mbaud is exact, 115200 is 16 (2.1 %). */
+	UBRR0 = baud == 115200UL ? 16 : 1;
+	UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
+	UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
+	if (uart_tx_head != uart_tx_tail)
+		UCSR0B |= _BV(UDRIE0);
+}
+
+uint8_t uart_tx_free(void)
+{
+	return (uint8_t)(uart_tx_tail - uart_tx_head - 1);
+}
+
+bool uart_tx_idle(void)
+{
+	return uart_tx_head == uart_tx_tail && (UCSR0A & _BV(TXC0));
+}
+
+void uart_write(const uint8_t *buf, uint16_t len)
+{
+	while (len) {
+		uint8_t h = uart_tx_head;
+		uint8_t room = (uint8_t)(uart_tx_tail - h - 1);
+		if (!room) {
+			/* Full: the UDRE interrupt frees a byte and wakes us. */
+			cli();
+			if (uart_tx_tail == (uint8_t)(uart_tx_head + 1))
+				clock_sleep();
+			sei();
+			continue;
+		}
+		if (room > len)
+			room = (uint8_t)len;
+		len -= room;
+		do
+			uart_tx_buf[h++] = *buf++;
+		while (--room);
+		uart_tx_head = h;
+		UCSR0A = _BV(U2X0) | _BV(TXC0);   /* clear TXC: bytes are pending again */
+		UCSR0B |= _BV(UDRIE0);            /* the ISR only ever clears this bit: no race */
+	}
+}
+
+ISR(USART_UDRE_vect)
+{
+	CLOCK_WAKE();
+	uint8_t t = uart_tx_tail;
+	UDR0 = uart_tx_buf[t];
+	uart_tx_tail = ++t;
+	if (t == uart_tx_head)
+		UCSR0B &= ~_BV(UDRIE0);
+}
+
+ISR(USART_RX_vect)
+{
+	CLOCK_WAKE();
+	uint8_t c = UDR0;
+	uint8_t next = (uart_rx_head + 1) & (UART_RX_SIZE - 1);
+	if (next == uart_rx_tail) {
+		uart_rx_lost++;
+		return;
+	}
+	uart_rx_buf[uart_rx_head] = c;
+	uart_rx_head = next;
+}
+
+bool uart_rx_ready(void)
+{
+	return uart_rx_tail != uart_rx_head;
+}
+
+int16_t uart_read(void)
+{
+	uint8_t t = uart_rx_tail;
+	if (t == uart_rx_head)
+		return -1;
+	uint8_t c = uart_rx_buf[t];
+	uart_rx_tail = (t + 1) & (UART_RX_SIZE - 1);
+	return c;
+}
+
+uint16_t uart_rx_overruns(void)
+{
+	uint16_t n;
+	cli();
+	n = uart_rx_lost;
+	sei();
+	return n;
+}
