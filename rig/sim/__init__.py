@@ -278,6 +278,11 @@ class Harness:
             self._q.put(b"E")
         self._q.put(None)
 
+    def press_reset(self) -> None:
+        """An external reset (the reset button): at whatever simulated time the signal lands,
+        so for interactive use, not for deterministic runs."""
+        self._proc.send_signal(signal.SIGUSR1)
+
     # --- UART ----------------------------------------------------------------------------------
     def open_uart(self, timeout: float = 1.0):
         """A pyserial object connected to the firmware's UART (closed by close())."""

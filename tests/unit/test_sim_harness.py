@@ -16,7 +16,7 @@ from rig import RigError
 from rig.mpu6050 import ChipSettings, Quantiser
 from rig.sim import CYCLES_PER_SAMPLE, Harness, fw_elf
 
-fixed = settings(derandomize=True, database=None, deadline=None, max_examples=12,
+fixed = settings(derandomize=True, database=None, deadline=None, max_examples=40,
                  suppress_health_check=[HealthCheck.too_slow])
 
 SETTLE = 20  # constant samples while the firmware boots and configures the chip (~3 ms)
@@ -255,6 +255,23 @@ def test_watchdog_reset_keeps_the_lockstep():
     assert causes[0] == 0x01 and all(c == 0x08 for c in causes[1:])  # MCUSR: PORF, WDRF
     assert len(causes) == len(resets)
     assert h.events.exit_cycle == 100 * CYCLES_PER_SAMPLE + 5 * 16000
+
+
+def test_external_reset_reboots_and_keeps_the_lockstep(tmp_path):
+    with Harness(fw_elf("eeprom_count"), eeprom=tmp_path / "ee.bin", drain_ms=5) as h:
+        h.capture_uart()
+        h.send_samples(np.zeros((10, 7)))
+        deadline = time.monotonic() + 10
+        while len(h.uart_bytes) < 8 and time.monotonic() < deadline:  # the first boot frame
+            time.sleep(0.01)
+        h.press_reset()  # lands while the harness waits for sample 10
+        h.send_samples(np.zeros((10, 7)))
+        h.end()
+        h.wait()
+    assert [struct.unpack("<I", p)[0] for _, p in frames(h.uart_bytes)] == [1, 2]
+    assert [c for _, c in h.events.resets] == ["power-on", "external"]
+    assert 10 * CYCLES_PER_SAMPLE <= h.events.resets[1][0] < 11 * CYCLES_PER_SAMPLE
+    assert h.events.exit_cycle == 20 * CYCLES_PER_SAMPLE + 5 * 16000
 
 
 def test_uart_bytes_are_not_lost_under_xon_xoff():

@@ -72,7 +72,8 @@ typedef struct mpu_config_t {
 void mpu_init(avr_t *avr, const mpu_config_t *cfg);
 /* Consumes sample 0 and arms the internal sample clock; call once before running. */
 void mpu_start(void);
-void mpu_reset_timers(void); /* after an AVR reset (cycle timers were deleted) */
+/* After an AVR reset: re-arms the chip's timers (avr_reset deleted them), idles the bus. */
+void mpu_avr_reset(void);
 
 /* Pacing for --realtime: sleeps so that simulated time does not run ahead of wall time. */
 void pace_realtime(void);

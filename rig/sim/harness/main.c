@@ -25,7 +25,7 @@ int g_exiting;
 static const char *eeprom_path;
 static unsigned drain_ms = 20;
 int g_realtime;
-static volatile sig_atomic_t signalled;
+static volatile sig_atomic_t signalled, reset_button;
 static avr_cycle_count_t finished; /* cycle at which the drain ended */
 static avr_cycle_count_t drain_end;
 
@@ -106,6 +106,7 @@ void harness_begin_drain(avr_cycle_count_t at)
 }
 
 static void on_signal(int sig) { signalled = sig; }
+static void on_reset_button(int sig) { (void)sig; reset_button = 1; }
 
 void harness_check_signal(void)
 {
@@ -136,7 +137,7 @@ static void on_reset(avr_io_t *io)
 	(void)io;
 	reset_cycle = g_avr->cycle;
 	avr_cycle_timer_register(g_avr, 1, log_reset, NULL);
-	mpu_reset_timers();
+	mpu_avr_reset();
 	if (drain_end)
 		avr_cycle_timer_register(g_avr, drain_end > g_avr->cycle ? drain_end - g_avr->cycle : 1,
 				drain_done, NULL);
@@ -273,6 +274,8 @@ int main(int argc, char **argv)
 	struct sigaction sa = { .sa_handler = on_signal };
 	sigaction(SIGINT, &sa, NULL);
 	sigaction(SIGTERM, &sa, NULL);
+	struct sigaction sb = { .sa_handler = on_reset_button, .sa_flags = SA_RESTART };
+	sigaction(SIGUSR1, &sb, NULL); /* the reset button: an external reset */
 	signal(SIGPIPE, SIG_IGN);
 
 	uart_open(uart_spec, announce);
@@ -292,5 +295,10 @@ int main(int argc, char **argv)
 		if (finished)
 			harness_exit(EXIT_OK);
 		harness_check_signal();
+		if (reset_button) { /* here, between instructions: never inside a cycle timer */
+			reset_button = 0;
+			avr_reset(g_avr);
+			g_avr->data[MCUSR_ADDR] |= 0x02; /* EXTRF */
+		}
 	}
 }

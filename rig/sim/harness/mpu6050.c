@@ -202,8 +202,9 @@ void mpu_start(void)
 	avr_cycle_timer_register(m.avr, m.next_tick - m.avr->cycle, tick_timer, NULL);
 }
 
-void mpu_reset_timers(void)
+void mpu_avr_reset(void)
 {
+	m.selected = m.in_transfer = 0; /* the AVR's reset aborted any transfer: the bus is idle */
 	avr_cycle_timer_register(m.avr, m.next_tick > m.avr->cycle ? m.next_tick - m.avr->cycle : 1,
 			tick_timer, NULL);
 	if (m.int_active && !(m.reg[INT_PIN_CFG] & LATCH_INT_EN))
