@@ -32,12 +32,16 @@ void ins_config_default(ins_config_t *cfg)
     cfg->noise_small = 150;
     cfg->noise_npl = 0.01f;
     cfg->att_q_angle = 0.001f;
-    cfg->att_q_bias = 0.003f;
+    /* the thesis's 0.003 models a bias walking 3 deg/s/sqrt(s): its bias estimate is then
+     * as noisy as the accelerometer, and the value frozen at the start of a move tilts the
+     * gravity estimate during it (gravity leaks into the push). The MPU6050's bias is far
+     * steadier; the zero-rate update while still tracks it. */
+    cfg->att_q_bias = 1e-7f;
     cfg->att_r = 0.03f;
     cfg->still_acc_mg = 10.0f;
     cfg->still_gyro_dps = 2.0f;
     cfg->still_n = 250;
-    cfg->slowpass_alpha = 0.001f;
+    cfg->slowpass_alpha = 1e-4f;  /* the thesis gives no value: ~0.016 Hz at 1 kHz */
     ins_cal_result_default(&cfg->cal);
 }
 
@@ -47,6 +51,7 @@ void ins_config_seed(ins_config_t *cfg)
     cfg->pipeline = INS_PIPELINE_SEED;
     cfg->filter = INS_FILTER_KALMAN;
     cfg->drift = INS_DRIFT_SLOWPASS;
+    cfg->att_q_bias = 0.003f;
 }
 
 static uint8_t log2_u16(uint16_t v)
