@@ -16,7 +16,7 @@ from rig import RigError
 from rig.mpu6050 import ChipSettings, Quantiser
 from rig.sim import CYCLES_PER_SAMPLE, Harness, fw_elf
 
-fixed = settings(derandomize=True, database=None, deadline=None, max_examples=40,
+fixed = settings(derandomize=True, database=None, deadline=None, max_examples=100,
                  suppress_health_check=[HealthCheck.too_slow])
 
 SETTLE = 20  # constant samples while the firmware boots and configures the chip (~3 ms)
@@ -76,14 +76,14 @@ def stimulus(rng, n, scale_a, scale_w):
 
 
 @fixed
-@given(afs=st.integers(0, 3), fs=st.integers(0, 3), dlpf=st.integers(0, 6),
+@given(afs=st.integers(0, 3), fs=st.integers(0, 3), dlpf=st.integers(0, 7),
        div=st.integers(0, 3), accel_offs=st.tuples(*[st.integers(-32768, 32767)] * 3),
        gyro_offs=st.tuples(*[st.integers(-32768, 32767)] * 3),
        int_pin_cfg=st.sampled_from([0x00, 0x80, 0x20, 0x30, 0xA0, 0xC0]),
        seed=st.integers(0, 2**32 - 1))
 def test_counts_equal_the_quantiser(afs, fs, dlpf, div, accel_offs, gyro_offs, int_pin_cfg,
                                     seed):
-    div += 7 if dlpf == 0 else 0  # 8 kHz gyro clock: keep the rate one firmware can follow
+    div += 7 if dlpf in (0, 7) else 0  # 8 kHz gyro clock: keep a rate the firmware follows
     rng = np.random.default_rng(seed)
     x = stimulus(rng, SETTLE + 40, 20 * 9.80665 / (1 << (3 - afs)),
                  np.radians(300 * (1 << fs)))
@@ -101,7 +101,7 @@ def assert_counts_match(h, fr, x, afs, fs, dlpf, div, accel_offs, gyro_offs):
     ints = h.events.int_cycles
     assert len(seq) == len(ints) > 0 and (seq == np.arange(len(seq))).all()
     # The gyro clock is 8 kHz with the DLPF off: each 1 kHz stimulus sample is held 8 ticks.
-    tick = 2000 if dlpf == 0 else CYCLES_PER_SAMPLE
+    tick = 2000 if dlpf in (0, 7) else CYCLES_PER_SAMPLE
     assert (ints % (tick * (1 + div)) == 0).all()
     index = ints // CYCLES_PER_SAMPLE
 
