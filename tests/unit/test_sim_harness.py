@@ -152,10 +152,9 @@ def test_burst_reads_are_one_consistent_sample():
     x = stimulus(rng, 60, 15.0, 3.0)
     h, fr = run_mpu(x, config_cmd(0, 0), cut_ok=True)
     ref = Quantiser(ChipSettings()).push(x[:, :3], x[:, 3:6], x[:, 6])
-    valid = {(*a, t, *g) for a, t, g in zip(ref.accel.tolist(), ref.temp.tolist(),
-                                             ref.gyro.tolist())}
+    valid = set(map(tuple, np.column_stack([ref.accel, ref.temp, ref.gyro]).tolist()))
     _, accel, temp, gyro = sample_frames(fr)
-    got = [(*a, t, *g) for a, t, g in zip(accel.tolist(), temp.tolist(), gyro.tolist())]
+    got = list(map(tuple, np.column_stack([accel, temp, gyro]).tolist()))
     assert len(got) > 100 and all(v in valid for v in got)
     assert len(set(got)) >= 60 - SETTLE  # and it did read every stimulus sample
 
@@ -218,7 +217,7 @@ def test_two_runs_give_identical_bytes():
     rng = np.random.default_rng(3)
     x = stimulus(rng, 60, 15.0, 3.0)
     cmd = config_cmd(1, 4, 2, 2, 0x20, (5, -5, 1), (-100, 0, 100))
-    (a, fa), (b, fb) = run_mpu(x, cmd), run_mpu(x, cmd)
+    (a, fa), (b, _) = run_mpu(x, cmd), run_mpu(x, cmd)
     assert a.uart_bytes == b.uart_bytes and len(fa) > 10
     assert (a.events.int_cycles == b.events.int_cycles).all()
     assert (a.events.pin_cycles == b.events.pin_cycles).all()
@@ -283,6 +282,16 @@ def test_uart_bytes_are_not_lost_under_xon_xoff():
     _, fr = run_mpu(x, junk + config_cmd(0, 1, 0, 0, 0, (1, 2, 3), (4, 5, 6)))
     ack = [p for t, p in fr if t == "A"]
     assert ack and struct.unpack(">3h3h", ack[0][:12]) == (1, 2, 3, 4, 5, 6)
+
+
+def test_a_complete_short_stream_runs_without_a_uart_client():
+    """Nobody connects: once stdin closes on a whole stream, the harness runs it anyway."""
+    x = np.tile([0, 0, 9.80665, 0, 0, 0, 25.0], (50, 1))
+    with Harness(fw_elf("watchdog"), drain_ms=0) as h:
+        h.send_samples(x)
+        h.end()
+        h.wait()
+    assert h.events.exit_cycle == 50 * CYCLES_PER_SAMPLE and len(h.events.resets) >= 3
 
 
 def test_pyserial_url_and_tcp_client_input():

@@ -46,6 +46,7 @@ int stim_next_sample(stim_sample_t *s, uint64_t at);
 void stim_poll(int timeout_ms);
 int stim_ended(void); /* `E` seen */
 int stim_eof(void);   /* stdin closed */
+int stim_wants_input(void); /* stdin open and room to read it */
 
 /* uart.c: UART0 <-> TCP client or pty. */
 #include <stdio.h>

@@ -18,6 +18,7 @@ static uint64_t consumed;  /* stream offset of buf[rd], for error messages */
 static uint64_t samples;   /* S records consumed */
 
 int stim_eof(void) { return eof; }
+int stim_wants_input(void) { return !eof && !(rd == 0 && wr == BUFSZ); }
 int stim_ended(void) { return ended; }
 
 static void read_stdin(void)
@@ -40,7 +41,7 @@ void stim_poll(int timeout_ms)
 {
 	struct pollfd p[2];
 	int n = 0, in = -1, u = -1;
-	if (!eof && !(rd == 0 && wr == BUFSZ)) {
+	if (stim_wants_input()) {
 		in = n;
 		p[n++] = (struct pollfd){ 0, POLLIN, 0 };
 	}

@@ -111,7 +111,7 @@ void uart_wait_client(void)
 	 * before anyone connects runs without a UART client, its output discarded. */
 	for (;;) {
 		struct pollfd p[2] = { { listen_fd, POLLIN, 0 }, { 0, POLLIN, 0 } };
-		int n = poll(p, stim_eof() ? 1 : 2, -1);
+		int n = poll(p, stim_wants_input() ? 2 : 1, -1);
 		harness_check_signal();
 		if (n < 0 && errno == EINTR)
 			continue;
@@ -120,7 +120,7 @@ void uart_wait_client(void)
 			if (client_fd >= 0)
 				break;
 		}
-		if (!stim_eof() && (p[1].revents & (POLLIN | POLLHUP))) {
+		if (p[1].revents & (POLLIN | POLLHUP | POLLERR)) {
 			stim_poll(0);
 			if (stim_eof())
 				break;
