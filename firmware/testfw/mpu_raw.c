@@ -1,6 +1,7 @@
 /* Test firmware for the harness: reads the MPU6050's raw counts and sends them on the UART.
- * Boot: reads WHO_AM_I and the factory accel offsets, sends a 'B' frame, waits for a config
- * command ('C' + 17 register bytes) on the UART, writes it, wakes the chip, sends 'A'.
+ * Boot: reads WHO_AM_I and (pointer write, STOP, read: the pointer must survive the STOP) the
+ * factory accel offsets, sends a 'B' frame, waits for a config command ('C' + 17 register
+ * bytes) on the UART, writes it, wakes the chip, sends 'A'.
  * Then on each INT0 edge: PB0 high, burst-read 0x3B..0x48, queue an 'S' frame, PB0 low.
  * TWI is interrupt-driven here; mpu_poll.c builds the same code as a polled TWI master.
  * Frames out: 0x5A, type, len, payload, sum8(type, len, payload). UART 1 Mbaud, U2X. */
@@ -64,7 +65,7 @@ static void frame(uint8_t type, const uint8_t *p, uint8_t n)
 }
 
 /* --- TWI master: one register transfer at a time, stepped by status code ----------------- */
-static volatile uint8_t tw_busy, tw_err, tw_read, tw_reg, tw_n, tw_i;
+static volatile uint8_t tw_busy, tw_err, tw_read /* 2: no pointer */, tw_reg, tw_n, tw_i;
 static uint8_t *volatile tw_buf;
 
 static void tw_cr(uint8_t bits) { TWCR = _BV(TWINT) | _BV(TWEN) | TWIE_BIT | bits; }
@@ -80,8 +81,8 @@ static void tw_stop(uint8_t err)
 static void tw_event(void)
 {
 	switch (TWSR & 0xF8) {
-	case 0x08: /* START */
-		TWDR = MPU << 1;
+	case 0x08: /* START: a read without a pointer goes straight to SLA+R */
+		TWDR = tw_read == 2 ? MPU << 1 | 1 : MPU << 1;
 		tw_cr(0);
 		break;
 	case 0x10: /* repeated START: now read */
@@ -141,6 +142,11 @@ static uint8_t tw_xfer(uint8_t reg, uint8_t *buf, uint8_t n, uint8_t read)
 
 static uint8_t wr(uint8_t reg, uint8_t *buf, uint8_t n) { return tw_xfer(reg, buf, n, 0); }
 static uint8_t rd(uint8_t reg, uint8_t *buf, uint8_t n) { return tw_xfer(reg, buf, n, 1); }
+/* Arduino Wire style: set the pointer, STOP, then read from where the chip's pointer is. */
+static uint8_t rd_wire(uint8_t reg, uint8_t *buf, uint8_t n)
+{
+	return wr(reg, buf, 0) | tw_xfer(0, buf, n, 2);
+}
 
 /* --- main ---------------------------------------------------------------------------------- */
 static volatile uint8_t ints;
@@ -160,7 +166,7 @@ int main(void)
 
 	uint8_t boot[7];
 	rd(0x75, boot, 1);
-	rd(0x06, boot + 1, 6);
+	rd_wire(0x06, boot + 1, 6);
 	frame('B', boot, 7);
 
 	while (get() != 'C')

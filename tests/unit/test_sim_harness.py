@@ -294,6 +294,18 @@ def test_a_complete_short_stream_runs_without_a_uart_client():
     assert h.events.exit_cycle == 50 * CYCLES_PER_SAMPLE and len(h.events.resets) >= 3
 
 
+def test_losing_the_uart_client_is_exit_5():
+    with Harness(fw_elf("idle")) as h:
+        host, port = h.url[len("socket://"):].rsplit(":", 1)
+        socket.create_connection((host, int(port))).close()
+        for _ in range(50):  # keep streaming until the harness notices
+            h.send_samples(np.zeros((100, 7)))
+        h.end()
+        with pytest.raises(RigError, match="UART client disconnected"):
+            h.wait()
+    assert h.returncode == 5
+
+
 def test_pyserial_url_and_tcp_client_input():
     """The announced URL works with pyserial; bytes from the TCP client reach the firmware."""
     x = np.tile([0, 0, 9.80665, 0, 0, 0, 25.0], (100, 1))
