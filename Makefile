@@ -114,6 +114,7 @@ lint: $(VENV)/.installed
 	$(VENV)/bin/ruff check rig tests bench
 
 bench: setup
+	$(PY) -m pip install -q --disable-pip-version-check -r bench/requirements.txt
 	$(PY) -m bench
 
 clean:

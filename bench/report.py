@@ -1,0 +1,140 @@
+"""results.json -> markdown: one table per section, figures only from the results."""
+
+from bench import accuracy, cycles
+
+
+def _f(v, digits=3):
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int) or (isinstance(v, float) and v.is_integer() and abs(v) >= 100):
+        return f"{int(v):,}"
+    if abs(v) >= 1000:
+        return f"{v:,.0f}"
+    return f"{v:.{digits}g}"
+
+
+def _table(header: list[str], rows: list[list]) -> list[str]:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return out
+
+
+def _cycles(r: dict) -> list[str]:
+    d, s = r["default"], r["seed"]
+    rows = [[st, _f(d["stage_mean"][st]), _f(d["stage_max"][st]), _f(s["stage_mean"][st]),
+             _f(s["stage_max"][st]), _f(r["seed_over_default_mean"][st])] for st in cycles.STAGES]
+    for key in ("compute_cycles_p50", "compute_cycles_p99", "compute_cycles_max", "cpu_duty",
+                "overruns"):
+        ratio = s[key] / d[key] if key.startswith("compute") and d[key] else None
+        rows.append([key, _f(d[key]), "", _f(s[key]), "", _f(ratio) if ratio else ""])
+    return [f"Cycles per sample at {r['rate_hz']} Hz on `{r['profile']}` (budget "
+            f"{r['budget_cycles']:,} cycles per sample), from the emulator:", "",
+            *_table(["stage", "default mean", "default max", "seed mean", "seed max",
+                     "seed / default"], rows)]
+
+
+def _speed(r: dict) -> list[str]:
+    rows = [["idle test firmware", "-", _f(r["idle"]["sim_s"]), _f(r["idle"]["wall_s"]),
+             _f(r["idle"]["rtf"]), _f(r["idle"]["child_cpu_s"] / r["idle"]["sim_s"]), "-"]]
+    for key in (k for k in r if k.startswith("full_")):
+        x = r[key]
+        rows.append([f"firmware, `{speed_profile()}`", x["rate_hz"], _f(x["sim_s"]),
+                     _f(x["wall_s"]), _f(x["rtf"]), _f(x["harness_cpu_s"] / x["sim_s"]),
+                     _f(x["host_cpu_s"] / x["sim_s"])])
+    out = [f"Simulated s per wall s (target >= {_f(r['target_rtf'])}x at 1 kHz: "
+           f"{'met' if r.get('full_1000hz', {}).get('meets_target') else 'NOT met'}):", "",
+           *_table(["run", "rate Hz", "sim s", "wall s", "x real time",
+                    "harness CPU s / sim s", "host CPU s / sim s"], rows)]
+    if "firmware" in r:
+        out += ["", f"Full firmware: {r['firmware']}."]
+    p = r.get("profile_1000hz")
+    if p:
+        out += ["", "Where the time goes at 1 kHz (CPU s per simulated s; host threads "
+                "measured under cProfile):", "",
+                *_table(["component", "CPU s / sim s"],
+                        [[k, _f(v)] for k, v in sorted(p["cpu_s_per_sim_s"].items(),
+                                                       key=lambda kv: -kv[1])]
+                        + [[f"alone: {k.removesuffix('_s_per_sim_s').replace('_', ' ')}",
+                            _f(v)] for k, v in p["alone_s_per_sim_s"].items()]),
+                "", "Host functions by own time (cProfile, all threads):", "",
+                *_table(["function", "calls", "own s", "cumulative s"],
+                        [[f"`{t['function']}`", _f(t["calls"]), _f(t["tottime_s"]),
+                          _f(t["cumtime_s"])] for t in p["top_tottime"][:6]])]
+    b = r.get("biggest_cost")
+    if b:
+        out += ["", f"Biggest cost at 1 kHz: **{b['what']}**, {_f(b['cpu_s_per_sim_s'])} CPU s "
+                    f"per simulated s (the whole run takes {_f(b['wall_s_per_sim_s'])} wall s "
+                    "per simulated s)."]
+    return out
+
+
+def speed_profile() -> str:
+    from bench import speed
+    return speed.PROFILE
+
+
+def _throughput(r: dict) -> list[str]:
+    rows = []
+    for data in ("synthetic_rig_sample", "recorded_rail_tlog"):
+        x = r.get(data)
+        if not x:
+            continue
+        for parser in ("rig_parser", "pymavlink_parse_buffer"):
+            p = x[parser]
+            rows.append([data.replace("_", " "), parser.replace("_", " "), _f(p["frames"]),
+                         _f(p["frames_per_s"]), _f(p["mb_per_s"])])
+        rows.append([data.replace("_", " "), "rig / pymavlink", "", _f(x["ratio"]), ""])
+    return [f"Host link parsing in {r['chunk_bytes']}-byte chunks, best of {r['repeats']}:", "",
+            *_table(["bytes", "parser", "frames", "frames/s", "MB/s"], rows)]
+
+
+def _accuracy(r: dict) -> list[str]:
+    cols = r["columns"]
+    header = ["filter"] + [c.replace("tilt_err_", "").replace("_deg", " °")
+                           .replace("error_m", "error m").replace("hold_drift_m", "hold drift m")
+                           for c in cols]
+    rows = [[name] + [_f(r["table"][name][c]) for c in cols] for name in r["filters"]]
+    leads = ["ours leads?"]
+    for c in cols:
+        if r["ours_leads"][c]:
+            leads.append("yes")
+        else:
+            vals = {n: r["table"][n][c] for n in r["filters"] if r["table"][n][c] is not None}
+            best = min(vals, key=vals.get) if vals else "n/a"
+            leads.append(f"**no** (best: {best})")
+    rows.append(leads)
+    return [f"Tilt error (°) on `tilt` / `tilt-roll` and displacement on `{accuracy.RAIL}`, "
+            f"{r['statistic']} {r['seeds']}; n/a: does not apply:", "",
+            *_table(header, rows)]
+
+
+def _scaling(r: dict) -> list[str]:
+    rows = [[r[k]["workers"], _f(r[k]["wall_s"]), r[k]["summary"]] for k in ("n1", "n2")]
+    return ["`pytest -m hil` wall time with pytest-xdist:", "",
+            *_table(["workers", "wall s", "result"], rows),
+            "", f"Speed-up with 2 workers: {_f(r['speedup_n2_over_n1'])}x."]
+
+
+RENDER = {"cycles": ("Firmware cycles per stage", _cycles),
+          "speed": ("Emulator speed", _speed),
+          "throughput": ("Host link throughput", _throughput),
+          "accuracy": ("Accuracy beside reference filters", _accuracy),
+          "scaling": ("Scaling of the HIL suite", _scaling)}
+
+
+def render(results: dict, order: list[str]) -> str:
+    m = results["machine"]
+    out = [f"Measured {m['date_utc']} UTC on {m['nproc']} x {m['cpu']}, git {m['git']}, "
+           f"firmware {m['firmware_hash'] or 'not built'}.", ""]
+    for name in order:
+        title, fn = RENDER[name]
+        entry = results["sections"][name]
+        out += [f"### {title}", ""]
+        if "error" in entry:
+            out += [f"Not measured: {entry['error']}"]
+        else:
+            out += fn(entry["result"])
+        out.append("")
+    return "\n".join(out)

@@ -1,0 +1,91 @@
+"""Host link throughput: frames/s through rig.link.Parser.feed against pymavlink's own
+MAVLink.parse_buffer, on the same bytes cut into the same chunks."""
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bench import common
+from rig import dialect
+from rig.link import Parser
+
+N_FRAMES = 50_000
+CHUNK = 4096  # a typical socket read at 1 Mbaud: a few tens of frames
+REPEATS = 5  # best of: the machine is shared, the minimum is the parser's own cost
+
+
+def synthetic_frames(n: int = N_FRAMES) -> bytes:
+    """n RIG_SAMPLE frames with noisy, varying fields (sequence numbers wrap as on the wire)."""
+    m = dialect.module()
+    mav = m.MAVLink(None, 1, 1)
+    rng = np.random.default_rng(0)
+    acc = rng.integers(-300, 300, (n, 3)) + [0, 0, 16384]
+    gyro = rng.integers(-50, 50, (n, 3))
+    out = bytearray()
+    for i in range(n):
+        msg = m.MAVLink_rig_sample_message(
+            i, acc[i].tolist(), gyro[i].tolist(), acc[i].tolist(), [i % 100, 0, -3],
+            [i * 7, i, -i], 0.001 * (i % 50), -0.002 * (i % 70), 3000 + i % 200, 3400, 0)
+        out += msg.pack(mav)
+        mav.seq = (mav.seq + 1) & 0xFF
+    return bytes(out)
+
+
+def recorded_frames() -> bytes | None:
+    """The raw frames of a .tlog of the real firmware on the `rail` profile (one short
+    emulated session), or None when the firmware is not built."""
+    if not common.firmware_built():
+        return None
+    from rig.runner import RunOptions, run_profile
+    from rig.target import SimTarget
+    with tempfile.TemporaryDirectory(prefix="rig-bench-") as tmp:
+        tlog = Path(tmp) / "rail.tlog"
+        run_profile(SimTarget(), RunOptions("rail", seed=1, tlog=tlog))
+        data = tlog.read_bytes()
+    frames, i = bytearray(), 0
+    while i < len(data):  # [8-byte stamp][frame], frame length from its header
+        i += 8
+        n = data[i + 1] + 12 + (13 if data[i + 2] & 1 else 0)
+        frames += data[i:i + n]
+        i += n
+    return bytes(frames)
+
+
+def _chunks(data: bytes) -> list[bytes]:
+    return [data[i:i + CHUNK] for i in range(0, len(data), CHUNK)]
+
+
+def _rig_parser(chunks) -> int:
+    p = Parser()
+    return sum(len(p.feed(c)) for c in chunks)
+
+
+def _pymavlink(chunks) -> int:
+    mav = dialect.module().MAVLink(None)
+    return sum(len(mav.parse_buffer(c) or ()) for c in chunks)
+
+
+def measure(data: bytes) -> dict:
+    """Best of REPEATS for each parser; both must decode every frame."""
+    chunks = _chunks(data)
+    out = {"bytes": len(data)}
+    for name, fn in (("rig_parser", _rig_parser), ("pymavlink_parse_buffer", _pymavlink)):
+        best, frames = float("inf"), 0
+        for _ in range(REPEATS):
+            t = time.perf_counter()
+            frames = fn(chunks)
+            best = min(best, time.perf_counter() - t)
+        out[name] = {"frames": frames, "s": best, "frames_per_s": frames / best,
+                     "mb_per_s": len(data) / best / 1e6}
+    out["ratio"] = out["rig_parser"]["frames_per_s"] / out["pymavlink_parse_buffer"]["frames_per_s"]
+    return out
+
+
+def run() -> dict:
+    result = {"chunk_bytes": CHUNK, "repeats": REPEATS,
+              "synthetic_rig_sample": measure(synthetic_frames())}
+    recorded = recorded_frames()
+    result["recorded_rail_tlog"] = measure(recorded) if recorded else None
+    return result
