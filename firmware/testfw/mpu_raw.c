@@ -16,6 +16,21 @@
 #define TWIE_BIT (TWI_POLLED ? 0 : _BV(TWIE))
 #define MPU 0x68
 
+/* Sleeps until an interrupt makes cond false. `sei; sleep` is atomic on AVR, so an interrupt
+ * between the test and the sleep cannot be missed. Sleeping is also what makes the emulator
+ * fast: simavr jumps over sleep to the next event. */
+#define SLEEP_WHILE(cond)                 \
+	do {                              \
+		cli();                    \
+		if (cond) {               \
+			sleep_enable();   \
+			sei();            \
+			sleep_cpu();      \
+			sleep_disable();  \
+		}                         \
+		sei();                    \
+	} while (cond)
+
 /* --- UART: TX ring drained by UDRE, RX ring filled by RXC ---------------------------------- */
 static volatile uint8_t txb[128], txh, txt, rxb[32], rxh, rxt;
 
@@ -44,8 +59,7 @@ static void put(uint8_t b)
 
 static uint8_t get(void)
 {
-	while (rxh == rxt)
-		sleep_mode();
+	SLEEP_WHILE(rxh == rxt);
 	uint8_t b = rxb[rxt];
 	rxt = (rxt + 1) & 31;
 	return b;
@@ -128,13 +142,15 @@ static uint8_t tw_xfer(uint8_t reg, uint8_t *buf, uint8_t n, uint8_t read)
 	tw_i = tw_err = 0;
 	tw_busy = 1;
 	tw_cr(_BV(TWSTA));
-	while (tw_busy) {
 #if TWI_POLLED
+	while (tw_busy) {
 		while (!(TWCR & _BV(TWINT)))
 			;
 		tw_event();
-#endif
 	}
+#else
+	SLEEP_WHILE(tw_busy);
+#endif
 	while (TWCR & _BV(TWSTO))
 		;
 	return tw_err;
@@ -190,16 +206,7 @@ int main(void)
 	uint8_t handled = 0;
 	uint16_t seq = 0;
 	for (;;) {
-		cli();
-		if (ints == handled) {
-			sleep_enable();
-			sei();
-			sleep_cpu();
-			sleep_disable();
-		}
-		sei();
-		if (ints == handled)
-			continue;
+		SLEEP_WHILE(ints == handled);
 		handled++;
 		PORTB |= _BV(PB0);
 		uint8_t s[16];

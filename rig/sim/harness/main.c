@@ -1,6 +1,15 @@
 /* rig-harness: runs an ATmega328P ELF at 16 MHz on simavr 1.6 with an emulated MPU6050 on its
  * TWI bus, UART0 bridged to TCP or a pty, in lockstep with a stimulus stream on stdin.
- * The command line, stream and events format are specified in docs/interfaces.md. */
+ * The command line, stream and events format are specified in docs/interfaces.md; where that
+ * leaves a choice, the harness does this:
+ * - U and F records take effect at the start of the next S record after them (sample k starts
+ *   at cycle k*16000), so their timing depends on stream order only.
+ * - After E the chip gets no more input: no new samples, no INT, during the drain.
+ * - `int` events carry the chip's sample instant (exact multiples of its clock); `pin`, `reset`
+ *   and `crash` the CPU cycle. `fault CYCLE ID VALUE` (numeric id). `reset 0 power-on` first.
+ * - No TCP client yet and stdin reaches EOF: the (complete) stream runs without a client.
+ * - SIGUSR1 is the reset button (external reset); SIGINT/SIGTERM end the run (EEPROM saved,
+ *   exit 128+signal). */
 #include <errno.h>
 #include <fcntl.h>
 #include <getopt.h>
