@@ -152,6 +152,11 @@ class Harness:
             h.end()
             h.wait()                      # RigError on a non-zero exit
         h.events.int_cycles, h.uart_bytes
+
+    uart: "tcp" (127.0.0.1, a free port), "tcp:HOST:PORT" or "pty". eeprom: file the EEPROM is
+    loaded from and saved to at exit (a power cycle keeps it). mpu_addr, who_am_i,
+    accel_factory: the emulated chip (address 0x68/0x69, WHO_AM_I, XA/YA/ZA_OFFS reset values).
+    realtime: pace simulated time to the wall clock. drain_ms: simulated time run after end().
     """
 
     QUEUE_CHUNKS = 64
