@@ -213,11 +213,20 @@ def test_chip_sleeps_until_woken():
     assert [t for t, _ in fr] == ["B"] and len(h.events.int_cycles) == 0
 
 
-def test_two_runs_give_identical_bytes():
+def test_two_runs_give_identical_bytes_whatever_the_host_speed():
     rng = np.random.default_rng(3)
     x = stimulus(rng, 60, 15.0, 3.0)
     cmd = config_cmd(1, 4, 2, 2, 0x20, (5, -5, 1), (-100, 0, 100))
-    (a, fa), (b, _) = run_mpu(x, cmd), run_mpu(x, cmd)
+    a, fa = run_mpu(x, cmd)
+    with Harness(fw_elf("mpu_raw")) as b:  # a slow host: the harness waits, time does not pass
+        b.capture_uart()
+        b.send_samples(x[:1])
+        b.send_uart(cmd)
+        for i in range(1, len(x), 7):
+            time.sleep(0.003)
+            b.send_samples(x[i : i + 7])
+        b.end()
+        b.wait()
     assert a.uart_bytes == b.uart_bytes and len(fa) > 10
     assert (a.events.int_cycles == b.events.int_cycles).all()
     assert (a.events.pin_cycles == b.events.pin_cycles).all()
