@@ -1,5 +1,6 @@
 """`python -m bench [SECTION ...]`: run the benchmark sections (all by default, in order),
-write bench/results.json and bench/results.md, print the tables.
+write bench/results.json and bench/results.md, print the tables, and refresh the generated
+block of the README's Benchmarks section.
 
 A section that fails is recorded with its error and the rest still run. Naming sections runs
 only those and keeps the other sections' last results in results.json.
@@ -45,6 +46,7 @@ def main(argv: list[str]) -> int:
         RESULTS.write_text(json.dumps(results, indent=1, sort_keys=False) + "\n")
     md = report.render(results, [n for n in SECTIONS if n in sections])
     MARKDOWN.write_text(md)
+    report.update_readme(common.ROOT / "README.md", results)
     print(md)
     if failed:
         print(f"bench: failed sections: {', '.join(failed)} (see {RESULTS})", file=sys.stderr)
