@@ -1,7 +1,7 @@
 /* Test firmware for the harness: reads the MPU6050's raw counts and sends them on the UART.
  * Boot: reads WHO_AM_I and (pointer write, STOP, read: the pointer must survive the STOP) the
  * factory accel offsets, sends a 'B' frame, waits for a config command ('C' + 17 register
- * bytes) on the UART, writes it, wakes the chip, sends 'A'.
+ * bytes) on the UART, writes it, wakes the chip, sends 'A'. Before 'C', 'R' tests DEVICE_RESET.
  * Then on each INT0 edge: PB0 high, burst-read 0x3B..0x48, queue an 'S' frame, PB0 low.
  * TWI is interrupt-driven here; mpu_poll.c builds the same code as a polled TWI master.
  * Frames out: 0x5A, type, len, payload, sum8(type, len, payload). UART 1 Mbaud, U2X. */
@@ -185,8 +185,17 @@ int main(void)
 	rd_wire(0x06, boot + 1, 6);
 	frame('B', boot, 7);
 
-	while (get() != 'C')
-		;
+	/* 'R': write accel offsets 1, 2, 3 and wake, read back; DEVICE_RESET, read back again. */
+	uint8_t cmd;
+	while ((cmd = get()) != 'C') {
+		if (cmd != 'R')
+			continue;
+		uint8_t r[15] = { 0, 1, 0, 2, 0, 3, 0 }, reset = 0x80;
+		uint8_t e = wr(0x06, r, 6) | wr(0x6B, r + 6, 1) | rd(0x06, r, 6) | rd(0x6B, r + 6, 1);
+		e |= wr(0x6B, &reset, 1) | rd(0x06, r + 7, 6) | rd(0x6B, r + 13, 1);
+		r[14] = e;
+		frame('R', r, 15);
+	}
 	uint8_t c[17]; /* SMPLRT_DIV, CONFIG, GYRO_CONFIG, ACCEL_CONFIG, INT_PIN_CFG, XA..ZA, XG..ZG */
 	for (uint8_t i = 0; i < 17; i++)
 		c[i] = get();

@@ -201,6 +201,17 @@ def test_identity_factory_offsets_and_address():
     assert not [t for t, _ in fr if t == "S"]
 
 
+def test_device_reset_restores_the_reset_values():
+    """PWR_MGMT_1.DEVICE_RESET (as the real firmware's driver uses): registers back to their
+    reset values, the factory accel offsets included, and the chip asleep again."""
+    x = np.tile([0, 0, 9.80665, 0, 0, 0, 25.0], (30, 1))
+    _, fr = run_mpu(x, b"R", accel_factory=(-1000, 77, 5001))
+    (_, r), = [f for f in fr if f[0] == "R"]
+    assert struct.unpack(">3hB", r[:7]) == (1, 2, 3, 0x00)  # written, awake
+    assert struct.unpack(">3hB", r[7:14]) == (-1000, 77, 5001, 0x40)  # reset, asleep
+    assert r[14] == 0
+
+
 def test_chip_sleeps_until_woken():
     """Reset value PWR_MGMT_1 = 0x40: no samples and no INT before the firmware wakes it."""
     x = np.tile([1.0, 2.0, 3.0, 0.1, 0.2, 0.3, 25.0], (40, 1))
@@ -283,10 +294,10 @@ def test_external_reset_reboots_and_keeps_the_lockstep(tmp_path):
 
 
 def test_uart_bytes_are_not_lost_under_xon_xoff():
-    """1020 bytes at once for simavr's 64-byte RX FIFO, then the config command: unpaced, the
+    """1016 bytes at once for simavr's 64-byte RX FIFO, then the config command: unpaced, the
     FIFO would overflow and drop the command; paced, the firmware skips the junk (no 'C') and
     gets the command intact."""
-    junk = bytes(range(256)).replace(b"C", b"") * 4
+    junk = bytes(range(256)).replace(b"C", b"").replace(b"R", b"") * 4  # no commands
     x = np.tile([0, 0, 9.80665, 0, 0, 0, 25.0], (60, 1))
     _, fr = run_mpu(x, junk + config_cmd(0, 1, 0, 0, 0, (1, 2, 3), (4, 5, 6)))
     ack = [p for t, p in fr if t == "A"]
