@@ -60,6 +60,7 @@ int uart_want_write(void);         /* output pending */
 void uart_service(int readable, int writable); /* after poll() */
 void uart_flush_all(void);         /* blocking flush, at exit */
 void uart_close(void);
+void uart_avr_reset(void);         /* after an AVR reset: re-arm the RX feed timer */
 
 /* twi_fix.c: simavr 1.6 TWI master corrections (sticky TWINT, SLA+W status codes). */
 void twi_fix_attach(avr_t *avr);

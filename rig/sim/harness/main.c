@@ -147,6 +147,7 @@ static void on_reset(avr_io_t *io)
 	reset_cycle = g_avr->cycle;
 	avr_cycle_timer_register(g_avr, 1, log_reset, NULL);
 	mpu_avr_reset();
+	uart_avr_reset();
 	if (drain_end)
 		avr_cycle_timer_register(g_avr, drain_end > g_avr->cycle ? drain_end - g_avr->cycle : 1,
 				drain_done, NULL);

@@ -185,7 +185,6 @@ static avr_cycle_count_t tick_timer(avr_t *avr, avr_cycle_count_t when, void *p)
 {
 	(void)avr; (void)when; (void)p;
 	tick(m.next_tick);
-	uart_feed();
 	if (g_realtime)
 		pace_realtime();
 	else if (wall_tick())

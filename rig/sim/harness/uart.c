@@ -17,6 +17,7 @@
 #include <termios.h>
 #include <unistd.h>
 #include <simavr/avr_uart.h>
+#include <simavr/sim_core.h>
 #include <simavr/sim_io.h>
 #include "harness.h"
 
@@ -189,6 +190,15 @@ static void out_hook(avr_irq_t *irq, uint32_t value, void *param)
 		try_write();
 }
 
+#define FEED_CYCLES 4000 /* 250 us: refill the FIFO faster than 1 Mbaud drains it */
+
+static avr_cycle_count_t feed_timer(avr_t *avr, avr_cycle_count_t when, void *p)
+{
+	(void)avr; (void)p;
+	uart_feed();
+	return buf_size(&rx) ? when + FEED_CYCLES : 0;
+}
+
 void uart_feed(void)
 {
 	while (uart && buf_size(&rx) && avr_regbit_get(g_avr, uart->rxen) &&
@@ -196,20 +206,52 @@ void uart_feed(void)
 		avr_raise_irq(rx_irq, rx.d[rx.off++]);
 }
 
+/* simavr 1.6 signals XON once, when the receiver is enabled: after that, a timer keeps
+ * feeding while bytes are queued, checking the FIFO's room before each byte. */
 static void xon_hook(avr_irq_t *irq, uint32_t value, void *param)
 {
 	(void)irq; (void)value; (void)param;
 	uart_feed();
 }
 
+void uart_avr_reset(void)
+{
+	if (buf_size(&rx))
+		avr_cycle_timer_register(g_avr, FEED_CYCLES, feed_timer, NULL);
+}
+
 void uart_queue_rx(const uint8_t *data, size_t n)
 {
+	int idle = !buf_size(&rx);
 	buf_push(&rx, data, n);
 	uart_feed();
+	if (idle && buf_size(&rx))
+		avr_cycle_timer_register(g_avr, FEED_CYCLES, feed_timer, NULL);
+}
+
+/* simavr 1.6 computes the baud rate only when UBRR is written, reading U2X and the frame
+ * format at that moment; the hardware uses them whenever they change. So after a write to
+ * UCSR0A/B/C, replay UBRR0L's own write handler with its current value. */
+#define UCSR0A_ADDR 0xC0
+#define UBRR0L_ADDR 0xC4
+static int ucsr_owner[3]; /* no simavr handler on UCSR0x: this hook stores the value itself */
+
+static void ucsr_write(avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param)
+{
+	(void)param;
+	if (ucsr_owner[addr - UCSR0A_ADDR])
+		avr_core_watch_write(avr, addr, v);
+	int io = AVR_DATA_TO_IO(UBRR0L_ADDR);
+	if (avr->io[io].w.c)
+		avr->io[io].w.c(avr, UBRR0L_ADDR, avr->data[UBRR0L_ADDR], avr->io[io].w.param);
 }
 
 void uart_attach(avr_t *avr)
 {
+	for (int i = 0; i < 3; i++) {
+		ucsr_owner[i] = !avr->io[AVR_DATA_TO_IO(UCSR0A_ADDR + i)].w.c;
+		avr_register_io_write(avr, UCSR0A_ADDR + i, ucsr_write, NULL);
+	}
 	uint32_t flags = 0; /* no stdio echo, no usleep on polled RX */
 	avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
 	for (avr_io_t *io = avr->io_port; io; io = io->next)
