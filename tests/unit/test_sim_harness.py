@@ -296,15 +296,16 @@ def test_external_reset_reboots_and_keeps_the_lockstep(tmp_path):
 def test_uart_bytes_are_not_lost_and_flow_at_line_rate():
     """5080 bytes at once for simavr's 64-byte RX FIFO, then the config command: unpaced, the
     FIFO would overflow and drop the command; paced, the firmware skips the junk (no commands)
-    and gets the command intact, at about the line rate (11 us per byte at 1 Mbaud 8N1)."""
+    and gets the command intact, at the line rate (10 us per byte at 1 Mbaud 8N1; the harness
+    corrects simavr's 11 bits, and its U2X-before-UBRR order dependence)."""
     junk = bytes(range(256)).replace(b"C", b"").replace(b"R", b"") * 20
     x = np.tile([0, 0, 9.80665, 0, 0, 0, 25.0], (100, 1))
     h, fr = run_mpu(x, junk + config_cmd(0, 1, 0, 0, 0, (1, 2, 3), (4, 5, 6)))
     ack = [p for t, p in fr if t == "A"]
     assert ack and struct.unpack(">3h3h", ack[0][:12]) == (1, 2, 3, 4, 5, 6)
-    line_s = (len(junk) + 18) * 11e-6
+    line_s = (len(junk) + 18) * 10e-6
     first_int_s = h.events.int_cycles[0] / 16e6
-    assert line_s < first_int_s < line_s * 1.1 + 0.005
+    assert line_s < first_int_s < line_s + 0.005
 
 
 def test_a_complete_short_stream_runs_without_a_uart_client():

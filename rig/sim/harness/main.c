@@ -9,7 +9,10 @@
  *   and `crash` the CPU cycle. `fault CYCLE ID VALUE` (numeric id). `reset 0 power-on` first.
  * - No TCP client yet and stdin reaches EOF: the (complete) stream runs without a client.
  * - SIGUSR1 is the reset button (external reset); SIGINT/SIGTERM end the run (EEPROM saved,
- *   exit 128+signal). */
+ *   exit 128+signal).
+ * Corrections to simavr 1.6, so firmware sees the datasheet's ATmega328P: TWINT cleared by
+ * writing 1 and SLA+W status codes (twi_fix.c); the UART byte time follows U2X whenever it is
+ * set and counts 10 bits for 8N1 (uart.c). */
 #include <errno.h>
 #include <fcntl.h>
 #include <getopt.h>

@@ -229,34 +229,38 @@ void uart_queue_rx(const uint8_t *data, size_t n)
 		avr_cycle_timer_register(g_avr, FEED_CYCLES, feed_timer, NULL);
 }
 
-/* simavr 1.6 computes the baud rate only when UBRR is written, reading U2X and the frame
- * format at that moment; the hardware uses them whenever they change. So after a write to
- * UCSR0A/B/C, replay UBRR0L's own write handler with its current value. */
-#define UCSR0A_ADDR 0xC0
-#define UBRR0L_ADDR 0xC4
-static int ucsr_owner[3]; /* no simavr handler on UCSR0x: this hook stores the value itself */
+/* UART0 byte time, as the hardware has it: simavr 1.6 computes it only when UBRR is written
+ * (missing a later U2X or frame format change) and always counts a parity bit (11 bits for
+ * 8N1). The harness recomputes it after any write to UCSR0A/B/C or UBRR0L/H. */
+enum { UCSR0A_ADDR = 0xC0, UCSR0B_ADDR, UCSR0C_ADDR, UBRR0L_ADDR = 0xC4, UBRR0H_ADDR };
+static const uint8_t timing_regs[] = { UCSR0A_ADDR, UCSR0B_ADDR, UCSR0C_ADDR, UBRR0L_ADDR,
+	UBRR0H_ADDR };
+static uint8_t store_self[5]; /* no simavr handler on that register: the hook stores values */
 
-static void ucsr_write(avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param)
+static void timing_write(avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param)
 {
-	(void)param;
-	if (ucsr_owner[addr - UCSR0A_ADDR])
+	if (store_self[(uintptr_t)param])
 		avr_core_watch_write(avr, addr, v);
-	int io = AVR_DATA_TO_IO(UBRR0L_ADDR);
-	if (avr->io[io].w.c)
-		avr->io[io].w.c(avr, UBRR0L_ADDR, avr->data[UBRR0L_ADDR], avr->io[io].w.param);
+	uint8_t a = avr->data[UCSR0A_ADDR], b = avr->data[UCSR0B_ADDR], c = avr->data[UCSR0C_ADDR];
+	static const uint8_t databits[8] = { 5, 6, 7, 8, 8, 8, 8, 9 };
+	unsigned ubrr = (avr->data[UBRR0H_ADDR] & 0x0F) << 8 | avr->data[UBRR0L_ADDR];
+	unsigned bits = 1 + databits[((c >> 1) & 3) | (b & 0x04)] /* UCSZ0[2:0] */
+		+ ((c & 0x30) != 0) /* UPM0: parity */ + 1 + ((c >> 3) & 1) /* USBS0 */;
+	uart->cycles_per_byte = (ubrr + 1) * ((a & 0x02) ? 8 : 16) /* U2X0 */ * bits;
 }
 
 void uart_attach(avr_t *avr)
 {
-	for (int i = 0; i < 3; i++) {
-		ucsr_owner[i] = !avr->io[AVR_DATA_TO_IO(UCSR0A_ADDR + i)].w.c;
-		avr_register_io_write(avr, UCSR0A_ADDR + i, ucsr_write, NULL);
-	}
+
 	uint32_t flags = 0; /* no stdio echo, no usleep on polled RX */
 	avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
 	for (avr_io_t *io = avr->io_port; io; io = io->next)
 		if (!strcmp(io->kind, "uart") && ((avr_uart_t *)io)->name == '0')
 			uart = (avr_uart_t *)io;
+	for (uintptr_t i = 0; i < sizeof(timing_regs); i++) {
+		store_self[i] = !avr->io[AVR_DATA_TO_IO(timing_regs[i])].w.c;
+		avr_register_io_write(avr, timing_regs[i], timing_write, (void *)i);
+	}
 	rx_irq = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
 	avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
 			out_hook, NULL);
