@@ -26,7 +26,6 @@ Q30 = float(1 << 30)
 f3 = C.c_float * 3
 i16x3 = C.c_int16 * 3
 i32x3 = C.c_int32 * 3
-i64x3 = C.c_int64 * 3
 
 
 class Raw(C.Structure):
@@ -82,7 +81,7 @@ class Output(C.Structure):
 
 
 class Noise(C.Structure):
-    _fields_ = [("ring", (C.c_int16 * SMA_MAX) * 3), ("sum", i32x3), ("x", i32x3),
+    _fields_ = [("ring", (C.c_int16 * 3) * SMA_MAX), ("sum", i32x3), ("x", i32x3),
                 ("p", C.c_float), ("q", C.c_float), ("r", C.c_float), ("gain", C.c_int16),
                 ("big", C.c_int16), ("small", C.c_int16), ("npl", C.c_uint16),
                 ("kind", C.c_uint8), ("n", C.c_uint8), ("idx", C.c_uint8),
@@ -91,20 +90,25 @@ class Noise(C.Structure):
 
 class Att(C.Structure):
     _fields_ = [("g", i32x3), ("bias", i32x3), ("k0", C.c_int16), ("k1", C.c_int16),
-                ("rate_k", C.c_uint8)]
+                ("k1_shift16", C.c_uint8), ("pshift", C.c_uint8)]
+
+
+class Axis(C.Structure):
+    _fields_ = [("free_prev", C.c_int32), ("vsum", C.c_int32), ("vsum_prev", C.c_int32),
+                ("psum", C.c_int32), ("move_vsum", C.c_int32), ("move_psum", C.c_int32),
+                ("lp_free", C.c_int16), ("lp_rate", C.c_int16)]
 
 
 class Fix(C.Structure):
     _fields_ = [("mat_a", C.c_int16 * 9), ("mat_w", C.c_int16 * 9), ("off_a", i32x3),
-                ("off_w", i32x3), ("acc", i32x3), ("rate", i32x3), ("rate_free", i32x3),
-                ("att", Att), ("free_prev", i32x3), ("vsum", i32x3), ("vsum_prev", i32x3),
-                ("psum", i64x3), ("lp_free", i32x3), ("lp_rate", i32x3),
-                ("move_vsum", i32x3), ("move_psum", i64x3), ("n", C.c_uint32),
+                ("off_w", i16x3), ("xlim", C.c_int32), ("acc", i32x3), ("rate", i16x3),
+                ("rate_free", i16x3), ("att", Att), ("ax", Axis * 3), ("n", C.c_uint32),
                 ("move_start", C.c_uint32), ("quiet_start", C.c_uint32),
-                ("quiet_count", C.c_uint16), ("still_acc", C.c_int32),
-                ("still_rate", C.c_int32), ("vel_mul", C.c_uint16), ("pos_mul", C.c_uint16),
-                ("vel_shift", C.c_uint8), ("pos_shift", C.c_uint8), ("acc_q", C.c_uint8),
-                ("acc_f_shift", C.c_uint8), ("started", C.c_uint8)]
+                ("quiet_count", C.c_uint16), ("still_acc", C.c_int16),
+                ("still_rate", C.c_int16), ("vel_mul", C.c_uint16), ("pos_mul", C.c_uint16),
+                ("vel_shift", C.c_uint8), ("pos_shift", C.c_uint8),
+                ("psum_shift16", C.c_uint8), ("acc_f_shift", C.c_uint8),
+                ("phase", C.c_uint8), ("started", C.c_uint8)]
 
 
 class Flt(C.Structure):
@@ -120,7 +124,7 @@ class PipelineState(C.Union):
 
 class State(C.Structure):
     _fields_ = [("cfg", Config), ("nf", Noise), ("acc_x", i32x3), ("u", PipelineState),
-                ("acc_f", i16x3), ("vel", i16x3), ("pos", i32x3), ("still", C.c_uint8)]
+                ("vel", i16x3), ("pos", i32x3), ("still", C.c_uint8)]
 
 
 def _sig(lib, name, res, *args):

@@ -16,6 +16,7 @@
 
 #define PI_F 3.14159265f
 #define G_MS2 9.80665f
+#define ALIGN_N 512
 
 void ins_config_default(ins_config_t *cfg)
 {
@@ -93,9 +94,10 @@ static void fix_init(ins_t *s)
     float one = (float)(1UL << INS_ACC_ONE_SHIFT);
     float rate = (float)cfg->rate_hz;
 
-    /* accel: acc = M (counts + r) * one/lsb, input is counts * scale */
+    /* accel: acc = M (counts + r) * one/lsb; the input is counts * scale. Q8 coefficients
+     * (a byte shift); the input is clamped so that sums stay under 2^31: at 2 and 4 g never
+     * reached, at 8 and 16 g it limits the estimate to +-7.5 g */
     float ka = one / (lsb_g * (float)s->nf.scale);
-    float xmax = 32768.0f * (float)s->nf.scale;
     float rowmax = 0;
     for (uint8_t i = 0; i < 3; i++) {
         float row = 0;
@@ -105,29 +107,26 @@ static void fix_init(ins_t *s)
         }
         rowmax = row > rowmax ? row : rowmax;
     }
-    /* most fraction bits such that no coefficient and no row sum overflows */
-    uint8_t q = 12;
-    while (q > 0 && (rowmax * ka * (float)(1U << q) > 32767.0f ||
-                     rowmax * ka * (float)(1U << q) * xmax > 2.0e9f))
-        q--;
-    f->acc_q = q;
+    float xlim = 2.0e9f / (rowmax * ka * 256.0f);
+    float xmax = 32767.0f * (float)s->nf.scale;
+    f->xlim = (int32_t)(xlim < xmax ? xlim : xmax);
     float ra = residual_scale_acc(cfg);
     for (uint8_t i = 0; i < 3; i++) {
         float off = 0;
         for (uint8_t j = 0; j < 3; j++) {
             float m = cfg->cal.acc_matrix[i * 3 + j];
-            f->mat_a[i * 3 + j] = round16(m * ka * (float)(1U << q));
+            f->mat_a[i * 3 + j] = round16(m * ka * 256.0f);
             off += m * cfg->cal.acc_residual[j] * ra;
         }
         f->off_a[i] = round32(off * one / lsb_g);
     }
     f->acc_f_shift = (uint8_t)(INS_ACC_ONE_SHIFT - log2_u16((uint16_t)lsb_g));
 
-    /* gyro: rate in 2^-k rad/sample; the largest k keeping full scale (with 25 % for scale
-     * errors) under 2^16, which ins_att_step needs */
+    /* gyro: rate in 2^-k rad/sample, int16: the largest k <= 22 keeping full scale (with
+     * 25 % for scale errors) in int16; Q15 coefficients (then < 0.8) */
     float rad_per_count = PI_F / 180.0f / ins_gyro_lsb_per_dps(cfg->gyro_fs_dps) / rate;
-    uint8_t k = 30;
-    while (k > 16 && 32768.0f * 1.25f * rad_per_count * (float)(1UL << k) >= 65536.0f)
+    uint8_t k = 22;
+    while (k > 8 && 32768.0f * 1.25f * rad_per_count * (float)(1UL << k) >= 32767.0f)
         k--;
     float kw = rad_per_count * (float)(1UL << k);
     float rw = residual_scale_gyro(cfg);
@@ -135,30 +134,33 @@ static void fix_init(ins_t *s)
         float off = 0;
         for (uint8_t j = 0; j < 3; j++) {
             float m = cfg->cal.gyro_matrix[i * 3 + j];
-            f->mat_w[i * 3 + j] = round16(m * kw * 16384.0f);
+            f->mat_w[i * 3 + j] = round16(m * kw * 32768.0f);
             off += m * cfg->cal.gyro_residual[j] * rw;
         }
-        f->off_w[i] = round32(off * kw);
+        f->off_w[i] = round16(off * kw);
     }
     ins_att_init(&f->att, cfg->att_q_angle, cfg->att_q_bias, cfg->att_r, cfg->rate_hz, k);
 
     /* stillness thresholds on the low-passed signals */
-    f->still_acc = round32(cfg->still_acc_mg * 0.001f * one);
-    f->still_rate = round32(cfg->still_gyro_dps * PI_F / 180.0f / rate * (float)(1UL << k));
+    f->still_acc = round16(cfg->still_acc_mg * 0.001f * 4096.0f);
+    f->still_rate = round16(cfg->still_gyro_dps * PI_F / 180.0f / rate * (float)(1UL << k));
 
-    /* output scales: vsum unit = g/2^20 * dt/2 (m/s); psum unit = vsum unit * dt/2 (m) */
+    /* output scales: vsum unit = g/2^20 * dt/2 (m/s); psum unit = vsum unit * dt/2 (m) times
+     * 2^16 from 500 Hz up (range +-330 m at 1 kHz), else 2^8 */
+    f->psum_shift16 = cfg->rate_hz >= 500;
     float cv = G_MS2 / one / (2.0f * rate) * 1.0e4f;            /* 0.1 mm/s per vsum unit */
-    float cp = G_MS2 / one / (4.0f * rate * rate) * 1.0e6f;     /* um per psum unit */
+    float cp = G_MS2 / one / (4.0f * rate * rate) * 1.0e6f *   /* um per psum unit */
+               (f->psum_shift16 ? 65536.0f : 256.0f);
     uint8_t vs = 0;
     while (vs < 30 && cv * 65536.0f * (float)(1UL << (vs + 1)) < 65535.0f)
         vs++;
     f->vel_shift = vs;
     f->vel_mul = (uint16_t)(cv * 65536.0f * (float)(1UL << vs) + 0.5f);
     uint8_t ps = 0;
-    while (ps < 40 && cp * 65536.0f * (float)(1ULL << (ps + 1)) < 65535.0f)
+    while (ps < 30 && cp * 65536.0f * (float)(1UL << (ps + 1)) < 65535.0f)
         ps++;
     f->pos_shift = ps;
-    f->pos_mul = (uint16_t)(cp * 65536.0f * (float)(1ULL << ps) + 0.5f);
+    f->pos_mul = (uint16_t)(cp * 65536.0f * (float)(1UL << ps) + 0.5f);
 }
 
 void ins_init(ins_t *s, const ins_config_t *cfg)
@@ -185,14 +187,9 @@ static int32_t mul_q16(int32_t a, uint16_t m)
     return (int32_t)hi * m + (int32_t)(((uint32_t)lo * m) >> 16);
 }
 
-static int32_t mat_row(const int16_t *m, const int32_t *x)
+static int32_t clamp32(int32_t v, int32_t lim)
 {
-    return (int32_t)m[0] * x[0] + (int32_t)m[1] * x[1] + (int32_t)m[2] * x[2];
-}
-
-static int32_t mat_row16(const int16_t *m, const int16_t *x)
-{
-    return (int32_t)m[0] * x[0] + (int32_t)m[1] * x[1] + (int32_t)m[2] * x[2];
+    return v > lim ? lim : v < -lim ? -lim : v;
 }
 
 void ins_filter(ins_t *s, const ins_raw_t *raw)
@@ -203,12 +200,26 @@ void ins_filter(ins_t *s, const ins_raw_t *raw)
     }
     ins_noise_step(&s->nf, raw->acc, s->acc_x);
     ins_fix_t *f = &s->u.fx;
-    uint8_t q = f->acc_q;
-    int32_t rnd = (1L << q) >> 1;
-    for (uint8_t i = 0; i < 3; i++) {
-        f->acc[i] = ((mat_row(&f->mat_a[i * 3], s->acc_x) + rnd) >> q) + f->off_a[i];
-        f->rate[i] = ((mat_row16(&f->mat_w[i * 3], raw->gyro) + 8192) >> 14) + f->off_w[i];
-    }
+    int32_t x0 = clamp32(s->acc_x[0], f->xlim);
+    int32_t x1 = clamp32(s->acc_x[1], f->xlim);
+    int32_t x2 = clamp32(s->acc_x[2], f->xlim);
+    const int16_t *m = f->mat_a;
+    /* 16x32 products, Q8: a byte shift */
+    f->acc[0] = (((int32_t)m[0] * x0 + (int32_t)m[1] * x1 + (int32_t)m[2] * x2 + 128) >> 8) +
+                f->off_a[0];
+    f->acc[1] = (((int32_t)m[3] * x0 + (int32_t)m[4] * x1 + (int32_t)m[5] * x2 + 128) >> 8) +
+                f->off_a[1];
+    f->acc[2] = (((int32_t)m[6] * x0 + (int32_t)m[7] * x1 + (int32_t)m[8] * x2 + 128) >> 8) +
+                f->off_a[2];
+    /* 16x16 products, Q15: (sum << 1) >> 16 */
+    const int16_t *w = f->mat_w;
+    const int16_t *g = raw->gyro;
+    f->rate[0] = (int16_t)(((((int32_t)w[0] * g[0] + (int32_t)w[1] * g[1] + (int32_t)w[2] * g[2])
+                             << 1) + 32768L) >> 16) + f->off_w[0];
+    f->rate[1] = (int16_t)(((((int32_t)w[3] * g[0] + (int32_t)w[4] * g[1] + (int32_t)w[5] * g[2])
+                             << 1) + 32768L) >> 16) + f->off_w[1];
+    f->rate[2] = (int16_t)(((((int32_t)w[6] * g[0] + (int32_t)w[7] * g[1] + (int32_t)w[8] * g[2])
+                             << 1) + 32768L) >> 16) + f->off_w[2];
 }
 
 void ins_fuse(ins_t *s, const ins_raw_t *raw)
@@ -222,17 +233,47 @@ void ins_fuse(ins_t *s, const ins_raw_t *raw)
         ins_att_align(&f->att, f->acc);
         f->started = 1;
     }
-    ins_att_step(&f->att, f->rate, f->acc, s->still, f->rate_free);
+    /* the accel correction runs every other sample (its gains are solved for 2 dt), the
+     * renormalisation on the others: the per-sample cost stays level */
+    f->phase ^= 1;
+    /* the accelerometer pulls the tilt only while still; and during the first samples (the
+     * unit is at rest when the estimation starts, right after calibration), so that a
+     * first-sample alignment error cannot keep stillness from ever being detected */
+    uint8_t pull = s->still || f->n < ALIGN_N;
+    ins_att_step(&f->att, f->rate, f->acc, f->phase ? pull : 2, f->rate_free);
 }
 
-static int32_t iabs(int32_t v)
+static int16_t abs16(int16_t v)
 {
-    return v < 0 ? -v : v;
+    return v < 0 ? (int16_t)-v : v;
 }
 
 static int16_t sat16(int32_t v)
 {
     return (int16_t)(v > 32767 ? 32767 : v < -32768 ? -32768 : v);
+}
+
+/* One axis: free acceleration, low-passes, trapezoid sums. Returns 1 if quiet. */
+static uint8_t axis_step(ins_fix_t *f, ins_axis_t *a, int32_t acc, int32_t grav, int16_t rate,
+                         uint8_t hold)
+{
+    int32_t fr = acc - ((((grav + 512) >> 8)) >> 2);   /* free acceleration, Q30 g -> 2^20 */
+    /* low-passes with tau = 16 samples keep the noise under the thresholds */
+    int16_t fr16 = sat16((fr + 128) >> 8);
+    a->lp_free += (int16_t)(fr16 - a->lp_free) >> 4;
+    a->lp_rate += (int16_t)(rate - a->lp_rate) >> 4;
+    uint8_t quiet = abs16(a->lp_free) <= f->still_acc && abs16(a->lp_rate) <= f->still_rate;
+    if (hold) {
+        fr = 0;   /* held still: nothing to integrate */
+    } else {
+        int32_t v = a->vsum + fr + a->free_prev;
+        int32_t t = v + a->vsum_prev;   /* trapezoid, rounded to psum's resolution */
+        a->psum += f->psum_shift16 ? (t + 32768L) >> 16 : (t + 128) >> 8;
+        a->vsum = v;
+    }
+    a->free_prev = fr;
+    a->vsum_prev = a->vsum;
+    return quiet;
 }
 
 void ins_integrate(ins_t *s)
@@ -243,25 +284,11 @@ void ins_integrate(ins_t *s)
     }
     ins_fix_t *f = &s->u.fx;
     uint8_t zupt = s->cfg.drift == INS_DRIFT_ZUPT;
-    uint8_t quiet = 1;
+    uint8_t hold = s->still && zupt;
     f->n++;
-    for (uint8_t i = 0; i < 3; i++) {
-        int32_t fr = f->acc[i] - ((f->att.g[i] + 512) >> 10);   /* free acceleration */
-        /* low-passes with tau = 16 samples: enough to keep noise under the thresholds */
-        f->lp_free[i] += (fr - f->lp_free[i]) >> 4;
-        f->lp_rate[i] += (f->rate_free[i] - f->lp_rate[i]) >> 4;
-        if (iabs(f->lp_free[i]) > f->still_acc || iabs(f->lp_rate[i]) > f->still_rate)
-            quiet = 0;
-        if (s->still && zupt) {
-            fr = 0;          /* held still: nothing to integrate */
-        } else {
-            int32_t v = f->vsum[i] + fr + f->free_prev[i];
-            f->psum[i] += (int64_t)v + f->vsum_prev[i];
-            f->vsum[i] = v;
-        }
-        f->free_prev[i] = fr;
-        f->vsum_prev[i] = f->vsum[i];
-    }
+    uint8_t quiet = axis_step(f, &f->ax[0], f->acc[0], f->att.g[0], f->rate_free[0], hold);
+    quiet &= axis_step(f, &f->ax[1], f->acc[1], f->att.g[1], f->rate_free[1], hold);
+    quiet &= axis_step(f, &f->ax[2], f->acc[2], f->att.g[2], f->rate_free[2], hold);
     /* stillness runs whatever the drift mode: it also gates the attitude correction */
     if (s->still) {
         if (!quiet) {
@@ -273,8 +300,8 @@ void ins_integrate(ins_t *s)
         if (f->quiet_count == 0) {
             f->quiet_start = f->n;
             for (uint8_t i = 0; i < 3; i++) {
-                f->move_vsum[i] = f->vsum[i];
-                f->move_psum[i] = f->psum[i];
+                f->ax[i].move_vsum = f->ax[i].vsum;
+                f->ax[i].move_psum = f->ax[i].psum;
             }
         }
         if (++f->quiet_count >= s->cfg.still_n) {
@@ -282,23 +309,19 @@ void ins_integrate(ins_t *s)
             if (zupt) {
                 /* ZUPT: still since quiet_start, so the velocity there is drift; taken as
                  * growing linearly over the move, its trapezoid integral over the N samples
-                 * of the move is sum((2k-1)/N) * v = N * v */
+                 * of the move is sum((2k-1)/N) * v = N * v (once per move: 64-bit is fine) */
                 int32_t nmove = (int32_t)(f->quiet_start - f->move_start);
+                uint8_t sh = f->psum_shift16 ? 16 : 8;
                 for (uint8_t i = 0; i < 3; i++) {
-                    f->psum[i] = f->move_psum[i] - (int64_t)f->move_vsum[i] * nmove;
-                    f->vsum[i] = 0;
-                    f->vsum_prev[i] = 0;
-                    f->free_prev[i] = 0;
+                    ins_axis_t *a = &f->ax[i];
+                    int64_t drift = (int64_t)a->move_vsum * nmove;
+                    a->psum = a->move_psum - (int32_t)((drift + (1L << (sh - 1))) >> sh);
+                    a->vsum = a->vsum_prev = a->free_prev = 0;
                 }
             }
         }
     } else {
         f->quiet_count = 0;
-    }
-    for (uint8_t i = 0; i < 3; i++) {
-        s->acc_f[i] = sat16(f->acc[i] >> f->acc_f_shift);
-        s->vel[i] = sat16(mul_q16(f->vsum[i], f->vel_mul) >> f->vel_shift);
-        s->pos[i] = mul_q16((int32_t)(f->psum[i] >> f->pos_shift), f->pos_mul);
     }
 }
 
@@ -309,10 +332,9 @@ void ins_zero_position(ins_t *s)
     } else {
         ins_fix_t *f = &s->u.fx;
         for (uint8_t i = 0; i < 3; i++) {
-            f->vsum[i] = f->vsum_prev[i] = f->free_prev[i] = 0;
-            f->psum[i] = 0;
-            f->move_vsum[i] = 0;
-            f->move_psum[i] = 0;
+            ins_axis_t *a = &f->ax[i];
+            a->vsum = a->vsum_prev = a->free_prev = 0;
+            a->psum = a->move_vsum = a->move_psum = 0;
         }
         f->move_start = f->quiet_start = f->n;
     }
@@ -322,10 +344,16 @@ void ins_zero_position(ins_t *s)
     }
 }
 
-void ins_output(const ins_t *s, ins_output_t *out)
+void ins_output(ins_t *s, ins_output_t *out)
 {
+    if (s->cfg.pipeline != INS_PIPELINE_SEED) {
+        const ins_fix_t *f = &s->u.fx;
+        for (uint8_t i = 0; i < 3; i++) {
+            s->vel[i] = sat16(ins_shr32(mul_q16(f->ax[i].vsum, f->vel_mul), f->vel_shift));
+            s->pos[i] = ins_shr32(mul_q16(f->ax[i].psum, f->pos_mul), f->pos_shift);
+        }
+    }
     for (uint8_t i = 0; i < 3; i++) {
-        out->acc_f[i] = s->acc_f[i];
         out->vel[i] = s->vel[i];
         out->pos[i] = s->pos[i];
     }
@@ -338,6 +366,7 @@ void ins_output(const ins_t *s, ins_output_t *out)
     const int32_t *g = f->att.g;
     for (uint8_t i = 0; i < 3; i++) {
         out->acc[i] = f->acc[i];
+        out->acc_f[i] = sat16(ins_shr32(f->acc[i], f->acc_f_shift));
         out->grav[i] = g[i];
     }
     /* pitch = atan2(-gx, gz), roll = atan2(gy, hypot(gx, gz)), from the Q30 vector cut to

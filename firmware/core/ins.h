@@ -80,37 +80,45 @@ typedef struct {
     int32_t grav[3];   /* estimated unit gravity in sensor axes, Q30 */
 } ins_output_t;
 
-/* Fixed-point state of the default pipeline. Units: accel 1 g = 2^20, rate 2^-rate_k rad
- * per sample, velocity sums in (accel unit) * dt/2, position sums in (velocity unit) * dt/2. */
+/* One axis of the integration (a struct per axis: one pointer walks all fields). */
 typedef struct {
-    int16_t mat_a[9];        /* accel correction, filter output -> accel units, Q(acc_q) */
-    int16_t mat_w[9];        /* gyro correction, counts -> rate units, Q14 */
+    int32_t free_prev;       /* previous free acceleration */
+    int32_t vsum;            /* velocity: trapezoid sums of free acceleration */
+    int32_t vsum_prev;
+    int32_t psum;            /* position: trapezoid sums of vsum >> psum_shift, rounded */
+    int32_t move_vsum;       /* vsum and psum at the first quiet sample of a quiet run */
+    int32_t move_psum;
+    int16_t lp_free;         /* low-passed free acceleration (1 g = 4096) and rate */
+    int16_t lp_rate;
+} ins_axis_t;
+
+/* Fixed-point state of the default pipeline. Units: accel 1 g = 2^20, rate 2^-rate_k rad
+ * per sample, velocity sums in (accel unit) * dt/2, position sums in (velocity unit) * dt/2
+ * * 2^psum_shift. */
+typedef struct {
+    int16_t mat_a[9];        /* accel correction, filter output -> accel units, Q8 */
+    int16_t mat_w[9];        /* gyro correction, counts -> rate units, Q15 */
     int32_t off_a[3];        /* residual terms of the corrections */
-    int32_t off_w[3];
+    int16_t off_w[3];
+    int32_t xlim;            /* filter output clamp: keeps the Q8 products in 32 bits */
     int32_t acc[3];          /* calibrated filtered accel */
-    int32_t rate[3];         /* calibrated rate (bias not removed) */
-    int32_t rate_free[3];    /* rate minus the bias estimate */
+    int16_t rate[3];         /* calibrated rate (bias not removed) */
+    int16_t rate_free[3];    /* rate minus the bias estimate */
     ins_att_t att;
-    int32_t free_prev[3];    /* previous free acceleration */
-    int32_t vsum[3];         /* velocity: trapezoid sums of free acceleration */
-    int32_t vsum_prev[3];
-    int64_t psum[3];         /* position: trapezoid sums of vsum */
-    int32_t lp_free[3];      /* low-passed free acceleration and rate (stillness) */
-    int32_t lp_rate[3];
-    int32_t move_vsum[3];    /* vsum and psum at the first quiet sample of a quiet run */
-    int64_t move_psum[3];
+    ins_axis_t ax[3];
     uint32_t n;              /* samples integrated */
     uint32_t move_start;     /* sample where the current move started */
     uint32_t quiet_start;    /* first sample of the current quiet run */
     uint16_t quiet_count;
-    int32_t still_acc;       /* stillness thresholds, internal units */
-    int32_t still_rate;
+    int16_t still_acc;       /* stillness thresholds, units of lp_free and lp_rate */
+    int16_t still_rate;
     uint16_t vel_mul;        /* vel = ((vsum * vel_mul) >> 16) >> vel_shift */
-    uint16_t pos_mul;        /* pos = (((psum >> pos_shift) * pos_mul) >> 16) */
+    uint16_t pos_mul;        /* pos = ((psum * pos_mul) >> 16) >> pos_shift */
     uint8_t vel_shift;
     uint8_t pos_shift;
-    uint8_t acc_q;           /* fraction bits of mat_a */
+    uint8_t psum_shift16;    /* psum keeps the sums >> 16 (else >> 8) */
     uint8_t acc_f_shift;     /* acc >> acc_f_shift = counts */
+    uint8_t phase;           /* alternates accel correction and renormalisation */
     uint8_t started;
 } ins_fix_t;
 
@@ -140,8 +148,8 @@ typedef struct {
         ins_fix_t fx;
         ins_flt_t fl;
     } u;
-    /* outputs, updated by ins_integrate() (roll/pitch: by ins_output()) */
-    int16_t acc_f[3];
+    /* still: updated by ins_integrate(). vel, pos: as of the last ins_output() call (the
+     * unit conversion is left out of the per-sample path; it costs ~1,600 cycles) */
     int16_t vel[3];
     int32_t pos[3];
     uint8_t still;
@@ -152,6 +160,7 @@ void ins_filter(ins_t *s, const ins_raw_t *raw);   /* calibration residual/scale
 void ins_fuse(ins_t *s, const ins_raw_t *raw);     /* attitude */
 void ins_integrate(ins_t *s);                      /* gravity removal, trapezoid, ZUPT / drift */
 void ins_zero_position(ins_t *s);                  /* velocity and position to zero */
-void ins_output(const ins_t *s, ins_output_t *out);/* fills all outputs, computes roll/pitch */
+/* Fills all outputs (converting units, computing roll/pitch) and refreshes s->vel, s->pos. */
+void ins_output(ins_t *s, ins_output_t *out);
 
 #endif

@@ -37,13 +37,17 @@ void ins_att_init(ins_att_t *a, float q_angle, float q_bias, float r, uint16_t r
                   uint8_t rate_k)
 {
     float k0, k1;
-    float dt = 1.0f / (float)rate_hz;
+    float dt = 2.0f / (float)rate_hz;   /* the correction runs every other sample */
     ins_att_gains(q_angle, q_bias, r, dt, &k0, &k1);
     a->k0 = (int16_t)(k0 * 65536.0f + 0.5f);
-    /* bias units: 2^-(rate_k+16) rad/sample; innovation e in Q27 (clamped to 2^23) is
-     * applied as (e * k1q) >> 12, so k1q = -k1 * dt * 2^(rate_k+16) * 2^12 / 2^27 */
-    a->k1 = (int16_t)(-k1 * dt * (float)(1UL << rate_k) * 2.0f + 0.5f);
-    a->rate_k = rate_k;
+    /* bias units 2^-(k+16) rad/sample; innovation e in Q20 rad: b += (e * k1q) >> 8 or 16,
+     * k1q = -k1 * dt * 2^(k+16) / 2^20 * 2^(8 or 16): the shift that keeps k1q in int16 */
+    float k1q = -k1 / (float)rate_hz * (float)(1UL << rate_k) * 16.0f;
+    a->k1_shift16 = k1q < 128.0f;
+    if (a->k1_shift16)
+        k1q *= 256.0f;
+    a->k1 = (int16_t)(k1q > 32767.0f ? 32767.0f : k1q + 0.5f);
+    a->pshift = (uint8_t)(24 - rate_k);
     for (uint8_t i = 0; i < 3; i++) {
         a->bias[i] = 0;
         a->g[i] = 0;
@@ -68,61 +72,78 @@ void ins_att_align(ins_att_t *a, const int32_t acc[3])
         a->g[i] = (int32_t)(v[i] * y * 1073741824.0f);
 }
 
+/* Q30 -> Q14, rounded: a byte shift (AVR shifts by other amounts loop bit by bit) */
 static int16_t hi16(int32_t v)
 {
-    return (int16_t)((v + 32768L) >> 16);   /* Q30 -> Q14, rounded */
+    return (int16_t)((v + 32768L) >> 16);
 }
 
-void ins_att_step(ins_att_t *a, const int32_t rate[3], const int32_t acc[3], uint8_t correct,
-                  int32_t rate_out[3])
+static int16_t clamp16(int32_t v)
 {
-    int32_t w[3];
-    for (uint8_t i = 0; i < 3; i++)
-        w[i] = rate[i] - ((a->bias[i] + 32768L) >> 16);
-    int16_t q[3] = {hi16(a->g[0]), hi16(a->g[1]), hi16(a->g[2])};
-    int16_t gx = q[0], gy = q[1], gz = q[2];
-    /* g x w: Q14 * rate units; |w| < 2^16 (rate_k is chosen so) keeps each product < 2^30 */
-    int32_t cx = (int32_t)gy * w[2] - (int32_t)gz * w[1];
-    int32_t cy = (int32_t)gz * w[0] - (int32_t)gx * w[2];
-    int32_t cz = (int32_t)gx * w[1] - (int32_t)gy * w[0];
-    /* Q14 * 2^-k rad -> Q30: shift by k - 16 */
-    uint8_t sh = (uint8_t)(a->rate_k - 16);
-    a->g[0] += cx >> sh;
-    a->g[1] += cy >> sh;
-    a->g[2] += cz >> sh;
-    if (correct) {
-        /* measured direction, 1 g = 2^13 (|a| ~ 1 g while still; clamp keeps int16) */
-        int16_t m[3];
-        for (uint8_t i = 0; i < 3; i++) {
-            int32_t v = acc[i] >> (INS_ACC_ONE_SHIFT - 13);
-            m[i] = (int16_t)(v > 32767 ? 32767 : v < -32767 ? -32767 : v);
+    return (int16_t)(v > 32767 ? 32767 : v < -32767 ? -32767 : v);
+}
+
+/* 16x16 products only (the AVR multiplies 8x8 in hardware; 16x32 costs twice 16x16) and
+ * shifts by whole bytes where the precision allows. Axes are written out: -Os keeps loops,
+ * and indexing costs as much as the arithmetic. */
+void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uint8_t mode,
+                  int16_t w[3])
+{
+    int32_t *b = a->bias;
+    w[0] = (int16_t)(rate[0] - hi16(b[0]));
+    w[1] = (int16_t)(rate[1] - hi16(b[1]));
+    w[2] = (int16_t)(rate[2] - hi16(b[2]));
+    int16_t gx = hi16(a->g[0]), gy = hi16(a->g[1]), gz = hi16(a->g[2]);
+    /* predict: g += g x w; Q14 * 2^-k rad is Q30 * 2^(k-16): a byte down, 24 - k up */
+    int32_t cx = ((int32_t)gy * w[2] - (int32_t)gz * w[1] + 128) >> 8;
+    int32_t cy = ((int32_t)gz * w[0] - (int32_t)gx * w[2] + 128) >> 8;
+    int32_t cz = ((int32_t)gx * w[1] - (int32_t)gy * w[0] + 128) >> 8;
+    uint8_t ps = a->pshift;
+    a->g[0] += cx << ps;
+    a->g[1] += cy << ps;
+    a->g[2] += cz << ps;
+    if (mode == 1) {
+        /* measured direction, 1 g = 2^14 like g (|a| ~ 1 g while still) */
+        int16_t mx = clamp16(((acc[0] + 128) >> 8) << 2);
+        int16_t my = clamp16(((acc[1] + 128) >> 8) << 2);
+        int16_t mz = clamp16(((acc[2] + 128) >> 8) << 2);
+        /* e = g x m (Q28): the small rotation from g to m; kept as Q20 int16 (clamp +-0.03
+         * rad: larger disagreements move the bias no faster) */
+        int16_t ex = clamp16(((int32_t)gy * mz - (int32_t)gz * my + 128) >> 8);
+        int16_t ey = clamp16(((int32_t)gz * mx - (int32_t)gx * mz + 128) >> 8);
+        int16_t ez = clamp16(((int32_t)gx * my - (int32_t)gy * mx + 128) >> 8);
+        /* angle: g += k0 (m - g): Q14 * Q16 = Q30; the radial part goes in the renormalisation */
+        a->g[0] += (int32_t)clamp16((int32_t)mx - gx) * a->k0;
+        a->g[1] += (int32_t)clamp16((int32_t)my - gy) * a->k0;
+        a->g[2] += (int32_t)clamp16((int32_t)mz - gz) * a->k0;
+        /* bias: TKJ b += k1 y with y = -e, k1 < 0: b += |k1| e, scaled by a byte shift */
+        int32_t bx = (int32_t)ex * a->k1, by = (int32_t)ey * a->k1, bz = (int32_t)ez * a->k1;
+        if (a->k1_shift16) {
+            bx >>= 16;
+            by >>= 16;
+            bz >>= 16;
+        } else {
+            bx >>= 8;
+            by >>= 8;
+            bz >>= 8;
         }
-        /* e = g x m, Q27 */
-        int32_t e[3];
-        e[0] = (int32_t)gy * m[2] - (int32_t)gz * m[1];
-        e[1] = (int32_t)gz * m[0] - (int32_t)gx * m[2];
-        e[2] = (int32_t)gx * m[1] - (int32_t)gy * m[0];
-        for (uint8_t i = 0; i < 3; i++) {
-            /* angle: g += k0 (m - g), in Q30 via Q14 differences (k0 is small) */
-            int32_t d = ((int32_t)m[i] << 1) - q[i];
-            a->g[i] += d * a->k0;
-            /* bias: TKJ b += k1 * y with y = -e; k1 < 0 so b += |k1| e */
-            int32_t ec = e[i] > (1L << 23) ? (1L << 23) : e[i] < -(1L << 23) ? -(1L << 23) : e[i];
-            a->bias[i] += (ec * a->k1) >> 12;
-            /* zero-rate update: still means the true rate is 0, so the gyro reads its bias */
-            int32_t wr = rate[i] > 16383 ? 16383 : rate[i] < -16383 ? -16383 : rate[i];
-            a->bias[i] += (wr << 6) - (a->bias[i] >> 10);
-        }
+        /* zero-rate update: still means the true rate is 0, so the gyro reads its bias;
+         * b += (rate - b) / 256 in units of 2^-16 rate */
+        b[0] += bx + ((int32_t)rate[0] << 8) - (b[0] >> 8);
+        b[1] += by + ((int32_t)rate[1] << 8) - (b[1] >> 8);
+        b[2] += bz + ((int32_t)rate[2] << 8) - (b[2] >> 8);
+        return;
     }
-    /* |g| -> 1: g *= (3 - |g|^2) / 2, |g|^2 from the Q14 parts (Q28) */
+    if (mode != 2)
+        return;
+    /* |g| -> 1: g += g (1 - |g|^2) / 2; |g|^2 in Q28 from the Q14 parts, (1 - |g|^2) in Q12 */
     gx = hi16(a->g[0]);
     gy = hi16(a->g[1]);
     gz = hi16(a->g[2]);
     int32_t n2 = (int32_t)gx * gx + (int32_t)gy * gy + (int32_t)gz * gz;
-    int16_t err = (int16_t)(((1L << 28) - n2) >> 14);   /* Q14, small once normalised */
-    a->g[0] += ((int32_t)gx * err) << 1;
-    a->g[1] += ((int32_t)gy * err) << 1;
-    a->g[2] += ((int32_t)gz * err) << 1;
-    for (uint8_t i = 0; i < 3; i++)
-        rate_out[i] = w[i];
+    int16_t err = clamp16(((1L << 28) - n2 + 32768L) >> 16);
+    /* Q14 * Q12 = Q26; / 2 in Q30 = << 3 */
+    a->g[0] += ((int32_t)gx * err) << 3;
+    a->g[1] += ((int32_t)gy * err) << 3;
+    a->g[2] += ((int32_t)gz * err) << 3;
 }

@@ -17,4 +17,19 @@ uint16_t ins_div_q15(uint16_t num, uint16_t den);
  * for any y, x with |y|, |x| < 2^30 (0 when both are 0). */
 int16_t ins_atan2(int32_t y, int32_t x);
 
+/* v >> n (arithmetic) for a run-time n: whole bytes first, avr-gcc's bit loop only for the
+ * rest (a plain variable shift loops n times over four registers). */
+static inline int32_t ins_shr32(int32_t v, uint8_t n)
+{
+    if (n >= 16) {
+        v >>= 16;
+        n -= 16;
+    }
+    if (n >= 8) {
+        v >>= 8;
+        n -= 8;
+    }
+    return v >> n;
+}
+
 #endif

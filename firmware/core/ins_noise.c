@@ -49,7 +49,7 @@ void ins_noise_step(ins_noise_t *f, const int16_t in[3], int32_t out[3])
             f->x[i] = (int32_t)in[i] * ONE_Q2;
             f->sum[i] = 0;
             for (uint8_t j = 0; j < f->n; j++) {
-                f->ring[i][j] = in[i];
+                f->ring[j][i] = in[i];
                 f->sum[i] += in[i];
             }
         }
@@ -57,13 +57,19 @@ void ins_noise_step(ins_noise_t *f, const int16_t in[3], int32_t out[3])
     }
     switch (f->kind) {
     case INS_FILTER_SMA: {
-        uint8_t j = f->idx;
-        for (uint8_t i = 0; i < 3; i++) {
-            f->sum[i] += (int32_t)in[i] - f->ring[i][j];
-            f->ring[i][j] = in[i];
-            out[i] = f->sum[i];
-        }
-        f->idx = (uint8_t)(j + 1 == f->n ? 0 : j + 1);
+        int16_t *slot = f->ring[f->idx];
+        /* unrolled: avr-gcc -Os keeps loops, and indexing costs more than the work here */
+        f->sum[0] += (int32_t)in[0] - slot[0];
+        f->sum[1] += (int32_t)in[1] - slot[1];
+        f->sum[2] += (int32_t)in[2] - slot[2];
+        slot[0] = in[0];
+        slot[1] = in[1];
+        slot[2] = in[2];
+        out[0] = f->sum[0];
+        out[1] = f->sum[1];
+        out[2] = f->sum[2];
+        if (++f->idx == f->n)
+            f->idx = 0;
         break;
     }
     case INS_FILTER_KALMAN:

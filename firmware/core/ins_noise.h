@@ -11,7 +11,7 @@
 #define INS_NOISE_Q 2          /* Kalman / noise filter / none: output in counts Q2 */
 
 typedef struct {
-    int16_t ring[3][INS_SMA_MAX];  /* SMA window */
+    int16_t ring[INS_SMA_MAX][3];  /* SMA window, sample-major: one pointer per update */
     int32_t sum[3];                /* SMA window sums */
     int32_t x[3];                  /* Kalman / noise filter estimate, counts Q2 */
     float p;                       /* 1-D Kalman error covariance while the gain still moves */

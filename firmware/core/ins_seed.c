@@ -105,10 +105,6 @@ void ins_seed_integrate(ins_t *s)
             v = slowpass(&f->slow_v[i], &f->in_prev_v[i], v, alpha);
         f->pos[i] += dt2 * (f->vel_prev[i] + v);           /* eq. 3.9 */
         f->vel_prev[i] = v;
-        s->acc_f[i] = sat16f(f->acc[i]);
-        s->vel[i] = sat16f(v * 1.0e4f);
-        float um = f->pos[i] * 1.0e6f;
-        s->pos[i] = (int32_t)(um > 2.0e9f ? 2.0e9f : um < -2.0e9f ? -2.0e9f : um);
     }
 }
 
@@ -121,7 +117,7 @@ void ins_seed_zero(ins_t *s)
     }
 }
 
-void ins_seed_output(const ins_t *s, ins_output_t *out)
+void ins_seed_output(ins_t *s, ins_output_t *out)
 {
     const ins_flt_t *f = &s->u.fl;
     float lsb = (float)ins_acc_lsb_per_g(s->cfg.acc_fs_g);
@@ -131,6 +127,10 @@ void ins_seed_output(const ins_t *s, ins_output_t *out)
     /* the gravity vector the seed's angles stand for (both are elevation angles) */
     float g[3] = {-sp, sr, cr * cp};
     for (uint8_t i = 0; i < 3; i++) {
+        float um = f->pos[i] * 1.0e6f;
+        out->pos[i] = s->pos[i] = (int32_t)(um > 2.0e9f ? 2.0e9f : um < -2.0e9f ? -2.0e9f : um);
+        out->vel[i] = s->vel[i] = sat16f(f->vel_prev[i] * 1.0e4f);
+        out->acc_f[i] = sat16f(f->acc[i]);
         out->acc[i] = (int32_t)(f->acc[i] / lsb * one);
         out->grav[i] = (int32_t)(g[i] * 1073741824.0f);
     }

@@ -10,6 +10,6 @@ void ins_seed_filter(ins_t *s, const ins_raw_t *raw);
 void ins_seed_fuse(ins_t *s, const ins_raw_t *raw);
 void ins_seed_integrate(ins_t *s);
 void ins_seed_zero(ins_t *s);
-void ins_seed_output(const ins_t *s, ins_output_t *out);
+void ins_seed_output(ins_t *s, ins_output_t *out);
 
 #endif
