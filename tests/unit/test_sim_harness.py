@@ -114,7 +114,7 @@ def assert_counts_match(h, fr, x, afs, fs, dlpf, div, accel_offs, gyro_offs):
 
 
 @pytest.mark.parametrize("dlpf,div,period", [(1, 0, 16000), (1, 1, 32000), (3, 4, 80000),
-                                             (0, 7, 16000), (0, 3, 8000)])
+                                             (0, 7, 16000), (0, 15, 32000)])
 def test_int_period_and_debug_pin(dlpf, div, period):
     x = np.tile([0, 0, 9.80665, 0, 0, 0, 25.0], (200, 1))
     h, fr = run_mpu(x, config_cmd(div, dlpf))
@@ -128,9 +128,11 @@ def test_int_period_and_debug_pin(dlpf, div, period):
     assert len(rises) == len(ints)
     lat = rises - ints
     assert (lat > 0).all() and (lat < 400).all()
-    assert (falls[: len(rises)] > rises).all()
-    if period >= 16000:
-        assert (falls[: len(rises) - 1] < ints[1:]).all()
+    # High while reading 14 bytes at 400 kHz (TWBR 12): 2 STARTs + 17 bytes of 9 SCL periods
+    # of 40 cycles = 6200 cycles on the bus, plus ~2800 in the TWI ISRs and the frame.
+    high = falls[: len(rises)] - rises
+    assert (high > 6200).all() and (high < 10000).all()
+    assert (falls[: len(rises) - 1] < ints[1:]).all()
 
 
 @pytest.mark.parametrize("fw", ["mpu_poll", "mpu_raw"])

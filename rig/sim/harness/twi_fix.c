@@ -1,15 +1,43 @@
 /* Corrections to simavr 1.6's TWI master, so that polled masters and status-checking drivers
- * (as in many Arduino libraries) see what the ATmega328P datasheet specifies. */
+ * (as in many Arduino libraries) see what the ATmega328P datasheet specifies, with the bus
+ * timing TWBR sets. */
+#include <string.h>
 #include <simavr/avr_twi.h>
+#include <simavr/sim_cycle_timers.h>
 #include <simavr/sim_io.h>
 #include "harness.h"
 
 #define TWSR_ADDR 0xB9
 #define TWCR_ADDR 0xBC
 #define TWINT_BIT 0x80
+#define TWSTA_BIT 0x20
 #define TWEN_BIT 0x04
 
-static int sla_w_pending; /* the master just sent SLA+W: the next status is an address one */
+#define TWBR_ADDR 0xB8
+
+static int sla_w_pending;
+static avr_io_t *twi; /* simavr's TWI module: the param of its state timer */
+
+/* 1.6 completes a data byte in 9 us and START or SLA+W at once, whatever TWBR says (a 400 kHz
+ * bus takes 22.5 us per byte). simavr's TWCR handler, which runs just before this hook, has
+ * just armed its state timer: re-arm it with the real duration, 9 SCL periods per byte, 1 per
+ * START. */
+static void bus_timing(avr_t *avr, uint8_t twcr)
+{
+	for (avr_cycle_timer_slot_p t = avr->cycle_timers.timer; t; t = t->next) {
+		if (t->param != twi)
+			continue;
+		avr_cycle_count_t left = t->when - avr->cycle;
+		if (left != 0 && left != 9 * (CPU_HZ / 1000000))
+			return; /* not armed by this write */
+		unsigned bits = (twcr & TWSTA_BIT) ? 1 : 9;
+		unsigned scl = 16 + 2 * avr->data[TWBR_ADDR] * (1u << 2 * (avr->data[TWSR_ADDR] & 3));
+		avr_cycle_timer_t fn = t->timer;
+		avr_cycle_timer_cancel(avr, fn, twi);
+		avr_cycle_timer_register(avr, (avr_cycle_count_t)bits * scl, fn, twi);
+		return;
+	}
+} /* the master just sent SLA+W: the next status is an address one */
 
 /* 1.6 leaves TWINT set after the firmware writes 1 to it ("sticky"), so a polled master never
  * waits. Runs after simavr's own TWCR handler: clear the flag as the hardware does; the TWI's
@@ -19,6 +47,7 @@ static void twcr_write(avr_t *avr, avr_io_addr_t addr, uint8_t v, void *p)
 	(void)addr; (void)p;
 	if ((v & TWINT_BIT) && (v & TWEN_BIT))
 		avr->data[TWCR_ADDR] &= ~TWINT_BIT;
+	bus_timing(avr, v);
 }
 
 static void master_out(avr_irq_t *irq, uint32_t value, void *p)
@@ -42,6 +71,9 @@ static void status_set(avr_irq_t *irq, uint32_t value, void *p)
 
 void twi_fix_attach(avr_t *avr)
 {
+	for (avr_io_t *io = avr->io_port; io; io = io->next)
+		if (!strcmp(io->kind, "twi"))
+			twi = io;
 	avr_register_io_write(avr, TWCR_ADDR, twcr_write, NULL);
 	avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_OUTPUT),
 			master_out, NULL);
