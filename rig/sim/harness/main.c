@@ -12,8 +12,7 @@
  *   exit 128+signal).
  * Corrections to simavr 1.6, so firmware sees the datasheet's ATmega328P: TWINT cleared by
  * writing 1, SLA+W status codes and the bus time TWBR sets, 9 SCL periods per byte (twi_fix.c);
- * the UART byte time follows U2X whenever it is
- * set and counts 10 bits for 8N1 (uart.c). */
+ * the UART byte time follows U2X whenever it is set and counts 10 bits for 8N1 (uart.c). */
 #include <errno.h>
 #include <fcntl.h>
 #include <getopt.h>
