@@ -10,6 +10,7 @@ UART from one thread can deadlock once the buffers between them fill.
 
 from __future__ import annotations
 
+import fcntl
 import os
 import queue
 import select
@@ -133,8 +134,11 @@ def ensure_built() -> None:
     )
     if not stale:
         return
-    r = subprocess.run(["make", "-s", "-C", str(ROOT), "harness", "testfw"],
-                       capture_output=True, text=True)
+    HARNESS.parent.mkdir(parents=True, exist_ok=True)
+    with open(HARNESS.parent / ".build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # parallel test workers: one make at a time
+        r = subprocess.run(["make", "-s", "-C", str(ROOT), "harness", "testfw"],
+                           capture_output=True, text=True)
     if r.returncode != 0:
         raise RigError(f"building the emulator harness failed; run `make harness testfw` in "
                        f"{ROOT} and fix the errors:\n{r.stderr.strip()}")
