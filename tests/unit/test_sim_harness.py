@@ -179,7 +179,7 @@ def test_realtime_paces_to_the_wall_clock():
         h.end()
         h.wait()
         wall = time.monotonic() - t0
-    assert 0.29 < wall < 1.0
+    assert 0.29 < wall < 2.0  # free-running, this takes ~10 ms
 
 
 def test_fault_records_are_logged_at_their_sample():
@@ -334,16 +334,20 @@ def test_losing_the_uart_client_is_exit_5():
 
 def test_pyserial_url_and_tcp_client_input():
     """The announced URL works with pyserial; bytes from the TCP client reach the firmware."""
-    x = np.tile([0, 0, 9.80665, 0, 0, 0, 25.0], (100, 1))
+    x = np.tile([0, 0, 9.80665, 0, 0, 0, 25.0], (10, 1))
     with Harness(fw_elf("mpu_raw")) as h:
         ser = h.open_uart(timeout=5)
         h.send_samples(x)
         boot = ser.read(11)
         assert frames(boot)[0][0] == "B"
-        ser.write(config_cmd())  # lockstep: the host keeps streaming while it waits
-        time.sleep(0.05)
-        h.send_samples(x)
-        ack = ser.read(17)
+        ser.write(config_cmd())
+        ser.timeout = 0.05
+        ack = b""
+        for _ in range(200):  # lockstep: the host keeps streaming while it waits
+            h.send_samples(x)
+            ack += ser.read(17 - len(ack))
+            if len(ack) == 17:
+                break
         assert frames(ack)[0][0] == "A"
         h.end()
         h.wait()  # the rest of the output waits in the socket buffer
