@@ -88,7 +88,8 @@ class Events:
     @classmethod
     def parse(cls, text: str) -> Events:
         ints, pins, ev = [], [], cls()
-        for line in text.splitlines():
+        lines = text.split("\n")[:-1]  # a killed harness may leave a cut last line
+        for line in lines:
             kind, *f = line.split()
             if kind == "int":
                 ints.append(int(f[0]))
