@@ -19,7 +19,7 @@ from rig.sim import CYCLES_PER_SAMPLE, Harness, fw_elf
 fixed = settings(derandomize=True, database=None, deadline=None, max_examples=100,
                  suppress_health_check=[HealthCheck.too_slow])
 
-SETTLE = 20  # constant samples while the firmware boots and configures the chip (~3 ms)
+SETTLE = 20  # constant samples while the firmware boots and configures the chip (~2 ms)
 
 
 def frames(data: bytes, cut_ok=False) -> list[tuple[str, bytes]]:
@@ -128,6 +128,7 @@ def test_int_period_and_debug_pin(dlpf, div, period):
     assert len(rises) == len(ints)
     lat = rises - ints
     assert (lat > 0).all() and (lat < 400).all()
+    assert np.ptp(lat) <= 1  # INT on the chip clock: no jitter beyond simavr's sleep rounding
     # High while reading 14 bytes at 400 kHz (TWBR 12): 2 STARTs + 17 bytes of 9 SCL periods
     # of 40 cycles = 6200 cycles on the bus, plus ~2800 in the TWI ISRs and the frame.
     high = falls[: len(rises)] - rises
