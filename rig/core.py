@@ -104,7 +104,8 @@ class Fix(C.Structure):
                 ("off_w", i16x3), ("xlim", C.c_int32), ("acc", i32x3), ("rate", i16x3),
                 ("rate_free", i16x3), ("att", Att), ("ax", Axis * 3), ("n", C.c_uint32),
                 ("move_start", C.c_uint32), ("quiet_start", C.c_uint32),
-                ("quiet_count", C.c_uint16), ("still_acc", C.c_int16),
+                ("quiet_count", C.c_uint16), ("rate_quiet", C.c_uint16),
+                ("still_acc", C.c_int16),
                 ("still_rate", C.c_int16), ("vel_mul", C.c_uint16), ("pos_mul", C.c_uint16),
                 ("vel_shift", C.c_uint8), ("pos_shift", C.c_uint8),
                 ("psum_shift16", C.c_uint8), ("acc_f_shift", C.c_uint8),
@@ -162,6 +163,9 @@ class Core:
         _sig(lib, "ins_isqrt32", C.c_uint16, C.c_uint32)
         _sig(lib, "ins_div_q15", C.c_uint16, C.c_uint16, C.c_uint16)
         _sig(lib, "ins_atan2", C.c_int16, C.c_int32, C.c_int32)
+        _sig(lib, "ins_noise_init", None, P(Noise), C.c_uint8, C.c_uint8, C.c_float, C.c_float,
+             C.c_int16, C.c_int16, C.c_float)
+        _sig(lib, "ins_noise_step", None, P(Noise), P(C.c_int16), P(C.c_int32))
         _sig(lib, "ins_kalman1_gain", C.c_float, P(C.c_float), C.c_float, C.c_float)
         _sig(lib, "ins_att_gains", None, C.c_float, C.c_float, C.c_float, C.c_float,
              P(C.c_float), P(C.c_float))
@@ -207,6 +211,19 @@ class Core:
 
     def atan2_bam(self, y, x):
         return self.lib.ins_atan2(int(y), int(x))
+
+    def noise_filter(self, kind, x, sma_n=3, q=169.0, r=13.0, big=200, small=150, npl=0.01):
+        """Run the counts-domain noise filter on (N, 3) counts; returns (out, scale)."""
+        f = Noise()
+        kind = FILTERS.get(kind, kind)
+        self.lib.ins_noise_init(C.byref(f), kind, sma_n, q, r, big, small, npl)
+        x = np.asarray(x, dtype=np.int16)
+        out = np.empty(x.shape, dtype=np.int64)
+        o = i32x3()
+        for i, row in enumerate(x):
+            self.lib.ins_noise_step(C.byref(f), i16x3(*row.tolist()), o)
+            out[i] = list(o)
+        return out, f.scale
 
     def kalman1_gains(self, q, r, n, p0=1.0):
         p = C.c_float(p0)

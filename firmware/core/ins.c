@@ -17,6 +17,9 @@
 #define PI_F 3.14159265f
 #define G_MS2 9.80665f
 #define ALIGN_N 512
+/* Not still, yet no rotation for this long (longer than any rail push): the gravity estimate
+ * must be off by more than the stillness threshold; let the accelerometer pull it back. */
+#define RECOVER_N 4000
 
 void ins_config_default(ins_config_t *cfg)
 {
@@ -239,7 +242,7 @@ void ins_fuse(ins_t *s, const ins_raw_t *raw)
     /* the accelerometer pulls the tilt only while still; and during the first samples (the
      * unit is at rest when the estimation starts, right after calibration), so that a
      * first-sample alignment error cannot keep stillness from ever being detected */
-    uint8_t pull = s->still || f->n < ALIGN_N;
+    uint8_t pull = s->still || f->n < ALIGN_N || f->rate_quiet >= RECOVER_N;
     ins_att_step(&f->att, f->rate, f->acc, f->phase ? pull : 2, f->rate_free);
 }
 
@@ -253,7 +256,8 @@ static int16_t sat16(int32_t v)
     return (int16_t)(v > 32767 ? 32767 : v < -32768 ? -32768 : v);
 }
 
-/* One axis: free acceleration, low-passes, trapezoid sums. Returns 1 if quiet. */
+/* One axis: free acceleration, low-passes, trapezoid sums. Returns bit 0: quiet (rate and
+ * acceleration), bit 1: rate quiet. */
 static uint8_t axis_step(ins_fix_t *f, ins_axis_t *a, int32_t acc, int32_t grav, int16_t rate,
                          uint8_t hold)
 {
@@ -262,7 +266,8 @@ static uint8_t axis_step(ins_fix_t *f, ins_axis_t *a, int32_t acc, int32_t grav,
     int16_t fr16 = sat16((fr + 128) >> 8);
     a->lp_free += (int16_t)(fr16 - a->lp_free) >> 4;
     a->lp_rate += (int16_t)(rate - a->lp_rate) >> 4;
-    uint8_t quiet = abs16(a->lp_free) <= f->still_acc && abs16(a->lp_rate) <= f->still_rate;
+    uint8_t rq = abs16(a->lp_rate) <= f->still_rate;
+    uint8_t quiet = (uint8_t)((rq << 1) | (rq && abs16(a->lp_free) <= f->still_acc));
     if (hold) {
         fr = 0;   /* held still: nothing to integrate */
     } else {
@@ -289,6 +294,14 @@ void ins_integrate(ins_t *s)
     uint8_t quiet = axis_step(f, &f->ax[0], f->acc[0], f->att.g[0], f->rate_free[0], hold);
     quiet &= axis_step(f, &f->ax[1], f->acc[1], f->att.g[1], f->rate_free[1], hold);
     quiet &= axis_step(f, &f->ax[2], f->acc[2], f->att.g[2], f->rate_free[2], hold);
+    /* bit 1 of quiet: the rate alone is quiet */
+    if ((quiet & 2) && !s->still) {
+        if (f->rate_quiet < RECOVER_N)
+            f->rate_quiet++;
+    } else {
+        f->rate_quiet = 0;
+    }
+    quiet &= 1;
     /* stillness runs whatever the drift mode: it also gates the attitude correction */
     if (s->still) {
         if (!quiet) {

@@ -110,6 +110,7 @@ typedef struct {
     uint32_t move_start;     /* sample where the current move started */
     uint32_t quiet_start;    /* first sample of the current quiet run */
     uint16_t quiet_count;
+    uint16_t rate_quiet;     /* samples not still but without rotation (recovery) */
     int16_t still_acc;       /* stillness thresholds, units of lp_free and lp_rate */
     int16_t still_rate;
     uint16_t vel_mul;        /* vel = ((vsum * vel_mul) >> 16) >> vel_shift */
