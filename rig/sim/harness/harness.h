@@ -4,6 +4,7 @@
 #define RIG_HARNESS_H
 
 #include <stdint.h>
+#include <stdio.h>
 #include <simavr/sim_avr.h>
 
 #define CPU_HZ 16000000u
@@ -49,11 +50,10 @@ int stim_eof(void);   /* stdin closed */
 int stim_wants_input(void); /* stdin open and room to read it */
 
 /* uart.c: UART0 <-> TCP client or pty. */
-#include <stdio.h>
 void uart_open(const char *spec, FILE *announce); /* prints the `uart ...` line there */
 void uart_wait_client(void);       /* TCP: blocks until the first client connects */
 void uart_attach(avr_t *avr);      /* hooks UART0's IRQs */
-void uart_queue_rx(const uint8_t *data, size_t n); /* host -> firmware, fed under XON */
+void uart_queue_rx(const uint8_t *data, size_t n); /* host -> firmware, fed as FIFO room allows */
 void uart_feed(void);              /* feeds queued bytes while simavr's FIFO has room */
 int uart_fd(void);                 /* fd to poll for client input, -1 if none */
 int uart_want_write(void);         /* output pending */
@@ -62,7 +62,7 @@ void uart_flush_all(void);         /* blocking flush, at exit */
 void uart_close(void);
 void uart_avr_reset(void);         /* after an AVR reset: re-arm the RX feed timer */
 
-/* twi_fix.c: simavr 1.6 TWI master corrections (sticky TWINT, SLA+W status codes). */
+/* twi_fix.c: simavr 1.6 TWI master corrections (sticky TWINT, SLA+W status, bus time). */
 void twi_fix_attach(avr_t *avr);
 
 /* mpu6050.c: the emulated chip. */
@@ -77,9 +77,10 @@ void mpu_start(void);
 /* After an AVR reset: re-arms the chip's timers (avr_reset deleted them), idles the bus. */
 void mpu_avr_reset(void);
 
-/* Pacing for --realtime: sleeps so that simulated time does not run ahead of wall time. */
+/* stimulus.c, for the chip's clock: --realtime pacing (sleeps, servicing the UART, while
+ * simulated time is ahead of wall time) and a wall-clock rate limiter for I/O polling (true at
+ * most once per millisecond). */
 void pace_realtime(void);
-/* Wall-clock rate limiter: true at most once per millisecond of wall time. */
 int wall_tick(void);
 
 #endif
