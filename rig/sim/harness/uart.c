@@ -171,6 +171,7 @@ static void try_write(void)
 	while (client_fd >= 0 && buf_size(&out) > BACKPRESSURE / 4) {
 		struct pollfd p = { client_fd, POLLOUT, 0 };
 		poll(&p, 1, -1);
+		harness_check_signal();
 		ssize_t n = send(client_fd, out.d + out.off, buf_size(&out), MSG_NOSIGNAL);
 		if (n > 0)
 			out.off += n;
