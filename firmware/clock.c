@@ -6,6 +6,8 @@
 
 volatile uint8_t clock_tick;
 volatile uint8_t clock_asleep;
+volatile uint8_t clock_events;
+volatile uint8_t clock_alarm_rang;
 volatile uint16_t clock_woke;
 static uint32_t clock_idle;
 static volatile uint16_t clock_ovf;     /* upper word of the cycle counter */
@@ -35,6 +37,30 @@ ISR(TIMER1_OVF_vect)
 	clock_ms_ovf = ms;
 	clock_ovf++;
 	clock_tick++;
+	clock_events |= CLOCK_EV_TICK;
+}
+
+void clock_alarm_at(uint16_t stamp)
+{
+	cli();
+	OCR1A = stamp;
+	TIFR1 = _BV(OCF1A);
+	TIMSK1 |= _BV(OCIE1A);
+	clock_alarm_rang = 0;
+	sei();
+}
+
+void clock_alarm_off(void)
+{
+	TIMSK1 &= ~_BV(OCIE1A);   /* only main-loop code touches OCIE1A outside its ISR */
+}
+
+ISR(TIMER1_COMPA_vect)
+{
+	CLOCK_WAKE();
+	TIMSK1 &= ~_BV(OCIE1A);
+	clock_alarm_rang = 1;
+	clock_events |= CLOCK_EV_ALARM;
 }
 
 /* Both readers fold in an overflow that is pending but not yet served (TCNT1 then reads
@@ -64,7 +90,13 @@ uint32_t clock_ms(void)
 			m += 4;
 		}
 	}
-	return m + ((uint32_t)f + t) / CLOCK_CYCLES_PER_MS;
+	/* f + t < 5 ms of cycles: a few subtractions beat a 32-bit division (~600 cycles). */
+	uint32_t c = (uint32_t)f + t;
+	while (c >= CLOCK_CYCLES_PER_MS) {
+		c -= CLOCK_CYCLES_PER_MS;
+		m++;
+	}
+	return m;
 }
 
 void clock_sleep(void)
@@ -90,4 +122,17 @@ uint32_t clock_take_idle(void)
 	clock_idle = 0;
 	sei();
 	return n;
+}
+
+uint8_t clock_wait_events(void)
+{
+	cli();
+	while (!clock_events) {
+		clock_sleep();
+		cli();
+	}
+	uint8_t ev = clock_events;
+	clock_events = 0;
+	sei();
+	return ev;
 }

@@ -19,14 +19,31 @@ extern volatile uint8_t clock_tick;
 uint32_t clock_cycles(void);
 uint32_t clock_ms(void);
 
+/* One alarm on Timer1's compare unit, up to 65535 cycles ahead: clock_alarm_rang turns true
+ * (and CLOCK_EV_ALARM is raised) when TCNT1 reaches the stamp. */
+void clock_alarm_at(uint16_t stamp);
+void clock_alarm_off(void);
+extern volatile uint8_t clock_alarm_rang;
+
 /* Idle accounting for the duty figure. The main loop sleeps through clock_sleep(); every ISR
  * starts with CLOCK_WAKE() so that the time of the interrupt that woke the CPU counts as busy. */
 extern volatile uint8_t clock_asleep;
 extern volatile uint16_t clock_woke;
 #define CLOCK_WAKE() do { if (clock_asleep) { clock_woke = TCNT1; clock_asleep = 0; } } while (0)
-/* Sleep (SLEEP_MODE_IDLE) unless an interrupt has already come: call with interrupts disabled,
- * returns with them enabled. */
+/* Sleep (SLEEP_MODE_IDLE) once: call with interrupts disabled, returns with them enabled after
+ * the next interrupt. */
 void clock_sleep(void);
+
+/* Work for the main loop, set by the ISRs that bring some: the UART TX interrupt (every 10 us
+ * while streaming) and TWI byte interrupts wake the CPU too, but the loop sleeps on at once. */
+#define CLOCK_EV_DRDY  0x01
+#define CLOCK_EV_TWI   0x02
+#define CLOCK_EV_RX    0x04
+#define CLOCK_EV_TICK  0x08
+#define CLOCK_EV_ALARM 0x10
+extern volatile uint8_t clock_events;
+/* Sleep until an event; returns (and clears) the events, interrupts enabled. */
+uint8_t clock_wait_events(void);
 /* Idle cycles since the last call. */
 uint32_t clock_take_idle(void);
 

@@ -8,7 +8,7 @@ void config_default(void)
 {
 	ins_config_default(&config_ins);
 	config_fw.baud = UART_BAUD_DEFAULT;
-	config_fw.stuck_n = 500;
+	config_fw.stuck_n = 10;   /* 10 ms at 1 kHz; real sensors never repeat all 14 bytes */
 	config_fw.dlpf_cfg = 3;   /* 44 Hz: the thesis's setting */
 	config_fw.tlm_div = 1;
 	config_fw.cal_mode = INS_CAL_MODE_DEFAULT;

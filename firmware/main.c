@@ -19,7 +19,8 @@
 #include <avr/interrupt.h>
 #include <avr/wdt.h>
 
-static uint32_t main_next_hb, main_next_timing;
+static uint32_t main_next_hb;
+static uint8_t main_ev;   /* events of the last wake-up */
 
 static void main_periodic(void)
 {
@@ -29,9 +30,16 @@ static void main_periodic(void)
 		bool bad = sample_source() == RIG_SOURCE_SENSOR && sensor_fault() != SENSOR_FAULT_NONE;
 		mav_heartbeat(bad ? MAV_STATE_CRITICAL : MAV_STATE_ACTIVE);
 	}
-	if ((int32_t)(now - main_next_timing) >= 0) {
-		main_next_timing += 1000;
-		sample_send_timing();
+}
+
+/* The slow messages go out one per wake-up, so that none of them delays a sample by much. */
+static void main_slow(void)
+{
+	static bool drops_due;   /* reported once per RIG_TIMING window */
+	if (sample_poll_timing()) {
+		drops_due = true;
+	} else if (drops_due) {
+		drops_due = false;
 		uint16_t drops = mav_take_drops();
 		if (drops)
 			mav_statustext_P(MAV_SEVERITY_WARNING, PSTR("link full: %u frames dropped"),
@@ -53,7 +61,7 @@ int main(void)
 	sensor_listen(true);
 	boot_stack_free = stack_free();
 	boot_send_info();
-	main_next_hb = main_next_timing = clock_ms();
+	main_next_hb = clock_ms();
 	wdt_enable(WDTO_500MS);
 
 	for (;;) {
@@ -66,17 +74,24 @@ int main(void)
 				       overrun ? RIG_SAMPLE_OVERRUN : 0);
 			continue;
 		}
+		/* The CPU would wait for the bus read: send the last sample's record meanwhile (or
+		 * later on if no read comes). */
+		if (sensor_reading() || sample_telemetry_stale())
+			sample_telemetry();
 		/* While a read is in flight the bus is taken: handlers may reconfigure the chip. */
 		if (!sensor_reading()) {
 			mav_poll();
 			cal_poll();
 			cmd_poll();
 			param_poll();
-			main_periodic();
+			sensor_report();
+			if (main_ev & CLOCK_EV_TICK)
+				main_periodic();
+			else
+				main_slow();
 		}
-		cli();
-		if (!sensor_pending_work() && (sensor_reading() || !uart_rx_ready()))
-			clock_sleep();
-		sei();
+		if (sensor_pending_work() || (!sensor_reading() && uart_rx_ready()))
+			continue;
+		main_ev = clock_wait_events();
 	}
 }

@@ -18,6 +18,14 @@
 #define MAVLINK_USE_CONVENIENCE_FUNCTIONS
 /* Frames are packed straight into the TX ring: no mavlink_message_t on the send side. */
 #define MAVLINK_SEND_UART_BYTES(chan, buf, len) ((void)(chan), uart_write((buf), (len)))
+/* MAVLink's CRC-16/MCRF4XX is avr-libc's CRC-CCITT (0x8408, init 0xFFFF): its hand-written
+ * assembly takes a third of the cycles of the generic C, on every byte sent. */
+#include <util/crc16.h>
+#define HAVE_CRC_ACCUMULATE
+static inline void crc_accumulate(uint8_t data, uint16_t *crc)
+{
+	*crc = _crc_ccitt_update(*crc, data);
+}
 /* The CRC-extra table for received messages lives in flash (mav.c). */
 #define MAVLINK_GET_MSG_ENTRY
 #include <mavlink_types.h>

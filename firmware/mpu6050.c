@@ -20,27 +20,35 @@ static enum mpu_err mpu_err_of(enum twi_state st)
 	}
 }
 
-int8_t mpu_read_poll(uint8_t started)
+#define MPU_XFER_TIMEOUT CLOCK_CYCLES_PER_MS
+
+int8_t mpu_read_poll(void)
 {
 	enum twi_state st = twi_state();
-	if (st != TWI_BUSY)
+	if (st != TWI_BUSY) {
+		clock_alarm_off();
 		return (int8_t)mpu_err_of(st);
-	if ((uint8_t)(clock_tick - started) < 2)
+	}
+	if (!clock_alarm_rang)
 		return -1;
 	twi_recover();
 	return MPU_ERR_TIMEOUT;
 }
 
-/* Configuration-path transfer: sleeps until the TWI interrupt ends it (Timer1 overflows wake
- * the CPU every 4 ms for the timeout). */
+static void mpu_start(uint8_t reg, uint8_t *buf, uint8_t n, bool read)
+{
+	clock_alarm_at(clock_stamp() + MPU_XFER_TIMEOUT);
+	twi_start(mpu_addr, reg, buf, n, read);
+}
+
+/* Configuration-path transfer: sleeps until the TWI interrupt or the timeout alarm ends it. */
 static enum mpu_err mpu_xfer(uint8_t reg, uint8_t *buf, uint8_t n, bool read)
 {
-	uint8_t t0 = clock_tick;
 	int8_t r;
-	twi_start(mpu_addr, reg, buf, n, read);
-	while ((r = mpu_read_poll(t0)) < 0) {
+	mpu_start(reg, buf, n, read);
+	while ((r = mpu_read_poll()) < 0) {
 		cli();
-		if (twi_state() == TWI_BUSY)
+		if (twi_state() == TWI_BUSY && !clock_alarm_rang)
 			clock_sleep();
 		sei();
 	}
@@ -136,7 +144,7 @@ enum mpu_err mpu_write_offsets(const int16_t off[MPU6050_N_OFFS])
 
 void mpu_read_start(uint8_t buf[MPU6050_DATA_LEN])
 {
-	twi_start(mpu_addr, MPU6050_REG_ACCEL_XOUT_H, buf, MPU6050_DATA_LEN, true);
+	mpu_start(MPU6050_REG_ACCEL_XOUT_H, buf, MPU6050_DATA_LEN, true);
 }
 
 void mpu_decode(const uint8_t buf[MPU6050_DATA_LEN], struct mpu_sample *s)

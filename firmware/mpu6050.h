@@ -71,10 +71,10 @@ enum mpu_err mpu_write_offsets(const int16_t off[MPU6050_N_OFFS]);
 
 /* Non-blocking burst read of the 14 data bytes; poll mpu_read_poll(). */
 void mpu_read_start(uint8_t buf[MPU6050_DATA_LEN]);
-/* MPU_OK when done, another error if the transfer failed, or -1 while still in flight.
- * started: clock_tick when the transfer began; still busy two ticks later (4 to 8 ms, a
- * 14-byte read takes 0.4 ms) is MPU_ERR_TIMEOUT, and the bus is then recovered. */
-int8_t mpu_read_poll(uint8_t started);
+/* MPU_OK when done, another error if the transfer failed, or -1 while still in flight. Still
+ * busy when the Timer1 alarm armed by mpu_read_start() rings (1 ms: a 14-byte read takes
+ * 0.4 ms at 400 kHz) is MPU_ERR_TIMEOUT, and the bus is then recovered. */
+int8_t mpu_read_poll(void);
 void mpu_decode(const uint8_t buf[MPU6050_DATA_LEN], struct mpu_sample *s);
 
 /* In injection mode the firmware is the chip: add what moving the offset registers from base

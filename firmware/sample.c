@@ -20,10 +20,13 @@ static uint8_t sample_tlm_k;         /* samples since the last RIG_SAMPLE */
 static uint8_t sample_gcs_k;         /* position in the 50 Hz cycle of the GCS messages */
 static struct mpu_sample sample_prev;
 static uint16_t sample_same;         /* identical samples in a row */
+static float sample_rad_per_count;   /* gyro scale for ATTITUDE */
 
 static uint32_t sample_sum[SAMPLE_N_ST];
 static uint16_t sample_max[SAMPLE_N_ST];
 static uint16_t sample_stat_n;
+static uint8_t sample_stat_log2;     /* statistics window: 2^log2 samples, about a second */
+static bool sample_stat_full;
 static uint32_t sample_stat_t0;
 
 #define SAMPLE_GCS_HZ 50
@@ -33,6 +36,16 @@ void sample_restart(void)
 	/* ins_init() clears the state, the configuration in it included. */
 	ins_config_t c = config_ins;
 	ins_init(&sample_ins, &c);
+	/* rad/s per gyro count: pi/180 / (LSB per dps) = (pi/18) / (LSB per dps x 10) */
+	struct mpu_config chip;
+	config_chip(&chip);
+	sample_rad_per_count = (float)(M_PI / 18) / mpu_gyro_lsb_per_dps_x10(chip.fs_sel);
+	/* The power of two nearest the rate (1024 at 1 kHz): means are then shifts, not six
+	 * 32-bit divisions in the loop. */
+	uint8_t l = 0;
+	while ((1u << (l + 1)) <= config_ins.rate_hz + config_ins.rate_hz / 2)
+		l++;
+	sample_stat_log2 = l;
 }
 
 void sample_zero_position(void)
@@ -89,14 +102,10 @@ static void sample_send_gcs(const ins_output_t *o, const struct mpu_sample *s)
 	uint8_t n = (uint8_t)(config_ins.rate_hz / SAMPLE_GCS_HZ);
 	uint8_t k = sample_gcs_k;
 	sample_gcs_k = k + 1 >= n ? 0 : k + 1;
-	uint32_t ms = clock_ms();
 	if (k == 0 && o) {
-		struct mpu_config c;
-		config_chip(&c);
-		/* rad/s per count: pi/180 / (LSB per dps) = (pi/18) / (LSB per dps x 10) */
-		float k_rate = (float)(M_PI / 18) / mpu_gyro_lsb_per_dps_x10(c.fs_sel);
+		float k_rate = sample_rad_per_count;
 		mavlink_attitude_t p = {
-			.time_boot_ms = ms,
+			.time_boot_ms = clock_ms(),
 			.roll = o->roll,
 			.pitch = o->pitch,
 			.yaw = 0,
@@ -108,7 +117,7 @@ static void sample_send_gcs(const ins_output_t *o, const struct mpu_sample *s)
 	}
 	if (k == n / 3) {
 		mavlink_local_position_ned_t p = {
-			.time_boot_ms = ms,
+			.time_boot_ms = clock_ms(),
 			.x = sample_ins.pos[0] * 1e-6f,
 			.y = sample_ins.pos[1] * 1e-6f,
 			.z = sample_ins.pos[2] * 1e-6f,
@@ -119,14 +128,16 @@ static void sample_send_gcs(const ins_output_t *o, const struct mpu_sample *s)
 		MAV_TRY_SEND(LOCAL_POSITION_NED, &p);
 	}
 	if (k == 2 * n / 3) {
+		uint64_t us = clock_ms();
 		mavlink_raw_imu_t p = {
-			.time_usec = ms * 1000ULL,
+			.time_usec = (us << 10) - (us << 4) - (us << 3),   /* x 1000, no 64-bit multiply */
 			.xacc = s->acc[0], .yacc = s->acc[1], .zacc = s->acc[2],
 			.xgyro = s->gyro[0], .ygyro = s->gyro[1], .zgyro = s->gyro[2],
 			.xmag = 0, .ymag = 0, .zmag = 0,
 			.id = 0,
-			/* cdegC = (TEMP_OUT / 340 + 36.53) * 100; 0 means "no sensor", so 1 */
-			.temperature = (int16_t)((int32_t)s->temp * 5 / 17 + 3653) ?: 1,
+			/* cdegC = TEMP_OUT / 3.4 + 3653, 1/3.4 as 19275 / 65536 (no division); 0 would
+			 * mean "no sensor", so 1 */
+			.temperature = (int16_t)(((int32_t)s->temp * 19275 >> 16) + 3653) ?: 1,
 		};
 		MAV_TRY_SEND(RAW_IMU, &p);
 	}
@@ -141,14 +152,64 @@ static bool sample_saturated(const struct mpu_sample *s)
 	return false;
 }
 
+static void sample_stat(uint8_t stage, uint16_t d)
+{
+	sample_sum[stage] += d;
+	if (d > sample_max[stage])
+		sample_max[stage] = d;
+}
+
+/* The record of the last estimate, sent by sample_telemetry(). */
+static struct {
+	uint32_t index;
+	uint16_t compute, latency;
+	uint8_t flags;
+	uint8_t tick;        /* clock_tick when it became due */
+	bool due;
+} sample_rec;
+
+bool sample_telemetry_stale(void)
+{
+	return sample_rec.due && (uint8_t)(clock_tick - sample_rec.tick) >= 2;
+}
+
+void sample_telemetry(void)
+{
+	if (!sample_rec.due)
+		return;
+	sample_rec.due = false;
+	uint16_t t0 = clock_stamp();
+	ins_output_t out;
+	/* Roll/pitch (two atan2) are computed only for the samples that carry them. */
+	bool record = sample_streaming && ++sample_tlm_k >= config_fw.tlm_div;
+	bool have_out = record || sample_gcs_k == 0;
+	if (have_out)
+		ins_output(&sample_ins, &out);
+	if (record) {
+		sample_tlm_k = 0;
+		sample_send_record(&out, &sample_prev, sample_rec.index, sample_rec.compute,
+				   sample_rec.latency, sample_rec.flags);
+	}
+	sample_send_gcs(have_out ? &out : NULL, &sample_prev);
+	uint16_t d = clock_stamp() - t0;
+	sample_stat(SAMPLE_ST_TLM, d);
+	sample_stat(SAMPLE_ST_TOTAL, sample_rec.compute + d);
+	if (++sample_stat_n >> sample_stat_log2)
+		sample_stat_full = true;
+}
+
+/* Telemetry takes up to ~10,000 cycles with the UART interrupts it shares the CPU with. */
+#define SAMPLE_TLM_CYCLES 10000UL
+
 void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
 		    uint8_t flags)
 {
-	uint16_t t[SAMPLE_N_ST];   /* end stamp of each stage */
+	uint16_t t_f, t_u, t_i;
 	ins_raw_t raw;
-	ins_output_t out;
 
-	/* Stuck data: real sensors never repeat all 14 bytes for long (noise, temperature). */
+	sample_telemetry();   /* the previous sample's, if it is still due */
+	/* Stuck data: real sensors never repeat all 14 bytes for long (noise, temperature).
+	 * sample_prev is this sample afterwards, for the record. */
 	if (!memcmp(s, &sample_prev, sizeof *s)) {
 		flags |= RIG_SAMPLE_STALE;
 		if (sample_same < UINT16_MAX)
@@ -174,43 +235,32 @@ void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 	}
 
 	ins_filter(&sample_ins, &raw);
-	t[SAMPLE_ST_FILTER] = clock_stamp();
+	t_f = clock_stamp();
 	ins_fuse(&sample_ins, &raw);
-	t[SAMPLE_ST_FUSE] = clock_stamp();
+	t_u = clock_stamp();
 	ins_integrate(&sample_ins);
-	t[SAMPLE_ST_INTEGRATE] = clock_stamp();
+	t_i = clock_stamp();
 	if (sample_ins.still)
 		flags |= RIG_SAMPLE_STILL;
-
-	/* Telemetry: roll/pitch (two atan2) are computed only for the samples that carry them. */
-	bool record = sample_streaming && ++sample_tlm_k >= config_fw.tlm_div;
-	bool have_out = record || sample_gcs_k == 0;
-	if (have_out)
-		ins_output(&sample_ins, &out);
-	if (record) {
-		sample_tlm_k = 0;
-		sample_send_record(&out, s, index, (uint16_t)(t[SAMPLE_ST_INTEGRATE] - t_read),
-				   (uint16_t)(t[SAMPLE_ST_INTEGRATE] - t_drdy), flags);
-	}
-	sample_send_gcs(have_out ? &out : NULL, s);
-	t[SAMPLE_ST_TLM] = clock_stamp();
+	/* The estimate is ready: the sample is done, its record goes out next. */
 	sensor_sample_end();
 
-	t[SAMPLE_ST_READ] = t_read;
-	uint16_t prev = t_drdy;
-	for (uint8_t i = 0; i < SAMPLE_ST_TOTAL; i++) {
-		uint16_t d = t[i] - prev;
-		prev = t[i];
-		sample_sum[i] += d;
-		if (d > sample_max[i])
-			sample_max[i] = d;
-	}
-	uint16_t total = t[SAMPLE_ST_TLM] - t_read;
-	sample_sum[SAMPLE_ST_TOTAL] += total;
-	if (total > sample_max[SAMPLE_ST_TOTAL])
-		sample_max[SAMPLE_ST_TOTAL] = total;
-	sample_stat_n++;
+	sample_stat(SAMPLE_ST_READ, t_read - t_drdy);
+	sample_stat(SAMPLE_ST_FILTER, t_f - t_read);
+	sample_stat(SAMPLE_ST_FUSE, t_u - t_f);
+	sample_stat(SAMPLE_ST_INTEGRATE, t_i - t_u);
+	sample_rec.index = index;
+	sample_rec.compute = t_i - t_read;
+	sample_rec.latency = t_i - t_drdy;
+	sample_rec.flags = flags;
+	sample_rec.tick = clock_tick;
+	sample_rec.due = true;
 	sample_n++;
+	/* Now if it fits before the next data-ready; else while the bus reads the next sample
+	 * (the CPU only waits then): at 1 kHz the 0.55 ms read and the telemetry overlap. */
+	if (sample_src == RIG_SOURCE_INJECTION ||
+	    (uint16_t)(clock_stamp() - t_drdy) + SAMPLE_TLM_CYCLES < F_CPU / config_ins.rate_hz)
+		sample_telemetry();
 }
 
 void sample_on_inject(const mavlink_rig_inject_t *m)
@@ -235,23 +285,29 @@ void sample_on_inject(const mavlink_rig_inject_t *m)
 	sample_process(&s, t, t, m->sample, flags);
 }
 
-void sample_send_timing(void)
+bool sample_poll_timing(void)
 {
+	if (!sample_stat_full)
+		return false;
 	mavlink_rig_timing_t p;
 	uint32_t now = clock_cycles();
 	uint32_t elapsed = now - sample_stat_t0;
 	uint32_t idle = clock_take_idle();
+	uint8_t l = sample_stat_log2;
 	sample_stat_t0 = now;
 	p.samples = sample_n;
 	p.overruns = sensor_overruns() + sample_inj_lost;
+	/* The window may hold a sample or two more than 2^l: the mean is then a hair high. */
 	for (uint8_t i = 0; i < SAMPLE_N_ST; i++) {
-		p.stage_mean[i] = sample_stat_n ? (uint16_t)(sample_sum[i] / sample_stat_n) : 0;
+		p.stage_mean[i] = (uint16_t)(sample_sum[i] >> l);
 		p.stage_max[i] = sample_max[i];
 		sample_sum[i] = 0;
 		sample_max[i] = 0;
 	}
 	sample_stat_n = 0;
+	sample_stat_full = false;
 	p.duty_permille = idle < elapsed ? (uint16_t)((elapsed - idle) / (elapsed / 1000)) : 0;
 	p.stack_free = stack_free();
 	MAV_TRY_SEND(RIG_TIMING, &p);
+	return true;
 }

@@ -18,6 +18,12 @@ enum { SAMPLE_ST_READ, SAMPLE_ST_FILTER, SAMPLE_ST_FUSE, SAMPLE_ST_INTEGRATE, SA
 void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
 		    uint8_t flags);
 
+/* The last estimate's record and the ~50 Hz messages, if not sent yet: the main loop calls
+ * this while the bus reads the next sample. */
+void sample_telemetry(void);
+/* A record has waited 4 to 8 ms for a bus read to overlap with: no data-ready is coming. */
+bool sample_telemetry_stale(void);
+
 /* Restart the estimation core from config_ins (parameters changed, calibration done). */
 void sample_restart(void);
 void sample_zero_position(void);
@@ -30,8 +36,9 @@ void sample_on_inject(const mavlink_rig_inject_t *m);
 
 void sample_stream(bool on);
 
-/* RIG_TIMING for the period since the last call. */
-void sample_send_timing(void);
+/* RIG_TIMING once its window (the power of two of samples nearest the rate, about a second)
+ * is complete; true if it was sent. */
+bool sample_poll_timing(void);
 uint32_t sample_count(void);
 
 #endif

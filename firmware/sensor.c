@@ -11,8 +11,7 @@
 #include <avr/pgmspace.h>
 #include <string.h>
 
-#define SENSOR_DRDY_MAX_MS    50    /* 5 periods at the slowest rate */
-#define SENSOR_RETRY_MS       250   /* re-initialisation attempts while down */
+#define SENSOR_RETRY_TICKS    61    /* Timer1 ticks (4.1 ms): 250 ms between bring-up attempts */
 #define SENSOR_ERRS_DOWN      3     /* failed reads in a row before re-initialising */
 #define SENSOR_GOOD_UP        100   /* good samples in a row that end a fault */
 
@@ -22,17 +21,21 @@ static int16_t sensor_base[MPU6050_N_OFFS];   /* offset registers at power-on (f
 static struct mpu_config sensor_cfg;          /* as last written to the chip */
 static uint8_t sensor_buf[MPU6050_DATA_LEN];
 static enum { SENSOR_IDLE, SENSOR_READING, SENSOR_DOWN } sensor_st;
-static uint8_t sensor_t0;
 static uint16_t sensor_cur_stamp;
 static bool sensor_cur_ovr;
 static uint8_t sensor_errs;
 static uint16_t sensor_good;
-static uint32_t sensor_last_ms;
+static uint8_t sensor_last_tick;           /* last good read, bring-up or listen */
+static uint8_t sensor_drdy_seen;           /* sensor_drdy_n when last looked at */
+static uint32_t sensor_drdy_t;             /* clock_cycles() then */
+static uint32_t sensor_drdy_limit;         /* cycles without data-ready that make a fault */
+static enum sensor_fault sensor_reported;   /* fault last announced by STATUSTEXT */
 static enum sensor_fault sensor_flt;
 
 /* Shared with the data-ready interrupt. */
 static volatile bool sensor_pending, sensor_inproc;
 static volatile uint16_t sensor_stamp;
+static volatile uint8_t sensor_drdy_n;
 static volatile bool sensor_ovr_new;      /* for the sample whose data-ready is pending */
 static volatile uint32_t sensor_ovr_total;
 
@@ -49,6 +52,8 @@ ISR(INT0_vect)
 	}
 	sensor_stamp = t;
 	sensor_pending = true;
+	sensor_drdy_n++;
+	clock_events |= CLOCK_EV_DRDY;
 }
 
 void sensor_sample_begin(void)
@@ -86,6 +91,27 @@ enum sensor_fault sensor_fault(void)
 	return sensor_flt;
 }
 
+static void sensor_mark_alive(void)
+{
+	sensor_last_tick = clock_tick;
+	sensor_drdy_t = clock_cycles();
+	sensor_drdy_seen = sensor_drdy_n;
+	/* Data-ready is missing after two periods and a millisecond: within 10 ms at 1 kHz,
+	 * counting the up to 4 ms until the Timer1 tick that runs the check. */
+	sensor_drdy_limit = F_CPU / config_ins.rate_hz * 2 + CLOCK_CYCLES_PER_MS;
+}
+
+static bool sensor_drdy_late(void)
+{
+	uint32_t now = clock_cycles();
+	if (sensor_drdy_n != sensor_drdy_seen) {
+		sensor_drdy_seen = sensor_drdy_n;
+		sensor_drdy_t = now;
+		return false;
+	}
+	return now - sensor_drdy_t > sensor_drdy_limit;
+}
+
 static const char sensor_fault_names[][18] PROGMEM = {
 	"",
 	"no answer",
@@ -96,14 +122,26 @@ static const char sensor_fault_names[][18] PROGMEM = {
 	"stuck data",
 };
 
+/* Faults are announced from sensor_report(), outside the sample path: a STATUSTEXT there
+ * would cost the sample its time and the stack its depth. */
 static void sensor_raise(enum sensor_fault f)
 {
 	sensor_good = 0;
-	if (f == sensor_flt)
-		return;
 	sensor_flt = f;
-	mav_statustext_P(MAV_SEVERITY_CRITICAL, PSTR("MPU6050 fault: %S%S"), sensor_fault_names[f],
-			 f == SENSOR_FAULT_TIMEOUT ? PSTR(", bus recovered") : PSTR(""));
+}
+
+void sensor_report(void)
+{
+	enum sensor_fault f = sensor_flt;
+	if (f == sensor_reported)
+		return;
+	sensor_reported = f;
+	if (f == SENSOR_FAULT_NONE)
+		mav_statustext_P(MAV_SEVERITY_INFO, PSTR("MPU6050 recovered"));
+	else
+		mav_statustext_P(MAV_SEVERITY_CRITICAL, PSTR("MPU6050 fault: %S%S"),
+				 sensor_fault_names[f],
+				 f == SENSOR_FAULT_TIMEOUT ? PSTR(", bus recovered") : PSTR(""));
 }
 
 static enum sensor_fault sensor_fault_of(enum mpu_err e)
@@ -154,7 +192,7 @@ static bool sensor_bringup(void)
 	}
 	if (e == MPU_OK)
 		e = sensor_offsets_out();
-	sensor_last_ms = clock_ms();
+	sensor_mark_alive();
 	if (e != MPU_OK) {
 		sensor_raise(e == MPU_ERR_NACK ? SENSOR_FAULT_ABSENT : sensor_fault_of(e));
 		sensor_st = SENSOR_DOWN;
@@ -182,7 +220,7 @@ void sensor_configure(void)
 		return;   /* the next bring-up writes it */
 	config_chip(&sensor_cfg);
 	enum mpu_err e = mpu_configure(&sensor_cfg);
-	sensor_last_ms = clock_ms();
+	sensor_mark_alive();
 	if (e != MPU_OK) {
 		sensor_raise(sensor_fault_of(e));
 		sensor_st = SENSOR_DOWN;
@@ -213,7 +251,7 @@ void sensor_listen(bool on)
 	else
 		EIMSK &= ~_BV(INT0);
 	sei();
-	sensor_last_ms = clock_ms();
+	sensor_mark_alive();
 }
 
 void sensor_stuck(bool stuck)
@@ -222,7 +260,6 @@ void sensor_stuck(bool stuck)
 		sensor_raise(SENSOR_FAULT_STUCK);
 	} else if (sensor_flt != SENSOR_FAULT_NONE && ++sensor_good >= SENSOR_GOOD_UP) {
 		sensor_flt = SENSOR_FAULT_NONE;
-		mav_statustext_P(MAV_SEVERITY_INFO, PSTR("MPU6050 recovered"));
 	}
 }
 
@@ -238,7 +275,7 @@ bool sensor_pending_work(void)
 
 bool sensor_poll(struct mpu_sample *s, uint16_t *t_drdy, uint16_t *t_read, bool *overrun)
 {
-	uint32_t now = clock_ms();
+	uint8_t idle_ticks = (uint8_t)(clock_tick - sensor_last_tick);
 	switch (sensor_st) {
 	case SENSOR_IDLE:
 		if (!sensor_on)
@@ -250,22 +287,21 @@ bool sensor_poll(struct mpu_sample *s, uint16_t *t_drdy, uint16_t *t_read, bool 
 			sensor_cur_ovr = sensor_ovr_new;
 			sensor_ovr_new = false;
 			sei();
-			sensor_t0 = clock_tick;
 			mpu_read_start(sensor_buf);
 			sensor_st = SENSOR_READING;
-		} else if (now - sensor_last_ms > SENSOR_DRDY_MAX_MS) {
+		} else if (sensor_drdy_late()) {
 			sensor_raise(SENSOR_FAULT_NO_DRDY);
 			sensor_st = SENSOR_DOWN;
 		}
 		return false;
 	case SENSOR_READING: {
-		int8_t r = mpu_read_poll(sensor_t0);
+		int8_t r = mpu_read_poll();
 		if (r < 0)
 			return false;
 		sensor_st = SENSOR_IDLE;
 		if (r == MPU_OK) {
 			sensor_errs = 0;
-			sensor_last_ms = now;
+			sensor_mark_alive();
 			mpu_decode(sensor_buf, s);
 			*t_drdy = sensor_cur_stamp;
 			*t_read = twi_done_stamp();
@@ -284,7 +320,7 @@ bool sensor_poll(struct mpu_sample *s, uint16_t *t_drdy, uint16_t *t_read, bool 
 			sensor_pending = false;
 			sensor_sample_end();
 		}
-		if (now - sensor_last_ms >= SENSOR_RETRY_MS && sensor_bringup())
+		if (idle_ticks >= SENSOR_RETRY_TICKS && sensor_bringup())
 			mav_statustext_P(MAV_SEVERITY_NOTICE, PSTR("MPU6050 re-initialised"));
 		return false;
 	}

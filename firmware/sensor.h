@@ -51,6 +51,8 @@ uint32_t sensor_overruns(void);
 /* Stuck-data verdict from the sample path. */
 void sensor_stuck(bool stuck);
 enum sensor_fault sensor_fault(void);
+/* STATUSTEXT for a fault that began or ended since the last call (main loop). */
+void sensor_report(void);
 
 /* Injection: what the offset registers add beyond their power-on values. */
 void sensor_apply_offsets(struct mpu_sample *s);

@@ -59,6 +59,7 @@ static void twi_finish(uint8_t st)
 	TWCR = _BV(TWEN) | _BV(TWINT) | _BV(TWSTO);
 	twi_stamp = clock_stamp();
 	twi_st = st;
+	clock_events |= CLOCK_EV_TWI;
 }
 
 ISR(TWI_vect)
@@ -105,6 +106,7 @@ ISR(TWI_vect)
 	case TW_MT_ARB_LOST:
 		TWCR = _BV(TWEN) | _BV(TWINT);   /* release the bus, no STOP: it is not ours */
 		twi_st = TWI_ERR_ARB;
+		clock_events |= CLOCK_EV_TWI;
 		break;
 	default:   /* TW_BUS_ERROR and anything unexpected */
 		twi_finish(TWI_ERR_BUS);

@@ -7,8 +7,8 @@
 
 /* 256-byte TX ring indexed by uint8_t: wrap-around is free. A 1 kHz RIG_SAMPLE stream plus the
  * 50 Hz messages averages ~72 bytes/ms against ~100 bytes/ms of line. */
-static uint8_t uart_tx_buf[256];
-static volatile uint8_t uart_tx_head, uart_tx_tail;
+uint8_t uart_tx_buf[256] __attribute__((used));
+volatile uint8_t uart_tx_head __attribute__((used)), uart_tx_tail __attribute__((used));
 
 /* RX holds two RIG_INJECT frames: the loop parses one message per turn between samples. */
 #define UART_RX_SIZE 64
@@ -68,14 +68,51 @@ void uart_write(const uint8_t *buf, uint16_t len)
 	}
 }
 
-ISR(USART_UDRE_vect)
+/* One byte per interrupt, every 10 us at 1 Mbaud: at 70 bytes a millisecond this ISR is the
+ * biggest single CPU load of the 1 kHz loop, so it is written to save every cycle (the C
+ * version pushes r0/r1 and more registers: 58 cycles against 39 here). */
+ISR(USART_UDRE_vect, ISR_NAKED)
 {
-	CLOCK_WAKE();
-	uint8_t t = uart_tx_tail;
-	UDR0 = uart_tx_buf[t];
-	uart_tx_tail = ++t;
-	if (t == uart_tx_head)
-		UCSR0B &= ~_BV(UDRIE0);
+	__asm__ volatile(
+		"	push r24\n"
+		"	in r24, __SREG__\n"
+		"	push r24\n"
+		"	push r30\n"
+		"	push r31\n"
+		/* CLOCK_WAKE(): stamp the wake-up if this interrupt ended a sleep */
+		"	lds r24, clock_asleep\n"
+		"	tst r24\n"
+		"	breq 1f\n"
+		"	lds r24, %[tcntl]\n"
+		"	lds r30, %[tcnth]\n"
+		"	sts clock_woke+1, r30\n"
+		"	sts clock_woke, r24\n"
+		"	sts clock_asleep, __zero_reg__\n"
+		"1:	lds r30, uart_tx_tail\n"
+		"	ldi r31, 0\n"
+		"	subi r30, lo8(-(uart_tx_buf))\n"
+		"	sbci r31, hi8(-(uart_tx_buf))\n"
+		"	ld r24, Z\n"
+		"	sts %[udr], r24\n"
+		"	lds r24, uart_tx_tail\n"
+		"	inc r24\n"
+		"	sts uart_tx_tail, r24\n"
+		"	lds r30, uart_tx_head\n"
+		"	cpse r24, r30\n"
+		"	rjmp 2f\n"
+		"	lds r24, %[ucsrb]\n"   /* ring empty: no more UDRE interrupts */
+		"	andi r24, %[noudrie]\n"
+		"	sts %[ucsrb], r24\n"
+		"2:	pop r31\n"
+		"	pop r30\n"
+		"	pop r24\n"
+		"	out __SREG__, r24\n"
+		"	pop r24\n"
+		"	reti\n"
+		:
+		: [tcntl] "i"(_SFR_MEM_ADDR(TCNT1L)), [tcnth] "i"(_SFR_MEM_ADDR(TCNT1H)),
+		  [udr] "i"(_SFR_MEM_ADDR(UDR0)), [ucsrb] "i"(_SFR_MEM_ADDR(UCSR0B)),
+		  [noudrie] "i"(0xFF & ~_BV(UDRIE0)));
 }
 
 ISR(USART_RX_vect)
@@ -89,6 +126,7 @@ ISR(USART_RX_vect)
 	}
 	uart_rx_buf[uart_rx_head] = c;
 	uart_rx_head = next;
+	clock_events |= CLOCK_EV_RX;
 }
 
 bool uart_rx_ready(void)

@@ -1,0 +1,422 @@
+"""The firmware platform on the emulated Uno: bring-up, parameters, commands, injection,
+overruns, EEPROM. Each test boots build/firmware/ins.elf in rig-harness with a scripted
+stimulus (stream-ordered, so deterministic) and reads back what the firmware sent.
+
+RIG_FIRMWARE_ELF overrides the image (e.g. a build with other flags)."""
+
+import os
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rig import dialect, paths
+from rig.link import HOST_COMPONENT, HOST_SYSTEM, Parser
+from rig.sim import CYCLES_PER_SAMPLE, Events, Harness
+
+pytestmark = [pytest.mark.hil, pytest.mark.sim_only]
+
+ELF = Path(os.environ.get("RIG_FIRMWARE_ELF", paths.FIRMWARE_ELF))
+G = 9.80665
+STILL = (0.0, 0.0, G, 0.0, 0.0, 0.0, 25.0)  # level, z up, 25 °C
+# Sensor noise, about the datasheet's (accel 400 ug/rtHz, gyro 0.005 dps/rtHz at ~100 Hz): a
+# noiseless unit at rest repeats its counts exactly, which is the stuck-data fault.
+NOISE = (0.04, 0.04, 0.04, 0.001, 0.001, 0.001, 0.0)
+EXPECTED_PARAMS = {
+    "RATE_HZ", "ACC_FS", "GYR_FS", "DLPF_CFG", "PIPELINE", "FILTER", "SMA_N", "KF_Q", "KF_R",
+    "NF_HI", "NF_LO", "NF_NPL", "ATT_Q_ANG", "ATT_Q_BIAS", "ATT_R", "ZUPT_ACC_MG",
+    "ZUPT_GYR_DPS", "ZUPT_N", "DRIFT_MODE", "DRIFT_ALPHA", "CAL_MODE", "TLM_DIV", "STUCK_N",
+    "BAUD",
+}
+
+mod = dialect.module()
+
+
+class Host:
+    """Frames from the host (system 255, component 190) to the firmware."""
+
+    def __init__(self):
+        self.mav = mod.MAVLink(None, HOST_SYSTEM, HOST_COMPONENT)
+
+    def pack(self, msg) -> bytes:
+        buf = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) & 0xFF
+        return buf
+
+    def command(self, cmd, *params) -> bytes:
+        p = list(params) + [0.0] * (7 - len(params))
+        return self.pack(mod.MAVLink_command_long_message(1, 1, cmd, 0, *p))
+
+    def param_set(self, name, value) -> bytes:
+        return self.pack(mod.MAVLink_param_set_message(1, 1, name.encode(), float(value),
+                                                       mod.MAV_PARAM_TYPE_REAL32))
+
+    def param_read(self, name) -> bytes:
+        return self.pack(mod.MAVLink_param_request_read_message(1, 1, name.encode(), -1))
+
+    def param_list(self) -> bytes:
+        return self.pack(mod.MAVLink_param_request_list_message(1, 1))
+
+    def inject(self, index, acc, gyro, temp) -> bytes:
+        return self.pack(mod.MAVLink_rig_inject_message(index, list(acc), list(gyro), temp))
+
+
+@dataclass
+class Run:
+    msgs: list
+    events: Events
+    uart: bytes = field(repr=False)
+
+    def of(self, kind):
+        return [m for m in self.msgs if m.get_type() == kind]
+
+    def texts(self):
+        """STATUSTEXTs while the stimulus ran: in the drain after its end the emulated chip
+        has no samples, so data-ready stops and the firmware rightly says so."""
+        last = max(i for i, m in enumerate(self.msgs) if m.get_type() == "RIG_SAMPLE")
+        return [m.text for m in self.msgs[:last] if m.get_type() == "STATUSTEXT"]
+
+    def acks(self, cmd):
+        return [m.result for m in self.of("COMMAND_ACK") if m.command == cmd]
+
+    def after_ack(self, cmd, kind):
+        """Messages of kind sent after the first COMMAND_ACK for cmd."""
+        i = next(i for i, m in enumerate(self.msgs)
+                 if m.get_type() == "COMMAND_ACK" and m.command == cmd)
+        return [m for m in self.msgs[i + 1:] if m.get_type() == kind]
+
+
+def still(n, rng=np.random.default_rng(7)):
+    """n samples (1 ms each) of a level unit at rest, with sensor noise."""
+    return np.tile(STILL, (n, 1)) + rng.normal(size=(n, 7)) * NOISE
+
+
+def run(script, **harness_args) -> Run:
+    """Boot the firmware and play script: ints are that many still samples (1 ms each),
+    bytes go to the firmware's UART at that point of the stream, arrays are samples."""
+    with Harness(ELF, **harness_args) as h:
+        h.capture_uart()
+        for item in script:
+            if isinstance(item, int):
+                h.send_samples(still(item))
+            elif isinstance(item, bytes | bytearray):
+                h.send_uart(item)
+            else:
+                h.send_samples(item)
+        h.end()
+        events = h.wait()
+        uart = h.uart_bytes
+    parser = Parser()
+    msgs = parser.feed(uart)
+    assert parser.stats.crc_errors == 0
+    if len(events.resets) == 1:  # a reboot restarts the sequence numbers
+        assert parser.stats.lost == 0
+    return Run(msgs, events, uart)
+
+
+def temp_out(t_c):
+    """TEMP_OUT counts for t_c (docs/interfaces.md)."""
+    return int(np.floor((t_c - 36.53) * 340 + 0.5))
+
+
+def params_of(r: Run) -> dict:
+    return {m.param_id: m.param_value for m in r.of("PARAM_VALUE")}
+
+
+# --- bring-up ------------------------------------------------------------------------------
+
+
+def test_boot_genuine_chip_streams_at_1khz():
+    r = run([2000])
+    (boot,) = r.of("RIG_BOOT_INFO")
+    assert boot.who_am_i == 0x68
+    assert boot.eeprom_state == 1  # erased EEPROM: no record
+    assert boot.boot_count == 1
+    assert boot.reset_cause & 1  # power-on
+    assert boot.rate_hz == 1000
+    if ELF == paths.FIRMWARE_ELF:  # the Makefile's build names its sources and dialect
+        assert boot.fw_hash == int(paths.FIRMWARE_HASH.read_text(), 16)
+        assert boot.dialect_hash == dialect.dialect_hash()
+    assert boot.stack_free >= 256
+    hb = r.of("HEARTBEAT")
+    assert len(hb) >= 2 and all(m.system_status == mod.MAV_STATE_ACTIVE for m in hb)
+    assert not [t for t in r.texts() if "fault" in t or "WHO_AM_I" in t]
+    samples = r.of("RIG_SAMPLE")
+    # one record per data-ready (a few at the end are still in the TX ring)
+    assert len(samples) >= len(r.events.int_cycles) - 5
+    idx = np.array([m.sample for m in samples])
+    assert (np.diff(idx) == 1).all()
+    # level at rest: 1 g on z plus the chip's factory offsets (harness default, x8 at ±2 g)
+    acc = np.array([m.acc for m in samples[-200:]], float).mean(axis=0)
+    assert np.abs(acc - (-2408 * 8, 1046 * 8, 16384 + 1241 * 8)).max() < 20
+    assert not any(m.flags & mod.RIG_SAMPLE_OVERRUN for m in samples)
+    # data-ready at 1 kHz, so the chip was configured (SMPLRT_DIV, DLPF, INT_ENABLE)
+    assert np.median(np.diff(r.events.int_cycles)) == CYCLES_PER_SAMPLE
+    for kind in ("ATTITUDE", "LOCAL_POSITION_NED", "RAW_IMU"):
+        assert 80 <= len(r.of(kind)) <= 110, kind  # ~50 Hz over 2 s
+    (timing, *_) = r.of("RIG_TIMING")[-1:]
+    assert timing.stack_free >= 256
+
+
+def test_boot_clone_who_am_i_is_named_and_tolerated():
+    r = run([1200], who_am_i=0x98)
+    (boot,) = r.of("RIG_BOOT_INFO")
+    assert boot.who_am_i == 0x98
+    assert any("WHO_AM_I 0x98" in t for t in r.texts())
+    assert all(m.system_status == mod.MAV_STATE_ACTIVE for m in r.of("HEARTBEAT"))
+    assert len(r.of("RIG_SAMPLE")) > 1000
+
+
+def test_boot_at_alternate_address():
+    r = run([500], mpu_addr=0x69)
+    assert r.of("RIG_BOOT_INFO")[0].who_am_i == 0x68
+    assert len(r.of("RIG_SAMPLE")) > 350  # 100 ms of bring-up (reset) included
+
+
+def test_stuck_data_is_a_fault_until_the_data_move_again():
+    frozen = np.tile(STILL, (1500, 1))
+    r = run([500, frozen, 1500])
+    texts = r.texts()
+    assert "MPU6050 fault: stuck data" in texts and "MPU6050 recovered" in texts
+    assert texts.index("MPU6050 fault: stuck data") < texts.index("MPU6050 recovered")
+    states = [m.system_status for m in r.of("HEARTBEAT")]
+    assert mod.MAV_STATE_CRITICAL in states and states[-1] == mod.MAV_STATE_ACTIVE
+    s = r.of("RIG_SAMPLE")
+    stale = [m.sample for m in s if m.flags & mod.RIG_SAMPLE_STALE]
+    faulty = [m.sample for m in s if m.flags & mod.RIG_SAMPLE_SENSOR_FAULT]
+    # the DLPF settles within a few samples, then every sample repeats until the noise is back
+    assert 1480 <= len(stale) <= 1500 and stale[-1] - stale[0] == len(stale) - 1
+    # the fault stands 10 repeats (10 ms) after the first, and ends 100 good samples after
+    assert faulty[0] - stale[0] == 10
+    assert 100 <= faulty[-1] - stale[-1] <= 101
+
+
+# --- parameters ------------------------------------------------------------------------------
+
+
+def test_param_list_covers_every_tunable():
+    host = Host()
+    r = run([300, host.param_list(), 300])
+    values = r.of("PARAM_VALUE")
+    n = values[0].param_count
+    assert sorted(m.param_index for m in values) == list(range(n))
+    names = {m.param_id for m in values}
+    assert len(names) == n and names == EXPECTED_PARAMS
+    p = params_of(r)
+    assert p["RATE_HZ"] == 1000 and p["TLM_DIV"] == 1 and p["BAUD"] == 1_000_000
+
+
+def test_param_set_applies_and_refuses_out_of_range():
+    host = Host()
+    r = run([300,
+             host.param_set("RATE_HZ", 300), 20,       # not a chip rate
+             host.param_set("SMA_N", 0), 20,           # below range
+             host.param_set("TLM_DIV", 2.5), 20,       # not an integer
+             host.param_set("NO_SUCH", 1), 20,
+             host.param_set("RATE_HZ", 250), 1000,     # reconfigures the chip
+             host.param_set("TLM_DIV", 5), 1000,
+             host.param_read("TLM_DIV"), 20])
+    vals = [(m.param_id, m.param_value) for m in r.of("PARAM_VALUE")]
+    assert vals[:3] == [("RATE_HZ", 1000), ("SMA_N", 3), ("TLM_DIV", 1)]
+    assert vals[3:] == [("RATE_HZ", 250), ("TLM_DIV", 5), ("TLM_DIV", 5)]
+    texts = r.texts()
+    assert any(t.startswith("RATE_HZ refused") for t in texts)
+    assert any(t.startswith("SMA_N refused: out of range") for t in texts)
+    assert any(t.startswith("TLM_DIV refused: not an integer") for t in texts)
+    assert any("no parameter NO_SUCH" in t for t in texts)
+    # data-ready every 4 ms after the change
+    ints = r.events.int_cycles
+    late = ints[ints > ints[-1] - 500 * CYCLES_PER_SAMPLE]
+    assert np.median(np.diff(late)) == 4 * CYCLES_PER_SAMPLE
+    # one record per 5 samples at the end: indices step by 5
+    tail = [m.sample for m in r.of("RIG_SAMPLE")][-20:]
+    assert (np.diff(tail) == 5).all()
+
+
+# --- commands -------------------------------------------------------------------------------
+
+
+def test_stream_zero_source_and_unknown_commands():
+    host = Host()
+    r = run([300,
+             host.command(mod.MAV_CMD_RIG_STREAM, 0), 300,
+             host.command(mod.MAV_CMD_RIG_STREAM, 1), 100,
+             host.command(mod.MAV_CMD_RIG_ZERO_POSITION), 20,
+             host.command(mod.MAV_CMD_RIG_SET_SOURCE, 7), 20,
+             host.command(mod.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 2), 20,  # shutdown: no
+             host.command(4242), 20])
+    assert r.acks(mod.MAV_CMD_RIG_STREAM) == [mod.MAV_RESULT_ACCEPTED] * 2
+    assert r.acks(mod.MAV_CMD_RIG_ZERO_POSITION) == [mod.MAV_RESULT_ACCEPTED]
+    assert r.acks(mod.MAV_CMD_RIG_SET_SOURCE) == [mod.MAV_RESULT_DENIED]
+    assert r.acks(mod.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN) == [mod.MAV_RESULT_UNSUPPORTED]
+    assert r.acks(4242) == [mod.MAV_RESULT_UNSUPPORTED]
+    idx = np.array([m.sample for m in r.of("RIG_SAMPLE")])
+    gap = np.diff(idx).max()
+    assert 250 <= gap <= 320  # the stream stopped for ~300 samples, counting went on
+
+
+def test_reboot_through_the_watchdog():
+    host = Host()
+    r = run([300, host.command(mod.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1), 600])
+    assert r.acks(mod.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN) == [mod.MAV_RESULT_ACCEPTED]
+    assert [c for _, c in r.events.resets] == ["power-on", "watchdog"]
+    first, second = r.of("RIG_BOOT_INFO")
+    assert second.reset_cause & 8 and second.boot_count == first.boot_count + 1
+
+
+def test_calibration_converges_and_writes_the_offset_registers():
+    host = Host()
+    r = run([500, host.command(mod.MAV_CMD_PREFLIGHT_CALIBRATION, 0, 0, 0, 0, 1), 6000,
+             host.command(mod.MAV_CMD_PREFLIGHT_CALIBRATION, 0, 0, 0, 0, 1), 20],
+            accel_factory=(-2408, 1046, 1241))
+    acks = r.acks(mod.MAV_CMD_PREFLIGHT_CALIBRATION)
+    assert acks[0] == mod.MAV_RESULT_IN_PROGRESS
+    assert acks[1] == mod.MAV_RESULT_ACCEPTED
+    status = r.of("RIG_CAL_STATUS")
+    assert status and [m.iteration for m in status] == list(range(1, len(status) + 1))
+    assert status[-1].state == mod.RIG_CAL_CONVERGED
+    # the registers now cancel the chip's bias: level and still reads (0, 0, 1 g)
+    tail = r.of("RIG_SAMPLE")[-200:]
+    acc = np.array([m.acc for m in tail], float).mean(axis=0)
+    assert abs(acc[0]) < 16 and abs(acc[1]) < 16 and abs(acc[2] - 16384) < 16
+    assert not any(m.flags & mod.RIG_SAMPLE_CALIBRATING for m in tail)
+    assert any(m.flags & mod.RIG_SAMPLE_CALIBRATING for m in r.of("RIG_SAMPLE"))
+
+
+# --- injection ------------------------------------------------------------------------------
+
+
+def motion(n, seed=0):
+    """A little of everything: tilt, rotation rates, a push, noise."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / 1000.0
+    a = np.stack([0.8 * np.sin(2 * np.pi * 0.7 * t), 0.3 * np.cos(2 * np.pi * 1.3 * t),
+                  G + 0.2 * np.sin(2 * np.pi * 2.1 * t)], axis=1)
+    w = np.stack([0.3 * np.sin(2 * np.pi * 0.5 * t), -0.2 * np.sin(2 * np.pi * 0.9 * t),
+                  0.1 * np.cos(2 * np.pi * 0.3 * t)], axis=1)
+    a += rng.normal(0, 0.02, a.shape)
+    w += rng.normal(0, 0.002, w.shape)
+    return np.column_stack([a, w, np.full(n, 25.0)])
+
+
+def test_injection_gives_the_same_estimates_as_i2c():
+    stim = motion(1500)
+    host = Host()
+    # Switching the source restarts the core: both runs start from its initial state, and
+    # every record after the switch's COMMAND_ACK comes from the restarted core.
+    i2c = run([200, host.command(mod.MAV_CMD_RIG_SET_SOURCE, 0), stim, 50])
+    rec = i2c.after_ack(mod.MAV_CMD_RIG_SET_SOURCE, "RIG_SAMPLE")[:1000]
+    assert len(rec) == 1000
+    # the same counts, injected one per emulated millisecond so that the link keeps pace
+    script = [200, host.command(mod.MAV_CMD_RIG_SET_SOURCE, 1), 5]
+    for k, m in enumerate(rec):
+        script += [host.inject(k, m.acc, m.gyro, temp_out(25.0)), 1]
+    inj = run(script + [50])
+    assert inj.acks(mod.MAV_CMD_RIG_SET_SOURCE) == [mod.MAV_RESULT_ACCEPTED]
+    got = inj.after_ack(mod.MAV_CMD_RIG_SET_SOURCE, "RIG_SAMPLE")
+    assert [m.sample for m in got] == list(range(1000))
+    assert all(m.flags & mod.RIG_SAMPLE_INJECTED for m in got)
+    assert not any(m.flags & mod.RIG_SAMPLE_OVERRUN for m in got)
+    for g, m in zip(got, rec, strict=True):
+        assert (g.acc, g.gyro) == (m.acc, m.gyro)
+        assert (g.acc_f, g.vel, g.pos) == (m.acc_f, m.vel, m.pos), g.sample
+        assert (g.roll, g.pitch) == (m.roll, m.pitch), g.sample
+
+
+def test_injection_applies_the_offset_registers_like_the_chip():
+    """Calibration on injected counts: the firmware plays the chip's offset registers."""
+    host = Host()
+    bias = (-300, 200, 16384 + 150)   # accel counts at ±2 g, a level still unit
+    gyro = (40, -24, 12)
+    script = [100, host.command(mod.MAV_CMD_RIG_SET_SOURCE, 1), 5,
+              host.command(mod.MAV_CMD_PREFLIGHT_CALIBRATION, 0, 0, 0, 0, 1), 2]
+    rng = np.random.default_rng(1)
+    for k in range(6000):
+        acc = [int(b + rng.integers(-3, 4)) for b in bias]
+        script += [host.inject(k, acc, gyro, temp_out(25.0)), 1]
+    r = run(script + [20])
+    assert r.acks(mod.MAV_CMD_PREFLIGHT_CALIBRATION)[-1] == mod.MAV_RESULT_ACCEPTED
+    tail = r.of("RIG_SAMPLE")[-200:]
+    acc = np.array([m.acc for m in tail], float).mean(axis=0)
+    gyr = np.array([m.gyro for m in tail], float).mean(axis=0)
+    assert abs(acc[0]) < 16 and abs(acc[1]) < 16 and abs(acc[2] - 16384) < 16
+    assert np.abs(gyr).max() < 4
+
+
+# --- overruns ------------------------------------------------------------------------------
+
+
+def test_overruns_are_counted_and_flagged_when_the_loop_cannot_keep_up():
+    """The seed (thesis, float) pipeline costs more than 16,000 cycles a sample: at 1 kHz
+    every data-ready that finds a sample in process must be counted and the next record
+    flagged; processed + overruns = data-ready events."""
+    host = Host()
+    r = run([300, host.param_set("PIPELINE", 1), 2500])
+    timing = r.of("RIG_TIMING")[-1]
+    assert timing.overruns > 100
+    flagged = [m for m in r.of("RIG_SAMPLE") if m.flags & mod.RIG_SAMPLE_OVERRUN]
+    assert len(flagged) > 100
+    # RIG_TIMING.samples counts processed samples; the data-ready count is the harness's
+    before = r.events.int_cycles
+    assert abs(timing.samples + timing.overruns - len(before)) <= 20
+    assert timing.stage_mean[5] > 16000 or timing.duty_permille > 990
+
+
+# --- EEPROM ----------------------------------------------------------------------------------
+
+
+REC = 16  # record address in the EEPROM image (firmware/store.c)
+
+
+def test_eeprom_round_trip_and_corrupt_or_old_records_are_ignored(tmp_path):
+    host = Host()
+    ee = tmp_path / "eeprom.bin"
+    first = run([300, host.param_set("KF_Q", 100), 20, host.param_set("TLM_DIV", 3), 20,
+                 host.command(mod.MAV_CMD_PREFLIGHT_STORAGE, 1), 1500], eeprom=ee)
+    assert first.acks(mod.MAV_CMD_PREFLIGHT_STORAGE) == [mod.MAV_RESULT_IN_PROGRESS,
+                                                         mod.MAV_RESULT_ACCEPTED]
+    image = bytearray(ee.read_bytes())
+    assert image[REC:REC + 2] == b"RG"
+
+    second = run([300, host.param_read("KF_Q"), host.param_read("TLM_DIV"), 20], eeprom=ee)
+    boot = second.of("RIG_BOOT_INFO")[0]
+    assert boot.eeprom_state == 0 and boot.boot_count == 2
+    assert params_of(second) == {"KF_Q": 100.0, "TLM_DIV": 3.0}
+
+    # a flipped bit in the body: corrupt, ignored (defaults), reported
+    bad = bytearray(image)
+    bad[REC + 9] ^= 0x04
+    ee.write_bytes(bad)
+    third = run([300, host.param_read("KF_Q"), 20], eeprom=ee)
+    assert third.of("RIG_BOOT_INFO")[0].eeprom_state == 2
+    assert params_of(third)["KF_Q"] != 100.0
+
+    # another layout version with a valid CRC: old, ignored
+    old = bytearray(image)
+    old[REC + 2] ^= 0xFF
+    length = struct.unpack_from("<H", old, REC + 5)[0]
+    struct.pack_into("<H", old, REC + 7 + length, crc16_arc(old[REC:REC + 7 + length]))
+    ee.write_bytes(old)
+    fourth = run([300, host.param_read("KF_Q"), 20], eeprom=ee)
+    assert fourth.of("RIG_BOOT_INFO")[0].eeprom_state == 3
+    assert params_of(fourth)["KF_Q"] != 100.0
+
+    # erase: the record is gone and the parameters are back to defaults
+    ee.write_bytes(image)
+    fifth = run([300, host.command(mod.MAV_CMD_PREFLIGHT_STORAGE, 2), 50,
+                 host.param_read("KF_Q"), 20], eeprom=ee)
+    assert fifth.acks(mod.MAV_CMD_PREFLIGHT_STORAGE)[-1] == mod.MAV_RESULT_ACCEPTED
+    assert params_of(fifth)["KF_Q"] != 100.0
+    assert run([100], eeprom=ee).of("RIG_BOOT_INFO")[0].eeprom_state == 1
+
+
+def crc16_arc(data: bytes) -> int:
+    """avr-libc's _crc16_update (poly 0xA001, reflected), from 0xFFFF."""
+    crc = 0xFFFF
+    for b in data:
+        crc ^= b
+        for _ in range(8):
+            crc = (crc >> 1) ^ 0xA001 if crc & 1 else crc >> 1
+    return crc
