@@ -72,7 +72,8 @@ class Config(C.Structure):
                 ("noise_npl", C.c_float), ("att_q_angle", C.c_float),
                 ("att_q_bias", C.c_float), ("att_r", C.c_float),
                 ("still_acc_mg", C.c_float), ("still_gyro_dps", C.c_float),
-                ("still_n", C.c_uint16), ("slowpass_alpha", C.c_float), ("cal", CalResult)]
+                ("still_n", C.c_uint16), ("slowpass_alpha", C.c_float),
+                ("lead_us", C.c_uint16), ("cal", CalResult)]
 
 
 class Output(C.Structure):
@@ -109,7 +110,7 @@ class Fix(C.Structure):
                 ("still_rate", C.c_int16), ("vel_mul", C.c_uint16), ("pos_mul", C.c_uint16),
                 ("vel_shift", C.c_uint8), ("pos_shift", C.c_uint8),
                 ("psum_shift16", C.c_uint8), ("acc_f_shift", C.c_uint8),
-                ("phase", C.c_uint8), ("started", C.c_uint8)]
+                ("lead_q8", C.c_uint16), ("phase", C.c_uint8), ("started", C.c_uint8)]
 
 
 class Flt(C.Structure):

@@ -46,6 +46,7 @@ void ins_config_default(ins_config_t *cfg)
     cfg->still_gyro_dps = 2.0f;
     cfg->still_n = 250;
     cfg->slowpass_alpha = 1e-4f;  /* the thesis gives no value: ~0.016 Hz at 1 kHz */
+    cfg->lead_us = 3700;
     ins_cal_result_default(&cfg->cal);
 }
 
@@ -143,6 +144,8 @@ static void fix_init(ins_t *s)
         f->off_w[i] = round16(off * kw);
     }
     ins_att_init(&f->att, cfg->att_q_angle, cfg->att_q_bias, cfg->att_r, cfg->rate_hz, k);
+
+    f->lead_q8 = (uint16_t)((float)cfg->lead_us * 1e-6f * rate * 256.0f + 0.5f);
 
     /* stillness thresholds on the low-passed signals */
     f->still_acc = round16(cfg->still_acc_mg * 0.001f * 4096.0f);
@@ -376,8 +379,21 @@ void ins_output(ins_t *s, ins_output_t *out)
         return;
     }
     const ins_fix_t *f = &s->u.fx;
-    const int32_t *g = f->att.g;
+    /* the estimate lags the motion by the sensor's filter delay: extrapolate the gravity
+     * vector along the current rate by that delay (the integration keeps the delayed one,
+     * consistent with the delayed accelerometer) */
+    const int32_t *ge = f->att.g;
+    const int16_t *w = f->rate_free;
+    int16_t q[3];
+    for (uint8_t i = 0; i < 3; i++)
+        q[i] = (int16_t)((ge[i] + 32768L) >> 16);
+    int32_t c[3] = {(int32_t)q[1] * w[2] - (int32_t)q[2] * w[1],
+                    (int32_t)q[2] * w[0] - (int32_t)q[0] * w[2],
+                    (int32_t)q[0] * w[1] - (int32_t)q[1] * w[0]};
+    int32_t g[3];
     for (uint8_t i = 0; i < 3; i++) {
+        int32_t per_sample = (c[i] >> 8) << f->att.pshift;   /* as in ins_att_step */
+        g[i] = ge[i] + (((per_sample >> 8) * (int32_t)f->lead_q8));
         out->acc[i] = f->acc[i];
         out->acc_f[i] = sat16(ins_shr32(f->acc[i], f->acc_f_shift));
         out->grav[i] = g[i];

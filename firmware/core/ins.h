@@ -60,6 +60,9 @@ typedef struct {
     float still_gyro_dps;    /* and low-passed rate below, per axis */
     uint16_t still_n;        /* for this many consecutive samples */
     float slowpass_alpha;    /* thesis eq. 3.10 alpha */
+    uint16_t lead_us;        /* the sensor's DLPF group delay: the attitude output is
+                              * extrapolated by it (3700: DLPF_CFG 3 as docs/interfaces.md
+                              * models it; the datasheet gives 4.9 ms for the real chip) */
     ins_cal_result_t cal;    /* from calibration (EEPROM) */
 } ins_config_t;
 
@@ -119,6 +122,7 @@ typedef struct {
     uint8_t pos_shift;
     uint8_t psum_shift16;    /* psum keeps the sums >> 16 (else >> 8) */
     uint8_t acc_f_shift;     /* acc >> acc_f_shift = counts */
+    uint16_t lead_q8;        /* lead_us in samples, Q8 */
     uint8_t phase;           /* alternates accel correction and renormalisation */
     uint8_t started;
 } ins_fix_t;

@@ -10,12 +10,29 @@
  *   renormalise |g| = 1 by one Newton step (no sqrt, no division). */
 #include "ins_att.h"
 
+static float sqrt_newton(float x)
+{
+    /* Newton's iteration: keeps libm's sqrtf out of the default pipeline; init-time only */
+    if (x <= 0)
+        return 0;
+    float y = x > 1 ? x : 1;
+    for (uint8_t i = 0; i < 40; i++)
+        y = 0.5f * (y + x / y);
+    return y;
+}
+
 void ins_att_gains(float q_angle, float q_bias, float r, float dt, float *k0, float *k1)
 {
-    /* Riccati iteration of the TKJ filter from P = 0 (as the thesis starts) to its fixed
-     * point; runs once at init, never per sample */
-    float p00 = 0, p01 = 0, p11 = 0, g0 = -1, g1 = 0;
-    for (uint16_t i = 0; i < 30000; i++) {
+    /* Start from the continuous-time solution (angle/bias system, measurement density
+     * r dt): p01 = -sqrt(qb r dt), p00 = sqrt(r dt (qa - 2 p01)), p11 = -p00 p01 / (r dt);
+     * then the TKJ covariance iteration to the discrete fixed point. From P = 0 the bias
+     * mode takes far too many steps when q_bias is small. Runs once at init. */
+    float rc = r * dt;
+    float p01 = -sqrt_newton(q_bias * rc);
+    float p00 = sqrt_newton(rc * (q_angle - 2.0f * p01));
+    float p11 = -p00 * p01 / rc;
+    float g0 = -1, g1 = 0;
+    for (uint16_t i = 0; i < 4000; i++) {
         float a00 = p00 + dt * (dt * p11 - 2.0f * p01 + q_angle);
         float a01 = p01 - dt * p11;
         float a11 = p11 + q_bias * dt;
