@@ -64,8 +64,8 @@ int main(void)
 	main_next_hb = clock_ms();
 	wdt_enable(WDTO_500MS);
 
+	struct mpu_sample s;   /* the bus reads into it: one object for the whole loop */
 	for (;;) {
-		struct mpu_sample s;
 		uint16_t t_drdy, t_read;
 		bool overrun;
 		wdt_reset();

@@ -60,6 +60,7 @@ uint8_t sample_source(void)
 
 void sample_set_source(uint8_t src)
 {
+	sample_telemetry();   /* the old source's last record goes out first */
 	sample_src = src;
 	sample_inj_next = 0;
 	sensor_listen(src == RIG_SOURCE_SENSOR);

@@ -19,7 +19,7 @@ static uint8_t sensor_who;
 static bool sensor_have_base, sensor_have_cal, sensor_on;
 static int16_t sensor_base[MPU6050_N_OFFS];   /* offset registers at power-on (factory) */
 static struct mpu_config sensor_cfg;          /* as last written to the chip */
-static uint8_t sensor_buf[MPU6050_DATA_LEN];
+static struct mpu_sample *sensor_dst;       /* the caller's sample, read into in place */
 static enum { SENSOR_IDLE, SENSOR_READING, SENSOR_DOWN } sensor_st;
 static uint16_t sensor_cur_stamp;
 static bool sensor_cur_ovr;
@@ -287,7 +287,8 @@ bool sensor_poll(struct mpu_sample *s, uint16_t *t_drdy, uint16_t *t_read, bool 
 			sensor_cur_ovr = sensor_ovr_new;
 			sensor_ovr_new = false;
 			sei();
-			mpu_read_start(sensor_buf);
+			sensor_dst = s;
+			mpu_read_start((uint8_t *)s);
 			sensor_st = SENSOR_READING;
 		} else if (sensor_drdy_late()) {
 			sensor_raise(SENSOR_FAULT_NO_DRDY);
@@ -302,7 +303,7 @@ bool sensor_poll(struct mpu_sample *s, uint16_t *t_drdy, uint16_t *t_read, bool 
 		if (r == MPU_OK) {
 			sensor_errs = 0;
 			sensor_mark_alive();
-			mpu_decode(sensor_buf, s);
+			mpu_decode((const uint8_t *)sensor_dst, sensor_dst);
 			*t_drdy = sensor_cur_stamp;
 			*t_read = twi_done_stamp();
 			*overrun = sensor_cur_ovr;

@@ -32,7 +32,8 @@ void sensor_factory_offsets(void);
 /* Sensor mode takes data-ready; injection mode leaves the chip running unheard. */
 void sensor_listen(bool on);
 
-/* Start a read on data-ready, finish it, supervise. True when *s holds a new sample; then
+/* Start a read on data-ready, finish it, supervise. The bus reads into *s, which must stay
+ * the same object across calls (main's). True when *s holds a new sample; then
  * *t_drdy and *t_read are its Timer1 stamps and *overrun tells whether its data-ready came
  * while the previous sample was in process. */
 bool sensor_poll(struct mpu_sample *s, uint16_t *t_drdy, uint16_t *t_read, bool *overrun);
