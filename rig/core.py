@@ -90,8 +90,11 @@ class Noise(C.Structure):
 
 
 class Att(C.Structure):
-    _fields_ = [("g", i32x3), ("bias", i32x3), ("k0", C.c_int16), ("k1", C.c_int16),
-                ("k1_shift16", C.c_uint8), ("pshift", C.c_uint8)]
+    _fields_ = [("g", i32x3), ("bias", i32x3), ("sum_m", i32x3), ("sum_w", i32x3),
+                ("prev_m", i32x3), ("prev_w", i32x3), ("n2", C.c_int32), ("k0", C.c_int16),
+                ("k1", C.c_int16), ("k1_shift", C.c_uint8), ("pshift", C.c_uint8),
+                ("count", C.c_uint8), ("blk_still", C.c_uint8), ("prev_ok", C.c_uint8),
+                ("phase", C.c_uint8)]
 
 
 class Axis(C.Structure):
@@ -110,7 +113,7 @@ class Fix(C.Structure):
                 ("still_rate", C.c_int16), ("vel_mul", C.c_uint16), ("pos_mul", C.c_uint16),
                 ("vel_shift", C.c_uint8), ("pos_shift", C.c_uint8),
                 ("psum_shift16", C.c_uint8), ("acc_f_shift", C.c_uint8),
-                ("lead_q8", C.c_uint16), ("phase", C.c_uint8), ("started", C.c_uint8)]
+                ("lead_q8", C.c_uint16), ("started", C.c_uint8)]
 
 
 class Flt(C.Structure):

@@ -239,14 +239,11 @@ void ins_fuse(ins_t *s, const ins_raw_t *raw)
         ins_att_align(&f->att, f->acc);
         f->started = 1;
     }
-    /* the accel correction runs every other sample (its gains are solved for 2 dt), the
-     * renormalisation on the others: the per-sample cost stays level */
-    f->phase ^= 1;
     /* the accelerometer pulls the tilt only while still; and during the first samples (the
      * unit is at rest when the estimation starts, right after calibration), so that a
      * first-sample alignment error cannot keep stillness from ever being detected */
     uint8_t pull = s->still || f->n < ALIGN_N || f->rate_quiet >= RECOVER_N;
-    ins_att_step(&f->att, f->rate, f->acc, f->phase ? pull : 2, f->rate_free);
+    ins_att_step(&f->att, f->rate, f->acc, pull, f->rate_free);
 }
 
 static int16_t abs16(int16_t v)

@@ -123,7 +123,6 @@ typedef struct {
     uint8_t psum_shift16;    /* psum keeps the sums >> 16 (else >> 8) */
     uint8_t acc_f_shift;     /* acc >> acc_f_shift = counts */
     uint16_t lead_q8;        /* lead_us in samples, Q8 */
-    uint8_t phase;           /* alternates accel correction and renormalisation */
     uint8_t started;
 } ins_fix_t;
 

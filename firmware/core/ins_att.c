@@ -1,13 +1,14 @@
 /* ins_att.c - see ins_att.h.
  *
  * Per sample, with g the estimated gravity and w the bias-free rate (rad per sample):
- *   predict  g += g x w                       (gravity seen from the body turns by -w)
- *   correct  (still only) e = g x a/|a|: the small rotation from g to the measured a.
- *            TKJ innovation y = -e (a body-angle error); angle update moves g toward a by
- *            k0 (done as a blend, the radial part is removed by the renormalisation);
- *            bias update b += k1 * y per axis.
- *            Still also means the true rate is zero: the bias also tracks the gyro directly.
- *   renormalise |g| = 1 by one Newton step (no sqrt, no division). */
+ *   predict  g += g x w                      (gravity seen from the body turns by -w)
+ *   sums     of the accel direction and the rate, for the block
+ *   |g| -> 1 one Newton step, split over two samples (no sqrt, no division)
+ * Per block that is confirmed still (mean accel m, mean rate):
+ *   e = g x m: the small rotation from g to m. TKJ innovation y = -e (a body-angle error):
+ *   the angle update moves g toward m by k0 (a blend, the radial part goes in the
+ *   renormalisation); the bias update is b += k1 y per axis. Still also means the true rate
+ *   is zero: the bias also tracks the mean rate (zero-rate update). */
 #include "ins_att.h"
 
 static float sqrt_newton(float x)
@@ -54,22 +55,35 @@ void ins_att_init(ins_att_t *a, float q_angle, float q_bias, float r, uint16_t r
                   uint8_t rate_k)
 {
     float k0, k1;
-    float dt = 2.0f / (float)rate_hz;   /* the correction runs every other sample */
-    ins_att_gains(q_angle, q_bias, r, dt, &k0, &k1);
-    a->k0 = (int16_t)(k0 * 65536.0f + 0.5f);
-    /* bias units 2^-(k+16) rad/sample; innovation e in Q20 rad: b += (e * k1q) >> 8 or 16,
-     * k1q = -k1 * dt * 2^(k+16) / 2^20 * 2^(8 or 16): the shift that keeps k1q in int16 */
-    float k1q = -k1 / (float)rate_hz * (float)(1UL << rate_k) * 16.0f;
-    a->k1_shift16 = k1q < 128.0f;
-    if (a->k1_shift16)
+    float dt = 1.0f / (float)rate_hz;
+    /* one measurement per block: the mean of N samples (variance R/N) every N dt */
+    ins_att_gains(q_angle, q_bias, r / INS_ATT_BLOCK, dt * INS_ATT_BLOCK, &k0, &k1);
+    a->k0 = (int16_t)(k0 * 32768.0f + 0.5f);   /* per block it is large: Q15 */
+    /* bias units 2^-(k+16) rad/sample; innovation e in Q20 rad: b += (e * k1q) >> s,
+     * k1q = -k1 * dt * 2^(k+16) / 2^20 * 2^s, the byte shift s (0, 8, 16) that keeps k1q
+     * in int16 with the most bits */
+    float k1q = -k1 * dt * (float)(1UL << rate_k) * 16.0f;
+    a->k1_shift = 8;
+    if (k1q < 128.0f) {
+        a->k1_shift = 16;
         k1q *= 256.0f;
+    } else if (k1q > 32767.0f) {
+        a->k1_shift = 0;
+        k1q /= 256.0f;
+    }
     a->k1 = (int16_t)(k1q > 32767.0f ? 32767.0f : k1q + 0.5f);
     a->pshift = (uint8_t)(24 - rate_k);
     for (uint8_t i = 0; i < 3; i++) {
         a->bias[i] = 0;
         a->g[i] = 0;
+        a->sum_m[i] = a->sum_w[i] = 0;
     }
     a->g[2] = 1L << 30;
+    a->n2 = 1L << 28;
+    a->count = 0;
+    a->blk_still = 1;
+    a->prev_ok = 0;
+    a->phase = 0;
 }
 
 void ins_att_align(ins_att_t *a, const int32_t acc[3])
@@ -100,10 +114,38 @@ static int16_t clamp16(int32_t v)
     return (int16_t)(v > 32767 ? 32767 : v < -32767 ? -32767 : v);
 }
 
+/* The correction from one still block (sums of accel in Q14 g and of rate). */
+static void correct(ins_att_t *a, const int32_t *sm, const int32_t *sw)
+{
+    int16_t gx = hi16(a->g[0]), gy = hi16(a->g[1]), gz = hi16(a->g[2]);
+    int16_t mx = clamp16(sm[0] >> INS_ATT_BLOCK_SHIFT);
+    int16_t my = clamp16(sm[1] >> INS_ATT_BLOCK_SHIFT);
+    int16_t mz = clamp16(sm[2] >> INS_ATT_BLOCK_SHIFT);
+    /* e = g x m (Q28), kept as Q20 (clamped at +-0.03 rad: larger disagreements move the
+     * bias no faster) */
+    int16_t e[3];
+    e[0] = clamp16(((int32_t)gy * mz - (int32_t)gz * my + 128) >> 8);
+    e[1] = clamp16(((int32_t)gz * mx - (int32_t)gx * mz + 128) >> 8);
+    e[2] = clamp16(((int32_t)gx * my - (int32_t)gy * mx + 128) >> 8);
+    /* angle: g += k0 (m - g): Q14 * Q15 = Q29 */
+    a->g[0] += ((int32_t)clamp16((int32_t)mx - gx) * a->k0) << 1;
+    a->g[1] += ((int32_t)clamp16((int32_t)my - gy) * a->k0) << 1;
+    a->g[2] += ((int32_t)clamp16((int32_t)mz - gz) * a->k0) << 1;
+    for (uint8_t i = 0; i < 3; i++) {
+        /* bias: TKJ b += k1 y, y = -e, k1 < 0: b += |k1| e */
+        int32_t db = (int32_t)e[i] * a->k1;
+        db = a->k1_shift == 16 ? db >> 16 : a->k1_shift == 8 ? db >> 8 : db;
+        /* zero-rate update: b moves 1/4 of the way to the block's mean rate; the mean in
+         * units of 2^-16 rate is sum << (16 - block shift) */
+        int32_t mean = sw[i] << (16 - INS_ATT_BLOCK_SHIFT);
+        a->bias[i] += db + ((mean - a->bias[i]) >> 2);
+    }
+}
+
 /* 16x16 products only (the AVR multiplies 8x8 in hardware; 16x32 costs twice 16x16) and
  * shifts by whole bytes where the precision allows. Axes are written out: -Os keeps loops,
  * and indexing costs as much as the arithmetic. */
-void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uint8_t mode,
+void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uint8_t still,
                   int16_t w[3])
 {
     int32_t *b = a->bias;
@@ -119,48 +161,40 @@ void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uin
     a->g[0] += cx << ps;
     a->g[1] += cy << ps;
     a->g[2] += cz << ps;
-    if (mode == 1) {
-        /* measured direction, 1 g = 2^14 like g (|a| ~ 1 g while still) */
-        int16_t mx = clamp16(((acc[0] + 128) >> 8) << 2);
-        int16_t my = clamp16(((acc[1] + 128) >> 8) << 2);
-        int16_t mz = clamp16(((acc[2] + 128) >> 8) << 2);
-        /* e = g x m (Q28): the small rotation from g to m; kept as Q20 int16 (clamp +-0.03
-         * rad: larger disagreements move the bias no faster) */
-        int16_t ex = clamp16(((int32_t)gy * mz - (int32_t)gz * my + 128) >> 8);
-        int16_t ey = clamp16(((int32_t)gz * mx - (int32_t)gx * mz + 128) >> 8);
-        int16_t ez = clamp16(((int32_t)gx * my - (int32_t)gy * mx + 128) >> 8);
-        /* angle: g += k0 (m - g): Q14 * Q16 = Q30; the radial part goes in the renormalisation */
-        a->g[0] += (int32_t)clamp16((int32_t)mx - gx) * a->k0;
-        a->g[1] += (int32_t)clamp16((int32_t)my - gy) * a->k0;
-        a->g[2] += (int32_t)clamp16((int32_t)mz - gz) * a->k0;
-        /* bias: TKJ b += k1 y with y = -e, k1 < 0: b += |k1| e, scaled by a byte shift */
-        int32_t bx = (int32_t)ex * a->k1, by = (int32_t)ey * a->k1, bz = (int32_t)ez * a->k1;
-        if (a->k1_shift16) {
-            bx >>= 16;
-            by >>= 16;
-            bz >>= 16;
-        } else {
-            bx >>= 8;
-            by >>= 8;
-            bz >>= 8;
-        }
-        /* zero-rate update: still means the true rate is 0, so the gyro reads its bias;
-         * b += (rate - b) / 256 in units of 2^-16 rate */
-        b[0] += bx + ((int32_t)rate[0] << 8) - (b[0] >> 8);
-        b[1] += by + ((int32_t)rate[1] << 8) - (b[1] >> 8);
-        b[2] += bz + ((int32_t)rate[2] << 8) - (b[2] >> 8);
-        return;
+    /* |g| -> 1: g += g (1 - |g|^2) / 2; |g|^2 from the Q14 parts on one sample, applied on
+     * the next with (1 - |g|^2) in Q12: Q14 * Q12 = Q26, / 2 in Q30 = << 3 */
+    a->phase ^= 1;
+    if (a->phase) {
+        a->n2 = (int32_t)gx * gx + (int32_t)gy * gy + (int32_t)gz * gz;
+    } else {
+        int16_t err = clamp16(((1L << 28) - a->n2 + 32768L) >> 16);
+        a->g[0] += ((int32_t)gx * err) << 3;
+        a->g[1] += ((int32_t)gy * err) << 3;
+        a->g[2] += ((int32_t)gz * err) << 3;
     }
-    if (mode != 2)
+    /* block sums: accel direction in Q14 g (a byte and two bits down from 2^20) */
+    a->sum_m[0] += (acc[0] + 32) >> 6;
+    a->sum_m[1] += (acc[1] + 32) >> 6;
+    a->sum_m[2] += (acc[2] + 32) >> 6;
+    a->sum_w[0] += rate[0];
+    a->sum_w[1] += rate[1];
+    a->sum_w[2] += rate[2];
+    a->blk_still &= still;
+    if (++a->count < INS_ATT_BLOCK)
         return;
-    /* |g| -> 1: g += g (1 - |g|^2) / 2; |g|^2 in Q28 from the Q14 parts, (1 - |g|^2) in Q12 */
-    gx = hi16(a->g[0]);
-    gy = hi16(a->g[1]);
-    gz = hi16(a->g[2]);
-    int32_t n2 = (int32_t)gx * gx + (int32_t)gy * gy + (int32_t)gz * gz;
-    int16_t err = clamp16(((1L << 28) - n2 + 32768L) >> 16);
-    /* Q14 * Q12 = Q26; / 2 in Q30 = << 3 */
-    a->g[0] += ((int32_t)gx * err) << 3;
-    a->g[1] += ((int32_t)gy * err) << 3;
-    a->g[2] += ((int32_t)gz * err) << 3;
+    if (a->blk_still) {
+        if (a->prev_ok)
+            correct(a, a->prev_m, a->prev_w);
+        for (uint8_t i = 0; i < 3; i++) {
+            a->prev_m[i] = a->sum_m[i];
+            a->prev_w[i] = a->sum_w[i];
+        }
+        a->prev_ok = 1;
+    } else {
+        a->prev_ok = 0;
+    }
+    for (uint8_t i = 0; i < 3; i++)
+        a->sum_m[i] = a->sum_w[i] = 0;
+    a->count = 0;
+    a->blk_still = 1;
 }

@@ -2,8 +2,13 @@
  *
  * The thesis's 2-state Kalman (angle, gyro bias) per axis, applied to the two tangent axes of
  * the gravity vector instead of to Euler angles: no singularity anywhere on the sphere. With
- * constant Q, R and dt the gains do not depend on the data, so the steady-state gains are
- * solved once (ins_att_gains) and the per-sample step is a few integer products.
+ * constant Q, R and dt the gains do not depend on the data: the steady-state gains are solved
+ * once (ins_att_gains).
+ * The gyro propagates g every sample. The accelerometer corrects it in blocks of
+ * INS_ATT_BLOCK samples: the block's mean accel is one measurement (variance R / N, at dt N),
+ * applied only once the block and the block after it were still throughout. So samples at
+ * the start of a move, before the stillness detector notices, never pull the tilt, and the
+ * per-sample cost is two sums instead of a correction.
  * Units: g in Q30 (unit vector); rate in 2^-rate_k rad per sample (int16; rate_k <= 22 is
  * chosen for the range and rate so that full scale fits); acc 1 g = 2^20. */
 #ifndef INS_ATT_H
@@ -12,14 +17,25 @@
 #include <stdint.h>
 
 #define INS_ACC_ONE_SHIFT 20   /* internal accel unit: 1 g = 2^20 */
+#define INS_ATT_BLOCK_SHIFT 7
+#define INS_ATT_BLOCK (1 << INS_ATT_BLOCK_SHIFT)  /* < 1 % of samples carry a correction */
 
 typedef struct {
     int32_t g[3];      /* estimated unit gravity (specific force at rest), Q30 */
     int32_t bias[3];   /* gyro bias, rate units << 16 */
-    int16_t k0;        /* angle gain, Q16 */
-    int16_t k1;        /* bias gain, see ins_att.c */
-    uint8_t k1_shift16;/* k1 applies with >> 16 (else >> 8) */
+    int32_t sum_m[3];  /* this block: sums of accel (Q14 g) and rate */
+    int32_t sum_w[3];
+    int32_t prev_m[3]; /* the previous, still block: applied if this one is still too */
+    int32_t prev_w[3];
+    int32_t n2;        /* |g|^2 (Q28), computed and applied on alternate samples */
+    int16_t k0;        /* angle gain per block, Q15 */
+    int16_t k1;        /* bias gain per block, see ins_att.c */
+    uint8_t k1_shift;  /* k1 applies with >> k1_shift (0, 8 or 16) */
     uint8_t pshift;    /* 24 - rate_k: the prediction's shift after a byte shift */
+    uint8_t count;     /* samples in this block */
+    uint8_t blk_still; /* every sample of this block was still */
+    uint8_t prev_ok;   /* prev_* hold a still block */
+    uint8_t phase;
 } ins_att_t;
 
 /* Steady-state gains of the per-axis Kalman of the thesis (TKJ form, Q scaled by dt):
@@ -31,10 +47,9 @@ void ins_att_init(ins_att_t *a, float q_angle, float q_bias, float r, uint16_t r
                   uint8_t rate_k);
 /* Gravity to the direction of acc (1 g = 2^20); the bias is kept. */
 void ins_att_align(ins_att_t *a, const int32_t acc[3]);
-/* rate: calibrated gyro (bias not removed); w: the bias-free rate it used. mode 0: predict
- * only; 1: predict and pull toward the accelerometer (only while the unit is still; its gains
- * are for every other sample); 2: predict and renormalise |g|. */
-void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uint8_t mode,
+/* rate: calibrated gyro (bias not removed); w: the bias-free rate it used; still: this
+ * sample may serve as a measurement of gravity. */
+void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uint8_t still,
                   int16_t w[3]);
 
 #endif
