@@ -1,6 +1,7 @@
 #include "cal.h"
 
 #include "config.h"
+#include "ins.h"
 #include "mav.h"
 #include "sample.h"
 #include "sensor.h"
@@ -17,6 +18,12 @@ static int16_t cal_prev[6];           /* registers before the start, restored on
 bool cal_running(void)
 {
 	return cal_on;
+}
+
+ins_config_t *cal_scratch(void)
+{
+	_Static_assert(sizeof cal >= sizeof(ins_config_t), "scratch too small");
+	return (ins_config_t *)(void *)&cal;
 }
 
 static void cal_offsets_to_chip(const int16_t acc[3], const int16_t gyro[3])
@@ -91,11 +98,12 @@ void cal_poll(void)
 	case INS_CAL_EV_CONVERGED:
 		config_ins.cal = cal.result;
 		cal_offsets_to_chip(cal.result.acc_offset, cal.result.gyro_offset);
-		sample_restart();   /* the core starts over with the new calibration */
 		cal_on = false;
 		cal_send_status();
 		mav_command_ack(MAV_CMD_PREFLIGHT_CALIBRATION, MAV_RESULT_ACCEPTED, 100, cal_sys,
 				cal_comp);
+		sample_restart();   /* the core starts over with the new calibration (last: it
+				     * takes cal's memory as scratch) */
 		return;
 	default:   /* failed: moved or no convergence */
 		cal_cancel();

@@ -3,7 +3,7 @@
 #ifndef CAL_H
 #define CAL_H
 
-#include "ins_cal.h"
+#include "ins.h"
 
 #include <stdbool.h>
 #include <stdint.h>
@@ -17,5 +17,8 @@ bool cal_running(void);
 void cal_feed(const ins_raw_t *raw);
 /* Main loop, between samples: register writes, RIG_CAL_STATUS, COMMAND_ACK. */
 void cal_poll(void);
+/* The calibration's memory as a configuration's scratch copy while none runs (2 KB of
+ * SRAM); callers never run while calibrating. */
+ins_config_t *cal_scratch(void);
 
 #endif

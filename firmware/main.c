@@ -85,6 +85,7 @@ int main(void)
 			cmd_poll();
 			param_poll();
 			sensor_report();
+			stack_poll();
 			if (main_ev & CLOCK_EV_TICK)
 				main_periodic();
 			else

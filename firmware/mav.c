@@ -155,7 +155,7 @@ static char *mav_put_uint(char *o, char *end, uint16_t v)
 	return o;
 }
 
-void mav_statustext_P(uint8_t severity, const char *fmt_P, ...)
+__attribute__((noinline)) void mav_statustext_P(uint8_t severity, const char *fmt_P, ...)
 {
 	mavlink_statustext_t p;
 	char *o = p.text, *end = p.text + sizeof p.text;

@@ -4,6 +4,7 @@
 #include "twi.h"
 
 #include <avr/interrupt.h>
+#include <avr/pgmspace.h>
 #include <util/delay.h>
 
 static uint8_t mpu_addr = MPU6050_ADDR;
@@ -161,8 +162,8 @@ uint16_t mpu_accel_lsb_per_g(uint8_t afs_sel)
 
 uint16_t mpu_gyro_lsb_per_dps_x10(uint8_t fs_sel)
 {
-	static const uint16_t lsb[4] = { 1310, 655, 328, 164 };
-	return lsb[fs_sel & 3];
+	static const uint16_t lsb[4] PROGMEM = { 1310, 655, 328, 164 };
+	return pgm_read_word(&lsb[fs_sel & 3]);
 }
 
 static int16_t mpu_sat(int32_t v)

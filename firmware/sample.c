@@ -33,9 +33,11 @@ static uint32_t sample_stat_t0;
 
 void sample_restart(void)
 {
-	/* ins_init() clears the state, the configuration in it included. */
-	ins_config_t c = config_ins;
-	ins_init(&sample_ins, &c);
+	/* ins_init() clears the state, the configuration in it included: it starts from a copy,
+	 * kept in the idle calibration's memory rather than 162 bytes of stack. */
+	ins_config_t *c = cal_scratch();
+	*c = config_ins;
+	ins_init(&sample_ins, c);
 	/* rad/s per gyro count: pi/180 / (LSB per dps) = (pi/18) / (LSB per dps x 10) */
 	struct mpu_config chip;
 	config_chip(&chip);
@@ -77,7 +79,9 @@ uint32_t sample_count(void)
 	return sample_n;
 }
 
-static void sample_send_record(const ins_output_t *o, const struct mpu_sample *s, uint32_t index,
+/* noinline, like the senders below: inlined, each message's struct would hold its own stack
+ * slot at once, ~170 bytes of a 2 KB SRAM. */
+static __attribute__((noinline)) void sample_send_record(const ins_output_t *o, const struct mpu_sample *s, uint32_t index,
 			       uint16_t compute, uint16_t latency, uint8_t flags)
 {
 	mavlink_rig_sample_t p;
@@ -95,6 +99,49 @@ static void sample_send_record(const ins_output_t *o, const struct mpu_sample *s
 	MAV_TRY_SEND(RIG_SAMPLE, &p);
 }
 
+static __attribute__((noinline)) void sample_send_attitude(const ins_output_t *o,
+							     const struct mpu_sample *s)
+{
+	float k = sample_rad_per_count;
+	mavlink_attitude_t p = {
+		.time_boot_ms = clock_ms(),
+		.roll = o->roll,
+		.pitch = o->pitch,
+		.yaw = 0,
+		.rollspeed = s->gyro[0] * k,
+		.pitchspeed = s->gyro[1] * k,
+		.yawspeed = s->gyro[2] * k,
+	};
+	MAV_TRY_SEND(ATTITUDE, &p);
+}
+
+static __attribute__((noinline)) void sample_send_position(void)
+{
+	mavlink_local_position_ned_t p;
+	p.time_boot_ms = clock_ms();
+	for (uint8_t i = 0; i < 3; i++) {
+		(&p.x)[i] = sample_ins.pos[i] * 1e-6f;    /* um -> m */
+		(&p.vx)[i] = sample_ins.vel[i] * 1e-4f;   /* 0.1 mm/s -> m/s */
+	}
+	MAV_TRY_SEND(LOCAL_POSITION_NED, &p);
+}
+
+static __attribute__((noinline)) void sample_send_raw(const struct mpu_sample *s)
+{
+	uint64_t us = clock_ms();
+	mavlink_raw_imu_t p = {
+		.time_usec = (us << 10) - (us << 4) - (us << 3),   /* x 1000, no 64-bit multiply */
+		.xacc = s->acc[0], .yacc = s->acc[1], .zacc = s->acc[2],
+		.xgyro = s->gyro[0], .ygyro = s->gyro[1], .zgyro = s->gyro[2],
+		.xmag = 0, .ymag = 0, .zmag = 0,
+		.id = 0,
+		/* cdegC = TEMP_OUT / 3.4 + 3653, 1/3.4 as 19275 / 65536 (no division); 0 would
+		 * mean "no sensor", so 1 */
+		.temperature = (int16_t)(((int32_t)s->temp * 19275 >> 16) + 3653) ?: 1,
+	};
+	MAV_TRY_SEND(RAW_IMU, &p);
+}
+
 /* ATTITUDE, LOCAL_POSITION_NED and RAW_IMU at ~50 Hz each, on different samples so that no
  * sample carries more than one of them (at rates of 150 Hz and up). o: the outputs, computed
  * only if this sample carries a record or an ATTITUDE. */
@@ -103,45 +150,12 @@ static void sample_send_gcs(const ins_output_t *o, const struct mpu_sample *s)
 	uint8_t n = (uint8_t)(config_ins.rate_hz / SAMPLE_GCS_HZ);
 	uint8_t k = sample_gcs_k;
 	sample_gcs_k = k + 1 >= n ? 0 : k + 1;
-	if (k == 0 && o) {
-		float k_rate = sample_rad_per_count;
-		mavlink_attitude_t p = {
-			.time_boot_ms = clock_ms(),
-			.roll = o->roll,
-			.pitch = o->pitch,
-			.yaw = 0,
-			.rollspeed = s->gyro[0] * k_rate,
-			.pitchspeed = s->gyro[1] * k_rate,
-			.yawspeed = s->gyro[2] * k_rate,
-		};
-		MAV_TRY_SEND(ATTITUDE, &p);
-	}
-	if (k == n / 3) {
-		mavlink_local_position_ned_t p = {
-			.time_boot_ms = clock_ms(),
-			.x = sample_ins.pos[0] * 1e-6f,
-			.y = sample_ins.pos[1] * 1e-6f,
-			.z = sample_ins.pos[2] * 1e-6f,
-			.vx = sample_ins.vel[0] * 1e-4f,
-			.vy = sample_ins.vel[1] * 1e-4f,
-			.vz = sample_ins.vel[2] * 1e-4f,
-		};
-		MAV_TRY_SEND(LOCAL_POSITION_NED, &p);
-	}
-	if (k == 2 * n / 3) {
-		uint64_t us = clock_ms();
-		mavlink_raw_imu_t p = {
-			.time_usec = (us << 10) - (us << 4) - (us << 3),   /* x 1000, no 64-bit multiply */
-			.xacc = s->acc[0], .yacc = s->acc[1], .zacc = s->acc[2],
-			.xgyro = s->gyro[0], .ygyro = s->gyro[1], .zgyro = s->gyro[2],
-			.xmag = 0, .ymag = 0, .zmag = 0,
-			.id = 0,
-			/* cdegC = TEMP_OUT / 3.4 + 3653, 1/3.4 as 19275 / 65536 (no division); 0 would
-			 * mean "no sensor", so 1 */
-			.temperature = (int16_t)(((int32_t)s->temp * 19275 >> 16) + 3653) ?: 1,
-		};
-		MAV_TRY_SEND(RAW_IMU, &p);
-	}
+	if (k == 0 && o)
+		sample_send_attitude(o, s);
+	if (k == n / 3)
+		sample_send_position();
+	if (k == 2 * n / 3)
+		sample_send_raw(s);
 }
 
 static bool sample_saturated(const struct mpu_sample *s)
@@ -205,10 +219,12 @@ void sample_telemetry(void)
 void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
 		    uint8_t flags)
 {
-	uint16_t t_f, t_u, t_i;
+	uint16_t t0, t_f, t_u, t_i;
 	ins_raw_t raw;
 
 	sample_telemetry();   /* the previous sample's, if it is still due */
+	/* Compute starts here: the read may have ended while the CPU was busy with telemetry. */
+	t0 = clock_stamp();
 	/* Stuck data: real sensors never repeat all 14 bytes for long (noise, temperature).
 	 * sample_prev is this sample afterwards, for the record. */
 	if (!memcmp(s, &sample_prev, sizeof *s)) {
@@ -247,11 +263,11 @@ void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 	sensor_sample_end();
 
 	sample_stat(SAMPLE_ST_READ, t_read - t_drdy);
-	sample_stat(SAMPLE_ST_FILTER, t_f - t_read);
+	sample_stat(SAMPLE_ST_FILTER, t_f - t0);
 	sample_stat(SAMPLE_ST_FUSE, t_u - t_f);
 	sample_stat(SAMPLE_ST_INTEGRATE, t_i - t_u);
 	sample_rec.index = index;
-	sample_rec.compute = t_i - t_read;
+	sample_rec.compute = t_i - t0;
 	sample_rec.latency = t_i - t_drdy;
 	sample_rec.flags = flags;
 	sample_rec.tick = clock_tick;
@@ -308,7 +324,7 @@ bool sample_poll_timing(void)
 	sample_stat_n = 0;
 	sample_stat_full = false;
 	p.duty_permille = idle < elapsed ? (uint16_t)((elapsed - idle) / (elapsed / 1000)) : 0;
-	p.stack_free = stack_free();
+	p.stack_free = stack_free_last();
 	MAV_TRY_SEND(RIG_TIMING, &p);
 	return true;
 }

@@ -34,3 +34,23 @@ uint16_t stack_free(void)
 		p++;
 	return (uint16_t)(p - &_end);
 }
+
+static const uint8_t *stack_scan = &_end;
+static uint16_t stack_last;
+
+void stack_poll(void)
+{
+	for (uint8_t i = 0; i < 16; i++) {
+		if (stack_scan > &__stack || *stack_scan != STACK_PAINT) {
+			stack_last = (uint16_t)(stack_scan - &_end);
+			stack_scan = &_end;
+			return;
+		}
+		stack_scan++;
+	}
+}
+
+uint16_t stack_free_last(void)
+{
+	return stack_last;
+}

@@ -5,7 +5,13 @@
 
 #include <stdint.h>
 
-/* Bytes above .bss never written since boot: the worst-case free SRAM so far. */
+/* Bytes above .bss never written since boot: the worst-case free SRAM so far. A full scan
+ * (boot info). */
 uint16_t stack_free(void);
+
+/* The same, from a scan done a few bytes per stack_poll() call: a full scan of ~300 bytes
+ * would cost the 1 kHz loop a sample. */
+uint16_t stack_free_last(void);
+void stack_poll(void);
 
 #endif

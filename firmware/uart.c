@@ -5,9 +5,10 @@
 #include <avr/interrupt.h>
 #include <avr/io.h>
 
-/* 256-byte TX ring indexed by uint8_t: wrap-around is free. A 1 kHz RIG_SAMPLE stream plus the
- * 50 Hz messages averages ~72 bytes/ms against ~100 bytes/ms of line. */
-uint8_t uart_tx_buf[256] __attribute__((used));
+/* TX ring: a 1 kHz RIG_SAMPLE stream plus the 50 Hz messages averages ~72 bytes/ms against
+ * ~100 bytes/ms of line, in bursts of up to ~110 bytes; 192 bytes (not 256: SRAM) hold that. */
+#define UART_TX_SIZE 192
+uint8_t uart_tx_buf[UART_TX_SIZE] __attribute__((used));
 volatile uint8_t uart_tx_head __attribute__((used)), uart_tx_tail __attribute__((used));
 
 /* RX holds two RIG_INJECT frames: the loop parses one message per turn between samples. */
@@ -33,9 +34,15 @@ void uart_init(uint32_t baud)
 		UCSR0B |= _BV(UDRIE0);
 }
 
+static uint8_t uart_tx_room(uint8_t head)
+{
+	int16_t n = (int16_t)uart_tx_tail - head - 1;
+	return (uint8_t)(n < 0 ? n + UART_TX_SIZE : n);
+}
+
 uint8_t uart_tx_free(void)
 {
-	return (uint8_t)(uart_tx_tail - uart_tx_head - 1);
+	return uart_tx_room(uart_tx_head);
 }
 
 bool uart_tx_idle(void)
@@ -47,11 +54,11 @@ void uart_write(const uint8_t *buf, uint16_t len)
 {
 	while (len) {
 		uint8_t h = uart_tx_head;
-		uint8_t room = (uint8_t)(uart_tx_tail - h - 1);
+		uint8_t room = uart_tx_room(h);
 		if (!room) {
 			/* Full: the UDRE interrupt frees a byte and wakes us. */
 			cli();
-			if (uart_tx_tail == (uint8_t)(uart_tx_head + 1))
+			if (!uart_tx_room(h))
 				clock_sleep();
 			sei();
 			continue;
@@ -59,9 +66,11 @@ void uart_write(const uint8_t *buf, uint16_t len)
 		if (room > len)
 			room = (uint8_t)len;
 		len -= room;
-		do
-			uart_tx_buf[h++] = *buf++;
-		while (--room);
+		do {
+			uart_tx_buf[h] = *buf++;
+			if (++h == UART_TX_SIZE)
+				h = 0;
+		} while (--room);
 		uart_tx_head = h;
 		UCSR0A = _BV(U2X0) | _BV(TXC0);   /* clear TXC: bytes are pending again */
 		UCSR0B |= _BV(UDRIE0);            /* the ISR only ever clears this bit: no race */
@@ -70,7 +79,7 @@ void uart_write(const uint8_t *buf, uint16_t len)
 
 /* One byte per interrupt, every 10 us at 1 Mbaud: at 70 bytes a millisecond this ISR is the
  * biggest single CPU load of the 1 kHz loop, so it is written to save every cycle (the C
- * version pushes r0/r1 and more registers: 58 cycles against 39 here). */
+ * version pushes r0/r1 and more registers: 58 cycles against 41 here). */
 ISR(USART_UDRE_vect, ISR_NAKED)
 {
 	__asm__ volatile(
@@ -96,7 +105,10 @@ ISR(USART_UDRE_vect, ISR_NAKED)
 		"	sts %[udr], r24\n"
 		"	lds r24, uart_tx_tail\n"
 		"	inc r24\n"
-		"	sts uart_tx_tail, r24\n"
+		"	cpi r24, %[size]\n"
+		"	brne 3f\n"
+		"	clr r24\n"
+		"3:	sts uart_tx_tail, r24\n"
 		"	lds r30, uart_tx_head\n"
 		"	cpse r24, r30\n"
 		"	rjmp 2f\n"
@@ -112,7 +124,7 @@ ISR(USART_UDRE_vect, ISR_NAKED)
 		:
 		: [tcntl] "i"(_SFR_MEM_ADDR(TCNT1L)), [tcnth] "i"(_SFR_MEM_ADDR(TCNT1H)),
 		  [udr] "i"(_SFR_MEM_ADDR(UDR0)), [ucsrb] "i"(_SFR_MEM_ADDR(UCSR0B)),
-		  [noudrie] "i"(0xFF & ~_BV(UDRIE0)));
+		  [noudrie] "i"(0xFF & ~_BV(UDRIE0)), [size] "i"(UART_TX_SIZE));
 }
 
 ISR(USART_RX_vect)

@@ -89,9 +89,12 @@ class Run:
         return [m for m in self.msgs[i + 1:] if m.get_type() == kind]
 
 
-def still(n, rng=np.random.default_rng(7)):
+_rng = np.random.default_rng(7)
+
+
+def still(n):
     """n samples (1 ms each) of a level unit at rest, with sensor noise."""
-    return np.tile(STILL, (n, 1)) + rng.normal(size=(n, 7)) * NOISE
+    return np.tile(STILL, (n, 1)) + _rng.normal(size=(n, 7)) * NOISE
 
 
 def run(script, **harness_args) -> Run:
