@@ -12,6 +12,7 @@
  * The seed pipeline (the thesis, float) is in ins_seed.c. */
 #include "ins.h"
 #include "ins_math.h"
+#include "ins_mul.h"
 #include "ins_seed.h"
 
 #define PI_F 3.14159265f
@@ -211,20 +212,20 @@ void ins_filter(ins_t *s, const ins_raw_t *raw)
     int32_t x2 = clamp32(s->acc_x[2], f->xlim);
     const int16_t *m = f->mat_a;
     /* 16x32 products, Q8: a byte shift */
-    f->acc[0] = (((int32_t)m[0] * x0 + (int32_t)m[1] * x1 + (int32_t)m[2] * x2 + 128) >> 8) +
+    f->acc[0] = ((ins_mul16x32(m[0], x0) + ins_mul16x32(m[1], x1) + ins_mul16x32(m[2], x2) + 128) >> 8) +
                 f->off_a[0];
-    f->acc[1] = (((int32_t)m[3] * x0 + (int32_t)m[4] * x1 + (int32_t)m[5] * x2 + 128) >> 8) +
+    f->acc[1] = ((ins_mul16x32(m[3], x0) + ins_mul16x32(m[4], x1) + ins_mul16x32(m[5], x2) + 128) >> 8) +
                 f->off_a[1];
-    f->acc[2] = (((int32_t)m[6] * x0 + (int32_t)m[7] * x1 + (int32_t)m[8] * x2 + 128) >> 8) +
+    f->acc[2] = ((ins_mul16x32(m[6], x0) + ins_mul16x32(m[7], x1) + ins_mul16x32(m[8], x2) + 128) >> 8) +
                 f->off_a[2];
     /* 16x16 products, Q15: (sum << 1) >> 16 */
     const int16_t *w = f->mat_w;
     const int16_t *g = raw->gyro;
-    f->rate[0] = (int16_t)(((((int32_t)w[0] * g[0] + (int32_t)w[1] * g[1] + (int32_t)w[2] * g[2])
+    f->rate[0] = (int16_t)((((ins_mul16(w[0], g[0]) + ins_mul16(w[1], g[1]) + ins_mul16(w[2], g[2]))
                              << 1) + 32768L) >> 16) + f->off_w[0];
-    f->rate[1] = (int16_t)(((((int32_t)w[3] * g[0] + (int32_t)w[4] * g[1] + (int32_t)w[5] * g[2])
+    f->rate[1] = (int16_t)((((ins_mul16(w[3], g[0]) + ins_mul16(w[4], g[1]) + ins_mul16(w[5], g[2]))
                              << 1) + 32768L) >> 16) + f->off_w[1];
-    f->rate[2] = (int16_t)(((((int32_t)w[6] * g[0] + (int32_t)w[7] * g[1] + (int32_t)w[8] * g[2])
+    f->rate[2] = (int16_t)((((ins_mul16(w[6], g[0]) + ins_mul16(w[7], g[1]) + ins_mul16(w[8], g[2]))
                              << 1) + 32768L) >> 16) + f->off_w[2];
 }
 

@@ -10,6 +10,7 @@
  *   renormalisation); the bias update is b += k1 y per axis. Still also means the true rate
  *   is zero: the bias also tracks the mean rate (zero-rate update). */
 #include "ins_att.h"
+#include "ins_mul.h"
 
 static float sqrt_newton(float x)
 {
@@ -124,16 +125,16 @@ static void correct(ins_att_t *a, const int32_t *sm, const int32_t *sw)
     /* e = g x m (Q28), kept as Q20 (clamped at +-0.03 rad: larger disagreements move the
      * bias no faster) */
     int16_t e[3];
-    e[0] = clamp16(((int32_t)gy * mz - (int32_t)gz * my + 128) >> 8);
-    e[1] = clamp16(((int32_t)gz * mx - (int32_t)gx * mz + 128) >> 8);
-    e[2] = clamp16(((int32_t)gx * my - (int32_t)gy * mx + 128) >> 8);
+    e[0] = clamp16((ins_mul16(gy, mz) - ins_mul16(gz, my) + 128) >> 8);
+    e[1] = clamp16((ins_mul16(gz, mx) - ins_mul16(gx, mz) + 128) >> 8);
+    e[2] = clamp16((ins_mul16(gx, my) - ins_mul16(gy, mx) + 128) >> 8);
     /* angle: g += k0 (m - g): Q14 * Q15 = Q29 */
-    a->g[0] += ((int32_t)clamp16((int32_t)mx - gx) * a->k0) << 1;
-    a->g[1] += ((int32_t)clamp16((int32_t)my - gy) * a->k0) << 1;
-    a->g[2] += ((int32_t)clamp16((int32_t)mz - gz) * a->k0) << 1;
+    a->g[0] += ins_mul16(clamp16((int32_t)mx - gx), a->k0) << 1;
+    a->g[1] += ins_mul16(clamp16((int32_t)my - gy), a->k0) << 1;
+    a->g[2] += ins_mul16(clamp16((int32_t)mz - gz), a->k0) << 1;
     for (uint8_t i = 0; i < 3; i++) {
         /* bias: TKJ b += k1 y, y = -e, k1 < 0: b += |k1| e */
-        int32_t db = (int32_t)e[i] * a->k1;
+        int32_t db = ins_mul16(e[i], a->k1);
         db = a->k1_shift == 16 ? db >> 16 : a->k1_shift == 8 ? db >> 8 : db;
         /* zero-rate update: b moves 1/4 of the way to the block's mean rate; the mean in
          * units of 2^-16 rate is sum << (16 - block shift) */
@@ -154,9 +155,9 @@ void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uin
     w[2] = (int16_t)(rate[2] - hi16(b[2]));
     int16_t gx = hi16(a->g[0]), gy = hi16(a->g[1]), gz = hi16(a->g[2]);
     /* predict: g += g x w; Q14 * 2^-k rad is Q30 * 2^(k-16): a byte down, 24 - k up */
-    int32_t cx = ((int32_t)gy * w[2] - (int32_t)gz * w[1] + 128) >> 8;
-    int32_t cy = ((int32_t)gz * w[0] - (int32_t)gx * w[2] + 128) >> 8;
-    int32_t cz = ((int32_t)gx * w[1] - (int32_t)gy * w[0] + 128) >> 8;
+    int32_t cx = (ins_mul16(gy, w[2]) - ins_mul16(gz, w[1]) + 128) >> 8;
+    int32_t cy = (ins_mul16(gz, w[0]) - ins_mul16(gx, w[2]) + 128) >> 8;
+    int32_t cz = (ins_mul16(gx, w[1]) - ins_mul16(gy, w[0]) + 128) >> 8;
     uint8_t ps = a->pshift;
     a->g[0] += cx << ps;
     a->g[1] += cy << ps;
@@ -165,12 +166,12 @@ void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uin
      * the next with (1 - |g|^2) in Q12: Q14 * Q12 = Q26, / 2 in Q30 = << 3 */
     a->phase ^= 1;
     if (a->phase) {
-        a->n2 = (int32_t)gx * gx + (int32_t)gy * gy + (int32_t)gz * gz;
+        a->n2 = ins_mul16(gx, gx) + ins_mul16(gy, gy) + ins_mul16(gz, gz);
     } else {
         int16_t err = clamp16(((1L << 28) - a->n2 + 32768L) >> 16);
-        a->g[0] += ((int32_t)gx * err) << 3;
-        a->g[1] += ((int32_t)gy * err) << 3;
-        a->g[2] += ((int32_t)gz * err) << 3;
+        a->g[0] += (ins_mul16(gx, err)) << 3;
+        a->g[1] += (ins_mul16(gy, err)) << 3;
+        a->g[2] += (ins_mul16(gz, err)) << 3;
     }
     /* block sums: accel direction in Q14 g (a byte and two bits down from 2^20) */
     a->sum_m[0] += (acc[0] + 32) >> 6;
