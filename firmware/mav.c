@@ -96,10 +96,57 @@ void mav_poll(void)
 	}
 }
 
+/* The generated finalize routine, leaner: MAVLink 2 only, no signing, CRC in avr-libc's
+ * assembly, bytes straight into the TX ring. It took ~4,000 cycles for a RIG_SAMPLE. */
+static uint8_t mav_tx_seq;
+
+/* CRC-16/MCRF4XX over a buffer: avr-libc's _crc_ccitt_update body in the loop (the compiler
+ * calls that inline function out of line: 38 cycles a byte instead of 21). */
+static uint16_t mav_crc(uint16_t crc, const uint8_t *p, uint8_t n)
+{
+	while (n--) {
+		uint8_t d = *p++;
+		__asm__("eor %A0,%1\n\t"
+			"mov __tmp_reg__,%A0\n\t"
+			"swap %A0\n\t"
+			"andi %A0,0xf0\n\t"
+			"eor %A0,__tmp_reg__\n\t"
+			"mov __tmp_reg__,%B0\n\t"
+			"mov %B0,%A0\n\t"
+			"swap %A0\n\t"
+			"andi %A0,0x0f\n\t"
+			"eor __tmp_reg__,%A0\n\t"
+			"lsr %A0\n\t"
+			"eor %B0,%A0\n\t"
+			"eor %A0,%B0\n\t"
+			"lsl %A0\n\t"
+			"lsl %A0\n\t"
+			"lsl %A0\n\t"
+			"eor %A0,__tmp_reg__"
+			: "+d"(crc)
+			: "r"(d)
+			: "r0");
+	}
+	return crc;
+}
+
 void mav_send(uint32_t msgid, const void *payload, uint8_t min_len, uint8_t len, uint8_t crc_extra)
 {
-	_mav_finalize_message_chan_send(MAVLINK_COMM_0, msgid, (const char *)payload, min_len, len,
-					crc_extra);
+	const uint8_t *p = payload;
+	(void)min_len;   /* MAVLink 1 only */
+	while (len > 1 && p[len - 1] == 0)   /* MAVLink 2 trims trailing zeros */
+		len--;
+	uint8_t hdr[MAVLINK_NUM_HEADER_BYTES] = {
+		MAVLINK_STX, len, 0, 0, mav_tx_seq++, BOARD_SYSID, BOARD_COMPID,
+		(uint8_t)msgid, (uint8_t)(msgid >> 8), (uint8_t)(msgid >> 16),
+	};
+	uint16_t crc = mav_crc(0xFFFF, hdr + 1, sizeof hdr - 1);
+	crc = mav_crc(crc, p, len);
+	crc = mav_crc(crc, &crc_extra, 1);
+	uint8_t ck[2] = { (uint8_t)crc, (uint8_t)(crc >> 8) };
+	uart_write(hdr, sizeof hdr);
+	uart_write(p, len);
+	uart_write(ck, sizeof ck);
 }
 
 bool mav_room(uint8_t payload_len)

@@ -4,6 +4,7 @@
 
 #include <avr/interrupt.h>
 #include <avr/io.h>
+#include <string.h>
 
 /* TX ring: a 1 kHz RIG_SAMPLE stream plus the 50 Hz messages averages ~72 bytes/ms against
  * ~100 bytes/ms of line, in bursts of up to ~110 bytes; 192 bytes (not 256: SRAM) hold that. */
@@ -66,11 +67,16 @@ void uart_write(const uint8_t *buf, uint16_t len)
 		if (room > len)
 			room = (uint8_t)len;
 		len -= room;
-		do {
-			uart_tx_buf[h] = *buf++;
-			if (++h == UART_TX_SIZE)
-				h = 0;
-		} while (--room);
+		/* Up to the end of the ring, then from its start: no wrap test per byte. */
+		uint8_t first = UART_TX_SIZE - h;
+		if (first > room)
+			first = room;
+		memcpy(uart_tx_buf + h, buf, first);
+		memcpy(uart_tx_buf, buf + first, room - first);
+		buf += room;
+		h += room;
+		if (h >= UART_TX_SIZE)
+			h -= UART_TX_SIZE;
 		uart_tx_head = h;
 		UCSR0A = _BV(U2X0) | _BV(TXC0);   /* clear TXC: bytes are pending again */
 		UCSR0B |= _BV(UDRIE0);            /* the ISR only ever clears this bit: no race */
