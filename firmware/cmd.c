@@ -115,13 +115,16 @@ void cmd_on_long(const mavlink_command_long_t *m, uint8_t sys, uint8_t comp)
 			sample_stream(m->param1 == 1);
 		break;
 	case CMD_REQUEST_MESSAGE:
-		if (m->param1 != MAVLINK_MSG_ID_RIG_BOOT_INFO) {
+		if (m->param1 == MAVLINK_MSG_ID_RIG_TIMING) {
+			sample_request_timing();
+		} else if (m->param1 == MAVLINK_MSG_ID_RIG_BOOT_INFO) {
+			mav_command_ack(m->command, MAV_RESULT_ACCEPTED, 0, sys, comp);
+			boot_send_info();
+			return;
+		} else {
 			result = MAV_RESULT_UNSUPPORTED;
-			break;
 		}
-		mav_command_ack(m->command, MAV_RESULT_ACCEPTED, 0, sys, comp);
-		boot_send_info();
-		return;
+		break;
 	default:
 		result = MAV_RESULT_UNSUPPORTED;
 	}

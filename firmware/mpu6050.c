@@ -5,6 +5,7 @@
 
 #include <avr/interrupt.h>
 #include <avr/pgmspace.h>
+#include <math.h>
 #include <util/delay.h>
 
 static uint8_t mpu_addr = MPU6050_ADDR;
@@ -166,7 +167,7 @@ uint16_t mpu_gyro_lsb_per_dps_x10(uint8_t fs_sel)
 	return pgm_read_word(&lsb[fs_sel & 3]);
 }
 
-static int16_t mpu_sat(int32_t v)
+static int16_t mpu_sat(float v)
 {
 	return v > INT16_MAX ? INT16_MAX : v < INT16_MIN ? INT16_MIN : (int16_t)v;
 }
@@ -174,18 +175,13 @@ static int16_t mpu_sat(int32_t v)
 void mpu_apply_offsets(struct mpu_sample *s, const int16_t reg[MPU6050_N_OFFS],
 		       const int16_t base[MPU6050_N_OFFS], const struct mpu_config *cfg)
 {
-	/* Accel: one register LSB is S_a / 2048 = 8 >> AFS_SEL counts, an integer, so adding it
-	 * after the chip's rounding is exact. Bit 0 does not count. */
+	/* One register LSB is S_a / 2048 = 8 >> AFS_SEL accel counts (bit 0 does not count) and
+	 * S_g / 32.8 gyro counts (3.994 at ±250 °/s). The chip adds before rounding; the counts
+	 * here are already rounded, so the gyro can differ from the chip's by one count. */
+	float ka = (float)(8 >> cfg->afs_sel);
+	float kg = mpu_gyro_lsb_per_dps_x10(cfg->fs_sel) / 328.0f;
 	for (uint8_t i = 0; i < 3; i++) {
-		int32_t d = (int32_t)(reg[i] & ~1) - (base[i] & ~1);
-		s->acc[i] = mpu_sat(s->acc[i] + d * (8 >> cfg->afs_sel));
-	}
-	/* Gyro: one LSB is S_g / 32.8 counts (3.994 at ±250 °/s): round half up as the chip does,
-	 * in integers: floor(d * S_g10 / 328 + 1/2) = floor((2 d S_g10 + 328) / 656). */
-	int32_t k = mpu_gyro_lsb_per_dps_x10(cfg->fs_sel);
-	for (uint8_t i = 0; i < 3; i++) {
-		int32_t n = 2 * ((int32_t)reg[3 + i] - base[3 + i]) * k + 328;
-		int32_t q = n >= 0 ? n / 656 : -((-n + 655) / 656);
-		s->gyro[i] = mpu_sat(s->gyro[i] + q);
+		s->acc[i] = mpu_sat(s->acc[i] + ((reg[i] & ~1) - (base[i] & ~1)) * ka);
+		s->gyro[i] = mpu_sat(floorf(s->gyro[i] + (reg[3 + i] - base[3 + i]) * kg + 0.5f));
 	}
 }

@@ -128,9 +128,8 @@ static __attribute__((noinline)) void sample_send_position(void)
 
 static __attribute__((noinline)) void sample_send_raw(const struct mpu_sample *s)
 {
-	uint64_t us = clock_ms();
 	mavlink_raw_imu_t p = {
-		.time_usec = (us << 10) - (us << 4) - (us << 3),   /* x 1000, no 64-bit multiply */
+		.time_usec = (uint64_t)clock_ms() * 1000u,
 		.xacc = s->acc[0], .yacc = s->acc[1], .zacc = s->acc[2],
 		.xgyro = s->gyro[0], .ygyro = s->gyro[1], .zgyro = s->gyro[2],
 		.xmag = 0, .ymag = 0, .zmag = 0,
@@ -302,6 +301,11 @@ void sample_on_inject(const mavlink_rig_inject_t *m)
 	sample_process(&s, t, t, m->sample, flags);
 }
 
+void sample_request_timing(void)
+{
+	sample_stat_full = true;
+}
+
 bool sample_poll_timing(void)
 {
 	if (!sample_stat_full)
@@ -314,9 +318,12 @@ bool sample_poll_timing(void)
 	sample_stat_t0 = now;
 	p.samples = sample_n;
 	p.overruns = sensor_overruns() + sample_inj_lost;
-	/* The window may hold a sample or two more than 2^l: the mean is then a hair high. */
+	/* The window may hold a sample or two more than 2^l: the mean is then a hair high. A
+	 * requested report divides (rarely, so the cost does not matter). */
+	bool whole = sample_stat_n >> l;
 	for (uint8_t i = 0; i < SAMPLE_N_ST; i++) {
-		p.stage_mean[i] = (uint16_t)(sample_sum[i] >> l);
+		p.stage_mean[i] = whole ? (uint16_t)(sample_sum[i] >> l) :
+			sample_stat_n ? (uint16_t)(sample_sum[i] / sample_stat_n) : 0;
 		p.stage_max[i] = sample_max[i];
 		sample_sum[i] = 0;
 		sample_max[i] = 0;

@@ -39,6 +39,8 @@ void sample_stream(bool on);
 /* RIG_TIMING once its window (the power of two of samples nearest the rate, about a second)
  * is complete; true if it was sent. */
 bool sample_poll_timing(void);
+/* RIG_TIMING at the next opportunity, for the window so far. */
+void sample_request_timing(void);
 uint32_t sample_count(void);
 
 #endif

@@ -32,6 +32,7 @@ EXPECTED_PARAMS = {
 }
 
 mod = dialect.module()
+REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE (common.xml; the dialect does not list it)
 
 
 class Host:
@@ -356,20 +357,46 @@ def test_injection_applies_the_offset_registers_like_the_chip():
 # --- overruns ------------------------------------------------------------------------------
 
 
-def test_overruns_are_counted_and_flagged_when_the_loop_cannot_keep_up():
-    """The seed (thesis, float) pipeline costs more than 16,000 cycles a sample: at 1 kHz
-    every data-ready that finds a sample in process must be counted and the next record
-    flagged; processed + overruns = data-ready events."""
+def test_lost_injections_are_counted_and_flagged():
+    """Three RIG_INJECT a millisecond is beyond the loop (parse, estimate, a record each): the
+    messages the RX ring cannot hold are lost, and each gap in the indices is flagged on the
+    next record and counted in RIG_TIMING.overruns, never silent."""
     host = Host()
-    r = run([300, host.param_set("PIPELINE", 1), 2500])
-    timing = r.of("RIG_TIMING")[-1]
-    assert timing.overruns > 100
-    flagged = [m for m in r.of("RIG_SAMPLE") if m.flags & mod.RIG_SAMPLE_OVERRUN]
-    assert len(flagged) > 100
-    # RIG_TIMING.samples counts processed samples; the data-ready count is the harness's
-    before = r.events.int_cycles
-    assert abs(timing.samples + timing.overruns - len(before)) <= 20
-    assert timing.stage_mean[5] > 16000 or timing.duty_permille > 990
+    script = [100, host.command(mod.MAV_CMD_RIG_SET_SOURCE, 1), 5]
+    n = 1500
+    for k in range(0, n, 3):
+        script += [b"".join(host.inject(k + j, (k + j, 2, 16384), (4, 5, 6), 0)
+                            for j in range(3)), 1]
+    # back to the sensor for a RIG_TIMING; twice, as the parser may still be inside the
+    # frame a lost byte cut short when the first arrives
+    script += [20, host.command(mod.MAV_CMD_RIG_SET_SOURCE, 0), 20,
+               host.command(mod.MAV_CMD_RIG_SET_SOURCE, 0), 1300]
+    r = run(script)
+    got = [m for m in r.of("RIG_SAMPLE") if m.flags & mod.RIG_SAMPLE_INJECTED]
+    idx = [m.sample for m in got]
+    assert idx == sorted(idx) and len(idx) < n * 0.8  # the loop did fall behind
+    for prev, m in zip(got, got[1:], strict=False):
+        assert bool(m.flags & mod.RIG_SAMPLE_OVERRUN) == (m.sample != prev.sample + 1), m.sample
+    lost = n - len(idx) - idx[0]  # injections before the first received are lost too
+    if idx[-1] != n - 1:
+        lost -= n - 1 - idx[-1]  # the tail was not lost: it never got a successor
+    assert r.of("RIG_TIMING")[-1].overruns >= lost
+
+
+def test_every_data_ready_is_processed_or_counted():
+    """At 1 kHz with the thesis's float pipeline: each data-ready of the emulated chip is
+    either a processed sample or a counted overrun, and overruns flag the next record."""
+    host = Host()
+    r = run([300, host.param_set("PIPELINE", 1), 2500,
+             host.command(REQUEST_MESSAGE, mod.MAVLINK_MSG_ID_RIG_TIMING), 30])
+    assert params_of(r)["PIPELINE"] == 1
+    timing = r.after_ack(REQUEST_MESSAGE, "RIG_TIMING")[0]
+    # the data-ready events before the request reached the firmware, at the start of ms 2800
+    ints = r.events.int_cycles
+    asked = np.count_nonzero(ints < 2800 * CYCLES_PER_SAMPLE)
+    assert asked - 2 <= timing.samples + timing.overruns <= asked + 2
+    flagged = sum(1 for m in r.of("RIG_SAMPLE") if m.flags & mod.RIG_SAMPLE_OVERRUN)
+    assert (flagged > 0) == (timing.overruns > 0)
 
 
 # --- EEPROM ----------------------------------------------------------------------------------
