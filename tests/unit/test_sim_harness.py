@@ -5,6 +5,7 @@ rig.mpu6050's quantiser, the other implementation of the same spec."""
 import os
 import socket
 import struct
+import threading
 import time
 
 import numpy as np
@@ -309,6 +310,37 @@ def test_uart_bytes_are_not_lost_and_flow_at_line_rate():
     line_s = (len(junk) + 18) * 10e-6
     first_int_s = h.events.int_cycles[0] / 16e6
     assert line_s < first_int_s < line_s + 0.005
+
+
+def test_a_lagging_uart_reader_loses_nothing():
+    """1.2 MB of output to a client that does not read for a while: the harness buffers 64 kB,
+    then holds the simulation (lockstep) until the client catches up; every frame arrives."""
+    x = np.tile([0, 0, 9.80665, 0, 0, 0, 25.0], (1000, 1))
+    with Harness(fw_elf("mpu_raw")) as h:
+        host, port = h.url[len("socket://"):].rsplit(":", 1)
+        sock = socket.socket()
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        sock.connect((host, int(port)))
+        sock.settimeout(30)
+        h.send_samples(x[:1])
+        h.send_uart(config_cmd())
+
+        def feed():
+            for _ in range(60):
+                h.send_samples(x)
+            h.end()
+
+        feeder = threading.Thread(target=feed)
+        feeder.start()
+        time.sleep(1.0)  # the harness runs into its limit meanwhile
+        data = bytearray()
+        while chunk := sock.recv(65536):
+            data += chunk
+        feeder.join()
+        h.wait()
+    seq, *_ = sample_frames(frames(bytes(data)))
+    assert len(seq) == len(h.events.int_cycles) > 59_000
+    assert (seq == np.arange(len(seq)) % 65536).all()
 
 
 def test_a_complete_short_stream_runs_without_a_uart_client():

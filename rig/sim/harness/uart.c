@@ -24,7 +24,7 @@
 DEFINE_FIFO(uint16_t, uart_fifo); /* accessors for simavr's RX FIFO, declared in avr_uart.h */
 
 #define CHUNK 4096            /* write once this much is pending */
-#define BACKPRESSURE (1 << 20) /* block the simulation if a TCP client lags this far */
+#define BACKPRESSURE (64 << 10) /* block the simulation if a TCP client lags this far */
 
 typedef struct bytebuf_t {
 	uint8_t *d;
@@ -131,8 +131,9 @@ void uart_wait_client(void)
 	close(listen_fd);
 	listen_fd = -1;
 	if (client_fd >= 0) {
-		int one = 1;
+		int one = 1, sndbuf = BACKPRESSURE; /* bounded: a lagging client holds the run soon */
 		setsockopt(client_fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof(one));
+		setsockopt(client_fd, SOL_SOCKET, SO_SNDBUF, &sndbuf, sizeof(sndbuf));
 	}
 }
 
@@ -187,7 +188,7 @@ static void out_hook(avr_irq_t *irq, uint32_t value, void *param)
 		return;
 	uint8_t b = value;
 	buf_push(&out, &b, 1);
-	if (buf_size(&out) >= CHUNK)
+	if (buf_size(&out) % CHUNK == 0) /* once per chunk, also while the client lags */
 		try_write();
 }
 
