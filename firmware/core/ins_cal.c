@@ -7,11 +7,14 @@
 #define SEED_MAX_ITER 30      /* the thesis loops until done; a stuck unit must end */
 #define SEED_ACC_DEADZONE 8
 #define SEED_GYRO_DEADZONE 1
-/* default mode, at 1 kHz: 20 + 500 + 10 + 2400 samples = 2.93 s of still data */
+/* default mode, at 1 kHz: 20 + 1000 + 10 + 1900 samples = 2.93 s of still data */
 #define DEF_DISCARD_1 20      /* DLPF settling after start */
-#define DEF_AVERAGE_1 500     /* coarse mean: enough to set the registers to +-1 step */
+#define DEF_AVERAGE_1 1000    /* coarse mean: sets the registers to within a step or so */
 #define DEF_DISCARD_2 10      /* after the register write */
-#define DEF_AVERAGE_2 2400
+#define DEF_AVERAGE_2 1900
+#define DEF_READY_STEPS 2     /* "inside the deadzone": within 2 register steps (noise of
+                               * iteration 1's mean can leave one step; the residual covers
+                               * any amount) */
 #define DEF_MAX_STEPS 4       /* iteration 2 further off than this: registers misbehave */
 #define REF_N 64              /* samples that set the motion reference */
 #define MOVE_ACC_MG 60        /* beyond noise peaks (8 mg rms at DLPF 260 Hz) */
@@ -183,9 +186,9 @@ static ins_cal_event_t default_iteration(ins_cal_t *c, const float mean_a[3],
         st->gyro_residual[i] = -mg;
         float da = mean_a[i] < 0 ? -mean_a[i] : mean_a[i];
         float dg = mean_g[i] < 0 ? -mean_g[i] : mean_g[i];
-        if (da <= 2.0f * acpl)
+        if (da <= DEF_READY_STEPS * 2.0f * acpl)
             st->ready |= (uint8_t)(1u << i);
-        if (dg <= gcpl)
+        if (dg <= DEF_READY_STEPS * gcpl)
             st->ready |= (uint8_t)(8u << i);
         if (da > DEF_MAX_STEPS * 2.0f * acpl || dg > DEF_MAX_STEPS * gcpl)
             bad = 1;

@@ -113,6 +113,15 @@ def dlpf(x, bw_hz, rate=1000.0):
     return y2
 
 
+def dlpf_noise(x, bw_hz, rate=1000.0):
+    """The same two sections as a truncated impulse response (for long noise records: the
+    start-up state does not matter there)."""
+    k = 1 - np.exp(-2 * np.pi * 1.554 * bw_hz / rate)
+    h = k * (1 - k) ** np.arange(int(np.ceil(np.log(1e-12) / np.log(1 - k))))
+    h2 = np.convolve(h, h)
+    return np.stack([np.convolve(x[:, i], h2)[:len(x)] for i in range(x.shape[1])], axis=1)
+
+
 def counts(specific_force, rate_rad, rng, acc_lsb=16384, gyro_lsb=131.0, bw_hz=44,
            acc_bias=(0, 0, 0), gyro_bias=(0, 0, 0), acc_gain=None, gyro_gain=None,
            rate=1000.0, noise=True):
