@@ -67,7 +67,8 @@ void cal_feed(const ins_raw_t *raw)
 	}
 }
 
-static void cal_send_status(void)
+/* iteration: the one that ended (after ITERATION_DONE the core already counts the next). */
+static void cal_send_status(uint8_t iteration)
 {
 	const ins_cal_status_t *st = &cal.status;
 	mavlink_rig_cal_status_t p;
@@ -80,7 +81,7 @@ static void cal_send_status(void)
 	memcpy(p.gyro_offset, st->gyro_offset, sizeof p.gyro_offset);
 	p.state = st->state;
 	p.mode = st->mode;
-	p.iteration = st->iteration;
+	p.iteration = iteration;
 	p.ready = st->ready;
 	MAV_SEND(RIG_CAL_STATUS, &p);
 }
@@ -93,13 +94,13 @@ void cal_poll(void)
 	switch (cal_ev) {
 	case INS_CAL_EV_ITERATION_DONE:
 		cal_offsets_to_chip(cal.status.acc_offset, cal.status.gyro_offset);
-		cal_send_status();
+		cal_send_status(cal.status.iteration - 1);
 		return;
 	case INS_CAL_EV_CONVERGED:
 		config_ins.cal = cal.result;
 		cal_offsets_to_chip(cal.result.acc_offset, cal.result.gyro_offset);
 		cal_on = false;
-		cal_send_status();
+		cal_send_status(cal.status.iteration);
 		mav_command_ack(MAV_CMD_PREFLIGHT_CALIBRATION, MAV_RESULT_ACCEPTED, 100, cal_sys,
 				cal_comp);
 		sample_restart();   /* the core starts over with the new calibration (last: it
@@ -107,7 +108,7 @@ void cal_poll(void)
 		return;
 	default:   /* failed: moved or no convergence */
 		cal_cancel();
-		cal_send_status();
+		cal_send_status(cal.status.iteration);
 		mav_statustext_P(MAV_SEVERITY_WARNING,
 				 cal_ev == INS_CAL_EV_FAILED_MOVED ?
 					 PSTR("calibration failed: the unit moved") :

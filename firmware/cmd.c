@@ -66,6 +66,7 @@ void cmd_poll(void)
 				cmd_store_comp);
 }
 
+__attribute__((noinline))
 void cmd_on_long(const mavlink_command_long_t *m, uint8_t sys, uint8_t comp)
 {
 	uint8_t result = MAV_RESULT_ACCEPTED;

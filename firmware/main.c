@@ -47,6 +47,8 @@ static void main_slow(void)
 	}
 }
 
+/* The loop calls the handlers out of line (noinline in their files): inlined, their locals
+ * would live in main's frame, under every other call, in 2 KB of SRAM. */
 int main(void)
 {
 	BOARD_DBG_DDR |= _BV(BOARD_DBG_BIT);
@@ -70,6 +72,7 @@ int main(void)
 		bool overrun;
 		wdt_reset();
 		if (sensor_poll(&s, &t_drdy, &t_read, &overrun)) {
+			sample_telemetry();
 			sample_process(&s, t_drdy, t_read, sample_count(),
 				       overrun ? RIG_SAMPLE_OVERRUN : 0);
 			continue;

@@ -8,89 +8,114 @@
 #include <stdarg.h>
 #include <string.h>
 
-_Static_assert(MAVLINK_MSG_ID_COMMAND_LONG_LEN <= MAVLINK_MAX_PAYLOAD_LEN, "rx buffer too small");
+/* Receiving. The generated parser (mavlink_frame_char_buffer and the decoders) costs ~1.4 KB
+ * of flash, which the 32 KB part does not have to spare; this framer accepts exactly what
+ * the firmware needs: unsigned MAVLink 2 frames of the messages below, CRC-checked. */
 
-/* CRC extra and lengths of the messages the firmware accepts; anything else fails its CRC
- * and is dropped by the parser. In flash: the generated table would take ~130 B of SRAM. */
+/* CRC extra and longest payload of the messages the firmware accepts; any other id is
+ * dropped like a frame with a bad CRC. */
+struct mav_rx_msg {
+	uint16_t msgid;
+	uint8_t crc_extra, len;
+};
 #define MAV_RX(NAME) { MAVLINK_MSG_ID_##NAME, MAVLINK_MSG_ID_##NAME##_CRC, \
-		       MAVLINK_MSG_ID_##NAME##_MIN_LEN, MAVLINK_MSG_ID_##NAME##_LEN, 0, 0, 0 }
-static const mavlink_msg_entry_t mav_rx_table[] PROGMEM = {
+		       MAVLINK_MSG_ID_##NAME##_LEN }
+static const struct mav_rx_msg mav_rx_table[] PROGMEM = {
 	MAV_RX(PARAM_REQUEST_READ),
 	MAV_RX(PARAM_REQUEST_LIST),
 	MAV_RX(PARAM_SET),
 	MAV_RX(COMMAND_LONG),
 	MAV_RX(RIG_INJECT),
 };
+#define MAV_RX_MAX MAVLINK_MSG_ID_COMMAND_LONG_LEN
 
-const mavlink_msg_entry_t *mavlink_get_msg_entry(uint32_t msgid)
-{
-	static mavlink_msg_entry_t e;
-	for (uint8_t i = 0; i < sizeof mav_rx_table / sizeof mav_rx_table[0]; i++) {
-		memcpy_P(&e, &mav_rx_table[i], sizeof e);
-		if (e.msgid == msgid)
-			return &e;
-	}
-	return NULL;
-}
-
-static mavlink_message_t mav_rx;
+/* A frame: header (10), payload, CRC (2); the payload zero-filled to the message's length
+ * (MAVLink 2 senders trim trailing zeros). */
+static uint8_t mav_rx[MAVLINK_NUM_HEADER_BYTES + MAV_RX_MAX + 2];
+static uint8_t mav_rx_n;
 static uint16_t mav_drops;
+
+static uint16_t mav_crc(uint16_t crc, const uint8_t *p, uint8_t n);
 
 static bool mav_for_us(uint8_t sys, uint8_t comp)
 {
 	return (sys == 0 || sys == BOARD_SYSID) && (comp == 0 || comp == BOARD_COMPID);
 }
 
-static void mav_dispatch(const mavlink_message_t *m)
+/* The payload as the generated struct (its layout is the wire layout). */
+static void mav_dispatch(uint16_t msgid, const void *pl, uint8_t sys, uint8_t comp)
 {
-	switch (m->msgid) {
-	case MAVLINK_MSG_ID_RIG_INJECT: {
-		mavlink_rig_inject_t p;
-		mavlink_msg_rig_inject_decode(m, &p);
-		sample_on_inject(&p);
+	switch (msgid) {
+	case MAVLINK_MSG_ID_RIG_INJECT:
+		sample_on_inject(pl);
 		break;
-	}
 	case MAVLINK_MSG_ID_PARAM_REQUEST_LIST: {
-		mavlink_param_request_list_t p;
-		mavlink_msg_param_request_list_decode(m, &p);
-		if (mav_for_us(p.target_system, p.target_component))
+		const mavlink_param_request_list_t *p = pl;
+		if (mav_for_us(p->target_system, p->target_component))
 			param_on_request_list();
 		break;
 	}
 	case MAVLINK_MSG_ID_PARAM_REQUEST_READ: {
-		mavlink_param_request_read_t p;
-		mavlink_msg_param_request_read_decode(m, &p);
-		if (mav_for_us(p.target_system, p.target_component))
-			param_on_request_read(p.param_id, p.param_index);
+		const mavlink_param_request_read_t *p = pl;
+		if (mav_for_us(p->target_system, p->target_component))
+			param_on_request_read(p->param_id, p->param_index);
 		break;
 	}
 	case MAVLINK_MSG_ID_PARAM_SET: {
-		mavlink_param_set_t p;
-		mavlink_msg_param_set_decode(m, &p);
-		if (mav_for_us(p.target_system, p.target_component))
-			param_on_set(p.param_id, p.param_value);
+		const mavlink_param_set_t *p = pl;
+		if (mav_for_us(p->target_system, p->target_component))
+			param_on_set(p->param_id, p->param_value);
 		break;
 	}
 	case MAVLINK_MSG_ID_COMMAND_LONG: {
-		mavlink_command_long_t p;
-		mavlink_msg_command_long_decode(m, &p);
-		if (mav_for_us(p.target_system, p.target_component))
-			cmd_on_long(&p, m->sysid, m->compid);
+		const mavlink_command_long_t *p = pl;
+		if (mav_for_us(p->target_system, p->target_component))
+			cmd_on_long(p, sys, comp);
 		break;
 	}
 	}
 }
 
+/* A complete frame in mav_rx: check and dispatch it. */
+static void mav_frame(void)
+{
+	uint8_t len = mav_rx[1];
+	uint16_t msgid = mav_rx[7] | (uint16_t)mav_rx[8] << 8;
+	if (mav_rx[9])
+		return;   /* ids beyond 65535: none of ours */
+	for (uint8_t i = 0; i < sizeof mav_rx_table / sizeof mav_rx_table[0]; i++) {
+		struct mav_rx_msg e;
+		memcpy_P(&e, &mav_rx_table[i], sizeof e);
+		if (e.msgid != msgid || len > e.len)
+			continue;
+		uint8_t *pl = mav_rx + MAVLINK_NUM_HEADER_BYTES;
+		uint16_t crc = mav_crc(0xFFFF, mav_rx + 1, MAVLINK_NUM_HEADER_BYTES - 1 + len);
+		crc = mav_crc(crc, &e.crc_extra, 1);
+		if ((pl[len] | (uint16_t)pl[len + 1] << 8) != crc)
+			return;
+		memset(pl + len, 0, e.len - len);
+		mav_dispatch(msgid, pl, mav_rx[5], mav_rx[6]);
+		return;
+	}
+}
+
+__attribute__((noinline))
 void mav_poll(void)
 {
 	int16_t c;
 	/* One message per call: the caller gets to serve a data-ready between messages. */
 	while ((c = uart_read()) >= 0) {
-		/* The channel status is shared with the sender: it only uses the TX sequence. */
-		if (mavlink_frame_char_buffer(&mav_rx, mavlink_get_channel_status(MAVLINK_COMM_0),
-					      (uint8_t)c, NULL, NULL) ==
-		    MAVLINK_FRAMING_OK) {
-			mav_dispatch(&mav_rx);
+		uint8_t n = mav_rx_n;
+		/* Resynchronise on the start byte; drop frames too long for us, and signed or
+		 * otherwise flagged ones (incompat_flags), at once. */
+		if ((n == 0 && c != MAVLINK_STX) || (n == 1 && c > MAV_RX_MAX) || (n == 2 && c))
+			n = 0;
+		else
+			mav_rx[n++] = (uint8_t)c;
+		mav_rx_n = n;
+		if (n >= MAVLINK_NUM_HEADER_BYTES && n == MAVLINK_NUM_NON_PAYLOAD_BYTES + mav_rx[1]) {
+			mav_rx_n = 0;
+			mav_frame();
 			return;
 		}
 	}
@@ -202,7 +227,8 @@ static char *mav_put_uint(char *o, char *end, uint16_t v)
 	return o;
 }
 
-__attribute__((noinline)) void mav_statustext_P(uint8_t severity, const char *fmt_P, ...)
+__attribute__((noinline))
+void mav_statustext_P(uint8_t severity, const char *fmt_P, ...)
 {
 	mavlink_statustext_t p;
 	char *o = p.text, *end = p.text + sizeof p.text;

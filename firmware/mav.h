@@ -10,30 +10,14 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+/* The generated headers give the message structs, ids, lengths and CRC extras; framing in
+ * both directions is mav.c's own (flash). One channel, no signing. */
 #define MAVLINK_COMM_NUM_BUFFERS 1
 #define MAVLINK_NO_SIGN_PACKET
 #define MAVLINK_NO_SIGNATURE_CHECK
-/* Receive buffer sized for the largest message the firmware accepts (COMMAND_LONG). */
-#define MAVLINK_MAX_PAYLOAD_LEN 33
-#define MAVLINK_USE_CONVENIENCE_FUNCTIONS
-/* Frames are packed straight into the TX ring: no mavlink_message_t on the send side. */
-#define MAVLINK_SEND_UART_BYTES(chan, buf, len) ((void)(chan), uart_write((buf), (len)))
-/* MAVLink's CRC-16/MCRF4XX is avr-libc's CRC-CCITT (0x8408, init 0xFFFF): its hand-written
- * assembly takes a third of the cycles of the generic C, on every byte sent. */
-#include <util/crc16.h>
-#define HAVE_CRC_ACCUMULATE
-static inline void crc_accumulate(uint8_t data, uint16_t *crc)
-{
-	*crc = _crc_ccitt_update(*crc, data);
-}
-/* The CRC-extra table for received messages lives in flash (mav.c). */
-#define MAVLINK_GET_MSG_ENTRY
-#include <mavlink_types.h>
-static const mavlink_system_t mavlink_system = { BOARD_SYSID, BOARD_COMPID };
-const mavlink_msg_entry_t *mavlink_get_msg_entry(uint32_t msgid);
 #include <rig/mavlink.h>
 
-/* Parse what has arrived (in the main loop, never in an ISR) and dispatch complete messages. */
+/* Parse what has arrived (in the main loop, never in an ISR) and dispatch a complete message. */
 void mav_poll(void);
 
 /* Send a generated message struct (its layout is the wire layout: little-endian, aligned

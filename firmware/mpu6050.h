@@ -10,7 +10,7 @@
 #define MPU6050_ADDR_ALT        0x69
 #define MPU6050_WHO_AM_I_VALUE  0x68
 
-#define MPU6050_REG_XA_OFFS_H       0x06    /* X/Y/Z at 0x06/0x08/0x0A, ±16 g units, bit 0 reserved */
+#define MPU6050_REG_XA_OFFS_H       0x06    /* X/Y/Z at 0x06/08/0A, ±16 g units, bit 0 reserved */
 #define MPU6050_REG_XG_OFFS_USRH    0x13    /* X/Y/Z at 0x13/0x15/0x17, ±1000 °/s units */
 #define MPU6050_REG_SMPLRT_DIV      0x19
 #define MPU6050_REG_CONFIG          0x1A

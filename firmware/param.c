@@ -238,6 +238,7 @@ void param_on_request_read(const char *id, int16_t index)
 				 id, index);
 }
 
+__attribute__((noinline))
 void param_on_set(const char *id, float value)
 {
 	int16_t i = param_find(id);

@@ -81,7 +81,8 @@ uint32_t sample_count(void)
 
 /* noinline, like the senders below: inlined, each message's struct would hold its own stack
  * slot at once, ~170 bytes of a 2 KB SRAM. */
-static __attribute__((noinline)) void sample_send_record(const ins_output_t *o, const struct mpu_sample *s, uint32_t index,
+__attribute__((noinline))
+static void sample_send_record(const ins_output_t *o, const struct mpu_sample *s, uint32_t index,
 			       uint16_t compute, uint16_t latency, uint8_t flags)
 {
 	mavlink_rig_sample_t p;
@@ -99,8 +100,8 @@ static __attribute__((noinline)) void sample_send_record(const ins_output_t *o, 
 	MAV_TRY_SEND(RIG_SAMPLE, &p);
 }
 
-static __attribute__((noinline)) void sample_send_attitude(const ins_output_t *o,
-							     const struct mpu_sample *s)
+__attribute__((noinline))
+static void sample_send_attitude(const ins_output_t *o, const struct mpu_sample *s)
 {
 	float k = sample_rad_per_count;
 	mavlink_attitude_t p = {
@@ -115,7 +116,8 @@ static __attribute__((noinline)) void sample_send_attitude(const ins_output_t *o
 	MAV_TRY_SEND(ATTITUDE, &p);
 }
 
-static __attribute__((noinline)) void sample_send_position(void)
+__attribute__((noinline))
+static void sample_send_position(void)
 {
 	mavlink_local_position_ned_t p;
 	p.time_boot_ms = clock_ms();
@@ -126,7 +128,8 @@ static __attribute__((noinline)) void sample_send_position(void)
 	MAV_TRY_SEND(LOCAL_POSITION_NED, &p);
 }
 
-static __attribute__((noinline)) void sample_send_raw(const struct mpu_sample *s)
+__attribute__((noinline))
+static void sample_send_raw(const struct mpu_sample *s)
 {
 	mavlink_raw_imu_t p = {
 		.time_usec = (uint64_t)clock_ms() * 1000u,
@@ -187,6 +190,7 @@ bool sample_telemetry_stale(void)
 	return sample_rec.due && (uint8_t)(clock_tick - sample_rec.tick) >= 2;
 }
 
+__attribute__((noinline))
 void sample_telemetry(void)
 {
 	if (!sample_rec.due)
@@ -215,13 +219,14 @@ void sample_telemetry(void)
 /* Telemetry takes up to ~10,000 cycles with the UART interrupts it shares the CPU with. */
 #define SAMPLE_TLM_CYCLES 10000UL
 
+__attribute__((noinline))
 void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
 		    uint8_t flags)
 {
+	/* The previous sample's record, if still due, went out first (sample_next()). */
 	uint16_t t0, t_f, t_u, t_i;
 	ins_raw_t raw;
 
-	sample_telemetry();   /* the previous sample's, if it is still due */
 	/* Compute starts here: the read may have ended while the CPU was busy with telemetry. */
 	t0 = clock_stamp();
 	/* Stuck data: real sensors never repeat all 14 bytes for long (noise, temperature).
@@ -281,6 +286,7 @@ void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 
 void sample_on_inject(const mavlink_rig_inject_t *m)
 {
+	sample_telemetry();
 	if (sample_src != RIG_SOURCE_INJECTION)
 		return;
 	/* The message's arrival is this sample's data-ready; there is no bus read. */

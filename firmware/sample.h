@@ -14,7 +14,9 @@ enum { SAMPLE_ST_READ, SAMPLE_ST_FILTER, SAMPLE_ST_FUSE, SAMPLE_ST_INTEGRATE, SA
        SAMPLE_ST_TOTAL, SAMPLE_N_ST };
 
 /* One sample: its counts (as the chip would give them), data-ready and read-done stamps,
- * the sample index for the record, flags known so far (RIG_SAMPLE_FLAGS). */
+ * the sample index for the record, flags known so far (RIG_SAMPLE_FLAGS). The caller sends
+ * the previous record first (sample_telemetry()): called from here, its stack frame would
+ * sit on top of this one. */
 void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
 		    uint8_t flags);
 

@@ -273,6 +273,7 @@ bool sensor_pending_work(void)
 	return sensor_pending || (sensor_st == SENSOR_READING && twi_state() != TWI_BUSY);
 }
 
+__attribute__((noinline))
 bool sensor_poll(struct mpu_sample *s, uint16_t *t_drdy, uint16_t *t_read, bool *overrun)
 {
 	uint8_t idle_ticks = (uint8_t)(clock_tick - sensor_last_tick);

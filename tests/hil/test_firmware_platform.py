@@ -384,8 +384,9 @@ def test_lost_injections_are_counted_and_flagged():
 
 
 def test_every_data_ready_is_processed_or_counted():
-    """At 1 kHz with the thesis's float pipeline: each data-ready of the emulated chip is
-    either a processed sample or a counted overrun, and overruns flag the next record."""
+    """At 1 kHz with the thesis's float pipeline: every data-ready of the emulated chip that
+    found a sample in process is counted; its sample is then either read late (the record is
+    flagged) or superseded by the next data-ready (lost). So overruns = lost + flagged."""
     host = Host()
     r = run([300, host.param_set("PIPELINE", 1), 2500,
              host.command(REQUEST_MESSAGE, mod.MAVLINK_MSG_ID_RIG_TIMING), 30])
@@ -394,9 +395,10 @@ def test_every_data_ready_is_processed_or_counted():
     # the data-ready events before the request reached the firmware, at the start of ms 2800
     ints = r.events.int_cycles
     asked = np.count_nonzero(ints < 2800 * CYCLES_PER_SAMPLE)
-    assert asked - 2 <= timing.samples + timing.overruns <= asked + 2
-    flagged = sum(1 for m in r.of("RIG_SAMPLE") if m.flags & mod.RIG_SAMPLE_OVERRUN)
-    assert (flagged > 0) == (timing.overruns > 0)
+    lost = asked - timing.samples
+    flagged = sum(1 for m in r.of("RIG_SAMPLE")
+                  if m.flags & mod.RIG_SAMPLE_OVERRUN and m.sample < timing.samples)
+    assert abs(timing.overruns - (lost + flagged)) <= 2
 
 
 # --- EEPROM ----------------------------------------------------------------------------------
