@@ -71,10 +71,21 @@ int main(void)
 		uint16_t t_drdy, t_read;
 		bool overrun;
 		wdt_reset();
+		uint32_t index;
+		uint8_t flags;
+		bool got = false;
 		if (sensor_poll(&s, &t_drdy, &t_read, &overrun)) {
-			sample_telemetry();
-			sample_process(&s, t_drdy, t_read, sample_count(),
-				       overrun ? RIG_SAMPLE_OVERRUN : 0);
+			index = sample_count();
+			flags = overrun ? RIG_SAMPLE_OVERRUN : 0;
+			got = true;
+		} else if (sample_injected(&s, &t_drdy, &index, &flags)) {
+			t_read = t_drdy;
+			got = true;
+		}
+		if (got) {
+			sample_telemetry();   /* the previous record, if still due */
+			if (sample_process(&s, t_drdy, t_read, index, flags))
+				sample_telemetry();
 			continue;
 		}
 		/* The CPU would wait for the bus read: send the last sample's record meanwhile (or
@@ -94,7 +105,8 @@ int main(void)
 			else
 				main_slow();
 		}
-		if (sensor_pending_work() || (!sensor_reading() && uart_rx_ready()))
+		if (sensor_pending_work() || sample_injection_due() ||
+		    (!sensor_reading() && uart_rx_ready()))
 			continue;
 		main_ev = clock_wait_events();
 	}

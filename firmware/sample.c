@@ -220,7 +220,7 @@ void sample_telemetry(void)
 #define SAMPLE_TLM_CYCLES 10000UL
 
 __attribute__((noinline))
-void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
+bool sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
 		    uint8_t flags)
 {
 	/* The previous sample's record, if still due, went out first (sample_next()). */
@@ -279,32 +279,52 @@ void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 	sample_n++;
 	/* Now if it fits before the next data-ready; else while the bus reads the next sample
 	 * (the CPU only waits then): at 1 kHz the 0.55 ms read and the telemetry overlap. */
-	if (sample_src == RIG_SOURCE_INJECTION ||
-	    (uint16_t)(clock_stamp() - t_drdy) + SAMPLE_TLM_CYCLES < F_CPU / config_ins.rate_hz)
-		sample_telemetry();
+	return sample_src == RIG_SOURCE_INJECTION ||
+	       (uint16_t)(clock_stamp() - t_drdy) + SAMPLE_TLM_CYCLES < F_CPU / config_ins.rate_hz;
 }
+
+/* The last RIG_INJECT, kept for the main loop: processed from the mav_poll() call it came
+ * in, the sample's stack frames would sit on top of the parser's. */
+static mavlink_rig_inject_t sample_inj;
+static uint16_t sample_inj_t;
+static bool sample_inj_due;
 
 void sample_on_inject(const mavlink_rig_inject_t *m)
 {
-	sample_telemetry();
 	if (sample_src != RIG_SOURCE_INJECTION)
 		return;
 	/* The message's arrival is this sample's data-ready; there is no bus read. */
-	uint16_t t = clock_stamp();
-	uint8_t flags = RIG_SAMPLE_INJECTED;
+	sample_inj_t = clock_stamp();
+	sample_inj = *m;
+	sample_inj_due = true;
 	sensor_sample_begin();
-	struct mpu_sample s;
-	memcpy(s.acc, m->acc, sizeof s.acc);
-	s.temp = m->temp;
-	memcpy(s.gyro, m->gyro, sizeof s.gyro);
-	sensor_apply_offsets(&s);
+}
+
+bool sample_injection_due(void)
+{
+	return sample_inj_due;
+}
+
+bool sample_injected(struct mpu_sample *s, uint16_t *t, uint32_t *index, uint8_t *flags)
+{
+	if (!sample_inj_due)
+		return false;
+	sample_inj_due = false;
+	const mavlink_rig_inject_t *m = &sample_inj;
+	memcpy(s->acc, m->acc, sizeof s->acc);
+	s->temp = m->temp;
+	memcpy(s->gyro, m->gyro, sizeof s->gyro);
+	sensor_apply_offsets(s);
+	*flags = RIG_SAMPLE_INJECTED;
 	if (m->sample > sample_inj_next && sample_inj_next) {
 		/* Lost on the way in (RX ring full): the loop did not keep up. */
-		flags |= RIG_SAMPLE_OVERRUN;
+		*flags |= RIG_SAMPLE_OVERRUN;
 		sample_inj_lost += m->sample - sample_inj_next;
 	}
 	sample_inj_next = m->sample + 1;
-	sample_process(&s, t, t, m->sample, flags);
+	*t = sample_inj_t;
+	*index = m->sample;
+	return true;
 }
 
 void sample_request_timing(void)
@@ -324,9 +344,9 @@ bool sample_poll_timing(void)
 	sample_stat_t0 = now;
 	p.samples = sample_n;
 	p.overruns = sensor_overruns() + sample_inj_lost;
-	/* The window may hold a sample or two more than 2^l: the mean is then a hair high. A
-	 * requested report divides (rarely, so the cost does not matter). */
-	bool whole = sample_stat_n >> l;
+	/* A window of exactly 2^l shifts; one that ran long (the loop was too busy to report) or
+	 * was cut short by a request divides. */
+	bool whole = sample_stat_n == 1u << l;
 	for (uint8_t i = 0; i < SAMPLE_N_ST; i++) {
 		p.stage_mean[i] = whole ? (uint16_t)(sample_sum[i] >> l) :
 			sample_stat_n ? (uint16_t)(sample_sum[i] / sample_stat_n) : 0;

@@ -15,9 +15,10 @@ enum { SAMPLE_ST_READ, SAMPLE_ST_FILTER, SAMPLE_ST_FUSE, SAMPLE_ST_INTEGRATE, SA
 
 /* One sample: its counts (as the chip would give them), data-ready and read-done stamps,
  * the sample index for the record, flags known so far (RIG_SAMPLE_FLAGS). The caller sends
- * the previous record first (sample_telemetry()): called from here, its stack frame would
- * sit on top of this one. */
-void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
+ * the previous record before (sample_telemetry()), and this one after if the result is true
+ * (there is time before the next data-ready): called from here, the telemetry's stack frames
+ * would sit on top of this one's. */
+bool sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
 		    uint8_t flags);
 
 /* The last estimate's record and the ~50 Hz messages, if not sent yet: the main loop calls
@@ -34,7 +35,12 @@ void sample_zero_position(void);
  * start from the same state. */
 void sample_set_source(uint8_t src);
 uint8_t sample_source(void);
+/* A RIG_INJECT (from the parser); the main loop takes it as a sample from
+ * sample_injected(): the counts as the chip would give them, the arrival stamp, index and
+ * flags for sample_process(). */
 void sample_on_inject(const mavlink_rig_inject_t *m);
+bool sample_injected(struct mpu_sample *s, uint16_t *t, uint32_t *index, uint8_t *flags);
+bool sample_injection_due(void);
 
 void sample_stream(bool on);
 

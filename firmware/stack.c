@@ -36,7 +36,7 @@ uint16_t stack_free(void)
 }
 
 static const uint8_t *stack_scan = &_end;
-static uint16_t stack_last;
+static uint16_t stack_last = 0xFFFF;   /* until the first scan completes */
 
 void stack_poll(void)
 {
