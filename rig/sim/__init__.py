@@ -80,6 +80,9 @@ class Events:
     """(cycle, cause): power-on, watchdog, brown-out or external."""
     faults: list[tuple[int, int, float]] = field(default_factory=list)
     """(cycle, fault id, value) as applied from the stimulus."""
+    tx: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    """(cycle, bytes): UART bytes handed to the client by that cycle (after link faults), one
+    row per chip tick at which the count changed: places received frames in simulated time."""
     crash: tuple[int, int] | None = None
     """(cycle, program counter) if the firmware crashed."""
     exit_cycle: int | None = None
@@ -87,7 +90,7 @@ class Events:
 
     @classmethod
     def parse(cls, text: str) -> Events:
-        ints, pins, ev = [], [], cls()
+        ints, pins, tx, ev = [], [], [], cls()
         lines = text.split("\n")[:-1]  # a killed harness may leave a cut last line
         for line in lines:
             kind, *f = line.split()
@@ -97,6 +100,8 @@ class Events:
                 pins.append((int(f[0]), int(f[1])))
             elif kind == "reset":
                 ev.resets.append((int(f[0]), f[1]))
+            elif kind == "tx":
+                tx.append((int(f[0]), int(f[1])))
             elif kind == "fault":
                 ev.faults.append((int(f[0]), int(f[1]), float(f[2])))
             elif kind == "crash":
@@ -104,6 +109,7 @@ class Events:
             elif kind == "exit":
                 ev.exit_cycle, ev.exit_status = int(f[0]), int(f[1])
         ev.int_cycles = np.array(ints, dtype=np.int64)
+        ev.tx = np.array(tx, dtype=np.int64).reshape(-1, 2)
         pa = np.array(pins, dtype=np.int64).reshape(-1, 2)
         ev.pin_cycles, ev.pin_levels = pa[:, 0], pa[:, 1].astype(np.int8)
         return ev

@@ -77,6 +77,34 @@ void mpu_start(void);
 /* After an AVR reset: re-arms the chip's timers (avr_reset deleted them), idles the bus. */
 void mpu_avr_reset(void);
 
+/* faults.c: `F` records (ids as in rig/sim/faults.py; value 0 clears a lasting fault). */
+enum {
+	FAULT_NACK = 1, FAULT_STUCK, FAULT_BUS_LOW, FAULT_INT_STOP, FAULT_WHO_AM_I, FAULT_SATURATE,
+	FAULT_TEMP_STEP, FAULT_BIT_ERRORS, FAULT_DROP_BYTES, FAULT_GARBAGE, FAULT_FLOOD,
+	FAULT_WDT_RESET, FAULT_EXT_RESET, FAULT_BROWNOUT, FAULT_EEPROM_CORRUPT,
+};
+typedef struct fault_state_t {
+	int nack;         /* the chip answers no address: gone from the bus */
+	int stuck;        /* output registers frozen */
+	int bus_low;      /* SDA held low: no bus operation completes */
+	int int_stop;     /* data-ready no longer drives INT */
+	double shock_g;   /* added to each accel axis before the DLPF (g) */
+	double temp_step; /* added to the die temperature (degrees C) */
+} fault_state_t;
+extern fault_state_t g_fault;
+/* Applies a fault record at the sample boundary `at` and logs it; 0 if id or value is bad. */
+int faults_apply(uint8_t id, double value, avr_cycle_count_t at);
+/* A firmware -> host byte through the link faults: 0 drops it, else *b (maybe bits flipped). */
+int faults_tx(uint8_t *b);
+/* Main loop, between instructions: carries out a reset fault. */
+void faults_poll(void);
+
+/* Hooks for faults in the parts. */
+void twi_fix_bus_low(int on);                  /* twi_fix.c: stall (or free) the TWI */
+void mpu_set_who_am_i(uint8_t v);              /* mpu6050.c: a clone's identity */
+void uart_inject_tx(const uint8_t *p, size_t n); /* uart.c: bytes to the host, not from the AVR */
+void uart_log_tx(avr_cycle_count_t at);        /* uart.c: `tx` event of the bytes so far */
+
 /* stimulus.c, for the chip's clock: --realtime pacing (sleeps, servicing the UART, while
  * simulated time is ahead of wall time) and a wall-clock rate limiter for I/O polling (true at
  * most once per millisecond). */

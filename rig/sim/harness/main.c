@@ -9,7 +9,9 @@
  *   and `crash` the CPU cycle. `fault CYCLE ID VALUE` (numeric id). `reset 0 power-on` first.
  * - No TCP client yet and stdin reaches EOF: the (complete) stream runs without a client.
  * - SIGUSR1 is the reset button (external reset); SIGINT/SIGTERM end the run (EEPROM saved,
- *   exit 128+signal).
+ *   exit 128+signal). Deterministic resets are fault records (faults.c).
+ * - `tx CYCLE BYTES`: UART bytes handed to the client by that chip tick (after link faults),
+ *   logged when it changed, so the host can place each frame in simulated time.
  * Corrections to simavr 1.6, so firmware sees the datasheet's ATmega328P: TWINT cleared by
  * writing 1, SLA+W status codes and the bus time TWBR sets, 9 SCL periods per byte (twi_fix.c);
  * the UART byte time follows U2X whenever it is set and counts 10 bits for 8N1 (uart.c). */
@@ -308,6 +310,7 @@ int main(int argc, char **argv)
 		if (finished)
 			harness_exit(EXIT_OK);
 		harness_check_signal();
+		faults_poll();
 		if (reset_button) { /* here, between instructions: never inside a cycle timer */
 			reset_button = 0;
 			avr_reset(g_avr);

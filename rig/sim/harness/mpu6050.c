@@ -125,7 +125,8 @@ static void clear_int_status(void)
 
 static void dlpf_step(const stim_sample_t *s)
 {
-	double x[6] = { s->a[0], s->a[1], s->a[2], s->w[0], s->w[1], s->w[2] };
+	double shock = g_fault.shock_g * 9.80665; /* a shock is physical: it passes the DLPF */
+	double x[6] = { s->a[0] + shock, s->a[1] + shock, s->a[2] + shock, s->w[0], s->w[1], s->w[2] };
 	double k = m.k[dlpf_cfg()];
 	for (int i = 0; i < 6; i++) {
 		if (!m.dlpf_started) {
@@ -138,7 +139,8 @@ static void dlpf_step(const stim_sample_t *s)
 	m.dlpf_started = 1;
 }
 
-static void latch_sample(avr_cycle_count_t at)
+/* The output registers from the filtered input (frozen while the stuck fault holds). */
+static void update_outputs(void)
 {
 	double sa = 16384 >> ((m.reg[ACCEL_CONFIG] >> 3) & 3);
 	double sg = gyro_lsb[(m.reg[GYRO_CONFIG] >> 3) & 3];
@@ -148,11 +150,17 @@ static void latch_sample(avr_cycle_count_t at)
 		put16(ACCEL_XOUT_H + 2 * i, quantise(m.y2[i] / 9.80665 * sa + off_a));
 		put16(GYRO_XOUT_H + 2 * i, quantise(m.y2[3 + i] * (180 / M_PI) * sg + off_g));
 	}
-	put16(TEMP_OUT_H, quantise((m.in.t - 36.53) * 340));
+	put16(TEMP_OUT_H, quantise((m.in.t + g_fault.temp_step - 36.53) * 340));
 	if (!m.in_transfer)
 		memcpy(m.shadow + ACCEL_XOUT_H, m.reg + ACCEL_XOUT_H, DATA_END + 1 - ACCEL_XOUT_H);
+}
+
+static void latch_sample(avr_cycle_count_t at)
+{
+	if (!g_fault.stuck)
+		update_outputs();
 	m.reg[INT_STATUS] |= DATA_RDY;
-	if (m.reg[INT_ENABLE] & DATA_RDY) {
+	if ((m.reg[INT_ENABLE] & DATA_RDY) && !g_fault.int_stop) {
 		event("int %llu", (unsigned long long)at); /* the chip's clock, not instruction granular */
 		m.int_active = 1;
 		drive_int();
@@ -185,6 +193,7 @@ static avr_cycle_count_t tick_timer(avr_t *avr, avr_cycle_count_t when, void *p)
 {
 	(void)avr; (void)when; (void)p;
 	tick(m.next_tick);
+	uart_log_tx(m.next_tick);
 	if (g_realtime)
 		pace_realtime();
 	else if (wall_tick())
@@ -254,7 +263,7 @@ static void twi_hook(avr_irq_t *irq, uint32_t value, void *param)
 		m.selected = m.in_transfer = 0;
 	}
 	if (cond & TWI_COND_START) {
-		m.selected = (v.u.twi.addr >> 1) == m.cfg.addr;
+		m.selected = (v.u.twi.addr >> 1) == m.cfg.addr && !g_fault.nack;
 		if (m.selected) {
 			m.in_transfer = 1; /* a repeated start keeps the snapshot */
 			m.first_write = !(v.u.twi.addr & 1);
@@ -278,6 +287,12 @@ static void twi_hook(avr_irq_t *irq, uint32_t value, void *param)
 		m.ptr = (m.ptr + 1) & (NREGS - 1);
 		avr_raise_irq(m.irq + TWI_IRQ_INPUT, avr_twi_irq_msg(TWI_COND_READ, v.u.twi.addr, b));
 	}
+}
+
+void mpu_set_who_am_i(uint8_t v)
+{
+	m.cfg.who_am_i = v; /* a DEVICE_RESET keeps it */
+	m.reg[WHO_AM_I] = v;
 }
 
 static const char *irq_names[2] = { [TWI_IRQ_INPUT] = "8>mpu6050.out",

@@ -126,7 +126,8 @@ int stim_next_sample(stim_sample_t *s, uint64_t at)
 			const uint8_t *p = need(10);
 			double v;
 			memcpy(&v, p + 2, 8);
-			event("fault %llu %u %.17g", (unsigned long long)at, p[1], v);
+			if (!faults_apply(p[1], v, at))
+				bad_stream("has an unknown fault id or a value out of its range");
 			take(10);
 			break;
 		}

@@ -16,6 +16,7 @@
 #define TWBR_ADDR 0xB8
 
 static int sla_w_pending;
+static int bus_low;
 static avr_io_t *twi; /* simavr's TWI module: the param of its state timer */
 
 /* 1.6 completes a data byte in 9 us and START or SLA+W at once, whatever TWBR says (a 400 kHz
@@ -39,6 +40,24 @@ static void bus_timing(avr_t *avr, uint8_t twcr)
 	}
 } /* the master just sent SLA+W: the next status is an address one */
 
+/* SDA held low: the master waits for a free bus forever, so no bus operation (START, byte,
+ * STOP) ever completes and TWINT stays clear; firmware sees a timeout. */
+static void stall(avr_t *avr)
+{
+	for (avr_cycle_timer_slot_p t = avr->cycle_timers.timer; t; t = t->next)
+		if (t->param == twi) {
+			avr_cycle_timer_cancel(avr, t->timer, twi);
+			return;
+		}
+}
+
+void twi_fix_bus_low(int on)
+{
+	bus_low = on;
+	if (on)
+		stall(g_avr); /* an operation in flight never ends either */
+}
+
 /* 1.6 leaves TWINT set after the firmware writes 1 to it ("sticky"), so a polled master never
  * waits. Runs after simavr's own TWCR handler: clear the flag as the hardware does; the TWI's
  * state timer sets it again when the bus operation completes. */
@@ -47,7 +66,10 @@ static void twcr_write(avr_t *avr, avr_io_addr_t addr, uint8_t v, void *p)
 	(void)addr; (void)p;
 	if ((v & TWINT_BIT) && (v & TWEN_BIT))
 		avr->data[TWCR_ADDR] &= ~TWINT_BIT;
-	bus_timing(avr, v);
+	if (bus_low)
+		stall(avr);
+	else
+		bus_timing(avr, v);
 }
 
 static void master_out(avr_irq_t *irq, uint32_t value, void *p)

@@ -181,15 +181,39 @@ static void try_write(void)
 	}
 }
 
+static uint64_t tx_total, tx_logged; /* bytes handed to the client, after the link faults */
+
+static void out_push(const uint8_t *p, size_t n)
+{
+	for (size_t i = 0; i < n; i++) {
+		buf_push(&out, p + i, 1);
+		if (buf_size(&out) % CHUNK == 0) /* once per chunk, also while the client lags */
+			try_write();
+	}
+	tx_total += n;
+}
+
 static void out_hook(avr_irq_t *irq, uint32_t value, void *param)
 {
 	(void)irq; (void)param;
-	if (client_fd < 0)
-		return;
 	uint8_t b = value;
-	buf_push(&out, &b, 1);
-	if (buf_size(&out) % CHUNK == 0) /* once per chunk, also while the client lags */
-		try_write();
+	if (client_fd >= 0 && faults_tx(&b))
+		out_push(&b, 1);
+}
+
+void uart_inject_tx(const uint8_t *p, size_t n)
+{
+	if (client_fd >= 0)
+		out_push(p, n);
+}
+
+/* The host can place each frame in simulated time: the byte count at each tick. */
+void uart_log_tx(avr_cycle_count_t at)
+{
+	if (tx_total == tx_logged)
+		return;
+	tx_logged = tx_total;
+	event("tx %llu %llu", (unsigned long long)at, (unsigned long long)tx_total);
 }
 
 #define FEED_CYCLES 4000 /* 250 us: refill the FIFO faster than 1 Mbaud drains it */
