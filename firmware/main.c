@@ -20,7 +20,7 @@
 #include <avr/wdt.h>
 
 static uint32_t main_next_hb;
-static uint8_t main_ev;   /* events of the last wake-up */
+static uint8_t main_tick;   /* clock_tick at the last periodic check */
 
 static void main_periodic(void)
 {
@@ -92,22 +92,23 @@ int main(void)
 		 * later on if no read comes). */
 		if (sensor_reading() || sample_telemetry_stale())
 			sample_telemetry();
-		/* While a read is in flight the bus is taken: handlers may reconfigure the chip. */
-		if (!sensor_reading()) {
-			mav_poll();
-			cal_poll();
-			cmd_poll();
-			param_poll();
-			sensor_report();
-			stack_poll();
-			if (main_ev & CLOCK_EV_TICK)
-				main_periodic();
-			else
-				main_slow();
+		/* Also while a read is in flight: a handler that needs the bus waits for the read
+		 * (sensor.c), and an overloaded loop still serves the link. */
+		mav_poll();
+		cal_poll();
+		cmd_poll();
+		param_poll();
+		sensor_report();
+		stack_poll();
+		/* Once per Timer1 tick (4 ms), whether the loop sleeps or is overloaded. */
+		if (main_tick != clock_tick) {
+			main_tick = clock_tick;
+			main_periodic();
+		} else {
+			main_slow();
 		}
-		if (sensor_pending_work() || sample_injection_due() ||
-		    (!sensor_reading() && uart_rx_ready()))
+		if (sensor_pending_work() || sample_injection_due() || uart_rx_ready())
 			continue;
-		main_ev = clock_wait_events();
+		clock_wait_events();
 	}
 }

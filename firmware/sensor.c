@@ -20,7 +20,11 @@ static bool sensor_have_base, sensor_have_cal, sensor_on;
 static int16_t sensor_base[MPU6050_N_OFFS];   /* offset registers at power-on (factory) */
 static struct mpu_config sensor_cfg;          /* as last written to the chip */
 static struct mpu_sample *sensor_dst;       /* the caller's sample, read into in place */
-static enum { SENSOR_IDLE, SENSOR_READING, SENSOR_DOWN } sensor_st;
+/* READ_DONE: a configuration transfer needed the bus, so the sample read was waited for and
+ * its result kept (sensor_read_r, sensor_read_t) for sensor_poll(). */
+static enum { SENSOR_IDLE, SENSOR_READING, SENSOR_READ_DONE, SENSOR_DOWN } sensor_st;
+static int8_t sensor_read_r;
+static uint16_t sensor_read_t;
 static uint16_t sensor_cur_stamp;
 static bool sensor_cur_ovr;
 static uint8_t sensor_errs;
@@ -156,8 +160,26 @@ static enum sensor_fault sensor_fault_of(enum mpu_err e)
 	}
 }
 
+/* Before a configuration transfer: let a sample read in flight end, keeping its result. */
+static void sensor_bus_take(void)
+{
+	if (sensor_st != SENSOR_READING)
+		return;
+	int8_t r;
+	while ((r = mpu_read_poll()) < 0) {
+		cli();
+		if (twi_state() == TWI_BUSY && !clock_alarm_rang)
+			clock_sleep();
+		sei();
+	}
+	sensor_read_r = r;
+	sensor_read_t = twi_done_stamp();
+	sensor_st = SENSOR_READ_DONE;
+}
+
 static enum mpu_err sensor_offsets_out(void)
 {
+	sensor_bus_take();
 	int16_t off[MPU6050_N_OFFS];
 	memcpy(off, config_ins.cal.acc_offset, sizeof config_ins.cal.acc_offset);
 	memcpy(off + 3, config_ins.cal.gyro_offset, sizeof config_ins.cal.gyro_offset);
@@ -218,6 +240,7 @@ void sensor_configure(void)
 {
 	if (sensor_st == SENSOR_DOWN)
 		return;   /* the next bring-up writes it */
+	sensor_bus_take();
 	config_chip(&sensor_cfg);
 	enum mpu_err e = mpu_configure(&sensor_cfg);
 	sensor_mark_alive();
@@ -242,6 +265,12 @@ void sensor_factory_offsets(void)
 
 void sensor_listen(bool on)
 {
+	/* A read in flight belongs to the old mode: finish it on the bus, drop the sample. */
+	sensor_bus_take();
+	if (sensor_st == SENSOR_READ_DONE) {
+		sensor_st = SENSOR_IDLE;
+		sensor_sample_end();
+	}
 	cli();
 	sensor_on = on;
 	sensor_pending = false;
@@ -270,7 +299,8 @@ bool sensor_reading(void)
 
 bool sensor_pending_work(void)
 {
-	return sensor_pending || (sensor_st == SENSOR_READING && twi_state() != TWI_BUSY);
+	return sensor_pending || sensor_st == SENSOR_READ_DONE ||
+	       (sensor_st == SENSOR_READING && twi_state() != TWI_BUSY);
 }
 
 __attribute__((noinline))
@@ -296,17 +326,23 @@ bool sensor_poll(struct mpu_sample *s, uint16_t *t_drdy, uint16_t *t_read, bool 
 			sensor_st = SENSOR_DOWN;
 		}
 		return false;
-	case SENSOR_READING: {
-		int8_t r = mpu_read_poll();
-		if (r < 0)
-			return false;
+	case SENSOR_READING:
+	case SENSOR_READ_DONE: {
+		int8_t r = sensor_read_r;
+		uint16_t t = sensor_read_t;
+		if (sensor_st == SENSOR_READING) {
+			r = mpu_read_poll();
+			if (r < 0)
+				return false;
+			t = twi_done_stamp();
+		}
 		sensor_st = SENSOR_IDLE;
 		if (r == MPU_OK) {
 			sensor_errs = 0;
 			sensor_mark_alive();
 			mpu_decode((const uint8_t *)sensor_dst, sensor_dst);
 			*t_drdy = sensor_cur_stamp;
-			*t_read = twi_done_stamp();
+			*t_read = t;
 			*overrun = sensor_cur_ovr;
 			return true;
 		}
