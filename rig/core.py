@@ -100,6 +100,7 @@ class Att(C.Structure):
 class Axis(C.Structure):
     _fields_ = [("free_prev", C.c_int32), ("vsum", C.c_int32), ("vsum_prev", C.c_int32),
                 ("psum", C.c_int32), ("move_vsum", C.c_int32), ("move_psum", C.c_int32),
+                ("hold_p", C.c_int32), ("snap_v", C.c_int32), ("snap_p", C.c_int32),
                 ("lp_free", C.c_int16), ("lp_rate", C.c_int16)]
 
 
@@ -108,6 +109,7 @@ class Fix(C.Structure):
                 ("off_w", i16x3), ("xlim", C.c_int32), ("acc", i32x3), ("rate", i16x3),
                 ("rate_free", i16x3), ("att", Att), ("ax", Axis * 3), ("n", C.c_uint32),
                 ("move_start", C.c_uint32), ("quiet_start", C.c_uint32),
+                ("snap_n", C.c_uint32),
                 ("quiet_count", C.c_uint16), ("rate_quiet", C.c_uint16),
                 ("still_acc", C.c_int16),
                 ("still_rate", C.c_int16), ("vel_mul", C.c_uint16), ("pos_mul", C.c_uint16),

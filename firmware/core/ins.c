@@ -21,6 +21,9 @@
 /* Not still, yet no rotation for this long (longer than any rail push): the gravity estimate
  * must be off by more than the stillness threshold; let the accelerometer pull it back. */
 #define RECOVER_N 4000
+/* Samples the stillness detector may take to notice a move (low-pass tau 16 and the
+ * threshold crossing: ~30 at a gentle start) */
+#define STILL_LAG 64
 
 void ins_config_default(ins_config_t *cfg)
 {
@@ -259,8 +262,7 @@ static int16_t sat16(int32_t v)
 
 /* One axis: free acceleration, low-passes, trapezoid sums. Returns bit 0: quiet (rate and
  * acceleration), bit 1: rate quiet. */
-static uint8_t axis_step(ins_fix_t *f, ins_axis_t *a, int32_t acc, int32_t grav, int16_t rate,
-                         uint8_t hold)
+static uint8_t axis_step(ins_fix_t *f, ins_axis_t *a, int32_t acc, int32_t grav, int16_t rate)
 {
     int32_t fr = acc - ((((grav + 512) >> 8)) >> 2);   /* free acceleration, Q30 g -> 2^20 */
     /* low-passes with tau = 16 samples keep the noise under the thresholds */
@@ -269,17 +271,40 @@ static uint8_t axis_step(ins_fix_t *f, ins_axis_t *a, int32_t acc, int32_t grav,
     a->lp_rate += (int16_t)(rate - a->lp_rate) >> 4;
     uint8_t rq = abs16(a->lp_rate) <= f->still_rate;
     uint8_t quiet = (uint8_t)((rq << 1) | (rq && abs16(a->lp_free) <= f->still_acc));
-    if (hold) {
-        fr = 0;   /* held still: nothing to integrate */
-    } else {
-        int32_t v = a->vsum + fr + a->free_prev;
-        int32_t t = v + a->vsum_prev;   /* trapezoid, rounded to psum's resolution */
-        a->psum += f->psum_shift16 ? (t + 32768L) >> 16 : (t + 128) >> 8;
-        a->vsum = v;
-    }
+    int32_t v = a->vsum + fr + a->free_prev;
+    int32_t t = v + a->vsum_prev;   /* trapezoid, rounded to psum's resolution */
+    a->psum += f->psum_shift16 ? (t + 32768L) >> 16 : (t + 128) >> 8;
+    a->vsum = v;
     a->free_prev = fr;
-    a->vsum_prev = a->vsum;
+    a->vsum_prev = v;
     return quiet;
+}
+
+/* While still, the sums keep running (a move is only noticed some samples after it starts,
+ * and those samples must not be lost). What they gather before a snapshot that is old
+ * enough is drift: remove it, back to the held position, velocity zero at the snapshot. */
+static void reanchor(ins_fix_t *f)
+{
+    uint32_t age = f->n - f->snap_n;
+    int32_t m = age > 16000 ? 16000 : (int32_t)age;   /* a few hundred in use */
+    for (uint8_t i = 0; i < 3; i++) {
+        ins_axis_t *a = &f->ax[i];
+        /* the velocity offset snap_v over m samples added 2 m snap_v to the trapezoid sums */
+        int32_t dv = ins_mul16x32((int16_t)(2 * m), a->snap_v);
+        int32_t dp = f->psum_shift16 ? (dv + 32768L) >> 16 : (dv + 128) >> 8;
+        a->psum = a->hold_p + (a->psum - a->snap_p) - dp;
+        a->vsum -= a->snap_v;
+        a->vsum_prev -= a->snap_v;
+    }
+}
+
+static void snapshot(ins_fix_t *f)
+{
+    f->snap_n = f->n;
+    for (uint8_t i = 0; i < 3; i++) {
+        f->ax[i].snap_v = f->ax[i].vsum;
+        f->ax[i].snap_p = f->ax[i].psum;
+    }
 }
 
 void ins_integrate(ins_t *s)
@@ -290,11 +315,10 @@ void ins_integrate(ins_t *s)
     }
     ins_fix_t *f = &s->u.fx;
     uint8_t zupt = s->cfg.drift == INS_DRIFT_ZUPT;
-    uint8_t hold = s->still && zupt;
     f->n++;
-    uint8_t quiet = axis_step(f, &f->ax[0], f->acc[0], f->att.g[0], f->rate_free[0], hold);
-    quiet &= axis_step(f, &f->ax[1], f->acc[1], f->att.g[1], f->rate_free[1], hold);
-    quiet &= axis_step(f, &f->ax[2], f->acc[2], f->att.g[2], f->rate_free[2], hold);
+    uint8_t quiet = axis_step(f, &f->ax[0], f->acc[0], f->att.g[0], f->rate_free[0]);
+    quiet &= axis_step(f, &f->ax[1], f->acc[1], f->att.g[1], f->rate_free[1]);
+    quiet &= axis_step(f, &f->ax[2], f->acc[2], f->att.g[2], f->rate_free[2]);
     /* bit 1 of quiet: the rate alone is quiet */
     if ((quiet & 2) && !s->still) {
         if (f->rate_quiet < RECOVER_N)
@@ -307,8 +331,20 @@ void ins_integrate(ins_t *s)
     if (s->still) {
         if (!quiet) {
             s->still = 0;
-            f->move_start = f->n - 1;
             f->quiet_count = 0;
+            /* the move began up to the detector's delay ago: after the snapshot if that is
+             * old enough (then its drift goes), else somewhere near it (the drift since the
+             * last re-anchoring, a few hundred samples of bias, stays for the ZUPT) */
+            if (zupt && f->n - f->snap_n >= STILL_LAG) {
+                reanchor(f);
+                f->move_start = f->snap_n;
+            } else {
+                f->move_start = f->n - STILL_LAG;
+            }
+        } else if (zupt && f->att.count == 0) {
+            /* on the attitude's block boundary: the heavy samples coincide (p99) */
+            reanchor(f);
+            snapshot(f);
         }
     } else if (quiet) {
         if (f->quiet_count == 0) {
@@ -323,15 +359,18 @@ void ins_integrate(ins_t *s)
             if (zupt) {
                 /* ZUPT: still since quiet_start, so the velocity there is drift; taken as
                  * growing linearly over the move, its trapezoid integral over the N samples
-                 * of the move is sum((2k-1)/N) * v = N * v (once per move: 64-bit is fine) */
+                 * of the move is sum((2k-1)/N) * v = N * v (once per move: 64-bit is fine).
+                 * The samples since quiet_start are drift too: back to that position. */
                 int32_t nmove = (int32_t)(f->quiet_start - f->move_start);
                 uint8_t sh = f->psum_shift16 ? 16 : 8;
                 for (uint8_t i = 0; i < 3; i++) {
                     ins_axis_t *a = &f->ax[i];
                     int64_t drift = (int64_t)a->move_vsum * nmove;
                     a->psum = a->move_psum - (int32_t)((drift + (1L << (sh - 1))) >> sh);
+                    a->hold_p = a->psum;
                     a->vsum = a->vsum_prev = a->free_prev = 0;
                 }
+                snapshot(f);
             }
         }
     } else {
@@ -348,9 +387,10 @@ void ins_zero_position(ins_t *s)
         for (uint8_t i = 0; i < 3; i++) {
             ins_axis_t *a = &f->ax[i];
             a->vsum = a->vsum_prev = a->free_prev = 0;
-            a->psum = a->move_vsum = a->move_psum = 0;
+            a->psum = a->move_vsum = a->move_psum = a->hold_p = 0;
         }
         f->move_start = f->quiet_start = f->n;
+        snapshot(f);
     }
     for (uint8_t i = 0; i < 3; i++) {
         s->vel[i] = 0;

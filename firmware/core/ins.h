@@ -91,6 +91,9 @@ typedef struct {
     int32_t psum;            /* position: trapezoid sums of vsum >> psum_shift, rounded */
     int32_t move_vsum;       /* vsum and psum at the first quiet sample of a quiet run */
     int32_t move_psum;
+    int32_t hold_p;          /* psum held while still */
+    int32_t snap_v;          /* vsum and psum at the last snapshot while still */
+    int32_t snap_p;
     int16_t lp_free;         /* low-passed free acceleration (1 g = 4096) and rate */
     int16_t lp_rate;
 } ins_axis_t;
@@ -112,6 +115,7 @@ typedef struct {
     uint32_t n;              /* samples integrated */
     uint32_t move_start;     /* sample where the current move started */
     uint32_t quiet_start;    /* first sample of the current quiet run */
+    uint32_t snap_n;         /* sample of the snapshot */
     uint16_t quiet_count;
     uint16_t rate_quiet;     /* samples not still but without rotation (recovery) */
     int16_t still_acc;       /* stillness thresholds, units of lp_free and lp_rate */
