@@ -146,9 +146,10 @@ def samples_of(capture: Capture) -> dict:
     return {n: np.array([getattr(r, n) for r in recs]) for n in names}
 
 
-def check_boot(capture: Capture) -> None:
-    """Fail with the reason when the firmware did not come up."""
-    if capture.error:
+def check_boot(capture: Capture, faulted: bool = False) -> None:
+    """Fail with the reason when the firmware did not come up. faulted: a fault run, whose
+    session errors and fault reports become the run's error (rig.sim.faults.judge) instead."""
+    if capture.error and not faulted:
         raise RigError(capture.error)
     boots = capture.of_type("RIG_BOOT_INFO")
     if not boots:
@@ -157,7 +158,7 @@ def check_boot(capture: Capture) -> None:
     if boots[0].dialect_hash != dialect.dialect_hash():
         raise RigError(f"the firmware speaks another dialect (hash {boots[0].dialect_hash:#x}, "
                        f"host {dialect.dialect_hash():#x}): rebuild and flash it")
-    for text in capture.of_type("STATUSTEXT"):
+    for text in [] if faulted else capture.of_type("STATUSTEXT"):
         if text.severity <= _mav().MAV_SEVERITY_ERROR:
             raise RigError(f"the firmware reported: {text.text}")
 
@@ -268,17 +269,31 @@ def run_profile(target, options: RunOptions, progress: bool = False) -> RunResul
     boot = int(BOOT_S * INTERNAL_RATE_HZ)
     plan = Plan(prefixed(profile, BOOT_S),
                 [(boot // 2, param_set(k, v)) for k, v in params.items()])
+    injected = []
     if options.faults:
         from rig.sim import faults
-        plan.faults = faults.parse_all(options.faults, offset_s=BOOT_S)
+        if not target.emulated:
+            raise RigError(f"--fault {options.faults[0]}: faults are injected by the emulator; "
+                           "run with --rig sim")
+        plan.faults = faults.parse_all(options.faults, offset_s=BOOT_S,
+                                       duration_s=profile.duration)
+        injected = [faults.parse(spec) for spec in options.faults]
     total_s = profile.duration + BOOT_S
     with _private_copy(unit) as session_unit, _progress(progress, total_s) as tick:
         capture = target.execute(plan, session_unit, rate_hz=rate, tlog=options.tlog,
                                  progress=tick)
-    check_boot(capture)
+    check_boot(capture, faulted=bool(injected))
     run = align(capture, boot, rate)
     metrics = metrics_of(capture, run, profile, options, target, rate, cal)
-    return RunResult(metrics=metrics, run=run, capture=capture, error=capture.error)
+    metrics["faults"] = []
+    error = capture.error
+    if injected:
+        # A faulted run ends with an error naming each fault (a tolerable link fault only
+        # reports its losses, in `link`); the session's own error, e.g. a restart, follows.
+        metrics["faults"] = faults.summary(capture, injected, BOOT_S)
+        error = "; ".join(e for e in (faults.judge(capture, injected, BOOT_S), capture.error)
+                          if e) or None
+    return RunResult(metrics=metrics, run=run, capture=capture, error=error)
 
 
 @contextmanager

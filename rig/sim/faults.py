@@ -1,0 +1,260 @@
+"""Fault injection on the emulated Uno: fault names and ids (the harness's `F` records, see
+rig/sim/harness/faults.c) and the `--fault SPEC` grammar of docs/faults.md.
+
+    SPEC  := NAME ["@" START ["-" END]] [":" VALUE]
+
+START and END are seconds of the profile; a lasting fault with END is cleared then (a record
+with value 0). Board faults before boot (`eeprom-corrupt`, `clone-whoami`) take no time.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+from rig import RigError
+
+SAMPLE_HZ = 1000  # stimulus samples per second (the chip's internal clock)
+
+LASTING, ONESHOT, PREBOOT = "lasting", "one-shot", "before boot"
+
+
+@dataclass(frozen=True)
+class Kind:
+    id: int
+    name: str
+    group: str  # sensor, link or board
+    timing: str  # LASTING (cleared by value 0), ONESHOT or PREBOOT
+    default: float | None  # value when the spec gives none; None: the spec must give one
+    low: float
+    high: float
+    unit: str  # what VALUE means, for messages and docs
+    integer: bool = False
+
+
+KINDS = {k.name: k for k in (
+    Kind(1, "nack", "sensor", LASTING, 1, 1, 1, "none (the chip NACKs its address)"),
+    Kind(2, "stuck", "sensor", LASTING, 1, 1, 1, "none (output registers frozen)"),
+    Kind(3, "bus-low", "sensor", LASTING, 1, 1, 1, "none (SDA held low)"),
+    Kind(4, "int-stop", "sensor", LASTING, 1, 1, 1, "none (data-ready stops driving INT)"),
+    Kind(5, "clone-whoami", "sensor", PREBOOT, None, 0, 255, "WHO_AM_I byte, e.g. 0x98",
+         integer=True),
+    Kind(6, "saturate", "sensor", LASTING, 32, 1e-3, 1000, "g added to each accel axis"),
+    Kind(7, "temp-step", "sensor", LASTING, None, -200, 200, "degrees C added to the die"),
+    Kind(8, "bit-errors", "link", LASTING, None, 1e-9, 1, "bit error rate (per bit)"),
+    Kind(9, "drop-bytes", "link", LASTING, None, 1e-9, 1, "probability a byte is dropped"),
+    Kind(10, "garbage", "link", ONESHOT, 200, 1, 100_000, "random bytes sent to the host",
+         integer=True),
+    Kind(11, "flood", "link", ONESHOT, 2000, 1, 100_000, "random bytes sent to the firmware",
+         integer=True),
+    Kind(12, "wdt-reset", "board", ONESHOT, 1, 1, 1, "none (a watchdog reset)"),
+    Kind(13, "ext-reset", "board", ONESHOT, 1, 1, 1, "none (the reset pin)"),
+    Kind(14, "brownout", "board", ONESHOT, 1, 1, 1, "none (a brown-out reset)"),
+    Kind(15, "eeprom-corrupt", "board", PREBOOT, 4, 1, 1024, "bytes with one bit flipped",
+         integer=True),
+)}
+BY_ID = {k.id: k for k in KINDS.values()}
+
+_SPEC = re.compile(r"^(?P<name>[a-z-]+)(?:@(?P<start>[^:-]+)(?:-(?P<end>[^:]+))?)?"
+                   r"(?::(?P<value>.+))?$")
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One parsed --fault SPEC."""
+
+    spec: str
+    kind: Kind
+    start_s: float | None  # None: before boot
+    end_s: float | None
+    value: float
+
+    @property
+    def name(self) -> str:
+        return self.kind.name
+
+    def records(self, offset_s: float = 0.0) -> list[tuple[int, int, float]]:
+        """(sample index, fault id, value) records; the profile starts offset_s into the run."""
+        if self.start_s is None:
+            return [(0, self.kind.id, self.value)]
+        out = [(_index(self.start_s + offset_s), self.kind.id, self.value)]
+        if self.end_s is not None:
+            out.append((_index(self.end_s + offset_s), self.kind.id, 0.0))
+        return out
+
+
+def _index(t_s: float) -> int:
+    return int(round(t_s * SAMPLE_HZ))
+
+
+def _fail(spec: str, why: str) -> RigError:
+    return RigError(f"--fault {spec!r}: {why} (see docs/faults.md)")
+
+
+def _seconds(spec: str, text: str, what: str) -> float:
+    try:
+        t = float(text)
+    except ValueError:
+        raise _fail(spec, f"{what} {text!r} is not a number of seconds") from None
+    if not math.isfinite(t) or t < 0:
+        raise _fail(spec, f"{what} {text!r} must be a finite time of 0 s or more")
+    return t
+
+
+def _value(spec: str, kind: Kind, text: str) -> float:
+    try:
+        v = float(int(text, 0)) if kind.integer else float(text)
+    except ValueError:
+        want = "an integer" if kind.integer else "a number"
+        raise _fail(spec, f"value {text!r} is not {want} ({kind.unit})") from None
+    if not (kind.low <= v <= kind.high):
+        raise _fail(spec, f"value {text} is outside {kind.low:g}..{kind.high:g} ({kind.unit})")
+    return v
+
+
+def parse(spec: str) -> Fault:
+    """One SPEC as a Fault; RigError (one sentence naming the spec) if it is malformed."""
+    m = _SPEC.match(spec.strip())
+    if not m:
+        raise _fail(spec, "is not NAME[@START[-END]][:VALUE], e.g. nack@2.0-2.5")
+    kind = KINDS.get(m["name"])
+    if kind is None:
+        raise _fail(spec, f"unknown fault {m['name']!r}; known: {', '.join(KINDS)}")
+    start = end = None
+    if kind.timing == PREBOOT:
+        if m["start"] is not None:
+            raise _fail(spec, f"{kind.name} happens before boot and takes no @time")
+    else:
+        if m["start"] is None:
+            raise _fail(spec, f"{kind.name} needs a start time, e.g. {kind.name}@2.0")
+        start = _seconds(spec, m["start"], "start")
+        if m["end"] is not None:
+            if kind.timing != LASTING:
+                raise _fail(spec, f"{kind.name} is a one-shot fault and takes no end time")
+            end = _seconds(spec, m["end"], "end")
+            if end <= start:
+                raise _fail(spec, f"end {m['end']} s is not after start {m['start']} s")
+    if m["value"] is None:
+        if kind.default is None:
+            raise _fail(spec, f"{kind.name} needs a value: {kind.unit}")
+        value = float(kind.default)
+    else:
+        if kind.low == kind.high:
+            raise _fail(spec, f"{kind.name} takes no value")
+        value = _value(spec, kind, m["value"])
+    return Fault(spec, kind, start, end, value)
+
+
+def parse_all(specs, offset_s: float = 0.0, duration_s: float | None = None
+              ) -> list[tuple[int, int, float]]:
+    """Every SPEC's records, sorted by sample; a fault starting after the profile's end
+    (duration_s) is an error."""
+    records = []
+    for spec in specs:
+        f = parse(spec)
+        if duration_s is not None and f.start_s is not None and f.start_s >= duration_s:
+            raise _fail(spec, f"starts at {f.start_s:g} s, after the profile's end "
+                        f"({duration_s:g} s)")
+        records += f.records(offset_s)
+    return sorted(records)
+
+
+# ---- what the host makes of a faulted run ------------------------------------------------
+
+LINK_TOLERANCE = 0.05
+"""Fraction of the firmware's frames a run may lose to link faults and still complete."""
+
+_FLAG_SENSOR_FAULT, _FLAG_SATURATED, _FLAG_STALE = 16, 32, 64
+_RESET_CAUSES = {1: "power-on", 2: "external", 4: "brown-out", 8: "watchdog"}
+
+
+def reset_cause(mcusr: int) -> str:
+    """MCUSR bits at boot as a word: the highest-priority reset source set."""
+    for bit in (8, 4, 2, 1):
+        if mcusr & bit:
+            return _RESET_CAUSES[bit]
+    return "unknown"
+
+
+def _after(capture, start_index: int) -> list:
+    """Messages from the fault on: after the last RIG_SAMPLE computed before it (a faulty
+    sensor may send no sample at all, only its report)."""
+    stim = iter(capture.sample_stim)
+    cut = 0
+    for i, m in enumerate(capture.messages):
+        if m.get_type() == "RIG_SAMPLE" and 0 <= next(stim) < start_index:
+            cut = i + 1
+    return capture.messages[cut:]
+
+
+def _sensor_report(fault: Fault, after: list) -> str | None:
+    """What the firmware said about a sensor fault after it began, or None."""
+    texts = [m.text for m in after if m.get_type() == "STATUSTEXT" and "MPU6050" in m.text]
+    flags = 0
+    for m in after:
+        if m.get_type() == "RIG_SAMPLE":
+            flags |= m.flags
+    if fault.name == "saturate":
+        return "saturated samples (RIG_SAMPLE flag)" if flags & _FLAG_SATURATED else None
+    if texts:
+        return repr(texts[0])
+    if flags & _FLAG_SENSOR_FAULT:
+        return "a sensor fault (RIG_SAMPLE flag)"
+    return None
+
+
+def judge(capture, faults: list[Fault], offset_s: float) -> str | None:
+    """The error that ends a faulted run, naming the fault and what the firmware did, or None
+    when only tolerable link faults were injected. `offset_s`: the profile's start in the run."""
+    m_boots = capture.of_type("RIG_BOOT_INFO")
+    reasons = []
+    for f in faults:
+        start = 0 if f.start_s is None else _index(f.start_s + offset_s)
+        if f.kind.group == "sensor" and f.name != "clone-whoami":
+            said = _sensor_report(f, _after(capture, start))
+            reasons.append(f"fault {f.spec}: " + (f"the firmware reported {said}" if said else
+                           "the firmware did not report it"))
+        elif f.name == "clone-whoami":
+            seen = [b.who_am_i for b in m_boots]
+            texts = [m.text for m in capture.of_type("STATUSTEXT") if "WHO_AM_I" in m.text]
+            reasons.append(f"fault {f.spec}: " + (
+                f"the firmware reported {texts[0]!r}" if texts else
+                f"the firmware did not report it (boot info WHO_AM_I {seen})"))
+        elif f.name == "eeprom-corrupt":
+            state = m_boots[0].eeprom_state if m_boots else None
+            reasons.append(f"fault {f.spec}: " + (
+                "the firmware found its EEPROM record corrupt and booted with defaults"
+                if state == 2 else f"the firmware did not notice it (eeprom_state {state})"))
+        elif f.kind.group == "board":
+            firsts = {m_boots[0].boot_count} if m_boots else set()
+            again = [b for b in m_boots if b.boot_count not in firsts]
+            reasons.append(f"fault {f.spec}: " + (
+                f"the firmware restarted (boot {again[0].boot_count}, reset cause "
+                f"{reset_cause(again[0].reset_cause)}); samples after it are not part of the "
+                "run" if again else "the firmware did not restart"))
+    link_faults = [f for f in faults if f.kind.group == "link"]
+    if link_faults:
+        stats = capture.link
+        sent = stats["frames"] + stats["lost"]
+        share = stats["lost"] / sent if sent else 1.0
+        if share > LINK_TOLERANCE or not sent:
+            names = ", ".join(f.spec for f in link_faults)
+            reasons.append(f"fault {names}: {stats['lost']} of {sent} frames lost "
+                           f"({share:.1%}), beyond the {LINK_TOLERANCE:.0%} a run tolerates")
+    return "; ".join(reasons) or None
+
+
+def summary(capture, faults: list[Fault], offset_s: float) -> list[dict]:
+    """The metrics JSON's `faults` block: each fault as injected, with when the harness applied
+    it (simulated seconds of the profile)."""
+    applied: dict = {}
+    if capture.events is not None:
+        for cycle, fid, _ in capture.events.faults:
+            applied.setdefault(fid, []).append(cycle / 16e6 - offset_s)
+    out = []
+    for f in faults:
+        out.append({"spec": f.spec, "name": f.name, "group": f.kind.group,
+                    "start_s": f.start_s, "end_s": f.end_s, "value": f.value,
+                    "applied_s": applied.get(f.kind.id)})
+    return out
