@@ -113,8 +113,11 @@ class SimTarget:
             producer = threading.Thread(target=self._produce, name="rig-plan", daemon=True,
                                         args=(plan, sensor, harness, link, truth_parts))
             producer.start()
+            restart = None  # index in messages of the first frame after a firmware restart
             try:
                 for msg in link.messages(timeout=idle_timeout):
+                    if restart is None and self._restarted(messages, msg, link.stats):
+                        restart = len(messages) - msg.get_seq()
                     messages.append(msg)
                     if progress is not None and msg.get_type() == "RIG_SAMPLE":
                         progress(msg.sample / rate_hz)
@@ -132,6 +135,20 @@ class SimTarget:
                 events, error = harness.events, str(e)
         truth = concat_truth(truth_parts)
         sample_stim = self._align(messages, events)
+        if restart is not None:
+            # The sample numbers start again at the restart: the samples after it are no part
+            # of this run (their stimulus index is unknown), never merged with those before.
+            after = sum(m.get_type() == "RIG_SAMPLE" for m in messages[restart:])
+            if after:
+                sample_stim[-after:] = -1
+            before = sample_stim[sample_stim >= 0]
+            boot = next(m for m in messages[restart:] if m.get_type() == "RIG_BOOT_INFO")
+            from rig.sim.faults import reset_cause
+            error = (f"the firmware restarted during the run (reset cause "
+                     f"{reset_cause(boot.reset_cause)}, boot {boot.boot_count}, sequence numbers "
+                     f"from 0) after stimulus sample {before.max() if before.size else 0}: the "
+                     f"{after} samples after it are kept apart from the run"
+                     + (f"; {error}" if error else ""))
         return Capture(messages=messages, truth=truth, sample_stim=sample_stim,
                        link=link.stats.as_dict(), events=events,
                        sim_s=len(truth) / INTERNAL_RATE_HZ,
@@ -153,6 +170,26 @@ class SimTarget:
             harness.send_samples(inputs.stimulus())
             truth_parts.append(truth)
         harness.end()
+
+    @staticmethod
+    def _restarted(messages: list, msg, stats) -> bool:
+        """Is msg the boot info of a firmware restart (not a requested repeat: its boot count
+        differs)? Then the frames since the restart (sequence 0 up to msg's) follow the last
+        frame before it; the parser counted that jump as lost frames, which never existed."""
+        if msg.get_type() != "RIG_BOOT_INFO":
+            return False
+        first = next((m for m in messages if m.get_type() == "RIG_BOOT_INFO"), None)
+        if first is None or first.boot_count == msg.boot_count:
+            return False
+        k = len(messages) - msg.get_seq()  # the restart's first frame, seq 0
+        if 0 < k <= len(messages):
+            sender = (msg.get_srcSystem(), msg.get_srcComponent())
+            gap = (0 - messages[k - 1].get_seq() - 1) & 0xFF
+            if gap:
+                stats.lost -= gap
+                stats.gaps -= 1
+                stats.lost_by_sender[sender] -= gap
+        return True
 
     @staticmethod
     def _align(messages: list, events) -> np.ndarray:
