@@ -25,6 +25,7 @@ void boot_early(void)
 	boot_reset_cause = cause ? cause : r2;
 }
 
+__attribute__((noinline))
 void boot_send_info(void)
 {
 	mavlink_rig_boot_info_t p = {

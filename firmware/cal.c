@@ -86,6 +86,7 @@ static void cal_send_status(uint8_t iteration)
 	MAV_SEND(RIG_CAL_STATUS, &p);
 }
 
+__attribute__((noinline))
 void cal_poll(void)
 {
 	if (!cal_on || !cal_ev_new)

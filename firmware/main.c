@@ -47,8 +47,9 @@ static void main_slow(void)
 	}
 }
 
-/* The loop calls the handlers out of line (noinline in their files): inlined, their locals
- * would live in main's frame, under every other call, in 2 KB of SRAM. */
+/* The loop calls the handlers, and main the boot-time functions, out of line (noinline in
+ * their files): inlined, their locals would live in main's frame, under every other call,
+ * in 2 KB of SRAM. */
 int main(void)
 {
 	BOARD_DBG_DDR |= _BV(BOARD_DBG_BIT);

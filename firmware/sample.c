@@ -305,6 +305,7 @@ bool sample_injection_due(void)
 	return sample_inj_due;
 }
 
+__attribute__((noinline))
 bool sample_injected(struct mpu_sample *s, uint16_t *t, uint32_t *index, uint8_t *flags)
 {
 	if (!sample_inj_due)
@@ -332,6 +333,7 @@ void sample_request_timing(void)
 	sample_stat_full = true;
 }
 
+__attribute__((noinline))
 bool sample_poll_timing(void)
 {
 	if (!sample_stat_full)

@@ -225,6 +225,7 @@ static bool sensor_bringup(void)
 	return true;
 }
 
+__attribute__((noinline))
 void sensor_init(bool have_cal)
 {
 	/* PD2 plain input: with the pull-up on, simavr 1.6 re-raises the pin on any PORTD write. */

@@ -21,6 +21,7 @@
 static enum { STORE_IDLE, STORE_SAVING, STORE_ERASING } store_job;
 static uint16_t store_pos, store_crc;
 
+__attribute__((noinline))
 uint16_t store_count_boot(void)
 {
 	uint16_t n = eeprom_read_word(STORE_BOOTS_ADDR);
@@ -52,6 +53,7 @@ static uint8_t store_rd(uint16_t off)
 	return eeprom_read_byte((const uint8_t *)(STORE_REC_ADDR + off));
 }
 
+__attribute__((noinline))
 enum store_state store_load(void)
 {
 	uint16_t crc = 0xFFFF, total = STORE_HDR_LEN + STORE_BODY_LEN;
