@@ -261,6 +261,15 @@ def run_profile(target, options: RunOptions, progress: bool = False) -> RunResul
         else motion.load(options.profile)
     params = firmware_params(options)
     rate = int(params.get("RATE_HZ", 1000))
+    injected, fault_records = [], []
+    if options.faults:  # before any session: a bad spec fails at once
+        from rig.sim import faults
+        if not target.emulated:
+            raise RigError(f"--fault {options.faults[0]}: faults are injected by the emulator; "
+                           "run with --rig sim")
+        fault_records = faults.parse_all(options.faults, offset_s=BOOT_S,
+                                         duration_s=profile.duration)
+        injected = [faults.parse(spec) for spec in options.faults]
     cal = None
     if options.calibrate and target.emulated:
         unit, cal = calibrated_unit(target, options.imu, options.seed)
@@ -268,16 +277,7 @@ def run_profile(target, options: RunOptions, progress: bool = False) -> RunResul
         unit = Unit(preset=options.imu, seed=options.seed)
     boot = int(BOOT_S * INTERNAL_RATE_HZ)
     plan = Plan(prefixed(profile, BOOT_S),
-                [(boot // 2, param_set(k, v)) for k, v in params.items()])
-    injected = []
-    if options.faults:
-        from rig.sim import faults
-        if not target.emulated:
-            raise RigError(f"--fault {options.faults[0]}: faults are injected by the emulator; "
-                           "run with --rig sim")
-        plan.faults = faults.parse_all(options.faults, offset_s=BOOT_S,
-                                       duration_s=profile.duration)
-        injected = [faults.parse(spec) for spec in options.faults]
+                [(boot // 2, param_set(k, v)) for k, v in params.items()], fault_records)
     total_s = profile.duration + BOOT_S
     with _private_copy(unit) as session_unit, _progress(progress, total_s) as tick:
         capture = target.execute(plan, session_unit, rate_hz=rate, tlog=options.tlog,

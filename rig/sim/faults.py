@@ -38,7 +38,7 @@ KINDS = {k.name: k for k in (
     Kind(2, "stuck", "sensor", LASTING, 1, 1, 1, "none (output registers frozen)"),
     Kind(3, "bus-low", "sensor", LASTING, 1, 1, 1, "none (SDA held low)"),
     Kind(4, "int-stop", "sensor", LASTING, 1, 1, 1, "none (data-ready stops driving INT)"),
-    Kind(5, "clone-whoami", "sensor", PREBOOT, None, 0, 255, "WHO_AM_I byte, e.g. 0x98",
+    Kind(5, "clone-whoami", "sensor", PREBOOT, None, 0, 255, "WHO_AM_I byte, like 0x98",
          integer=True),
     Kind(6, "saturate", "sensor", LASTING, 32, 1e-3, 1000, "g added to each accel axis"),
     Kind(7, "temp-step", "sensor", LASTING, None, -200, 200, "degrees C added to the die"),
@@ -117,7 +117,7 @@ def parse(spec: str) -> Fault:
     """One SPEC as a Fault; RigError (one sentence naming the spec) if it is malformed."""
     m = _SPEC.match(spec.strip())
     if not m:
-        raise _fail(spec, "is not NAME[@START[-END]][:VALUE], e.g. nack@2.0-2.5")
+        raise _fail(spec, "is not NAME[@START[-END]][:VALUE], like nack@2.0-2.5")
     kind = KINDS.get(m["name"])
     if kind is None:
         raise _fail(spec, f"unknown fault {m['name']!r}; known: {', '.join(KINDS)}")
@@ -127,7 +127,7 @@ def parse(spec: str) -> Fault:
             raise _fail(spec, f"{kind.name} happens before boot and takes no @time")
     else:
         if m["start"] is None:
-            raise _fail(spec, f"{kind.name} needs a start time, e.g. {kind.name}@2.0")
+            raise _fail(spec, f"{kind.name} needs a start time, like {kind.name}@2.0")
         start = _seconds(spec, m["start"], "start")
         if m["end"] is not None:
             if kind.timing != LASTING:
