@@ -392,9 +392,11 @@ def test_every_data_ready_is_processed_or_counted():
              host.command(REQUEST_MESSAGE, mod.MAVLINK_MSG_ID_RIG_TIMING), 30])
     assert params_of(r)["PIPELINE"] == 1
     timing = r.after_ack(REQUEST_MESSAGE, "RIG_TIMING")[0]
-    # the data-ready events before the request reached the firmware, at the start of ms 2800
+    # the data-ready events from the first the firmware took (its debug pin's first rise:
+    # before, it was still booting and not listening) to the request, at the start of ms 2800
     ints = r.events.int_cycles
-    asked = np.count_nonzero(ints < 2800 * CYCLES_PER_SAMPLE)
+    start = r.events.pin_cycles[r.events.pin_levels == 1][0]
+    asked = np.count_nonzero((ints >= start - 200) & (ints < 2800 * CYCLES_PER_SAMPLE))
     lost = asked - timing.samples
     flagged = sum(1 for m in r.of("RIG_SAMPLE")
                   if m.flags & mod.RIG_SAMPLE_OVERRUN and m.sample < timing.samples)
