@@ -7,8 +7,8 @@
 #include <string.h>
 
 /* TX ring: a 1 kHz RIG_SAMPLE stream plus the 50 Hz messages averages ~72 bytes/ms against
- * ~100 bytes/ms of line, in bursts of up to ~110 bytes; 192 bytes (not 256: SRAM) hold that. */
-#define UART_TX_SIZE 192
+ * ~100 bytes/ms of line, in bursts of up to ~110 bytes; 160 bytes (not 256: SRAM) hold that. */
+#define UART_TX_SIZE 160
 uint8_t uart_tx_buf[UART_TX_SIZE] __attribute__((used));
 volatile uint8_t uart_tx_head __attribute__((used)), uart_tx_tail __attribute__((used));
 
