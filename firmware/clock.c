@@ -124,15 +124,13 @@ uint32_t clock_take_idle(void)
 	return n;
 }
 
-uint8_t clock_wait_events(void)
+void clock_wait_events(void)
 {
 	cli();
 	while (!clock_events) {
 		clock_sleep();
 		cli();
 	}
-	uint8_t ev = clock_events;
 	clock_events = 0;
 	sei();
-	return ev;
 }

@@ -42,8 +42,8 @@ void clock_sleep(void);
 #define CLOCK_EV_TICK  0x08
 #define CLOCK_EV_ALARM 0x10
 extern volatile uint8_t clock_events;
-/* Sleep until an event; returns (and clears) the events, interrupts enabled. */
-uint8_t clock_wait_events(void);
+/* Sleep until an event (and clear them); returns with interrupts enabled. */
+void clock_wait_events(void);
 /* Idle cycles since the last call. */
 uint32_t clock_take_idle(void);
 

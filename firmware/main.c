@@ -13,7 +13,6 @@
 #include "sensor.h"
 #include "stack.h"
 #include "store.h"
-#include "twi.h"
 #include "uart.h"
 
 #include <avr/interrupt.h>
@@ -70,11 +69,10 @@ int main(void)
 	struct mpu_sample s;   /* the bus reads into it: one object for the whole loop */
 	for (;;) {
 		uint16_t t_drdy, t_read;
-		bool overrun;
-		wdt_reset();
 		uint32_t index;
 		uint8_t flags;
-		bool got = false;
+		bool overrun, got = false;
+		wdt_reset();
 		if (sensor_poll(&s, &t_drdy, &t_read, &overrun)) {
 			index = sample_count();
 			flags = overrun ? RIG_SAMPLE_OVERRUN : 0;
