@@ -360,6 +360,6 @@ bool sample_poll_timing(void)
 	sample_stat_full = false;
 	p.duty_permille = idle < elapsed ? (uint16_t)((elapsed - idle) / (elapsed / 1000)) : 0;
 	p.stack_free = stack_free_last();
-	MAV_TRY_SEND(RIG_TIMING, &p);
+	MAV_SEND(RIG_TIMING, &p);   /* once a second: waits for room rather than lose it to the stream */
 	return true;
 }
