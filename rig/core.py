@@ -94,7 +94,7 @@ class Att(C.Structure):
                 ("prev_m", i32x3), ("prev_w", i32x3), ("n2", C.c_int32), ("k0", C.c_int16),
                 ("k1", C.c_int16), ("k1_shift", C.c_uint8), ("pshift", C.c_uint8),
                 ("count", C.c_uint8), ("blk_still", C.c_uint8), ("prev_ok", C.c_uint8),
-                ("phase", C.c_uint8)]
+                ("phase", C.c_uint8), ("aligned", C.c_uint8)]
 
 
 class Axis(C.Structure):
@@ -106,7 +106,8 @@ class Axis(C.Structure):
 
 class Fix(C.Structure):
     _fields_ = [("mat_a", C.c_int16 * 9), ("mat_w", C.c_int16 * 9), ("off_a", i32x3),
-                ("off_w", i16x3), ("xlim", C.c_int32), ("acc", i32x3), ("rate", i16x3),
+                ("off_w", i16x3), ("cross_a", i32x3), ("cross_w", i32x3), ("acc", i32x3),
+                ("rate", i16x3),
                 ("rate_free", i16x3), ("att", Att), ("ax", Axis * 3), ("n", C.c_uint32),
                 ("move_start", C.c_uint32), ("quiet_start", C.c_uint32),
                 ("snap_n", C.c_uint32),
@@ -115,6 +116,7 @@ class Fix(C.Structure):
                 ("still_rate", C.c_int16), ("vel_mul", C.c_uint16), ("pos_mul", C.c_uint16),
                 ("vel_shift", C.c_uint8), ("pos_shift", C.c_uint8),
                 ("psum_shift16", C.c_uint8), ("acc_f_shift", C.c_uint8),
+                ("acc_q", C.c_uint8), ("x_shift", C.c_uint8), ("row", C.c_uint8),
                 ("lead_q8", C.c_uint16), ("started", C.c_uint8)]
 
 

@@ -45,7 +45,9 @@ void ins_config_default(ins_config_t *cfg)
      * gravity estimate during it (gravity leaks into the push). The MPU6050's bias is far
      * steadier; the zero-rate update while still tracks it. */
     cfg->att_q_bias = 1e-7f;
-    cfg->att_r = 0.03f;
+    /* 10x the thesis's R: the accelerometer's pull then averages over ~0.5 s, which halves
+     * the tilt noise at rest (host simulation: steady error 0.036 -> 0.022 deg mean) */
+    cfg->att_r = 0.3f;
     cfg->still_acc_mg = 10.0f;
     cfg->still_gyro_dps = 2.0f;
     cfg->still_n = 250;
@@ -61,6 +63,7 @@ void ins_config_seed(ins_config_t *cfg)
     cfg->filter = INS_FILTER_KALMAN;
     cfg->drift = INS_DRIFT_SLOWPASS;
     cfg->att_q_bias = 0.003f;
+    cfg->att_r = 0.03f;
 }
 
 static uint8_t log2_u16(uint16_t v)
@@ -102,10 +105,14 @@ static void fix_init(ins_t *s)
     float one = (float)(1UL << INS_ACC_ONE_SHIFT);
     float rate = (float)cfg->rate_hz;
 
-    /* accel: acc = M (counts + r) * one/lsb; the input is counts * scale. Q8 coefficients
-     * (a byte shift); the input is clamped so that sums stay under 2^31: at 2 and 4 g never
-     * reached, at 8 and 16 g it limits the estimate to +-7.5 g */
-    float ka = one / (lsb_g * (float)s->nf.scale);
+    /* accel: acc = M (counts + r) * one/lsb. The filter's output (counts * scale) is cut
+     * to int16 by x_shift; the coefficients are int16 with the most fraction bits (acc_q,
+     * 8 at 2 g) that keep them in range */
+    uint8_t xs = 0;
+    while ((1U << xs) < s->nf.scale)
+        xs++;
+    f->x_shift = xs;
+    float ka = one / (lsb_g * (float)s->nf.scale / (float)(1U << xs));
     float rowmax = 0;
     for (uint8_t i = 0; i < 3; i++) {
         float row = 0;
@@ -115,15 +122,16 @@ static void fix_init(ins_t *s)
         }
         rowmax = row > rowmax ? row : rowmax;
     }
-    float xlim = 2.0e9f / (rowmax * ka * 256.0f);
-    float xmax = 32767.0f * (float)s->nf.scale;
-    f->xlim = (int32_t)(xlim < xmax ? xlim : xmax);
+    uint8_t q = 8;
+    while (q > 0 && rowmax * ka * (float)(1U << q) > 32767.0f)
+        q--;
+    f->acc_q = q;
     float ra = residual_scale_acc(cfg);
     for (uint8_t i = 0; i < 3; i++) {
         float off = 0;
         for (uint8_t j = 0; j < 3; j++) {
             float m = cfg->cal.acc_matrix[i * 3 + j];
-            f->mat_a[i * 3 + j] = round16(m * ka * 256.0f);
+            f->mat_a[i * 3 + j] = round16(m * ka * (float)(1U << q));
             off += m * cfg->cal.acc_residual[j] * ra;
         }
         f->off_a[i] = round32(off * one / lsb_g);
@@ -197,39 +205,72 @@ static int32_t mul_q16(int32_t a, uint16_t m)
     return (int32_t)hi * m + (int32_t)(((uint32_t)lo * m) >> 16);
 }
 
-static int32_t clamp32(int32_t v, int32_t lim)
-{
-    return v > lim ? lim : v < -lim ? -lim : v;
-}
-
 void ins_filter(ins_t *s, const ins_raw_t *raw)
 {
     if (s->cfg.pipeline == INS_PIPELINE_SEED) {
         ins_seed_filter(s, raw);
         return;
     }
-    ins_noise_step(&s->nf, raw->acc, s->acc_x);
+    if (s->nf.kind == INS_FILTER_SMA && s->nf.started)
+        ins_noise_sma(&s->nf, raw->acc, s->acc_x);
+    else
+        ins_noise_step(&s->nf, raw->acc, s->acc_x);
     ins_fix_t *f = &s->u.fx;
-    int32_t x0 = clamp32(s->acc_x[0], f->xlim);
-    int32_t x1 = clamp32(s->acc_x[1], f->xlim);
-    int32_t x2 = clamp32(s->acc_x[2], f->xlim);
-    const int16_t *m = f->mat_a;
-    /* 16x32 products, Q8: a byte shift */
-    f->acc[0] = ((ins_mul16x32(m[0], x0) + ins_mul16x32(m[1], x1) + ins_mul16x32(m[2], x2) + 128) >> 8) +
-                f->off_a[0];
-    f->acc[1] = ((ins_mul16x32(m[3], x0) + ins_mul16x32(m[4], x1) + ins_mul16x32(m[5], x2) + 128) >> 8) +
-                f->off_a[1];
-    f->acc[2] = ((ins_mul16x32(m[6], x0) + ins_mul16x32(m[7], x1) + ins_mul16x32(m[8], x2) + 128) >> 8) +
-                f->off_a[2];
-    /* 16x16 products, Q15: (sum << 1) >> 16 */
-    const int16_t *w = f->mat_w;
+    int16_t x0, x1, x2;
+    if (f->x_shift == 2) {   /* SMA of 3 or 4, Kalman, noise filter, none: constant shift */
+        x0 = (int16_t)((s->acc_x[0] + 2) >> 2);
+        x1 = (int16_t)((s->acc_x[1] + 2) >> 2);
+        x2 = (int16_t)((s->acc_x[2] + 2) >> 2);
+    } else {
+        uint8_t xs = f->x_shift;
+        int16_t rx = (int16_t)((1 << xs) >> 1);
+        x0 = (int16_t)((s->acc_x[0] + rx) >> xs);
+        x1 = (int16_t)((s->acc_x[1] + rx) >> xs);
+        x2 = (int16_t)((s->acc_x[2] + rx) >> xs);
+    }
     const int16_t *g = raw->gyro;
-    f->rate[0] = (int16_t)((((ins_mul16(w[0], g[0]) + ins_mul16(w[1], g[1]) + ins_mul16(w[2], g[2]))
-                             << 1) + 32768L) >> 16) + f->off_w[0];
-    f->rate[1] = (int16_t)((((ins_mul16(w[3], g[0]) + ins_mul16(w[4], g[1]) + ins_mul16(w[5], g[2]))
-                             << 1) + 32768L) >> 16) + f->off_w[1];
-    f->rate[2] = (int16_t)((((ins_mul16(w[6], g[0]) + ins_mul16(w[7], g[1]) + ins_mul16(w[8], g[2]))
-                             << 1) + 32768L) >> 16) + f->off_w[2];
+    const int16_t *ma = f->mat_a, *mw = f->mat_w;
+    /* cross-axis terms: one row per sample, in turn (they are percent-sized, and a value
+     * two samples old is then off by far less than the noise); the diagonal every sample.
+     * Written out with constant indices: -Os keeps loops and indexing costs as much as the
+     * arithmetic. */
+    switch (f->row) {
+    case 0:
+        f->cross_a[0] = ins_mul16(ma[1], x1) + ins_mul16(ma[2], x2);
+        f->cross_w[0] = ins_mul16(mw[1], g[1]) + ins_mul16(mw[2], g[2]);
+        f->row = 1;
+        break;
+    case 1:
+        f->cross_a[1] = ins_mul16(ma[3], x0) + ins_mul16(ma[5], x2);
+        f->cross_w[1] = ins_mul16(mw[3], g[0]) + ins_mul16(mw[5], g[2]);
+        f->row = 2;
+        break;
+    default:
+        f->cross_a[2] = ins_mul16(ma[6], x0) + ins_mul16(ma[7], x1);
+        f->cross_w[2] = ins_mul16(mw[6], g[0]) + ins_mul16(mw[7], g[1]);
+        f->row = 0;
+        break;
+    }
+    int32_t a0 = ins_mul16(ma[0], x0) + f->cross_a[0];
+    int32_t a1 = ins_mul16(ma[4], x1) + f->cross_a[1];
+    int32_t a2 = ins_mul16(ma[8], x2) + f->cross_a[2];
+    if (f->acc_q == 8) {   /* 2 and 4 g: a byte shift */
+        f->acc[0] = ((a0 + 128) >> 8) + f->off_a[0];
+        f->acc[1] = ((a1 + 128) >> 8) + f->off_a[1];
+        f->acc[2] = ((a2 + 128) >> 8) + f->off_a[2];
+    } else {
+        int32_t rnd = (1L << f->acc_q) >> 1;
+        f->acc[0] = ins_shr32(a0 + rnd, f->acc_q) + f->off_a[0];
+        f->acc[1] = ins_shr32(a1 + rnd, f->acc_q) + f->off_a[1];
+        f->acc[2] = ins_shr32(a2 + rnd, f->acc_q) + f->off_a[2];
+    }
+    /* Q15 gyro coefficients: (sum << 1) >> 16, byte shifts */
+    f->rate[0] = (int16_t)((((ins_mul16(mw[0], g[0]) + f->cross_w[0]) << 1) + 32768L) >> 16) +
+                 f->off_w[0];
+    f->rate[1] = (int16_t)((((ins_mul16(mw[4], g[1]) + f->cross_w[1]) << 1) + 32768L) >> 16) +
+                 f->off_w[1];
+    f->rate[2] = (int16_t)((((ins_mul16(mw[8], g[2]) + f->cross_w[2]) << 1) + 32768L) >> 16) +
+                 f->off_w[2];
 }
 
 void ins_fuse(ins_t *s, const ins_raw_t *raw)
@@ -262,9 +303,14 @@ static int16_t sat16(int32_t v)
 
 /* One axis: free acceleration, low-passes, trapezoid sums. Returns bit 0: quiet (rate and
  * acceleration), bit 1: rate quiet. */
-static uint8_t axis_step(ins_fix_t *f, ins_axis_t *a, int32_t acc, int32_t grav, int16_t rate)
+static inline __attribute__((always_inline)) uint8_t axis_step(ins_fix_t *f, ins_axis_t *a,
+                                                            int32_t acc, int32_t grav,
+                                                            int16_t rate)
 {
-    int32_t fr = acc - ((((grav + 512) >> 8)) >> 2);   /* free acceleration, Q30 g -> 2^20 */
+    /* free acceleration: gravity Q30 -> 2^20 through its Q14 part times 64 (a hardware
+     * multiply instead of a 10-bit shift loop; 61 ug steps, constant while the attitude
+     * is, so the ZUPT's linear drift removal takes them with the rest of the bias) */
+    int32_t fr = acc - ins_mul16((int16_t)((grav + 32768L) >> 16), 64);
     /* low-passes with tau = 16 samples keep the noise under the thresholds */
     int16_t fr16 = sat16((fr + 128) >> 8);
     a->lp_free += (int16_t)(fr16 - a->lp_free) >> 4;

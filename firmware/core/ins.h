@@ -102,11 +102,12 @@ typedef struct {
  * per sample, velocity sums in (accel unit) * dt/2, position sums in (velocity unit) * dt/2
  * * 2^psum_shift. */
 typedef struct {
-    int16_t mat_a[9];        /* accel correction, filter output -> accel units, Q8 */
+    int16_t mat_a[9];        /* accel correction, filter output -> accel units, Q(acc_q) */
     int16_t mat_w[9];        /* gyro correction, counts -> rate units, Q15 */
     int32_t off_a[3];        /* residual terms of the corrections */
     int16_t off_w[3];
-    int32_t xlim;            /* filter output clamp: keeps the Q8 products in 32 bits */
+    int32_t cross_a[3];      /* cross-axis terms of the corrections, one row per sample */
+    int32_t cross_w[3];
     int32_t acc[3];          /* calibrated filtered accel */
     int16_t rate[3];         /* calibrated rate (bias not removed) */
     int16_t rate_free[3];    /* rate minus the bias estimate */
@@ -126,6 +127,9 @@ typedef struct {
     uint8_t pos_shift;
     uint8_t psum_shift16;    /* psum keeps the sums >> 16 (else >> 8) */
     uint8_t acc_f_shift;     /* acc >> acc_f_shift = counts */
+    uint8_t acc_q;           /* fraction bits of mat_a */
+    uint8_t x_shift;         /* filter output >> x_shift fits int16 */
+    uint8_t row;             /* row whose cross-axis terms this sample updates */
     uint16_t lead_q8;        /* lead_us in samples, Q8 */
     uint8_t started;
 } ins_fix_t;

@@ -85,6 +85,7 @@ void ins_att_init(ins_att_t *a, float q_angle, float q_bias, float r, uint16_t r
     a->blk_still = 1;
     a->prev_ok = 0;
     a->phase = 0;
+    a->aligned = 0;
 }
 
 void ins_att_align(ins_att_t *a, const int32_t acc[3])
@@ -115,13 +116,14 @@ static int16_t clamp16(int32_t v)
     return (int16_t)(v > 32767 ? 32767 : v < -32767 ? -32767 : v);
 }
 
-/* The correction from one still block (sums of accel in Q14 g and of rate). */
+/* The correction from one still block (sums of accel in Q12 g and of rate). */
 static void correct(ins_att_t *a, const int32_t *sm, const int32_t *sw)
 {
     int16_t gx = hi16(a->g[0]), gy = hi16(a->g[1]), gz = hi16(a->g[2]);
-    int16_t mx = clamp16(sm[0] >> INS_ATT_BLOCK_SHIFT);
-    int16_t my = clamp16(sm[1] >> INS_ATT_BLOCK_SHIFT);
-    int16_t mz = clamp16(sm[2] >> INS_ATT_BLOCK_SHIFT);
+    /* block mean, Q12 sums -> Q14 */
+    int16_t mx = clamp16(sm[0] >> (INS_ATT_BLOCK_SHIFT - 2));
+    int16_t my = clamp16(sm[1] >> (INS_ATT_BLOCK_SHIFT - 2));
+    int16_t mz = clamp16(sm[2] >> (INS_ATT_BLOCK_SHIFT - 2));
     /* e = g x m (Q28), kept as Q20 (clamped at +-0.03 rad: larger disagreements move the
      * bias no faster) */
     int16_t e[3];
@@ -159,30 +161,44 @@ void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uin
     int32_t cy = (ins_mul16(gz, w[0]) - ins_mul16(gx, w[2]) + 128) >> 8;
     int32_t cz = (ins_mul16(gx, w[1]) - ins_mul16(gy, w[0]) + 128) >> 8;
     uint8_t ps = a->pshift;
-    a->g[0] += cx << ps;
-    a->g[1] += cy << ps;
-    a->g[2] += cz << ps;
+    if (ps == 2) {   /* 250 deg/s at 1 kHz: a constant shift */
+        a->g[0] += cx << 2;
+        a->g[1] += cy << 2;
+        a->g[2] += cz << 2;
+    } else {
+        a->g[0] += cx << ps;
+        a->g[1] += cy << ps;
+        a->g[2] += cz << ps;
+    }
     /* |g| -> 1: g += g (1 - |g|^2) / 2; |g|^2 from the Q14 parts on one sample, applied on
-     * the next with (1 - |g|^2) in Q12: Q14 * Q12 = Q26, / 2 in Q30 = << 3 */
+     * the next with (1 - |g|^2) in Q15: Q14 * Q15 = Q29, which is the half in Q30 */
     a->phase ^= 1;
     if (a->phase) {
         a->n2 = ins_mul16(gx, gx) + ins_mul16(gy, gy) + ins_mul16(gz, gz);
     } else {
-        int16_t err = clamp16(((1L << 28) - a->n2 + 32768L) >> 16);
-        a->g[0] += (ins_mul16(gx, err)) << 3;
-        a->g[1] += (ins_mul16(gy, err)) << 3;
-        a->g[2] += (ins_mul16(gz, err)) << 3;
+        int16_t err = clamp16((((1L << 28) - a->n2) << 2) >> 16);
+        a->g[0] += ins_mul16(gx, err);
+        a->g[1] += ins_mul16(gy, err);
+        a->g[2] += ins_mul16(gz, err);
     }
-    /* block sums: accel direction in Q14 g (a byte and two bits down from 2^20) */
-    a->sum_m[0] += (acc[0] + 32) >> 6;
-    a->sum_m[1] += (acc[1] + 32) >> 6;
-    a->sum_m[2] += (acc[2] + 32) >> 6;
+    /* block sums: accel direction in Q12 g (a byte down from 2^20; the noise dithers the
+     * cut bits, the block mean keeps them) */
+    a->sum_m[0] += (acc[0] + 128) >> 8;
+    a->sum_m[1] += (acc[1] + 128) >> 8;
+    a->sum_m[2] += (acc[2] + 128) >> 8;
     a->sum_w[0] += rate[0];
     a->sum_w[1] += rate[1];
     a->sum_w[2] += rate[2];
     a->blk_still &= still;
     if (++a->count < INS_ATT_BLOCK)
         return;
+    if (!a->aligned) {
+        /* the first block (the unit is at rest when the estimation starts, right after
+         * calibration): its mean is a far better start than the first sample */
+        int32_t mean[3] = {a->sum_m[0] << 1, a->sum_m[1] << 1, a->sum_m[2] << 1};
+        ins_att_align(a, mean);   /* Q12 sums of 128 = 2^20 per g after << 1 */
+        a->aligned = 1;
+    }
     if (a->blk_still) {
         if (a->prev_ok)
             correct(a, a->prev_m, a->prev_w);

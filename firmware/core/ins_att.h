@@ -23,7 +23,7 @@
 typedef struct {
     int32_t g[3];      /* estimated unit gravity (specific force at rest), Q30 */
     int32_t bias[3];   /* gyro bias, rate units << 16 */
-    int32_t sum_m[3];  /* this block: sums of accel (Q14 g) and rate */
+    int32_t sum_m[3];  /* this block: sums of accel (Q12 g) and rate */
     int32_t sum_w[3];
     int32_t prev_m[3]; /* the previous, still block: applied if this one is still too */
     int32_t prev_w[3];
@@ -36,6 +36,7 @@ typedef struct {
     uint8_t blk_still; /* every sample of this block was still */
     uint8_t prev_ok;   /* prev_* hold a still block */
     uint8_t phase;
+    uint8_t aligned;   /* the first block's mean has set g */
 } ins_att_t;
 
 /* Steady-state gains of the per-axis Kalman of the thesis (TKJ form, Q scaled by dt):

@@ -41,9 +41,9 @@ static void kalman_gain_advance(ins_noise_t *f)
     f->gain = g;
 }
 
-void ins_noise_step(ins_noise_t *f, const int16_t in[3], int32_t out[3])
+static void start(ins_noise_t *f, const int16_t in[3])
 {
-    if (!f->started) {
+    {
         /* start from the first sample: no start-up transient to integrate */
         for (uint8_t i = 0; i < 3; i++) {
             f->x[i] = (int32_t)in[i] * ONE_Q2;
@@ -55,23 +55,16 @@ void ins_noise_step(ins_noise_t *f, const int16_t in[3], int32_t out[3])
         }
         f->started = 1;
     }
+}
+
+void ins_noise_step(ins_noise_t *f, const int16_t in[3], int32_t out[3])
+{
+    if (!f->started)
+        start(f, in);
     switch (f->kind) {
-    case INS_FILTER_SMA: {
-        int16_t *slot = f->ring[f->idx];
-        /* unrolled: avr-gcc -Os keeps loops, and indexing costs more than the work here */
-        f->sum[0] += (int32_t)in[0] - slot[0];
-        f->sum[1] += (int32_t)in[1] - slot[1];
-        f->sum[2] += (int32_t)in[2] - slot[2];
-        slot[0] = in[0];
-        slot[1] = in[1];
-        slot[2] = in[2];
-        out[0] = f->sum[0];
-        out[1] = f->sum[1];
-        out[2] = f->sum[2];
-        if (++f->idx == f->n)
-            f->idx = 0;
+    case INS_FILTER_SMA:
+        ins_noise_sma(f, in, out);
         break;
-    }
     case INS_FILTER_KALMAN:
         kalman_gain_advance(f);
         for (uint8_t i = 0; i < 3; i++) {

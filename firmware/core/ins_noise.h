@@ -32,6 +32,24 @@ void ins_noise_init(ins_noise_t *f, uint8_t kind, uint8_t sma_n, float q, float 
                     int16_t big, int16_t small, float npl);
 void ins_noise_step(ins_noise_t *f, const int16_t in[3], int32_t out[3]);
 
+/* The SMA step of ins_noise_step (after the first sample), inline for the per-sample path. */
+static inline void ins_noise_sma(ins_noise_t *f, const int16_t *in, int32_t *out)
+{
+    int16_t *slot = f->ring[f->idx];
+    int32_t *sum = f->sum;
+    sum[0] += (int32_t)in[0] - slot[0];
+    sum[1] += (int32_t)in[1] - slot[1];
+    sum[2] += (int32_t)in[2] - slot[2];
+    slot[0] = in[0];
+    slot[1] = in[1];
+    slot[2] = in[2];
+    out[0] = sum[0];
+    out[1] = sum[1];
+    out[2] = sum[2];
+    if (++f->idx == f->n)
+        f->idx = 0;
+}
+
 /* One step of the 1-D Kalman gain sequence (A = H = 1): with constant q and r it does not
  * depend on the data, so one sequence serves all axes. Advances *p, returns the gain. */
 float ins_kalman1_gain(float *p, float q, float r);

@@ -116,8 +116,11 @@ def test_seed_mode_is_the_thesis_procedure_and_converges(ab, gb, seed):
     assert n % 1100 == 0 and n // 1100 == cal.status.iteration
     # registers only: no software residual in the thesis's procedure
     assert np.all(np.array(cal.result.acc_residual) == 0)
+    # the true residual: deadzone plus 4 sigma of a 1000-sample mean (54 and 0.3 counts rms
+    # per sample, correlated over ~7 samples by the DLPF)
     a, g = chip.residual_bias(cal.result)
-    assert np.all(np.abs(a) <= 0.5 + 0.3) and np.all(np.abs(g) <= 0.0076 + 0.01)
+    assert np.all(np.abs(a) <= (8 + 4 * 54 / np.sqrt(1000 / 7)) / 16.384)
+    assert np.all(np.abs(g) <= (1 + 4 * 5.2 / np.sqrt(1000 / 7)) / 131.0)
 
 
 @pytest.mark.parametrize("mode", [CAL_MODE_DEFAULT, CAL_MODE_SEED])

@@ -38,16 +38,19 @@ def test_sma_equals_the_window_mean_exactly(n, rows):
 @settings(max_examples=30, deadline=None)
 @given(st.integers(1, 16), st.integers(-16000, 16000), st.integers(-16000, 16000))
 def test_sma_reaches_the_output_at_its_scale(n, ax, ay):
-    """Through the pipeline with identity calibration: acc (1 g = 2^20) = mean * 2^20/16384,
-    within the Q8 rounding of the folded coefficient 64/n (relative 0.5/(64/n*256))."""
+    """Through the pipeline with identity calibration: acc (1 g = 2^20) = mean * 2^20/16384.
+    The window sum is cut to int16 (>> ceil(log2 n), rounded: half of 2^shift / n counts)
+    and the folded coefficient is rounded to int16 (relative 0.5 / coefficient)."""
     p = core().pipeline(core().config(filter="sma", sma_n=n))
     rng = np.random.default_rng(n)
     x = np.column_stack([ax + rng.integers(-50, 50, 40), ay + rng.integers(-50, 50, 40),
                          np.full(40, 16384)])
-    got = p.run(x, np.zeros_like(x))["acc"]
-    expect = ref.sma(x, n) * 64
-    rel = 0.5 / round(64 / n * 256)
-    assert np.all(np.abs(got - expect) <= np.abs(expect) * rel + 1)
+    got = p.run(x, np.zeros_like(x))["acc"][3:]   # after the first cross-axis rounds
+    expect = (ref.sma(x, n) * 64)[3:]
+    shift = int(np.ceil(np.log2(n)))
+    coef = p.state.u.fx.mat_a[0]
+    tol = 64 * 2 ** shift / 2 / n + np.abs(expect) * 0.5 / coef + 1
+    assert np.all(np.abs(got - expect) <= tol)
 
 
 @settings(max_examples=40, deadline=None)
