@@ -5,7 +5,6 @@
 
 #include <avr/interrupt.h>
 #include <avr/pgmspace.h>
-#include <math.h>
 #include <util/delay.h>
 
 static uint8_t mpu_addr = MPU6050_ADDR;
@@ -167,7 +166,7 @@ uint16_t mpu_gyro_lsb_per_dps_x10(uint8_t fs_sel)
 	return pgm_read_word(&lsb[fs_sel & 3]);
 }
 
-static int16_t mpu_sat(float v)
+static int16_t mpu_sat(int32_t v)
 {
 	return v > INT16_MAX ? INT16_MAX : v < INT16_MIN ? INT16_MIN : (int16_t)v;
 }
@@ -176,12 +175,16 @@ void mpu_apply_offsets(struct mpu_sample *s, const int16_t reg[MPU6050_N_OFFS],
 		       const int16_t base[MPU6050_N_OFFS], const struct mpu_config *cfg)
 {
 	/* One register LSB is S_a / 2048 = 8 >> AFS_SEL accel counts (bit 0 does not count) and
-	 * S_g / 32.8 gyro counts (3.994 at ±250 °/s). The chip adds before rounding; the counts
-	 * here are already rounded, so the gyro can differ from the chip's by one count. */
-	float ka = (float)(8 >> cfg->afs_sel);
-	float kg = mpu_gyro_lsb_per_dps_x10(cfg->fs_sel) / 328.0f;
+	 * S_g / 32.8 gyro counts (3.994 at ±250 °/s), rounded half up as the chip rounds. The
+	 * chip adds before rounding; these counts are rounded already, so the gyro can differ
+	 * from the chip's by one count. */
+	int16_t kg = (int16_t)mpu_gyro_lsb_per_dps_x10(cfg->fs_sel);
 	for (uint8_t i = 0; i < 3; i++) {
-		s->acc[i] = mpu_sat(s->acc[i] + ((reg[i] & ~1) - (base[i] & ~1)) * ka);
-		s->gyro[i] = mpu_sat(floorf(s->gyro[i] + (reg[3 + i] - base[3 + i]) * kg + 0.5f));
+		int32_t da = ((int32_t)(reg[i] & ~1) - (base[i] & ~1)) * (8 >> cfg->afs_sel);
+		/* floor(d kg / 328 + 1/2) with d kg + 164 shifted positive (|d kg| < 2^18 x 328),
+		 * as C's division truncates */
+		int32_t dg = ((int32_t)reg[3 + i] - base[3 + i]) * kg + 164 + 328L * 262144;
+		s->acc[i] = mpu_sat(s->acc[i] + da);
+		s->gyro[i] = mpu_sat(s->gyro[i] + (dg / 328 - 262144));
 	}
 }
