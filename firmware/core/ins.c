@@ -303,9 +303,8 @@ static int16_t sat16(int32_t v)
 
 /* One axis: free acceleration, low-passes, trapezoid sums. Returns bit 0: quiet (rate and
  * acceleration), bit 1: rate quiet. */
-static inline __attribute__((always_inline)) uint8_t axis_step(ins_fix_t *f, ins_axis_t *a,
-                                                            int32_t acc, int32_t grav,
-                                                            int16_t rate)
+INS_INLINE uint8_t axis_step(ins_fix_t *f, ins_axis_t *a, int32_t acc, int32_t grav,
+                             int16_t rate)
 {
     /* free acceleration: gravity Q30 -> 2^20 through its Q14 part times 64 (a hardware
      * multiply instead of a 10-bit shift loop; 61 ug steps, constant while the attitude

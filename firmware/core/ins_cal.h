@@ -54,7 +54,7 @@ typedef enum {
 /* What ins_cal_feed() asks the caller to do next. */
 typedef enum {
     INS_CAL_EV_RUNNING = 0,        /* keep feeding samples */
-    INS_CAL_EV_ITERATION_DONE = 1, /* write status.acc_offset/gyro_offset to the chip, keep feeding */
+    INS_CAL_EV_ITERATION_DONE = 1, /* write status.*_offset to the chip, keep feeding */
     INS_CAL_EV_CONVERGED = 2,      /* done: registers already hold result.*_offset; use result */
     INS_CAL_EV_FAILED_MOVED = 3,   /* unit moved: restore the previous registers */
     INS_CAL_EV_FAILED_NO_CONVERGENCE = 4

@@ -4,15 +4,20 @@
  * been through 32-bit arithmetic, often falls back to the 32x32 routine (~100 cycles with
  * its call and register moves). These inline versions do the 8x8 hardware multiplies
  * directly (AVR201's muls16x16_32; 16x32 as seven unsigned multiplies and a sign fix).
- * Elsewhere they are the plain C products; the host build tests that path, the AVR bench
- * checks the AVR path gives the same results. */
+ * Elsewhere they are the plain C products (the host build and its tests); the AVR versions
+ * were checked against avr-gcc's products in simavr on 20,000 random and all extreme
+ * operand pairs. */
 #ifndef INS_MUL_H
 #define INS_MUL_H
 
 #include <stdint.h>
 
+/* always_inline: -Os would otherwise make these calls, and the call and its register moves
+ * cost more than the multiply */
+#define INS_INLINE static inline __attribute__((always_inline))
+
 /* a * b, exact */
-static inline int32_t ins_mul16(int16_t a, int16_t b)
+INS_INLINE int32_t ins_mul16(int16_t a, int16_t b)
 {
 #if defined(__AVR__) && defined(__AVR_HAVE_MUL__)
     int32_t r;
@@ -42,7 +47,7 @@ static inline int32_t ins_mul16(int16_t a, int16_t b)
 }
 
 /* low 32 bits of m * x (the callers keep the product in range) */
-static inline int32_t ins_mul16x32(int16_t m, int32_t x)
+INS_INLINE int32_t ins_mul16x32(int16_t m, int32_t x)
 {
 #if defined(__AVR__) && defined(__AVR_HAVE_MUL__)
     int32_t r;
