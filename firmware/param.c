@@ -20,7 +20,7 @@
 enum { PC_RANGE, PC_RATE, PC_ACC_FS, PC_GYR_FS, PC_BAUD };
 
 struct param_def {
-	char name[16];       /* MAVLink param_id: no terminator needed at 16 chars */
+	char name[13];       /* the longest name has 12 characters (MAVLink allows 16) */
 	void *var;
 	float lo, hi;
 	uint8_t type;        /* MAV_PARAM_TYPE_*; integers travel as their value in the float */
@@ -194,7 +194,8 @@ static void param_send(uint8_t i)
 	struct param_def d;
 	mavlink_param_value_t p;
 	param_def(i, &d);
-	memcpy(p.param_id, d.name, sizeof p.param_id);
+	memset(p.param_id, 0, sizeof p.param_id);
+	memcpy(p.param_id, d.name, sizeof d.name);
 	p.param_value = param_read(&d);
 	p.param_type = d.type;
 	p.param_count = PARAM_N;
@@ -205,7 +206,7 @@ static void param_send(uint8_t i)
 static int16_t param_find(const char *id)
 {
 	for (uint8_t i = 0; i < PARAM_N; i++)
-		if (!strncmp_P(id, param_table[i].name, sizeof param_table[i].name))
+		if (!strncmp_P(id, param_table[i].name, 16))   /* a param_id has 16 bytes */
 			return i;
 	return -1;
 }
