@@ -110,6 +110,7 @@ class SerialTarget:
         import numpy as np
 
         from rig import dialect, imu, mpu6050
+        from rig.link import LinkClosed
         from rig.target import Capture, concat_truth
         from rig.tlog import TlogWriter
 
@@ -123,12 +124,17 @@ class SerialTarget:
         messages, truth_parts, stop = [], [], threading.Event()
         log = TlogWriter(tlog) if tlog else None
 
+        closed = []  # the port went away (unplugged): the run's error, after all it received
+
         def reader():
-            while not stop.is_set():
-                got = self.link.recv(0.05)
-                messages.extend(got)
-                if log is not None and got:
-                    log.write(got)
+            try:
+                while not stop.is_set():
+                    got = self.link.recv(0.05)
+                    messages.extend(got)
+                    if log is not None and got:
+                        log.write(got)
+            except LinkClosed as e:
+                closed.append(str(e))
 
         thread = threading.Thread(target=reader, name="rig-bench-reader", daemon=True)
         thread.start()
@@ -165,6 +171,8 @@ class SerialTarget:
                 pass
             if log is not None:
                 log.close()
+        if closed:
+            error = closed[0]
         truth = concat_truth(truth_parts)
         # injected samples carry the host's index, and the firmware echoes it in RIG_SAMPLE
         stim = np.array([r.sample for r in messages if r.get_type() == "RIG_SAMPLE"],

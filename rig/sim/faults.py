@@ -165,7 +165,8 @@ def parse_all(specs, offset_s: float = 0.0, duration_s: float | None = None
 LINK_TOLERANCE = 0.05
 """Fraction of the firmware's frames a run may lose to link faults and still complete."""
 
-_FLAG_SENSOR_FAULT, _FLAG_SATURATED, _FLAG_STALE = 16, 32, 64
+_FLAG_SENSOR_FAULT, _FLAG_SATURATED = 16, 32
+_CYCLES_PER_SAMPLE = 16_000
 _RESET_CAUSES = {1: "power-on", 2: "external", 4: "brown-out", 8: "watchdog"}
 
 
@@ -177,15 +178,34 @@ def reset_cause(mcusr: int) -> str:
     return "unknown"
 
 
-def _after(capture, start_index: int) -> list:
-    """Messages from the fault on: after the last RIG_SAMPLE computed before it (a faulty
-    sensor may send no sample at all, only its report)."""
-    stim = iter(capture.sample_stim)
-    cut = 0
-    for i, m in enumerate(capture.messages):
-        if m.get_type() == "RIG_SAMPLE" and 0 <= next(stim) < start_index:
-            cut = i + 1
-    return capture.messages[cut:]
+def message_cycles(messages: list, tx) -> list[int]:
+    """The simulated cycle by which each message had been handed to the host, from the
+    harness's `tx` events (cycle, bytes so far) and the frames' lengths. Exact on a clean
+    link; link faults shift it by the bytes they added or removed."""
+    import numpy as np
+
+    ends = np.cumsum([len(m.get_msgbuf()) for m in messages])
+    if not len(tx):
+        return [0] * len(messages)
+    at = np.searchsorted(tx[:, 1], ends).clip(max=len(tx) - 1)
+    return tx[at, 0].tolist()
+
+
+def _applied(capture, fault: Fault, offset_s: float) -> int:
+    """Cycle at which the harness applied the fault: at the start of the stimulus chunk that
+    holds its time, so the last record of it at or before that time."""
+    index, fid, value = fault.records(offset_s)[0]
+    found = [c for c, i, v in capture.events.faults
+             if i == fid and v == value and c <= index * _CYCLES_PER_SAMPLE]
+    return found[-1] if found else index * _CYCLES_PER_SAMPLE
+
+
+def _window(capture, start_cycle: int) -> list:
+    """Messages sent from start_cycle until the stimulus ended (after it, the chip has no
+    more samples and the firmware rightly reports that data-ready stopped)."""
+    end = len(capture.truth) * _CYCLES_PER_SAMPLE
+    cycles = message_cycles(capture.messages, capture.events.tx)
+    return [m for m, c in zip(capture.messages, cycles, strict=True) if start_cycle < c <= end]
 
 
 def _sensor_report(fault: Fault, after: list) -> str | None:
@@ -210,9 +230,8 @@ def judge(capture, faults: list[Fault], offset_s: float) -> str | None:
     m_boots = capture.of_type("RIG_BOOT_INFO")
     reasons = []
     for f in faults:
-        start = 0 if f.start_s is None else _index(f.start_s + offset_s)
         if f.kind.group == "sensor" and f.name != "clone-whoami":
-            said = _sensor_report(f, _after(capture, start))
+            said = _sensor_report(f, _window(capture, _applied(capture, f, offset_s)))
             reasons.append(f"fault {f.spec}: " + (f"the firmware reported {said}" if said else
                            "the firmware did not report it"))
         elif f.name == "clone-whoami":

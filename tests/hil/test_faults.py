@@ -1,0 +1,367 @@
+"""Fault injection on the emulated Uno (issue 10, docs/faults.md): each fault of the harness
+against the real firmware (build/firmware/ins.elf, or RIG_FIRMWARE_ELF), and what the host
+makes of it. Detection times are measured in simulated time, from the fault's cycle in the
+events file to the first report the firmware sent after it (the `tx` events place every
+frame in simulated time, rig.sim.faults.message_cycles)."""
+
+import json
+import os
+import subprocess
+import sys
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rig import dialect, paths, runner
+from rig.link import HOST_COMPONENT, HOST_SYSTEM, Parser
+from rig.sim import CYCLES_PER_SAMPLE, Events, Harness
+from rig.sim import faults as F
+from rig.target import Plan, SimTarget, Unit
+
+pytestmark = [pytest.mark.hil, pytest.mark.sim_only]
+
+ELF = Path(os.environ.get("RIG_FIRMWARE_ELF", paths.FIRMWARE_ELF))
+G = 9.80665
+STILL = (0.0, 0.0, G, 0.0, 0.0, 0.0, 25.0)
+NOISE = (0.04, 0.04, 0.04, 0.001, 0.001, 0.001, 0.0)  # a noiseless chip would be "stuck"
+BOOT = 300  # ms of still before any fault: firmware boot and sensor bring-up
+DETECT_MS = 10.0  # the issue's bound on sensor fault detection
+mod = dialect.module()
+FLAG_FAULT, FLAG_SATURATED, FLAG_STALE = (mod.RIG_SAMPLE_SENSOR_FAULT, mod.RIG_SAMPLE_SATURATED,
+                                          mod.RIG_SAMPLE_STALE)
+
+
+def still(n, seed=5):
+    rng = np.random.default_rng(seed)
+    return np.tile(STILL, (n, 1)) + rng.normal(size=(n, 7)) * NOISE
+
+
+@dataclass
+class Session:
+    msgs: list
+    cycles: np.ndarray  # per message: cycle by which the harness had handed it to the host
+    events: Events
+    stats: dict
+    uart: bytes = field(repr=False)
+
+    def of(self, kind):
+        return [m for m in self.msgs if m.get_type() == kind]
+
+    def first_after(self, cycle, match):
+        """(ms after cycle, message) of the first message matching after cycle."""
+        for m, c in zip(self.msgs, self.cycles, strict=True):
+            if c > cycle and match(m):
+                return (c - cycle) / (CYCLES_PER_SAMPLE), m
+        return None, None
+
+    def fault_cycle(self, fid, value=None):
+        return next(c for c, i, v in self.events.faults if i == fid and (value is None or
+                                                                        v == value))
+
+
+def session(script, **harness_args) -> Session:
+    """Boot the firmware and play script: an int is that many noisy still samples, (id, value)
+    a fault record, bytes go to the firmware's UART, arrays are samples."""
+    k = 0
+    with Harness(ELF, **harness_args) as h:
+        h.capture_uart()
+        for item in script:
+            if isinstance(item, int):
+                h.send_samples(still(item, seed=k))
+                k += 1
+            elif isinstance(item, tuple):
+                h.send_fault(*item)
+            elif isinstance(item, bytes | bytearray):
+                h.send_uart(item)
+            else:
+                h.send_samples(item)
+        h.end()
+        events = h.wait()
+        uart = h.uart_bytes
+    parser = Parser()
+    msgs = parser.feed(uart)
+    cycles = np.array(F.message_cycles(msgs, events.tx))
+    return Session(msgs, cycles, events, parser.stats.as_dict(), uart)
+
+
+def kind(name):
+    return F.KINDS[name].id
+
+
+def is_fault_report(m):
+    return ((m.get_type() == "STATUSTEXT" and m.text.startswith("MPU6050 fault"))
+            or (m.get_type() == "RIG_SAMPLE" and m.flags & FLAG_FAULT)
+            or (m.get_type() == "HEARTBEAT" and m.system_status == mod.MAV_STATE_CRITICAL))
+
+
+DETECTED = {}  # fault name -> ms, printed at the end of the module (the closing note's table)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def detection_table():
+    yield
+    if DETECTED:
+        print("\nfault detection (simulated ms from the fault to the firmware's first report):")
+        for name, ms in DETECTED.items():
+            print(f"  {name:14s} {ms}")
+
+
+# --- sensor faults: detected within 10 ms, reported, recovered ------------------------------
+
+
+@pytest.mark.parametrize("name, text", [
+    ("nack", "MPU6050 fault: I2C NACK"),
+    ("bus-low", "MPU6050 fault: I2C timeout"),
+    ("int-stop", "MPU6050 fault: no data-ready"),
+    ("stuck", "MPU6050 fault: stuck data"),
+])
+def test_sensor_fault_is_detected_within_10ms_reported_and_recovered(name, text):
+    fid = kind(name)
+    s = session([BOOT, (fid, 1.0), 900, (fid, 0.0), 600])  # a heartbeat falls inside
+    start = s.fault_cycle(fid, 1.0)
+    ms, report = s.first_after(start, is_fault_report)
+    DETECTED[name] = ms
+    assert report is not None, f"{name}: the firmware never reported the fault"
+    assert ms <= DETECT_MS, f"{name}: first report {report} after {ms} ms"
+    texts = [m.text for m in s.of("STATUSTEXT")]
+    assert any(t.startswith(text) for t in texts), texts
+    _, critical = s.first_after(start, lambda m: m.get_type() == "HEARTBEAT"
+                                and m.system_status == mod.MAV_STATE_CRITICAL)
+    assert critical is not None, "the heartbeat never said CRITICAL"
+    # recovered: the fault cleared, the firmware says so and samples are clean again
+    clear = s.fault_cycle(fid, 0.0)
+    _, back = s.first_after(clear, lambda m: m.get_type() == "STATUSTEXT"
+                            and m.text == "MPU6050 recovered")
+    assert back is not None, f"{name}: no recovery reported after the fault cleared: {texts}"
+    tail = [m for m, c in zip(s.msgs, s.cycles, strict=True)
+            if c > s.cycles[s.msgs.index(back)] and m.get_type() == "RIG_SAMPLE"]
+    assert len(tail) > 50 and not any(m.flags & FLAG_FAULT for m in tail)
+
+
+def test_stuck_data_is_flagged_stale_from_the_second_repeat():
+    fid = kind("stuck")
+    s = session([BOOT, (fid, 1.0), 50])
+    ms, rec = s.first_after(s.fault_cycle(fid), lambda m: m.get_type() == "RIG_SAMPLE"
+                            and m.flags & FLAG_STALE)
+    assert rec is not None and ms <= DETECT_MS
+    frozen = [m for m in s.of("RIG_SAMPLE") if m.flags & FLAG_STALE]
+    assert len({tuple(m.acc) + tuple(m.gyro) for m in frozen}) == 1
+
+
+def test_saturation_is_flagged_within_10ms():
+    fid = kind("saturate")
+    s = session([BOOT, (fid, 32.0), 100, (fid, 0.0), 100])
+    ms, rec = s.first_after(s.fault_cycle(fid, 32.0), lambda m: m.get_type() == "RIG_SAMPLE"
+                            and m.flags & FLAG_SATURATED)
+    DETECTED["saturate"] = ms
+    assert rec is not None and ms <= DETECT_MS
+    assert max(rec.acc) == 32767  # full scale, all axes pushed up
+    late = [m for m, c in zip(s.msgs, s.cycles, strict=True) if m.get_type() == "RIG_SAMPLE"
+            and c > s.fault_cycle(fid, 0.0) + 50 * CYCLES_PER_SAMPLE]
+    assert late and not any(m.flags & FLAG_SATURATED for m in late)
+
+
+def test_clone_who_am_i_is_reported_at_boot_and_the_clone_works():
+    s = session([(kind("clone-whoami"), 0x98), BOOT, 200])
+    genuine = session([BOOT, 200])
+    boot = s.of("RIG_BOOT_INFO")[0]
+    assert boot.who_am_i == 0x98
+    assert "MPU6050 WHO_AM_I 0x98, expected 0x68" in [m.text for m in s.of("STATUSTEXT")]
+    assert [m.acc for m in s.of("RIG_SAMPLE")] == [m.acc for m in genuine.of("RIG_SAMPLE")]
+
+
+@pytest.mark.xfail(strict=True, reason="the firmware has no check on the die temperature: a "
+                   "+15 °C step within 1 ms is not reported (issue 10 asks it to be)")
+def test_temperature_step_is_detected_within_10ms():
+    fid = kind("temp-step")
+    s = session([BOOT, (fid, 15.0), 100])
+    imu = [m for m, c in zip(s.msgs, s.cycles, strict=True) if m.get_type() == "RAW_IMU"]
+    assert imu[-1].temperature - imu[0].temperature == pytest.approx(1500, abs=30)  # applied
+    ms, report = s.first_after(s.fault_cycle(fid), lambda m: m.get_type() == "STATUSTEXT"
+                               or (m.get_type() == "RIG_SAMPLE" and m.flags & FLAG_FAULT))
+    DETECTED["temp-step"] = ms
+    assert report is not None and ms <= DETECT_MS
+
+
+# --- link faults: corrupted frames rejected, lost frames counted exactly --------------------
+
+
+@pytest.fixture(scope="module")
+def clean():
+    """The same session without a fault: link faults act after the firmware, so it sent
+    exactly these frames in the faulted runs too."""
+    return session([BOOT, 400])
+
+
+@pytest.mark.parametrize("fault", [("bit-errors", 1e-4), ("drop-bytes", 0.002),
+                                   ("garbage", 300)])
+def test_link_fault_frames_rejected_and_losses_counted_exactly(clean, fault):
+    name, value = fault
+    s = session([BOOT, (kind(name), value), 400])
+    sent = {bytes(m.get_msgbuf()) for m in clean.msgs}
+    accepted = [bytes(m.get_msgbuf()) for m in s.msgs]
+    assert all(b in sent for b in accepted), "a damaged frame was accepted"
+    assert s.stats["frames"] < clean.stats["frames"]
+    assert s.stats["lost"] == clean.stats["frames"] - s.stats["frames"]
+    assert s.stats["bytes_discarded"] > 0
+
+
+def test_bit_errors_flip_the_expected_share_of_bits(clean):
+    s = session([BOOT, (kind("bit-errors"), 1e-3), 400])
+    n = min(len(s.uart), len(clean.uart))
+    start = clean.events.tx[np.searchsorted(clean.events.tx[:, 0], BOOT * CYCLES_PER_SAMPLE)][1]
+    a = np.frombuffer(clean.uart[start:n], np.uint8)
+    b = np.frombuffer(s.uart[start:n], np.uint8)
+    flipped = np.unpackbits(a ^ b).sum()
+    assert s.uart[:start] == clean.uart[:start]  # nothing before the fault
+    assert flipped == pytest.approx(1e-3 * 8 * len(a), rel=0.25)
+
+
+def test_a_flood_to_the_firmware_loses_no_sample_and_it_still_answers():
+    host = mod.MAVLink(None, HOST_SYSTEM, HOST_COMPONENT)
+    ask = mod.MAVLink_param_request_read_message(1, 1, b"RATE_HZ", -1).pack(host)
+    s = session([BOOT, (kind("flood"), 5000), 100, ask, 100])
+    ref = session([BOOT, 100, ask, 100])
+    assert len(s.events.resets) == 1 and s.events.crash is None
+    assert len(s.of("RIG_SAMPLE")) == len(ref.of("RIG_SAMPLE"))
+    assert [m.param_id for m in s.of("PARAM_VALUE")] == ["RATE_HZ"]
+
+
+# --- board faults: resets detected and kept apart, EEPROM corruption ------------------------
+
+
+@pytest.mark.parametrize("name, cause, mcusr", [("wdt-reset", "watchdog", 0x08),
+                                                ("ext-reset", "external", 0x02),
+                                                ("brownout", "brown-out", 0x04)])
+def test_reset_fault_restarts_the_firmware_with_its_cause(name, cause, mcusr):
+    s = session([BOOT, (kind(name), 1.0), BOOT])
+    at = s.fault_cycle(kind(name))
+    assert [c for _, c in s.events.resets] == ["power-on", cause]
+    assert at <= s.events.resets[1][0] < at + 100  # at the sample boundary, deterministic
+    boots = s.of("RIG_BOOT_INFO")
+    assert [b.reset_cause for b in boots] == [0x01, mcusr]
+    assert boots[1].boot_count == boots[0].boot_count + 1
+    assert boots[1].get_seq() <= 2  # sequence numbers start again
+
+
+def test_eeprom_corruption_before_boot_is_found(tmp_path):
+    host = mod.MAVLink(None, HOST_SYSTEM, HOST_COMPONENT)
+    store = mod.MAVLink_command_long_message(1, 1, mod.MAV_CMD_PREFLIGHT_STORAGE, 0, 1,
+                                             0, 0, 0, 0, 0, 0).pack(host)
+    ee = tmp_path / "eeprom.bin"
+    session([BOOT, store, 1500], eeprom=ee)
+    image = ee.read_bytes()
+    good = session([BOOT], eeprom=ee)
+    assert good.of("RIG_BOOT_INFO")[0].eeprom_state == 0
+    ee.write_bytes(image)
+    bad = session([(kind("eeprom-corrupt"), 4.0), BOOT], eeprom=ee)
+    assert bad.of("RIG_BOOT_INFO")[0].eeprom_state == 2
+    assert ee.read_bytes() != image  # the corrupted image is what the unit now holds
+
+
+# --- the host: a faulted run ends with an error naming the fault, nothing lost --------------
+
+
+def run(faults, seconds=1.0, tlog=None):
+    opts = runner.RunOptions(runner.still_profile(seconds), faults=faults, calibrate=False,
+                             tlog=tlog)
+    return runner.run_profile(SimTarget(ELF), opts)
+
+
+def test_a_sensor_fault_ends_the_run_with_an_error_naming_it(tmp_path):
+    tlog = tmp_path / "run.tlog"
+    result = run(["nack@0.5-0.7"], tlog=tlog)
+    assert result.error and result.error.startswith(
+        "fault nack@0.5-0.7: the firmware reported 'MPU6050 fault: I2C NACK'")
+    block = result.metrics["faults"]
+    assert block[0]["name"] == "nack" and block[0]["applied_s"] == pytest.approx([0.5, 0.7])
+    json.dumps(result.metrics)  # the partial metrics are writable as they are
+    after = F.message_cycles(result.capture.messages, result.capture.events.tx)
+    clear = result.capture.events.faults[-1][0]
+    assert sum(c > clear and m.get_type() == "RIG_SAMPLE"
+               for m, c in zip(result.capture.messages, after, strict=True)) > 50  # not cut short
+    frames = Parser().feed(_tlog_frames(tlog))
+    assert len(frames) == len(result.capture.messages)
+
+
+def _tlog_frames(path: Path) -> bytes:
+    """The raw frames of a .tlog (each record: 8-byte big-endian stamp, then the frame)."""
+    data, out, i = path.read_bytes(), bytearray(), 0
+    while i < len(data):
+        i += 8
+        n = data[i + 1] + 12 + (13 if data[i + 2] & 1 else 0)
+        out += data[i : i + n]
+        i += n
+    return bytes(out)
+
+
+def test_a_reset_mid_run_is_reported_and_never_merged():
+    result = run(["wdt-reset@0.5"])
+    assert "fault wdt-reset@0.5: the firmware restarted" in result.error
+    assert "reset cause watchdog" in result.error
+    assert "the firmware restarted during the run" in result.error
+    cap = result.capture
+    stim = cap.sample_stim
+    assert (stim[stim >= 0] < (0.5 + runner.BOOT_S) * 1000 + 1).all()
+    assert (stim < 0).sum() > 100  # the samples after the restart, kept apart
+    assert cap.link["lost"] <= 2  # the restart's sequence jump is no loss
+
+
+def test_tolerable_link_loss_completes_and_says_how_much():
+    result = run(["bit-errors@0.2:2e-5"])
+    assert result.error is None
+    link = result.metrics["link"]
+    assert link["crc_errors"] > 0 and 0 < link["lost"] <= 0.05 * link["frames"]
+    assert result.metrics["samples"]["lost"] == link["lost"]
+
+
+def test_intolerable_link_loss_ends_the_run_with_the_share_lost():
+    result = run(["drop-bytes@0.2:0.01"])
+    assert result.error and result.error.startswith("fault drop-bytes@0.2:0.01: ")
+    assert "frames lost" in result.error and "beyond the 5% a run tolerates" in result.error
+
+
+def test_rig_run_exits_1_naming_the_fault_and_writes_json_and_tlog(tmp_path):
+    profile = tmp_path / "short.toml"
+    profile.write_text('name = "short"\n[[segments]]\ntype = "still"\nduration = 1.0\n')
+    out, tlog = tmp_path / "m.json", tmp_path / "r.tlog"
+    proc = subprocess.run([sys.executable, "-m", "rig", "run", str(profile), "--no-calibrate",
+                           "--firmware", str(ELF), "--fault", "stuck@0.4", "--json", str(out),
+                           "--tlog", str(tlog)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1, proc.stderr
+    assert "rig: fault stuck@0.4: the firmware reported 'MPU6050 fault: stuck data'" in \
+        proc.stderr
+    metrics = json.loads(out.read_text())
+    assert metrics["faults"][0]["spec"] == "stuck@0.4"
+    assert Parser().feed(_tlog_frames(tlog))
+
+
+# --- bench: a port unplugged mid-run -----------------------------------------------------------
+
+
+def test_a_closed_pty_mid_run_is_a_clear_error_and_the_log_is_complete(tmp_path):
+    """The bench path (SerialTarget, injection) against the emulator on a pty, paced at real
+    time; killing the emulator closes the pty as pulling the cable would."""
+    from rig.bench import SerialTarget
+
+    with Harness(ELF, uart="pty", realtime=True) as h:
+        def feed():
+            for i in range(100):
+                h.send_samples(still(100, seed=i))
+
+        threading.Thread(target=feed, daemon=True).start()
+        target = SerialTarget(h.url)
+        threading.Timer(1.5, h._proc.kill).start()
+        tlog = tmp_path / "bench.tlog"
+        try:
+            capture = target.execute(Plan(runner.still_profile(5.0)), Unit(), tlog=tlog)
+        finally:
+            target.close()
+    assert capture.error and capture.error.startswith("link closed by the other end")
+    assert "unplugged" in capture.error
+    assert len(capture.of_type("RIG_SAMPLE")) > 200
+    logged = Parser().feed(_tlog_frames(tlog))
+    assert [m.get_msgbuf() for m in logged] == [m.get_msgbuf() for m in capture.messages]
