@@ -116,8 +116,10 @@ static int16_t clamp16(int32_t v)
     return (int16_t)(v > 32767 ? 32767 : v < -32767 ? -32767 : v);
 }
 
-/* The correction from one still block (sums of accel in Q12 g and of rate). */
-static void correct(ins_att_t *a, const int32_t *sm, const int32_t *sw)
+/* The correction from one still block (sums of accel in Q12 g and of rate). Once per block:
+ * kept out of line and with plain products, for flash rather than cycles. */
+__attribute__((noinline)) static void correct(ins_att_t *a, const int32_t *sm,
+                                               const int32_t *sw)
 {
     int16_t gx = hi16(a->g[0]), gy = hi16(a->g[1]), gz = hi16(a->g[2]);
     /* block mean, Q12 sums -> Q14 */
@@ -127,16 +129,16 @@ static void correct(ins_att_t *a, const int32_t *sm, const int32_t *sw)
     /* e = g x m (Q28), kept as Q20 (clamped at +-0.03 rad: larger disagreements move the
      * bias no faster) */
     int16_t e[3];
-    e[0] = clamp16((ins_mul16(gy, mz) - ins_mul16(gz, my) + 128) >> 8);
-    e[1] = clamp16((ins_mul16(gz, mx) - ins_mul16(gx, mz) + 128) >> 8);
-    e[2] = clamp16((ins_mul16(gx, my) - ins_mul16(gy, mx) + 128) >> 8);
+    e[0] = clamp16(((int32_t)gy * mz - (int32_t)gz * my + 128) >> 8);
+    e[1] = clamp16(((int32_t)gz * mx - (int32_t)gx * mz + 128) >> 8);
+    e[2] = clamp16(((int32_t)gx * my - (int32_t)gy * mx + 128) >> 8);
     /* angle: g += k0 (m - g): Q14 * Q15 = Q29 */
-    a->g[0] += ins_mul16(clamp16((int32_t)mx - gx), a->k0) << 1;
-    a->g[1] += ins_mul16(clamp16((int32_t)my - gy), a->k0) << 1;
-    a->g[2] += ins_mul16(clamp16((int32_t)mz - gz), a->k0) << 1;
+    a->g[0] += ((int32_t)clamp16((int32_t)mx - gx) * a->k0) << 1;
+    a->g[1] += ((int32_t)clamp16((int32_t)my - gy) * a->k0) << 1;
+    a->g[2] += ((int32_t)clamp16((int32_t)mz - gz) * a->k0) << 1;
     for (uint8_t i = 0; i < 3; i++) {
         /* bias: TKJ b += k1 y, y = -e, k1 < 0: b += |k1| e */
-        int32_t db = ins_mul16(e[i], a->k1);
+        int32_t db = (int32_t)e[i] * a->k1;
         db = a->k1_shift == 16 ? db >> 16 : a->k1_shift == 8 ? db >> 8 : db;
         /* zero-rate update: b moves 1/4 of the way to the block's mean rate; the mean in
          * units of 2^-16 rate is sum << (16 - block shift) */
