@@ -69,11 +69,13 @@ void sensor_sample_begin(void)
 void sensor_sample_end(void)
 {
 	cli();
-	/* A data-ready that came meanwhile keeps the next sample in process at once. */
-	if (!sensor_pending) {
+	/* Each sample gets its own pulse on the debug pin, so the n-th rising edge marks the n-th
+	 * sample from outside. A data-ready that came meanwhile keeps the next one in process. */
+	board_dbg_low();
+	if (sensor_pending)
+		board_dbg_high();
+	else
 		sensor_inproc = false;
-		board_dbg_low();
-	}
 	sei();
 }
 

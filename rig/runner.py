@@ -19,7 +19,7 @@ from rig.mpu6050 import ACCEL_LSB_PER_G, ACCEL_RANGE_G, GYRO_LSB_PER_DPS, GYRO_R
 from rig.target import INTERNAL_RATE_HZ, Capture, Plan, Unit
 
 BOOT_S = 0.3  # firmware boot and sensor bring-up before the host talks to it
-CAL_S = 4.0  # still time given to calibration (the default procedure needs at most 3 s)
+CAL_S = 5.0  # still time given to calibration (the default procedure needs at most 3 s of data)
 VERIFY_S = 1.5  # still time after calibration over which residuals are re-measured
 FIRMWARE_SYSTEM, FIRMWARE_COMPONENT = 1, 1
 FILTERS = {"none": 0, "kalman": 1, "noise": 2, "sma": 3}
@@ -146,6 +146,14 @@ def samples_of(capture: Capture) -> dict:
     return {n: np.array([getattr(r, n) for r in recs]) for n in names}
 
 
+def _before_end(capture: Capture, name: str) -> list:
+    """Messages of a type sent before the last RIG_SAMPLE: once the stimulus ends the chip
+    stops sampling, and the firmware rightly reports that; it is not the run's fault."""
+    last = max((i for i, m in enumerate(capture.messages) if m.get_type() == "RIG_SAMPLE"),
+               default=len(capture.messages))
+    return [m for m in capture.messages[:last] if m.get_type() == name]
+
+
 def check_boot(capture: Capture, faulted: bool = False) -> None:
     """Fail with the reason when the firmware did not come up. faulted: a fault run, whose
     session errors and fault reports become the run's error (rig.sim.faults.judge) instead."""
@@ -158,7 +166,7 @@ def check_boot(capture: Capture, faulted: bool = False) -> None:
     if boots[0].dialect_hash != dialect.dialect_hash():
         raise RigError(f"the firmware speaks another dialect (hash {boots[0].dialect_hash:#x}, "
                        f"host {dialect.dialect_hash():#x}): rebuild and flash it")
-    for text in [] if faulted else capture.of_type("STATUSTEXT"):
+    for text in [] if faulted else _before_end(capture, "STATUSTEXT"):
         if text.severity <= _mav().MAV_SEVERITY_ERROR:
             raise RigError(f"the firmware reported: {text.text}")
 

@@ -193,16 +193,22 @@ class SimTarget:
 
     @staticmethod
     def _align(messages: list, events) -> np.ndarray:
-        """Stimulus index of each RIG_SAMPLE: its sample number counts the chip's data-ready
-        edges since boot, and the harness logged the cycle of each edge."""
+        """Stimulus index of each RIG_SAMPLE, measured from outside the firmware.
+
+        RIG_SAMPLE.sample n is the n-th sample processed since boot; the firmware raises the
+        debug pin when it starts on one, so the n-th rising edge of PB0 marks it, and the last
+        data-ready before that edge says which chip sample it read. Overruns (data-ready while
+        busy) raise no edge and so cannot shift the alignment."""
         index = np.array([m.sample for m in messages if m.get_type() == "RIG_SAMPLE"],
                          dtype=np.int64)
-        if events is None or index.size == 0:
-            return np.full(index.shape, -1)
-        ints = events.int_cycles
-        ok = index < len(ints)
         out = np.full(index.shape, -1)
-        out[ok] = ints[index[ok]] // CYCLES_PER_SAMPLE
+        if events is None or index.size == 0 or events.int_cycles.size == 0:
+            return out
+        rises = events.pin_cycles[events.pin_levels == 1]
+        ok = index < rises.size
+        chip = np.searchsorted(events.int_cycles, rises[index[ok]], side="right") - 1
+        out[ok] = np.where(chip >= 0, events.int_cycles[np.maximum(chip, 0)] // CYCLES_PER_SAMPLE,
+                           -1)
         return out
 
 
