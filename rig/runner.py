@@ -171,6 +171,17 @@ def check_boot(capture: Capture, faulted: bool = False) -> None:
             raise RigError(f"the firmware reported: {text.text}")
 
 
+def check_params(capture: Capture, params: dict) -> None:
+    """A parameter the firmware does not have or refused (out of range) is bad input: one
+    sentence naming it and the firmware's reason."""
+    texts = [m.text for m in capture.of_type("STATUSTEXT")]
+    for name, value in params.items():
+        why = next((t for t in texts if t == f"PARAM_SET: no parameter {name}"
+                    or t.startswith(f"{name} refused: ")), None)
+        if why:
+            raise RigError(f"--param {name}={value:g}: the firmware refused it ({why})")
+
+
 def calibration_plan(extra_still_s: float = VERIFY_S, store: bool = True) -> Plan:
     profile = still_profile(BOOT_S + CAL_S + extra_still_s)
     messages = [(int(BOOT_S * INTERNAL_RATE_HZ), calibrate_command())]
@@ -291,6 +302,7 @@ def run_profile(target, options: RunOptions, progress: bool = False) -> RunResul
         capture = target.execute(plan, session_unit, rate_hz=rate, tlog=options.tlog,
                                  progress=tick)
     check_boot(capture, faulted=bool(injected))
+    check_params(capture, params)
     run = align(capture, boot, rate)
     metrics = metrics_of(capture, run, profile, options, target, rate, cal)
     metrics["faults"] = []
