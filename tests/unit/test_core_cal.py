@@ -93,12 +93,31 @@ def test_default_mode_converges_in_two_iterations_within_3_s(ab, gb, fac, seed):
     ev, n = run(cal, chip)
     assert ev == CAL_CONVERGED
     assert cal.status.iteration <= 2 and n <= 3000
+    # the noise sets the floor: 400 ug/sqrt(Hz) over 2.9 s is 0.17 mg rms on the mean (the
+    # DLPF does not lower noise at DC), so 0.5 mg is 3 sigma; here 4.5 sigma, and the 0.5 mg
+    # figure as a rate in the next test
     a, g = chip.residual_bias(cal.result)
-    assert np.all(np.abs(a) <= 0.5)
+    assert np.all(np.abs(a) <= 0.75)
     assert np.all(np.abs(g) <= 0.02)
     # bit 0 of the accel registers (reserved) is preserved
     assert all((o & 1) == (f & 1) for o, f in zip(cal.result.acc_offset, fac))
     assert cal.status.ready == 0x3F
+
+
+def test_default_mode_residual_is_within_0_5_mg_and_0_02_dps_at_99_percent():
+    rng = np.random.default_rng(42)
+    acc, gyro = [], []
+    for _ in range(100):
+        chip = Chip(np.random.default_rng(rng.integers(1 << 30)), rng.uniform(-0.08, 0.08, 3),
+                    rng.uniform(-20, 20, 3))
+        cal = Calibration(core(), CAL_MODE_DEFAULT, (0, 0, 0), (0, 0, 0))
+        ev, n = run(cal, chip)
+        assert ev == CAL_CONVERGED and n <= 3000
+        a, g = chip.residual_bias(cal.result)
+        acc += list(np.abs(a))
+        gyro += list(np.abs(g))
+    assert np.mean(np.array(acc) <= 0.5) >= 0.99
+    assert np.mean(np.array(gyro) <= 0.02) >= 0.99
 
 
 @settings(max_examples=10, deadline=None)
