@@ -48,10 +48,11 @@ def print_accept(record: dict, console: Console | None = None) -> None:
     """The acceptance table: one row per item, and the verdict in one sentence."""
     console = console or Console()
     table = Table(title=f"acceptance of unit {record['unit_id']}")
-    for col in ("item", "measured", "limit", "margin", "result"):
+    table.add_column("item", no_wrap=True)
+    for col in ("measured", "limit", "margin", "result"):
         table.add_column(col)
     for item in record["items"]:
-        bound = "<=" if item["bound"] == "max" else ">="
+        bound = {"max": "<=", "min": ">=", "eq": "="}[item["bound"]]
         table.add_row(item["item"], _fmt(item["value"]), f"{bound} {_fmt(item['limit'])}",
                       _fmt(item["margin"]),
                       "[green]pass[/green]" if item["passed"] else "[red]FAIL[/red]")

@@ -146,12 +146,17 @@ def samples_of(capture: Capture) -> dict:
     return {n: np.array([getattr(r, n) for r in recs]) for n in names}
 
 
+END_MARGIN = 20  # records: a report followed by fewer came as the stimulus ended
+
+
 def _before_end(capture: Capture, name: str) -> list:
-    """Messages of a type sent before the last RIG_SAMPLE: once the stimulus ends the chip
-    stops sampling, and the firmware rightly reports that; it is not the run's fault."""
-    last = max((i for i, m in enumerate(capture.messages) if m.get_type() == "RIG_SAMPLE"),
-               default=len(capture.messages))
-    return [m for m in capture.messages[:last] if m.get_type() == name]
+    """Messages of a type that the run went on after (at least END_MARGIN records followed):
+    once the stimulus ends the chip stops sampling and the firmware rightly reports that
+    within a few milliseconds; it is not the run's fault."""
+    is_sample = np.array([m.get_type() == "RIG_SAMPLE" for m in capture.messages], dtype=int)
+    after = is_sample[::-1].cumsum()[::-1]  # records from each message on
+    return [m for m, n in zip(capture.messages, after, strict=True)
+            if m.get_type() == name and n >= END_MARGIN]
 
 
 def check_boot(capture: Capture, faulted: bool = False) -> None:
