@@ -49,6 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "against fixtures/limits.toml. Exit 0 pass, 1 fail, 2 could not test.")
     _add_target_options(p)
     p.add_argument("--unit-id", default=None, help="unit identifier written into the record")
+    p.add_argument("--fixture", default="still",
+                   help="profile the fixture performs during the check (default still)")
     p.add_argument("--store", action="store_true",
                    help="save the calibration to EEPROM, reboot, and re-measure")
     p.add_argument("--json", type=Path, help="write the acceptance record as JSON")

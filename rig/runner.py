@@ -177,14 +177,19 @@ def check_boot(capture: Capture, faulted: bool = False) -> None:
 
 
 def check_params(capture: Capture, params: dict) -> None:
-    """A parameter the firmware does not have or refused (out of range) is bad input: one
-    sentence naming it and the firmware's reason."""
-    texts = [m.text for m in capture.of_type("STATUSTEXT")]
+    """Every parameter the run set took effect, or the run fails naming it and the reason the
+    firmware gave (the reply to a refused PARAM_SET carries the unchanged value)."""
+    values = {m.param_id: m.param_value for m in capture.of_type("PARAM_VALUE")}
+    texts = [t.text for t in capture.of_type("STATUSTEXT")]
     for name, value in params.items():
-        why = next((t for t in texts if t == f"PARAM_SET: no parameter {name}"
-                    or t.startswith(f"{name} refused: ")), None)
-        if why:
-            raise RigError(f"--param {name}={value:g}: the firmware refused it ({why})")
+        why = next((t for t in texts if name in t), None)
+        if name not in values:
+            raise RigError(f"--param {name}: the firmware did not accept it"
+                           + (f" ({why})" if why else " (no reply)")
+                           + "; `rig run --param` takes the names the firmware lists")
+        if not np.isclose(values[name], value, rtol=1e-6, atol=1e-9):
+            raise RigError(f"--param {name}={value:g}: refused, the firmware kept "
+                           f"{values[name]:g}" + (f" ({why})" if why else ""))
 
 
 def calibration_plan(extra_still_s: float = VERIFY_S, store: bool = True) -> Plan:

@@ -1,0 +1,117 @@
+"""The `rig` command end to end on the emulated Uno, its failure paths included."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rig import analysis
+
+pytestmark = pytest.mark.sim_only
+DATA = Path(__file__).parent / "data"
+METRIC_KEYS = {
+    "samples": {"sent", "received", "lost", "overruns"},
+    "calibration": {"converged", "iterations", "still_s", "residual_accel_mg",
+                    "residual_gyro_dps"},
+    "latency": {"compute_cycles_p50", "compute_cycles_p99", "compute_cycles_max", "p99_us",
+                "cpu_duty"},
+    "displacement": {"truth_m", "estimate_m", "error_m", "error_pct", "hold_drift_m"},
+    "angle": {"tilt_err_still_deg", "tilt_err_peak_deg", "tilt_err_steady_deg"},
+    "noise": {"accel_lsb_sigma", "gyro_lsb_sigma"},
+    "sim": {"sim_s", "wall_s", "rtf"},
+}
+
+
+def rig(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "rig", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_accept_passes_a_typical_unit_and_writes_its_record(tmp_path):
+    proc = rig("accept", "--seed", "4", "--json", str(tmp_path / "a.json"),
+               "--report", str(tmp_path / "report"))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    record = json.loads((tmp_path / "a.json").read_text())
+    assert record["passed"] and all(i["passed"] for i in record["items"])
+    names = {i["item"] for i in record["items"]}
+    assert {"calibration.converged", "calibration.residual_accel_mg",
+            "noise.accel_density_ug_rthz", "temperature.die_c"} <= names
+    assert record["fw_hash"].startswith("0x") and len(record["offsets"]["acc_offset"]) == 3
+    page = (tmp_path / "report" / "index.html").read_text()
+    assert "PASS" in page and "calibration.residual_gyro_dps" in page
+
+
+def test_accept_fails_a_noisy_unit_naming_the_noise_item():
+    proc = rig("accept", "--imu", str(DATA / "noisy.toml"))
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "FAILS acceptance: noise.accel_density_ug_rthz" in proc.stdout
+
+
+def test_accept_fails_a_unit_moved_during_calibration():
+    proc = rig("accept", "--fixture", str(DATA / "bumped.toml"))
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "calibration.converged" in proc.stdout.split("FAILS acceptance:")[1]
+
+
+def test_accept_store_survives_a_power_cycle():
+    proc = rig("accept", "--store", "--seed", "5")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "store.loaded" in proc.stdout and "store.residual_accel_mg" in proc.stdout
+
+
+def test_run_writes_every_metric_of_the_contract(tmp_path):
+    out = tmp_path / "tilt.json"
+    tlog = tmp_path / "tilt.tlog"
+    proc = rig("run", "tilt", "--seed", "3", "--json", str(out), "--tlog", str(tlog))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    metrics = json.loads(out.read_text())
+    assert {"profile", "seed", "rig", "rate_hz", "filter"} <= set(metrics)
+    for section, keys in METRIC_KEYS.items():
+        assert keys <= set(metrics[section]), section
+    assert metrics["displacement"]["error_m"] is None  # a tilt has no displacement
+    assert metrics["angle"]["tilt_err_steady_deg"] is not None
+    assert tlog.stat().st_size > 0
+    assert "tilt_err_peak_deg" in proc.stdout  # the printed table
+
+
+def test_run_still_at_8g_reports_the_thesis_noise():
+    # The thesis measured a still raw accel standard deviation of "around 13" LSB at +-8 g.
+    proc = rig("run", "still", "--param", "ACC_FS=8", "--param", "DLPF_CFG=3", "--json",
+               "/dev/stdout", "--no-calibrate")
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads(proc.stdout[:proc.stdout.rindex("}") + 1])
+    sigma = metrics["noise"]["accel_lsb_sigma"]
+    assert all(10 < s < 16 for s in sigma), sigma
+
+
+@pytest.mark.parametrize("args, named", [
+    (["run", "still", "--rig", "serial:/dev/ttyNOPE"], "/dev/ttyNOPE"),
+    (["run", str(DATA / "missing.toml")], "missing.toml"),
+    (["run", "still", "--param", "NOPE=1"], "--param NOPE"),
+    (["run", "still", "--param", "RATE_HZ=333"], "--rate 333"),
+    (["run", "still", "--param", "SMA_N=40"], "--param SMA_N=40: refused"),
+    (["run", "still", "--imu", "nonexistent"], "nonexistent"),
+])
+def test_run_failure_paths_name_the_culprit(args, named):
+    proc = rig(*args)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert named in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_bad_profile_file_is_named_with_its_segment(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[[segments]]\ntype = "wobble"\nduration = 1.0\n')
+    proc = rig("run", str(bad))
+    assert proc.returncode == 2
+    assert "bad.toml" in proc.stderr and "wobble" in proc.stderr
+
+
+def test_judge_of_the_metrics_matches_the_limits_file():
+    # the limits file parses and every section names a metrics block the runner writes
+    from rig import accept
+    limits = accept.load_limits()
+    for section in limits:
+        assert section in METRIC_KEYS or section in ("temperature",), section
+    assert analysis.judge({}, limits) == []
