@@ -2,6 +2,7 @@
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -119,9 +120,22 @@ def main(argv: list[str] | None = None) -> int:
     return EXIT_ERROR
 
 
+def _check_outputs(args) -> None:
+    """Where results go is checked before the run, so that a long run never ends in a write
+    error (--report DIR may be new, its parent must exist)."""
+    for option in ("json", "tlog", "report"):
+        path = getattr(args, option, None)
+        if path is None:
+            continue
+        where = path if option == "report" and path.is_dir() else path.parent
+        if not where.is_dir() or not os.access(where, os.W_OK):
+            raise RigError(f"--{option} {path}: {where} is not a writable directory")
+
+
 def _run(args) -> int:
     from rig import report, runner
     from rig.target import open_target
+    _check_outputs(args)
     options = runner.RunOptions(
         profile=args.profile, seed=args.seed, imu=args.imu, rate_hz=args.rate,
         filter=args.filter, params=dict(args.param), faults=args.fault,
@@ -141,6 +155,7 @@ def _run(args) -> int:
 
 def _accept(args) -> int:
     from rig import accept, report
+    _check_outputs(args)
     with accept.open_unit(args) as unit:
         record = accept.accept(unit, unit_id=args.unit_id, store=args.store)
     if args.json:
