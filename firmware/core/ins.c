@@ -169,13 +169,14 @@ static void fix_init(ins_t *s)
     float cv = G_MS2 / one / (2.0f * rate) * 1.0e4f;            /* 0.1 mm/s per vsum unit */
     float cp = G_MS2 / one / (4.0f * rate * rate) * 1.0e6f *   /* um per psum unit */
                (f->psum_shift16 ? 65536.0f : 256.0f);
+    /* multipliers in [2^14, 2^15): 15 bits of precision, and signed 16x16 products */
     uint8_t vs = 0;
-    while (vs < 30 && cv * 65536.0f * (float)(1UL << (vs + 1)) < 65535.0f)
+    while (vs < 30 && cv * 65536.0f * (float)(1UL << (vs + 1)) < 32767.0f)
         vs++;
     f->vel_shift = vs;
     f->vel_mul = (uint16_t)(cv * 65536.0f * (float)(1UL << vs) + 0.5f);
     uint8_t ps = 0;
-    while (ps < 30 && cp * 65536.0f * (float)(1UL << (ps + 1)) < 65535.0f)
+    while (ps < 30 && cp * 65536.0f * (float)(1UL << (ps + 1)) < 32767.0f)
         ps++;
     f->pos_shift = ps;
     f->pos_mul = (uint16_t)(cp * 65536.0f * (float)(1UL << ps) + 0.5f);
@@ -197,12 +198,13 @@ void ins_init(ins_t *s, const ins_config_t *cfg)
         fix_init(s);
 }
 
-/* (a * m) >> 16 for a 32-bit a without a 64-bit product: two 16x16 multiplies */
+/* (a * m) >> 16 for a 32-bit a and 0 <= m < 2^15 without a 64-bit product: two signed
+ * 16x16 multiplies (the low half loses its last bit: 2^-16 of one unit) */
 static int32_t mul_q16(int32_t a, uint16_t m)
 {
     int16_t hi = (int16_t)(a >> 16);
-    uint16_t lo = (uint16_t)a;
-    return (int32_t)hi * m + (int32_t)(((uint32_t)lo * m) >> 16);
+    int16_t lo = (int16_t)((uint16_t)a >> 1);
+    return ins_mul16(hi, (int16_t)m) + (ins_mul16(lo, (int16_t)m) >> 15);
 }
 
 void ins_filter(ins_t *s, const ins_raw_t *raw)
@@ -476,15 +478,16 @@ void ins_output(ins_t *s, ins_output_t *out)
     int32_t g[3];
     for (uint8_t i = 0; i < 3; i++) {
         int32_t per_sample = (c[i] >> 8) << f->att.pshift;   /* as in ins_att_step */
-        g[i] = ge[i] + (((per_sample >> 8) * (int32_t)f->lead_q8));
+        g[i] = ge[i] + ins_mul16x32((int16_t)f->lead_q8, per_sample >> 8);
         out->acc[i] = f->acc[i];
         out->acc_f[i] = sat16(ins_shr32(f->acc[i], f->acc_f_shift));
         out->grav[i] = g[i];
     }
     /* pitch = atan2(-gx, gz), roll = atan2(gy, hypot(gx, gz)), from the Q30 vector cut to
-     * Q15 so the hypot fits a 32-bit isqrt */
-    int32_t gx = g[0] >> 15, gy = g[1] >> 15, gz = g[2] >> 15;
-    uint16_t h = ins_isqrt32((uint32_t)(gx * gx) + (uint32_t)(gz * gz));
-    out->pitch = (float)ins_atan2(-gx, gz) * (PI_F / 32768.0f);
+     * Q14 (a byte shift) so the hypot fits a 32-bit isqrt */
+    int16_t gx = (int16_t)((g[0] + 32768L) >> 16), gy = (int16_t)((g[1] + 32768L) >> 16);
+    int16_t gz = (int16_t)((g[2] + 32768L) >> 16);
+    uint16_t h = ins_isqrt32((uint32_t)(ins_mul16(gx, gx) + ins_mul16(gz, gz)));
+    out->pitch = (float)ins_atan2(-(int32_t)gx, gz) * (PI_F / 32768.0f);
     out->roll = (float)ins_atan2(gy, h) * (PI_F / 32768.0f);
 }
