@@ -7,6 +7,7 @@ the datasheet, die temperature — each item against fixtures/limits.toml with i
 the record loaded, and its residuals are measured again.
 """
 
+import math
 import tempfile
 import tomllib
 from contextlib import contextmanager
@@ -22,13 +23,26 @@ ACCEPT_SECTIONS = ("calibration", "noise", "temperature")
 
 
 def load_limits(path: Path = paths.LIMITS) -> dict:
+    """The limits file: tables of `<metric>_min` / `<metric>_max` numbers (analysis.judge);
+    anything else is named in one sentence here rather than failing in the middle of a run."""
     try:
         with open(path, "rb") as f:
-            return tomllib.load(f)
+            limits = tomllib.load(f)
     except FileNotFoundError:
         raise RigError(f"limits file {path} does not exist") from None
     except tomllib.TOMLDecodeError as e:
         raise RigError(f"limits file {path} is not valid TOML: {e}") from None
+    for section, table in limits.items():
+        if not isinstance(table, dict):
+            raise RigError(f"limits file {path}: section `{section}` must be a table")
+        for key, value in table.items():
+            if not key.endswith(("_min", "_max")):
+                raise RigError(f"limits file {path}: `{section}.{key}` must end in _min or _max")
+            if isinstance(value, bool) or not isinstance(value, int | float) \
+                    or not math.isfinite(value):
+                raise RigError(f"limits file {path}: `{section}.{key}` must be a number, got "
+                               f"{value!r}")
+    return limits
 
 
 def dlpf_noise_bandwidth_hz(dlpf_cfg: int) -> float:
