@@ -57,7 +57,7 @@ def print_accept(record: dict, console: Console | None = None) -> None:
                       _fmt(item["margin"]),
                       "[green]pass[/green]" if item["passed"] else "[red]FAIL[/red]")
     console.print(table)
-    console.print(record["verdict"])
+    console.print(record["verdict"], soft_wrap=True)
 
 
 def write_json(path: Path, data: dict) -> None:

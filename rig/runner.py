@@ -21,6 +21,9 @@ from rig.target import INTERNAL_RATE_HZ, Capture, Plan, Unit
 BOOT_S = 0.3  # firmware boot and sensor bring-up before the host talks to it
 CAL_S = 5.0  # still time given to calibration (the default procedure needs at most 3 s of data)
 VERIFY_S = 1.5  # still time after calibration over which residuals are re-measured
+PARAM_AT_S = 0.35  # the first PARAM_SET: the firmware is up and sampling by then
+PARAM_SPACING_S = 0.25  # between PARAM_SETs: a core parameter restarts the core, and its RX
+# ring holds about one frame meanwhile
 FIRMWARE_SYSTEM, FIRMWARE_COMPONENT = 1, 1
 FILTERS = {"none": 0, "kalman": 1, "noise": 2, "sma": 3}
 RATES = (100, 200, 250, 500, 1000)
@@ -290,13 +293,14 @@ def run_profile(target, options: RunOptions, progress: bool = False) -> RunResul
         else motion.load(options.profile)
     params = firmware_params(options)
     rate = int(params.get("RATE_HZ", 1000))
+    setup_s = BOOT_S + (PARAM_AT_S + PARAM_SPACING_S * len(params) if params else 0.0)
     injected, fault_records = [], []
     if options.faults:  # before any session: a bad spec fails at once
         from rig.sim import faults
         if not target.emulated:
             raise RigError(f"--fault {options.faults[0]}: faults are injected by the emulator; "
                            "run with --rig sim")
-        fault_records = faults.parse_all(options.faults, offset_s=BOOT_S,
+        fault_records = faults.parse_all(options.faults, offset_s=setup_s,
                                          duration_s=profile.duration)
         injected = [faults.parse(spec) for spec in options.faults]
     cal = None
@@ -304,24 +308,25 @@ def run_profile(target, options: RunOptions, progress: bool = False) -> RunResul
         unit, cal = calibrated_unit(target, options.imu, options.seed)
     else:
         unit = Unit(preset=options.imu, seed=options.seed)
-    boot = int(BOOT_S * INTERNAL_RATE_HZ)
-    plan = Plan(prefixed(profile, BOOT_S),
-                [(boot // 2, param_set(k, v)) for k, v in params.items()], fault_records)
-    total_s = profile.duration + BOOT_S
+    start = int(round(setup_s * INTERNAL_RATE_HZ))
+    plan = Plan(prefixed(profile, setup_s),
+                [(int((PARAM_AT_S + PARAM_SPACING_S * i) * INTERNAL_RATE_HZ), param_set(k, v))
+                 for i, (k, v) in enumerate(params.items())], fault_records)
+    total_s = profile.duration + setup_s
     with _private_copy(unit) as session_unit, _progress(progress, total_s) as tick:
         capture = target.execute(plan, session_unit, rate_hz=rate, tlog=options.tlog,
                                  progress=tick)
     check_boot(capture, faulted=bool(injected))
     check_params(capture, params)
-    run = align(capture, boot, rate)
+    run = align(capture, start, rate)
     metrics = metrics_of(capture, run, profile, options, target, rate, cal)
     metrics["faults"] = []
     error = capture.error
     if injected:
         # A faulted run ends with an error naming each fault (a tolerable link fault only
         # reports its losses, in `link`); the session's own error, e.g. a restart, follows.
-        metrics["faults"] = faults.summary(capture, injected, BOOT_S)
-        error = "; ".join(e for e in (faults.judge(capture, injected, BOOT_S), capture.error)
+        metrics["faults"] = faults.summary(capture, injected, setup_s)
+        error = "; ".join(e for e in (faults.judge(capture, injected, setup_s), capture.error)
                           if e) or None
     return RunResult(metrics=metrics, run=run, capture=capture, error=error)
 

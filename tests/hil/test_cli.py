@@ -46,7 +46,7 @@ def test_accept_passes_a_typical_unit_and_writes_its_record(tmp_path):
 def test_accept_fails_a_noisy_unit_naming_the_noise_item():
     proc = rig("accept", "--imu", str(DATA / "noisy.toml"))
     assert proc.returncode == 1, proc.stdout + proc.stderr
-    assert "FAILS acceptance: noise.accel_density_ug_rthz" in proc.stdout
+    assert "noise.accel_density_ug_rthz" in proc.stdout.split("FAILS acceptance:")[1]
 
 
 def test_accept_fails_a_unit_moved_during_calibration():
@@ -90,7 +90,7 @@ def test_run_still_at_8g_reports_the_thesis_noise():
     (["run", "still", "--rig", "serial:/dev/ttyNOPE"], "/dev/ttyNOPE"),
     (["run", str(DATA / "missing.toml")], "missing.toml"),
     (["run", "still", "--param", "NOPE=1"], "--param NOPE"),
-    (["run", "still", "--param", "RATE_HZ=333"], "--rate 333"),
+    (["run", "still", "--param", "RATE_HZ=333"], "--param RATE_HZ=333: refused"),
     (["run", "still", "--param", "SMA_N=40"], "--param SMA_N=40: refused"),
     (["run", "still", "--imu", "nonexistent"], "nonexistent"),
 ])
