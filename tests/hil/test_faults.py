@@ -6,6 +6,7 @@ frame in simulated time, rig.sim.faults.message_cycles)."""
 
 import json
 import os
+import struct
 import subprocess
 import sys
 import threading
@@ -17,7 +18,7 @@ import pytest
 
 from rig import dialect, paths, runner
 from rig.link import HOST_COMPONENT, HOST_SYSTEM, Parser
-from rig.sim import CYCLES_PER_SAMPLE, Events, Harness
+from rig.sim import CYCLES_PER_SAMPLE, Events, Harness, fw_elf
 from rig.sim import faults as F
 from rig.target import Plan, SimTarget, Unit
 
@@ -45,15 +46,17 @@ class Session:
     cycles: np.ndarray  # per message: cycle by which the harness had handed it to the host
     events: Events
     stats: dict
+    end: int  # cycle at which the stimulus ended (then data-ready stops, by design)
     uart: bytes = field(repr=False)
 
     def of(self, kind):
         return [m for m in self.msgs if m.get_type() == kind]
 
     def first_after(self, cycle, match):
-        """(ms after cycle, message) of the first message matching after cycle."""
+        """(ms after cycle, message) of the first message matching after cycle, sent while the
+        stimulus ran."""
         for m, c in zip(self.msgs, self.cycles, strict=True):
-            if c > cycle and match(m):
+            if cycle < c <= self.end and match(m):
                 return (c - cycle) / (CYCLES_PER_SAMPLE), m
         return None, None
 
@@ -65,26 +68,27 @@ class Session:
 def session(script, **harness_args) -> Session:
     """Boot the firmware and play script: an int is that many noisy still samples, (id, value)
     a fault record, bytes go to the firmware's UART, arrays are samples."""
-    k = 0
+    k = n = 0
     with Harness(ELF, **harness_args) as h:
         h.capture_uart()
         for item in script:
             if isinstance(item, int):
                 h.send_samples(still(item, seed=k))
-                k += 1
+                k, n = k + 1, n + item
             elif isinstance(item, tuple):
                 h.send_fault(*item)
             elif isinstance(item, bytes | bytearray):
                 h.send_uart(item)
             else:
                 h.send_samples(item)
+                n += len(item)
         h.end()
         events = h.wait()
         uart = h.uart_bytes
     parser = Parser()
     msgs = parser.feed(uart)
     cycles = np.array(F.message_cycles(msgs, events.tx))
-    return Session(msgs, cycles, events, parser.stats.as_dict(), uart)
+    return Session(msgs, cycles, events, parser.stats.as_dict(), n * CYCLES_PER_SAMPLE, uart)
 
 
 def kind(name):
@@ -107,6 +111,68 @@ def detection_table():
         print("\nfault detection (simulated ms from the fault to the firmware's first report):")
         for name, ms in DETECTED.items():
             print(f"  {name:14s} {ms}")
+
+
+# --- the harness applies each fault exactly (test firmware mpu_raw: raw counts out) ----------
+
+
+def mpu_raw(script):
+    """Run firmware/testfw/mpu_raw (DLPF_CFG 1, +-2 g, +-250 dps) on script items as
+    session() takes them; its 'S' frames as (seq, 7 raw int16 counts) and the events."""
+    config = b"C" + bytes([0, 1, 0, 0, 0]) + bytes(12)
+    with Harness(fw_elf("mpu_raw")) as h:
+        h.capture_uart()
+        h.send_samples(still(1))
+        h.send_uart(config)
+        for k, item in enumerate(script):
+            if isinstance(item, int):
+                h.send_samples(still(item, seed=100 + k))
+            else:
+                h.send_fault(*item)
+        h.end()
+        events = h.wait()
+    data, out, i = h.uart_bytes, [], 0
+    while i + 3 <= len(data):
+        kind_, n = data[i + 1], data[i + 2]
+        if kind_ == ord("S"):
+            p = data[i + 3 : i + 3 + n]
+            out.append((struct.unpack("<H", p[:2])[0], struct.unpack(">7h", p[2:16])))
+        i += 4 + n
+    return out, events
+
+
+def test_harness_freezes_saturates_steps_and_silences_exactly():
+    ids = {n: kind(n) for n in ("stuck", "saturate", "temp-step", "int-stop")}
+    frames, ev = mpu_raw([20, (ids["stuck"], 1.0), 10, (ids["stuck"], 0.0), 10,
+                          (ids["saturate"], 32.0), 10, (ids["saturate"], 0.0), 30,
+                          (ids["temp-step"], 15.0), 10, (ids["temp-step"], 0.0), 10,
+                          (ids["int-stop"], 1.0), 10, (ids["int-stop"], 0.0), 10])
+    at = {(i, v): c // CYCLES_PER_SAMPLE for c, i, v in ev.faults}
+    ints = ev.int_cycles // CYCLES_PER_SAMPLE
+    counts = dict(zip(ints, (c for _, c in frames), strict=False))  # sample -> counts
+
+    def phase(fid, hold=10):
+        on = at[(fid, max(v for i, v in at if i == fid))]
+        return [counts[k] for k in range(on, on + hold) if k in counts]
+
+    stuck = phase(ids["stuck"])
+    assert len(stuck) == 10 and len(set(stuck)) == 1  # frozen, data-ready still comes
+    assert stuck[0] == counts[at[(ids["stuck"], 1.0)] - 1]  # holding the last fresh sample
+    assert max(c[0] for c in phase(ids["saturate"])) == 32767  # through the DLPF, clipped
+    temp = phase(ids["temp-step"])
+    before = counts[at[(ids["temp-step"], 15.0)] - 1][3]
+    assert all(c[3] - before == 15 * 340 for c in temp)  # TEMP_OUT: 340 LSB per degree
+    off = at[(ids["int-stop"], 1.0)], at[(ids["int-stop"], 0.0)]
+    assert not ((ints >= off[0]) & (ints < off[1])).any()  # no data-ready while stopped
+    assert (ints >= off[1]).sum() >= 9
+
+
+def test_faulted_runs_are_deterministic():
+    """Which bits flip and which bytes drop follow the record, not the host or the clock."""
+    script = [BOOT, (kind("bit-errors"), 1e-3), (kind("drop-bytes"), 1e-3),
+              (kind("garbage"), 50), 100]
+    a, b = session(script), session(script)
+    assert a.uart == b.uart and a.stats["crc_errors"] > 0
 
 
 # --- sensor faults: detected within 10 ms, reported, recovered ------------------------------
