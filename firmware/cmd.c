@@ -13,50 +13,49 @@
 
 static uint8_t cmd_store_sys, cmd_store_comp;
 
-static void cmd_storage(const mavlink_command_long_t *m, uint8_t sys, uint8_t comp)
+/* A command parameter as an integer: its value if it is a whole number in 0..65534, else
+ * 0xFFFF (no command takes that value): one float comparison path for all of them. */
+static uint16_t cmd_uint(float v)
+{
+	int32_t i = (int32_t)v;
+	return i >= 0 && i < 0xFFFF && (float)i == v ? (uint16_t)i : 0xFFFF;
+}
+
+/* The result for COMMAND_ACK, MAV_RESULT_IN_PROGRESS once a save or erase has started. */
+static uint8_t cmd_storage(uint16_t action, uint8_t sys, uint8_t comp)
 {
 	/* param1, PREFLIGHT_STORAGE_PARAMETER_ACTION: 0 read, 1 write, 2 reset to defaults. */
-	uint8_t action = (uint8_t)m->param1;
-	if (store_busy() || cal_running()) {
-		mav_command_ack(m->command, MAV_RESULT_TEMPORARILY_REJECTED, 0, sys, comp);
-		return;
-	}
-	switch (action) {
-	case 0: {
+	if (store_busy() || cal_running())
+		return MAV_RESULT_TEMPORARILY_REJECTED;
+	if (action == 0) {
 		enum store_state st = store_load();
 		if (st == STORE_LOADED) {
 			param_apply_all();
 			sensor_write_offsets();
-		} else {
-			mav_statustext_P(MAV_SEVERITY_WARNING, PSTR("EEPROM: %S"),
-					 st == STORE_NONE ? PSTR("no record") :
-					 st == STORE_CORRUPT ? PSTR("corrupt record ignored") :
-					 PSTR("old layout ignored"));
+			return MAV_RESULT_ACCEPTED;
 		}
-		mav_command_ack(m->command, st == STORE_LOADED ? MAV_RESULT_ACCEPTED : MAV_RESULT_FAILED,
-				0, sys, comp);
-		return;
+		mav_statustext_P(MAV_SEVERITY_WARNING, PSTR("EEPROM: %S"),
+				 st == STORE_NONE ? PSTR("no record") :
+				 st == STORE_CORRUPT ? PSTR("corrupt record ignored") :
+				 PSTR("old layout ignored"));
+		return MAV_RESULT_FAILED;
 	}
-	case 1:
-	case 2:
-		if (action == 1) {
-			store_save();
-		} else {
-			/* Defaults, and the chip's own offsets back in the registers. */
-			uint32_t baud = config_fw.baud;
-			config_default();
-			config_fw.baud = baud;   /* the link keeps working */
-			sensor_factory_offsets();
-			param_apply_all();
-			store_erase();
-		}
-		cmd_store_sys = sys;
-		cmd_store_comp = comp;
-		mav_command_ack(m->command, MAV_RESULT_IN_PROGRESS, 0, sys, comp);
-		return;
-	default:
-		mav_command_ack(m->command, MAV_RESULT_DENIED, 0, sys, comp);
+	if (action == 1) {
+		store_save();
+	} else if (action == 2) {
+		/* Defaults, and the chip's own offsets back in the registers. */
+		uint32_t baud = config_fw.baud;
+		config_default();
+		config_fw.baud = baud;   /* the link keeps working */
+		sensor_factory_offsets();
+		param_apply_all();
+		store_erase();
+	} else {
+		return MAV_RESULT_DENIED;
 	}
+	cmd_store_sys = sys;
+	cmd_store_comp = comp;
+	return MAV_RESULT_IN_PROGRESS;
 }
 
 void cmd_poll(void)
@@ -70,12 +69,15 @@ __attribute__((noinline))
 void cmd_on_long(const mavlink_command_long_t *m, uint8_t sys, uint8_t comp)
 {
 	uint8_t result = MAV_RESULT_ACCEPTED;
-	switch (m->command) {
-	case MAV_CMD_PREFLIGHT_CALIBRATION:
-		if (m->param1 == 0 && m->param5 == 0) {
+	uint16_t p1 = cmd_uint(m->param1);
+	uint16_t cmd = m->command;
+	switch (cmd) {
+	case MAV_CMD_PREFLIGHT_CALIBRATION: {
+		uint16_t p5 = cmd_uint(m->param5);
+		if (p1 == 0 && p5 == 0) {
 			/* All zero: cancel, as ground stations send it. */
 			cal_cancel();
-		} else if (m->param1 != 1 && m->param5 != 1) {
+		} else if (p1 != 1 && p5 != 1) {
 			result = MAV_RESULT_UNSUPPORTED;   /* only gyro (p1) / accel (p5) = 1 */
 		} else if (sample_source() == RIG_SOURCE_SENSOR &&
 			   sensor_fault() != SENSOR_FAULT_NONE) {
@@ -87,47 +89,46 @@ void cmd_on_long(const mavlink_command_long_t *m, uint8_t sys, uint8_t comp)
 			return;   /* cal_start acknowledged; cal_poll() sends the end */
 		}
 		break;
+	}
 	case MAV_CMD_PREFLIGHT_STORAGE:
-		cmd_storage(m, sys, comp);
-		return;
+		result = cmd_storage(p1, sys, comp);
+		break;
 	case MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
-		if (m->param1 != 1) {
-			result = MAV_RESULT_UNSUPPORTED;   /* reboot only: no shutdown, no bootloader */
-			break;
-		}
-		mav_command_ack(m->command, MAV_RESULT_ACCEPTED, 0, sys, comp);
-		boot_reboot();
+		/* reboot only: no shutdown, no bootloader */
+		if (p1 != 1)
+			result = MAV_RESULT_UNSUPPORTED;
+		break;
 	case MAV_CMD_RIG_SET_SOURCE:
-		if (m->param1 != RIG_SOURCE_SENSOR && m->param1 != RIG_SOURCE_INJECTION) {
+		if (p1 > RIG_SOURCE_INJECTION)
 			result = MAV_RESULT_DENIED;
-		} else if (cal_running()) {
+		else if (cal_running())
 			result = MAV_RESULT_TEMPORARILY_REJECTED;
-		} else {
-			sample_set_source((uint8_t)m->param1);
-		}
+		else
+			sample_set_source((uint8_t)p1);
 		break;
 	case MAV_CMD_RIG_ZERO_POSITION:
 		sample_zero_position();
 		break;
 	case MAV_CMD_RIG_STREAM:
-		if (m->param1 != 0 && m->param1 != 1)
+		if (p1 > 1)
 			result = MAV_RESULT_DENIED;
 		else
-			sample_stream(m->param1 == 1);
+			sample_stream(p1);
 		break;
 	case CMD_REQUEST_MESSAGE:
-		if (m->param1 == MAVLINK_MSG_ID_RIG_TIMING) {
+		if (p1 == MAVLINK_MSG_ID_RIG_TIMING)
 			sample_request_timing();
-		} else if (m->param1 == MAVLINK_MSG_ID_RIG_BOOT_INFO) {
-			mav_command_ack(m->command, MAV_RESULT_ACCEPTED, 0, sys, comp);
-			boot_send_info();
-			return;
-		} else {
+		else if (p1 != MAVLINK_MSG_ID_RIG_BOOT_INFO)
 			result = MAV_RESULT_UNSUPPORTED;
-		}
 		break;
 	default:
 		result = MAV_RESULT_UNSUPPORTED;
 	}
-	mav_command_ack(m->command, result, 0, sys, comp);
+	mav_command_ack(cmd, result, 0, sys, comp);
+	if (result == MAV_RESULT_ACCEPTED) {
+		if (cmd == MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN)
+			boot_reboot();
+		if (cmd == CMD_REQUEST_MESSAGE && p1 == MAVLINK_MSG_ID_RIG_BOOT_INFO)
+			boot_send_info();
+	}
 }

@@ -155,15 +155,15 @@ static uint16_t mav_crc(uint16_t crc, const uint8_t *p, uint8_t n)
 	return crc;
 }
 
-void mav_send(uint32_t msgid, const void *payload, uint8_t min_len, uint8_t len, uint8_t crc_extra)
+void mav_send(uint16_t msgid, const void *payload, uint16_t len_crc)
 {
 	const uint8_t *p = payload;
-	(void)min_len;   /* MAVLink 1 only */
+	uint8_t len = (uint8_t)len_crc, crc_extra = (uint8_t)(len_crc >> 8);
 	while (len > 1 && p[len - 1] == 0)   /* MAVLink 2 trims trailing zeros */
 		len--;
 	uint8_t hdr[MAVLINK_NUM_HEADER_BYTES] = {
 		MAVLINK_STX, len, 0, 0, mav_tx_seq++, BOARD_SYSID, BOARD_COMPID,
-		(uint8_t)msgid, (uint8_t)(msgid >> 8), (uint8_t)(msgid >> 16),
+		(uint8_t)msgid, (uint8_t)(msgid >> 8), 0,
 	};
 	uint16_t crc = mav_crc(0xFFFF, hdr + 1, sizeof hdr - 1);
 	crc = mav_crc(crc, p, len);
@@ -179,9 +179,12 @@ bool mav_room(uint8_t payload_len)
 	return uart_tx_free() >= payload_len + MAVLINK_NUM_NON_PAYLOAD_BYTES;
 }
 
-void mav_count_drop(void)
+void mav_try_send(uint16_t msgid, const void *payload, uint16_t len_crc)
 {
-	mav_drops++;
+	if (mav_room((uint8_t)len_crc))
+		mav_send(msgid, payload, len_crc);
+	else
+		mav_drops++;
 }
 
 uint16_t mav_take_drops(void)

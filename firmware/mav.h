@@ -21,16 +21,16 @@
 void mav_poll(void);
 
 /* Send a generated message struct (its layout is the wire layout: little-endian, aligned
- * fields). One finalize routine for every message keeps flash small. */
-void mav_send(uint32_t msgid, const void *payload, uint8_t min_len, uint8_t len, uint8_t crc_extra);
-#define MAV_SEND(NAME, p) mav_send(MAVLINK_MSG_ID_##NAME, (p), MAVLINK_MSG_ID_##NAME##_MIN_LEN, \
-				   MAVLINK_MSG_ID_##NAME##_LEN, MAVLINK_MSG_ID_##NAME##_CRC)
+ * fields). One finalize routine for every message keeps flash small; length and CRC extra
+ * travel in one word (all ids the firmware sends are below 65536). */
+void mav_send(uint16_t msgid, const void *payload, uint16_t len_crc);
+#define MAV_LEN_CRC(NAME) (MAVLINK_MSG_ID_##NAME##_LEN | (uint16_t)MAVLINK_MSG_ID_##NAME##_CRC << 8)
+#define MAV_SEND(NAME, p) mav_send(MAVLINK_MSG_ID_##NAME, (p), MAV_LEN_CRC(NAME))
 /* Streams drop a frame rather than wait for room, so telemetry never blocks the sample loop;
  * drops are counted and reported. */
 bool mav_room(uint8_t payload_len);
-#define MAV_TRY_SEND(NAME, p) (mav_room(MAVLINK_MSG_ID_##NAME##_LEN) ? (MAV_SEND(NAME, p), true) \
-				: (mav_count_drop(), false))
-void mav_count_drop(void);
+void mav_try_send(uint16_t msgid, const void *payload, uint16_t len_crc);
+#define MAV_TRY_SEND(NAME, p) mav_try_send(MAVLINK_MSG_ID_##NAME, (p), MAV_LEN_CRC(NAME))
 /* Stream frames dropped since the last call. */
 uint16_t mav_take_drops(void);
 
