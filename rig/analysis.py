@@ -74,17 +74,12 @@ def latency(compute_cycles: np.ndarray, latency_cycles: np.ndarray, f_cpu: float
     }
 
 
-def duty_from_pin(pin_cycles: np.ndarray, pin_levels: np.ndarray) -> float | None:
-    """Fraction of time the debug pin was high, between its first and last rising edge."""
-    rises = np.flatnonzero(pin_levels == 1)
-    if rises.size < 2:
+def duty_from_sleep(cycles: np.ndarray, slept: np.ndarray) -> float | None:
+    """CPU duty between the first and last of these instants, from the cycles the AVR slept
+    by each (the emulator counts them): everything awake counts, interrupts included."""
+    if cycles.size < 2 or cycles[-1] <= cycles[0]:
         return None
-    first, last = rises[0], rises[-1]
-    high = 0
-    for i in range(first, last):
-        if pin_levels[i] == 1:
-            high += pin_cycles[i + 1] - pin_cycles[i]
-    return float(high / (pin_cycles[last] - pin_cycles[first]))
+    return float(1.0 - (slept[-1] - slept[0]) / (cycles[-1] - cycles[0]))
 
 
 def noise(acc: np.ndarray, gyro: np.ndarray, still: slice) -> dict:

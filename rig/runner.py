@@ -16,7 +16,7 @@ import numpy as np
 
 from rig import RigError, analysis, dialect, motion, paths
 from rig.mpu6050 import ACCEL_LSB_PER_G, ACCEL_RANGE_G, GYRO_LSB_PER_DPS, GYRO_RANGE_DPS
-from rig.target import INTERNAL_RATE_HZ, Capture, Plan, Unit
+from rig.target import CYCLES_PER_SAMPLE, INTERNAL_RATE_HZ, Capture, Plan, Unit
 
 BOOT_S = 0.3  # firmware boot and sensor bring-up before the host talks to it
 CAL_S = 5.0  # still time given to calibration (the default procedure needs at most 3 s of data)
@@ -319,7 +319,7 @@ def run_profile(target, options: RunOptions, progress: bool = False) -> RunResul
     check_boot(capture, faulted=bool(injected))
     check_params(capture, params)
     run = align(capture, start, rate)
-    metrics = metrics_of(capture, run, profile, options, target, rate, cal)
+    metrics = metrics_of(capture, run, profile, options, target, rate, cal, start)
     metrics["faults"] = []
     error = capture.error
     if injected:
@@ -376,7 +376,8 @@ def align(capture: Capture, start: int, rate_hz: int) -> Run | None:
 
 
 def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
-               options: RunOptions, target, rate_hz: int, cal: dict | None) -> dict:
+               options: RunOptions, target, rate_hz: int, cal: dict | None,
+               run_start: int = 0) -> dict:
     """The metrics JSON (contract in the README): every key present, null where it does not
     apply."""
     s = samples_of(capture)
@@ -407,8 +408,12 @@ def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
     if run is None:
         return metrics
     duty = None
-    if capture.events is not None and capture.events.pin_cycles.size:
-        duty = analysis.duty_from_pin(capture.events.pin_cycles, capture.events.pin_levels)
+    ev = capture.events
+    if ev is not None and ev.int_cycles.size:
+        # over the profile: the data-ready edges from its first to its last sample
+        k = ev.int_cycles // CYCLES_PER_SAMPLE
+        sel = (k >= run_start) & (k < len(capture.truth))
+        duty = analysis.duty_from_sleep(ev.int_cycles[sel], ev.int_sleep[sel])
     elif timing:
         duty = timing[-1].duty_permille / 1000
     metrics["latency"] = analysis.latency(run.compute_cycles, run.latency_cycles, duty=duty)

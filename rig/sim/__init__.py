@@ -73,6 +73,8 @@ class Events:
 
     int_cycles: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     """Cycle at which the MPU6050 asserted data-ready, one per latched sample."""
+    int_sleep: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """Cycles the AVR had slept in total at each data-ready: CPU duty from outside."""
     pin_cycles: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     """Cycles of the debug pin (PB0) edges; `pin_levels` holds the level after each."""
     pin_levels: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
@@ -95,7 +97,7 @@ class Events:
         for line in lines:
             kind, *f = line.split()
             if kind == "int":
-                ints.append(int(f[0]))
+                ints.append((int(f[0]), int(f[1])))
             elif kind == "pin":
                 pins.append((int(f[0]), int(f[1])))
             elif kind == "reset":
@@ -108,7 +110,8 @@ class Events:
                 ev.crash = (int(f[0]), int(f[1], 16))
             elif kind == "exit":
                 ev.exit_cycle, ev.exit_status = int(f[0]), int(f[1])
-        ev.int_cycles = np.array(ints, dtype=np.int64)
+        ia = np.array(ints, dtype=np.int64).reshape(-1, 2)
+        ev.int_cycles, ev.int_sleep = ia[:, 0], ia[:, 1]
         ev.tx = np.array(tx, dtype=np.int64).reshape(-1, 2)
         pa = np.array(pins, dtype=np.int64).reshape(-1, 2)
         ev.pin_cycles, ev.pin_levels = pa[:, 0], pa[:, 1].astype(np.int8)

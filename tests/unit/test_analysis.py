@@ -62,11 +62,11 @@ def test_percentile_of_nothing_is_null():
     assert analysis.percentile(np.array([], dtype=int), 99) is None
 
 
-def test_duty_from_pin_edges():
-    # high 1000 of every 16000 cycles
-    cycles = np.array([0, 1000, 16000, 17000, 32000, 33000, 48000])
-    levels = np.array([1, 0, 1, 0, 1, 0, 1])
-    assert np.isclose(analysis.duty_from_pin(cycles, levels), 1000 / 16000)
+def test_duty_from_sleep_counts_the_awake_share():
+    cycles = np.array([0, 16000, 32000, 48000])
+    slept = np.array([0, 12000, 24000, 36000])  # asleep 3/4 of every period
+    assert np.isclose(analysis.duty_from_sleep(cycles, slept), 0.25)
+    assert analysis.duty_from_sleep(cycles[:1], slept[:1]) is None
 
 
 def _rail(n_still=1000, n_move=2500, n_hold=3000, distance=1.2):

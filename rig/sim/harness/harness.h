@@ -9,6 +9,7 @@
 
 #define CPU_HZ 16000000u
 #define CYCLES_PER_SAMPLE 16000u /* one stimulus sample = 1 ms at 16 MHz */
+extern uint64_t g_sleep_cycles; /* cycles the AVR spent asleep since start */
 
 /* Exit statuses (docs/interfaces.md). */
 enum { EXIT_OK = 0, EXIT_USAGE = 2, EXIT_STREAM = 3, EXIT_CRASH = 4, EXIT_CLIENT = 5 };

@@ -130,7 +130,10 @@ void harness_check_signal(void)
 
 /* --- hooks into simavr ---------------------------------------------------------------------- */
 
-static void noop_sleep(avr_t *avr, avr_cycle_count_t howlong) { (void)avr; (void)howlong; }
+uint64_t g_sleep_cycles; /* cycles the AVR slept so far: its CPU duty, measured from outside */
+
+/* simavr jumps howlong + 1 cycles over a sleep */
+static void noop_sleep(avr_t *avr, avr_cycle_count_t howlong) { (void)avr; g_sleep_cycles += howlong + 1; }
 
 static avr_cycle_count_t reset_cycle;
 

@@ -161,7 +161,8 @@ static void latch_sample(avr_cycle_count_t at)
 		update_outputs();
 	m.reg[INT_STATUS] |= DATA_RDY;
 	if ((m.reg[INT_ENABLE] & DATA_RDY) && !g_fault.int_stop) {
-		event("int %llu", (unsigned long long)at); /* the chip's clock, not instruction granular */
+		/* the chip's clock, not instruction granular; and the AVR's sleep so far (duty) */
+		event("int %llu %llu", (unsigned long long)at, (unsigned long long)g_sleep_cycles);
 		m.int_active = 1;
 		drive_int();
 		if (!(m.reg[INT_PIN_CFG] & LATCH_INT_EN)) {
