@@ -7,6 +7,7 @@ Used by the core unit tests and by the bench.
 """
 
 import ctypes as C
+
 import numpy as np
 
 from rig import RigError
@@ -124,7 +125,8 @@ class Flt(C.Structure):
     _fields_ = [("acc", f3), ("kx", f3), ("kp", f3), ("angle", C.c_float * 2),
                 ("bias", C.c_float * 2), ("p", ((C.c_float * 2) * 2) * 2),
                 ("free_prev", f3), ("vel", f3), ("vel_prev", f3), ("pos", f3),
-                ("slow_a", f3), ("slow_v", f3), ("in_prev_a", f3), ("in_prev_v", f3)]
+                ("slow_a", f3), ("slow_v", f3), ("in_prev_a", f3), ("in_prev_v", f3),
+                ("grav", f3)]
 
 
 class PipelineState(C.Union):

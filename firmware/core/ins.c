@@ -204,7 +204,7 @@ static int32_t mul_q16(int32_t a, uint16_t m)
 {
     int16_t hi = (int16_t)(a >> 16);
     int16_t lo = (int16_t)((uint16_t)a >> 1);
-    return ins_mul16(hi, (int16_t)m) + (ins_mul16(lo, (int16_t)m) >> 15);
+    return ins_mul16_call(hi, (int16_t)m) + (ins_mul16_call(lo, (int16_t)m) >> 15);
 }
 
 void ins_filter(ins_t *s, const ins_raw_t *raw)
@@ -487,7 +487,7 @@ void ins_output(ins_t *s, ins_output_t *out)
      * Q14 (a byte shift) so the hypot fits a 32-bit isqrt */
     int16_t gx = (int16_t)((g[0] + 32768L) >> 16), gy = (int16_t)((g[1] + 32768L) >> 16);
     int16_t gz = (int16_t)((g[2] + 32768L) >> 16);
-    uint16_t h = ins_isqrt32((uint32_t)(ins_mul16(gx, gx) + ins_mul16(gz, gz)));
+    uint16_t h = ins_isqrt32((uint32_t)(ins_mul16_call(gx, gx) + ins_mul16_call(gz, gz)));
     out->pitch = (float)ins_atan2(-(int32_t)gx, gz) * (PI_F / 32768.0f);
     out->roll = (float)ins_atan2(gy, h) * (PI_F / 32768.0f);
 }

@@ -150,6 +150,7 @@ typedef struct {
     float slow_v[3];
     float in_prev_a[3];
     float in_prev_v[3];
+    float grav[3];           /* gravity from the angles, for the output */
 } ins_flt_t;
 
 typedef struct {

@@ -43,6 +43,9 @@ INS_INLINE int32_t ins_mul16(int16_t a, int16_t b)
     return r;
 #else
     return (int32_t)a * b;
+/* ins_mul16 as a call: for code outside the per-sample stages, where flash counts more */
+int32_t ins_mul16_call(int16_t a, int16_t b);
+
 #endif
 }
 
@@ -84,7 +87,13 @@ INS_INLINE int32_t ins_mul16x32(int16_t m, int32_t x)
     return r;
 #else
     return (int32_t)((uint32_t)(int32_t)m * (uint32_t)x);
+/* ins_mul16 as a call: for code outside the per-sample stages, where flash counts more */
+int32_t ins_mul16_call(int16_t a, int16_t b);
+
 #endif
 }
+
+/* ins_mul16 as a call: for code outside the per-sample stages, where flash counts more */
+int32_t ins_mul16_call(int16_t a, int16_t b);
 
 #endif

@@ -90,7 +90,11 @@ void ins_seed_integrate(ins_t *s)
     float lsb = (float)ins_acc_lsb_per_g(s->cfg.acc_fs_g);
     float sr = sinf(f->angle[0]), cr = cosf(f->angle[0]);
     float sp = sinf(f->angle[1]), cp = cosf(f->angle[1]);
-    float grav[3] = {-sp, sr, cr * cp};
+    /* the gravity vector the seed's angles stand for (both are elevation angles) */
+    float *grav = f->grav;
+    grav[0] = -sp;
+    grav[1] = sr;
+    grav[2] = cr * cp;
     float dt2 = 0.5f / (float)s->cfg.rate_hz;
     uint8_t slow = s->cfg.drift == INS_DRIFT_SLOWPASS;
     float alpha = s->cfg.slowpass_alpha;
@@ -122,10 +126,7 @@ void ins_seed_output(ins_t *s, ins_output_t *out)
     const ins_flt_t *f = &s->u.fl;
     float lsb = (float)ins_acc_lsb_per_g(s->cfg.acc_fs_g);
     float one = (float)(1UL << INS_ACC_ONE_SHIFT);
-    float sr = sinf(f->angle[0]), cr = cosf(f->angle[0]);
-    float sp = sinf(f->angle[1]), cp = cosf(f->angle[1]);
-    /* the gravity vector the seed's angles stand for (both are elevation angles) */
-    float g[3] = {-sp, sr, cr * cp};
+    const float *g = f->grav;   /* as of the last ins_integrate() */
     for (uint8_t i = 0; i < 3; i++) {
         float um = f->pos[i] * 1.0e6f;
         out->pos[i] = s->pos[i] = (int32_t)(um > 2.0e9f ? 2.0e9f : um < -2.0e9f ? -2.0e9f : um);
