@@ -14,6 +14,12 @@ void config_default(void)
 	config_fw.cal_mode = INS_CAL_MODE_DEFAULT;
 }
 
+__attribute__((noinline))
+uint32_t config_period(void)
+{
+	return F_CPU / config_ins.rate_hz;
+}
+
 static uint8_t config_log2(uint16_t v)
 {
 	uint8_t n = 0;

@@ -25,5 +25,7 @@ extern struct config_fw config_fw;
 void config_default(void);
 /* The chip settings that follow from the configuration. */
 void config_chip(struct mpu_config *c);
+/* CPU cycles per sample at RATE_HZ. */
+uint32_t config_period(void);
 
 #endif

@@ -6,6 +6,7 @@
 
 #include <avr/pgmspace.h>
 #include <stdarg.h>
+#include <stddef.h>
 #include <string.h>
 
 /* Receiving. The generated parser (mavlink_frame_char_buffer and the decoders) costs ~1.4 KB
@@ -17,15 +18,17 @@
 struct mav_rx_msg {
 	uint16_t msgid;
 	uint8_t crc_extra, len;
+	uint8_t target;   /* offset of target_system (target_component follows), or 0xFF */
 };
-#define MAV_RX(NAME) { MAVLINK_MSG_ID_##NAME, MAVLINK_MSG_ID_##NAME##_CRC, \
-		       MAVLINK_MSG_ID_##NAME##_LEN }
+#define MAV_RX(NAME, t) { MAVLINK_MSG_ID_##NAME, MAVLINK_MSG_ID_##NAME##_CRC, \
+			  MAVLINK_MSG_ID_##NAME##_LEN, t }
+#define MAV_RX_T(NAME, s) MAV_RX(NAME, offsetof(mavlink_##s##_t, target_system))
 static const struct mav_rx_msg mav_rx_table[] PROGMEM = {
-	MAV_RX(PARAM_REQUEST_READ),
-	MAV_RX(PARAM_REQUEST_LIST),
-	MAV_RX(PARAM_SET),
-	MAV_RX(COMMAND_LONG),
-	MAV_RX(RIG_INJECT),
+	MAV_RX_T(PARAM_REQUEST_READ, param_request_read),
+	MAV_RX_T(PARAM_REQUEST_LIST, param_request_list),
+	MAV_RX_T(PARAM_SET, param_set),
+	MAV_RX_T(COMMAND_LONG, command_long),
+	MAV_RX(RIG_INJECT, 0xFF),
 };
 #define MAV_RX_MAX MAVLINK_MSG_ID_COMMAND_LONG_LEN
 
@@ -37,42 +40,29 @@ static uint16_t mav_drops;
 
 static uint16_t mav_crc(uint16_t crc, const uint8_t *p, uint8_t n);
 
-static bool mav_for_us(uint8_t sys, uint8_t comp)
-{
-	return (sys == 0 || sys == BOARD_SYSID) && (comp == 0 || comp == BOARD_COMPID);
-}
-
-/* The payload as the generated struct (its layout is the wire layout). */
+/* The payload as the generated struct (its layout is the wire layout), addressed to us. */
 static void mav_dispatch(uint16_t msgid, const void *pl, uint8_t sys, uint8_t comp)
 {
 	switch (msgid) {
 	case MAVLINK_MSG_ID_RIG_INJECT:
 		sample_on_inject(pl);
 		break;
-	case MAVLINK_MSG_ID_PARAM_REQUEST_LIST: {
-		const mavlink_param_request_list_t *p = pl;
-		if (mav_for_us(p->target_system, p->target_component))
-			param_on_request_list();
+	case MAVLINK_MSG_ID_PARAM_REQUEST_LIST:
+		param_on_request_list();
 		break;
-	}
 	case MAVLINK_MSG_ID_PARAM_REQUEST_READ: {
 		const mavlink_param_request_read_t *p = pl;
-		if (mav_for_us(p->target_system, p->target_component))
-			param_on_request_read(p->param_id, p->param_index);
+		param_on_request_read(p->param_id, p->param_index);
 		break;
 	}
 	case MAVLINK_MSG_ID_PARAM_SET: {
 		const mavlink_param_set_t *p = pl;
-		if (mav_for_us(p->target_system, p->target_component))
-			param_on_set(p->param_id, p->param_value);
+		param_on_set(p->param_id, p->param_value);
 		break;
 	}
-	case MAVLINK_MSG_ID_COMMAND_LONG: {
-		const mavlink_command_long_t *p = pl;
-		if (mav_for_us(p->target_system, p->target_component))
-			cmd_on_long(p, sys, comp);
+	case MAVLINK_MSG_ID_COMMAND_LONG:
+		cmd_on_long(pl, sys, comp);
 		break;
-	}
 	}
 }
 
@@ -94,6 +84,11 @@ static void mav_frame(void)
 		if ((pl[len] | (uint16_t)pl[len + 1] << 8) != crc)
 			return;
 		memset(pl + len, 0, e.len - len);
+		if (e.target != 0xFF) {
+			uint8_t sys = pl[e.target], comp = pl[e.target + 1];
+			if ((sys && sys != BOARD_SYSID) || (comp && comp != BOARD_COMPID))
+				return;
+		}
 		mav_dispatch(msgid, pl, mav_rx[5], mav_rx[6]);
 		return;
 	}

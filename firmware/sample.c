@@ -8,6 +8,7 @@
 #include "stack.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 
 ins_t sample_ins;
@@ -22,14 +23,19 @@ static struct mpu_sample sample_prev;
 static uint16_t sample_same;         /* identical samples in a row */
 static float sample_rad_per_count;   /* gyro scale for ATTITUDE */
 
-static uint32_t sample_sum[SAMPLE_N_ST];
-static uint16_t sample_max[SAMPLE_N_ST];
+static struct {
+	uint32_t sum[SAMPLE_N_ST];
+	uint16_t max[SAMPLE_N_ST];
+} sample_st;                         /* per-stage statistics of the window */
 static uint16_t sample_stat_n;
 static uint8_t sample_stat_log2;     /* statistics window: 2^log2 samples, about a second */
 static bool sample_stat_full;
 static uint32_t sample_stat_t0;
+static uint32_t sample_budget;       /* cycles from data-ready that leave room for telemetry */
 
 #define SAMPLE_GCS_HZ 50
+/* Telemetry takes up to ~10,000 cycles with the UART interrupts it shares the CPU with. */
+#define SAMPLE_TLM_CYCLES 10000UL
 
 void sample_restart(void)
 {
@@ -48,6 +54,7 @@ void sample_restart(void)
 	while ((1u << (l + 1)) <= config_ins.rate_hz + config_ins.rate_hz / 2)
 		l++;
 	sample_stat_log2 = l;
+	sample_budget = config_period() - SAMPLE_TLM_CYCLES;
 }
 
 void sample_zero_position(void)
@@ -86,14 +93,19 @@ static void sample_send_record(const ins_output_t *o, const struct mpu_sample *s
 			       uint16_t compute, uint16_t latency, uint8_t flags)
 {
 	mavlink_rig_sample_t p;
+	/* pos, roll, pitch and acc_f, vel are laid out alike in both: two copies, not five */
+	_Static_assert(offsetof(ins_output_t, roll) == offsetof(ins_output_t, pos) + 12 &&
+		       offsetof(ins_output_t, pitch) == offsetof(ins_output_t, roll) + 4 &&
+		       offsetof(ins_output_t, vel) == offsetof(ins_output_t, acc_f) + 6 &&
+		       offsetof(mavlink_rig_sample_t, roll) == offsetof(mavlink_rig_sample_t, pos) + 12 &&
+		       offsetof(mavlink_rig_sample_t, pitch) == offsetof(mavlink_rig_sample_t, roll) + 4 &&
+		       offsetof(mavlink_rig_sample_t, vel) == offsetof(mavlink_rig_sample_t, acc_f) + 6,
+		       "layouts");
 	p.sample = index;
-	memcpy(p.pos, o->pos, sizeof p.pos);
-	p.roll = o->roll;
-	p.pitch = o->pitch;
+	memcpy(p.pos, o->pos, 20);
 	memcpy(p.acc, s->acc, sizeof p.acc);
 	memcpy(p.gyro, s->gyro, sizeof p.gyro);
-	memcpy(p.acc_f, o->acc_f, sizeof p.acc_f);
-	memcpy(p.vel, o->vel, sizeof p.vel);
+	memcpy(p.acc_f, o->acc_f, 12);
 	p.compute_cycles = compute;
 	p.latency_cycles = latency;
 	p.flags = flags;
@@ -103,16 +115,13 @@ static void sample_send_record(const ins_output_t *o, const struct mpu_sample *s
 __attribute__((noinline))
 static void sample_send_attitude(const ins_output_t *o, const struct mpu_sample *s)
 {
-	float k = sample_rad_per_count;
-	mavlink_attitude_t p = {
-		.time_boot_ms = clock_ms(),
-		.roll = o->roll,
-		.pitch = o->pitch,
-		.yaw = 0,
-		.rollspeed = s->gyro[0] * k,
-		.pitchspeed = s->gyro[1] * k,
-		.yawspeed = s->gyro[2] * k,
-	};
+	mavlink_attitude_t p;
+	p.time_boot_ms = clock_ms();
+	p.roll = o->roll;
+	p.pitch = o->pitch;
+	p.yaw = 0;
+	for (uint8_t i = 0; i < 3; i++)   /* rollspeed, pitchspeed, yawspeed */
+		(&p.rollspeed)[i] = s->gyro[i] * sample_rad_per_count;
 	MAV_TRY_SEND(ATTITUDE, &p);
 }
 
@@ -171,9 +180,9 @@ static bool sample_saturated(const struct mpu_sample *s)
 
 static void sample_stat(uint8_t stage, uint16_t d)
 {
-	sample_sum[stage] += d;
-	if (d > sample_max[stage])
-		sample_max[stage] = d;
+	sample_st.sum[stage] += d;
+	if (d > sample_st.max[stage])
+		sample_st.max[stage] = d;
 }
 
 /* The record of the last estimate, sent by sample_telemetry(). */
@@ -215,9 +224,6 @@ void sample_telemetry(void)
 	if (++sample_stat_n >> sample_stat_log2)
 		sample_stat_full = true;
 }
-
-/* Telemetry takes up to ~10,000 cycles with the UART interrupts it shares the CPU with. */
-#define SAMPLE_TLM_CYCLES 10000UL
 
 __attribute__((noinline))
 bool sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
@@ -280,7 +286,7 @@ bool sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 	/* Now if it fits before the next data-ready; else while the bus reads the next sample
 	 * (the CPU only waits then): at 1 kHz the 0.55 ms read and the telemetry overlap. */
 	return sample_src == RIG_SOURCE_INJECTION ||
-	       (uint16_t)(clock_stamp() - t_drdy) + SAMPLE_TLM_CYCLES < F_CPU / config_ins.rate_hz;
+	       (uint16_t)(clock_stamp() - t_drdy) < sample_budget;
 }
 
 /* The last RIG_INJECT, kept for the main loop: processed from the mav_poll() call it came
@@ -349,13 +355,11 @@ bool sample_poll_timing(void)
 	/* A window of exactly 2^l shifts; one that ran long (the loop was too busy to report) or
 	 * was cut short by a request divides. */
 	bool whole = sample_stat_n == 1u << l;
-	for (uint8_t i = 0; i < SAMPLE_N_ST; i++) {
-		p.stage_mean[i] = whole ? (uint16_t)(sample_sum[i] >> l) :
-			sample_stat_n ? (uint16_t)(sample_sum[i] / sample_stat_n) : 0;
-		p.stage_max[i] = sample_max[i];
-		sample_sum[i] = 0;
-		sample_max[i] = 0;
-	}
+	for (uint8_t i = 0; i < SAMPLE_N_ST; i++)
+		p.stage_mean[i] = whole ? (uint16_t)(sample_st.sum[i] >> l) :
+			sample_stat_n ? (uint16_t)(sample_st.sum[i] / sample_stat_n) : 0;
+	memcpy(p.stage_max, sample_st.max, sizeof p.stage_max);
+	memset(&sample_st, 0, sizeof sample_st);
 	sample_stat_n = 0;
 	sample_stat_full = false;
 	p.duty_permille = idle < elapsed ? (uint16_t)((elapsed - idle) / (elapsed / 1000)) : 0;

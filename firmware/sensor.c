@@ -104,7 +104,7 @@ static void sensor_mark_alive(void)
 	sensor_drdy_seen = sensor_drdy_n;
 	/* Data-ready is missing after two periods and a millisecond: within 10 ms at 1 kHz,
 	 * counting the up to 4 ms until the Timer1 tick that runs the check. */
-	sensor_drdy_limit = F_CPU / config_ins.rate_hz * 2 + CLOCK_CYCLES_PER_MS;
+	sensor_drdy_limit = config_period() * 2 + CLOCK_CYCLES_PER_MS;
 }
 
 static bool sensor_drdy_late(void)
