@@ -1,6 +1,7 @@
 /* ins_noise.c - see ins_noise.h. */
 #include "ins_noise.h"
 #include "ins.h"
+#include "ins_mul.h"
 
 #define ONE_Q2 (1L << INS_NOISE_Q)
 
@@ -26,7 +27,8 @@ void ins_noise_init(ins_noise_t *f, uint8_t kind, uint8_t sma_n, float q, float 
     f->p = 1.0f;                /* the thesis starts from P = 1 */
     f->big = (int16_t)(big * ONE_Q2);
     f->small = (int16_t)(small * ONE_Q2);
-    f->npl = (uint16_t)(npl * 65536.0f + 0.5f);
+    /* Q16 in an int16 product: NPL below 0.5 (the thesis: 0.01; larger is no low-pass) */
+    f->npl = (uint16_t)((npl < 0.49f ? npl : 0.49f) * 65536.0f + 0.5f);
 }
 
 /* Gain sequence: a float step per sample (shared by the axes) until the Q12 gain stops
@@ -35,7 +37,8 @@ static void kalman_gain_advance(ins_noise_t *f)
 {
     if (f->gain_settled)
         return;
-    int16_t g = (int16_t)(ins_kalman1_gain(&f->p, f->q, f->r) * 4096.0f + 0.5f);
+    float k = ins_kalman1_gain(&f->p, f->q, f->r);
+    int16_t g = (int16_t)(k >= 1.0f ? 32767 : k * 32768.0f + 0.5f);
     if (g == f->gain)
         f->gain_settled = 1;
     f->gain = g;
@@ -69,7 +72,9 @@ void ins_noise_step(ins_noise_t *f, const int16_t in[3], int32_t out[3])
         kalman_gain_advance(f);
         for (uint8_t i = 0; i < 3; i++) {
             int32_t d = (int32_t)in[i] * ONE_Q2 - f->x[i];   /* eq. 3.4 innovation */
-            f->x[i] += (d * f->gain + 2048) >> 12;          /* |d| < 2^18: no overflow */
+            /* 16-bit innovation: a jump over 8191 counts takes two samples */
+            int16_t d16 = (int16_t)(d > 32767 ? 32767 : d < -32767 ? -32767 : d);
+            f->x[i] += ((ins_mul16(d16, f->gain) << 1) + 32768L) >> 16;   /* Q15 gain */
             out[i] = f->x[i];
         }
         break;
@@ -79,13 +84,15 @@ void ins_noise_step(ins_noise_t *f, const int16_t in[3], int32_t out[3])
          * and is low-passed with NPL */
         for (uint8_t i = 0; i < 3; i++) {
             int32_t d = (int32_t)in[i] * ONE_Q2 - f->x[i];
-            int32_t ad = d < 0 ? -d : d;
-            if (ad > f->big)
+            if (d > f->big || d < -f->big) {
                 f->x[i] += d;
-            else if (ad > f->small)
-                f->x[i] += d / 2;
-            else
-                f->x[i] += (d * (int32_t)f->npl + 32768) >> 16;
+            } else {   /* |d| <= big: 16 bits from here */
+                int16_t d16 = (int16_t)d;
+                if (d16 > f->small || d16 < -f->small)
+                    f->x[i] += d16 / 2;
+                else
+                    f->x[i] += (ins_mul16(d16, (int16_t)f->npl) + 32768L) >> 16;
+            }
             out[i] = f->x[i];
         }
         break;

@@ -16,9 +16,9 @@ typedef struct {
     int32_t x[3];                  /* Kalman / noise filter estimate, counts Q2 */
     float p;                       /* 1-D Kalman error covariance while the gain still moves */
     float q, r;
-    int16_t gain;                  /* 1-D Kalman gain, Q12, shared by the three axes */
+    int16_t gain;                  /* 1-D Kalman gain, Q15, shared by the three axes */
     int16_t big, small;            /* noise filter thresholds, counts Q2 */
-    uint16_t npl;                  /* noise filter low-pass factor, Q16 */
+    uint16_t npl;                  /* noise filter low-pass factor, Q16 (< 0.5) */
     uint8_t kind;                  /* ins_filter_kind_t */
     uint8_t n;                     /* SMA length */
     uint8_t idx;                   /* SMA ring position */

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).parent))
 import core_reference as ref  # noqa: E402
+
 from rig.core import ACC_ONE, DRIFT_NONE, FILTER_NONE, Core  # noqa: E402
 
 _CORE = None
@@ -67,9 +68,9 @@ def test_kalman_gain_sequence_converges_to_the_riccati_solution(q, r):
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 10_000))
 def test_kalman_filter_matches_the_float_reference(seed):
-    """Fixed point (Q2 state, Q12 gain) against eq. 3.1-3.6 in float64 started from the same
-    first sample. Error bound: the gain rounding (<= 2^-13) times the innovation, accumulated
-    with the factor 1/K, plus the Q2 rounding."""
+    """Fixed point (Q2 state, Q15 gain) against eq. 3.1-3.6 in float64 started from the same
+    first sample. Error bound: the gain rounding (<= 2^-16, taken as 2^-13 for the float32
+    sequence) times the innovation, accumulated with the factor 1/K, plus the Q2 rounding."""
     rng = np.random.default_rng(seed)
     z = np.cumsum(rng.normal(0, 60, (400, 3)), axis=0).clip(-30000, 30000).astype(np.int16)
     out, scale = core().noise_filter("kalman", z)
