@@ -266,14 +266,19 @@ def judge(capture, faults: list[Fault], offset_s: float) -> str | None:
 
 def summary(capture, faults: list[Fault], offset_s: float) -> list[dict]:
     """The metrics JSON's `faults` block: each fault as injected, with when the harness applied
-    it (simulated seconds of the profile)."""
+    it (simulated seconds of the profile); a link fault with the link's losses."""
     applied: dict = {}
     if capture.events is not None:
         for cycle, fid, _ in capture.events.faults:
             applied.setdefault(fid, []).append(cycle / 16e6 - offset_s)
     out = []
+    link = capture.link
     for f in faults:
-        out.append({"spec": f.spec, "name": f.name, "group": f.kind.group,
-                    "start_s": f.start_s, "end_s": f.end_s, "value": f.value,
-                    "applied_s": applied.get(f.kind.id)})
+        entry = {"spec": f.spec, "name": f.name, "group": f.kind.group,
+                 "start_s": f.start_s, "end_s": f.end_s, "value": f.value,
+                 "applied_s": applied.get(f.kind.id)}
+        if f.kind.group == "link":  # how much the run lost, said beside the fault
+            entry.update(frames_lost=link["lost"], frames_rejected=link["crc_errors"]
+                         + link["unknown"], bytes_discarded=link["bytes_discarded"])
+        out.append(entry)
     return out

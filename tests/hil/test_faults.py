@@ -370,6 +370,16 @@ def _tlog_frames(path: Path) -> bytes:
     return bytes(out)
 
 
+@pytest.mark.parametrize("spec, says", [
+    ("clone-whoami:0x98", "the firmware reported 'MPU6050 WHO_AM_I 0x98, expected 0x68'"),
+    ("saturate@0.5-0.6", "the firmware reported saturated samples (RIG_SAMPLE flag)"),
+    ("temp-step@0.5:+15", "the firmware did not report it"),
+])
+def test_every_sensor_fault_ends_the_run_naming_it(spec, says):
+    result = run([spec], seconds=0.8)
+    assert result.error == f"fault {spec}: {says}"
+
+
 def test_a_reset_mid_run_is_reported_and_never_merged():
     result = run(["wdt-reset@0.5"])
     assert "fault wdt-reset@0.5: the firmware restarted" in result.error
@@ -388,6 +398,8 @@ def test_tolerable_link_loss_completes_and_says_how_much():
     link = result.metrics["link"]
     assert link["crc_errors"] > 0 and 0 < link["lost"] <= 0.05 * link["frames"]
     assert result.metrics["samples"]["lost"] == link["lost"]
+    said = result.metrics["faults"][0]
+    assert said["frames_lost"] == link["lost"] and said["frames_rejected"] >= link["crc_errors"]
 
 
 def test_intolerable_link_loss_ends_the_run_with_the_share_lost():
