@@ -26,10 +26,10 @@ ins_config_t *cal_scratch(void)
 	return (ins_config_t *)(void *)&cal;
 }
 
-static void cal_offsets_to_chip(const int16_t acc[3], const int16_t gyro[3])
+/* off: acc_offset followed by gyro_offset (config.c checks the layouts). */
+static void cal_offsets_to_chip(const int16_t *off)
 {
-	memcpy(config_ins.cal.acc_offset, acc, 3 * sizeof(int16_t));
-	memcpy(config_ins.cal.gyro_offset, gyro, 3 * sizeof(int16_t));
+	memcpy(CONFIG_OFFS, off, CONFIG_OFFS_SIZE);
 	sensor_write_offsets();
 }
 
@@ -37,8 +37,7 @@ bool cal_start(uint8_t sys, uint8_t comp)
 {
 	if (cal_on)
 		return false;
-	memcpy(cal_prev, config_ins.cal.acc_offset, 3 * sizeof(int16_t));
-	memcpy(cal_prev + 3, config_ins.cal.gyro_offset, 3 * sizeof(int16_t));
+	memcpy(cal_prev, CONFIG_OFFS, CONFIG_OFFS_SIZE);
 	ins_cal_start(&cal, (ins_cal_mode_t)config_fw.cal_mode, config_ins.cal.acc_offset,
 		      config_ins.cal.gyro_offset, config_ins.acc_fs_g, config_ins.gyro_fs_dps);
 	cal_sys = sys;
@@ -54,7 +53,7 @@ void cal_cancel(void)
 	if (!cal_on)
 		return;
 	cal_on = false;
-	cal_offsets_to_chip(cal_prev, cal_prev + 3);
+	cal_offsets_to_chip(cal_prev);
 }
 
 void cal_feed(const ins_raw_t *raw)
@@ -73,12 +72,16 @@ static void cal_send_status(uint8_t iteration)
 	const ins_cal_status_t *st = &cal.status;
 	mavlink_rig_cal_status_t p;
 	p.samples = st->samples;
-	memcpy(p.acc_mean, st->acc_mean, sizeof p.acc_mean);
-	memcpy(p.gyro_mean, st->gyro_mean, sizeof p.gyro_mean);
-	memcpy(p.acc_residual, st->acc_residual, sizeof p.acc_residual);
-	memcpy(p.gyro_residual, st->gyro_residual, sizeof p.gyro_residual);
-	memcpy(p.acc_offset, st->acc_offset, sizeof p.acc_offset);
-	memcpy(p.gyro_offset, st->gyro_offset, sizeof p.gyro_offset);
+	/* accel then gyro, next to each other in both: one copy per pair */
+	_Static_assert(offsetof(ins_cal_status_t, gyro_mean) == offsetof(ins_cal_status_t, acc_mean) + 12 &&
+		       offsetof(ins_cal_status_t, gyro_residual) == offsetof(ins_cal_status_t, acc_residual) + 12 &&
+		       offsetof(mavlink_rig_cal_status_t, gyro_mean) == offsetof(mavlink_rig_cal_status_t, acc_mean) + 12 &&
+		       offsetof(mavlink_rig_cal_status_t, gyro_residual) == offsetof(mavlink_rig_cal_status_t, acc_residual) + 12 &&
+		       offsetof(mavlink_rig_cal_status_t, gyro_offset) == offsetof(mavlink_rig_cal_status_t, acc_offset) + 6,
+		       "layouts");
+	memcpy(p.acc_mean, st->acc_mean, 24);
+	memcpy(p.acc_residual, st->acc_residual, 24);
+	memcpy(p.acc_offset, st->acc_offset, 12);
 	p.state = st->state;
 	p.mode = st->mode;
 	p.iteration = iteration;
@@ -94,12 +97,12 @@ void cal_poll(void)
 	cal_ev_new = false;
 	switch (cal_ev) {
 	case INS_CAL_EV_ITERATION_DONE:
-		cal_offsets_to_chip(cal.status.acc_offset, cal.status.gyro_offset);
+		cal_offsets_to_chip(cal.status.acc_offset);
 		cal_send_status(cal.status.iteration - 1);
 		return;
 	case INS_CAL_EV_CONVERGED:
 		config_ins.cal = cal.result;
-		cal_offsets_to_chip(cal.result.acc_offset, cal.result.gyro_offset);
+		cal_offsets_to_chip(cal.result.acc_offset);
 		cal_on = false;
 		cal_send_status(cal.status.iteration);
 		mav_command_ack(MAV_CMD_PREFLIGHT_CALIBRATION, MAV_RESULT_ACCEPTED, 100, cal_sys,

@@ -4,6 +4,11 @@
 
 struct config_fw config_fw;
 
+_Static_assert(offsetof(ins_cal_result_t, gyro_offset) ==
+	       offsetof(ins_cal_result_t, acc_offset) + 3 * sizeof(int16_t), "CONFIG_OFFS");
+_Static_assert(offsetof(ins_cal_status_t, gyro_offset) ==
+	       offsetof(ins_cal_status_t, acc_offset) + 3 * sizeof(int16_t), "cal_poll");
+
 void config_default(void)
 {
 	ins_config_default(&config_ins);

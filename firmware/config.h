@@ -6,6 +6,7 @@
 #include "ins.h"
 #include "mpu6050.h"
 
+#include <stddef.h>
 #include <stdint.h>
 
 struct config_fw {
@@ -21,6 +22,11 @@ struct config_fw {
 extern ins_t sample_ins;
 #define config_ins (sample_ins.cfg)
 extern struct config_fw config_fw;
+
+/* The six offset register values in chip order (accel x, y, z, gyro x, y, z): the
+ * calibration keeps gyro_offset right after acc_offset (checked in config.c). */
+#define CONFIG_OFFS ((int16_t *)((char *)&config_ins.cal + offsetof(ins_cal_result_t, acc_offset)))
+#define CONFIG_OFFS_SIZE (MPU6050_N_OFFS * sizeof(int16_t))
 
 void config_default(void);
 /* The chip settings that follow from the configuration. */

@@ -5,11 +5,11 @@
 #include "cal.h"
 #include "sample.h"
 #include "sensor.h"
+#include "store.h"
 #include "uart.h"
 
 #include <avr/pgmspace.h>
 #include <string.h>
-#include <util/crc16.h>
 
 /* What a change needs redone. */
 #define PA_CHIP  1   /* MPU6050 registers */
@@ -79,8 +79,8 @@ uint16_t param_layout(void)
 		struct param_def d;
 		param_def(i, &d);
 		for (uint8_t k = 0; k < sizeof d.name; k++)
-			crc = _crc16_update(crc, (uint8_t)d.name[k]);
-		crc = _crc16_update(crc, d.type);
+			crc = store_crc16(crc, (uint8_t)d.name[k]);
+		crc = store_crc16(crc, d.type);
 	}
 	return crc;
 }

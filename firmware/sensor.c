@@ -182,10 +182,7 @@ static void sensor_bus_take(void)
 static enum mpu_err sensor_offsets_out(void)
 {
 	sensor_bus_take();
-	int16_t off[MPU6050_N_OFFS];
-	memcpy(off, config_ins.cal.acc_offset, sizeof config_ins.cal.acc_offset);
-	memcpy(off + 3, config_ins.cal.gyro_offset, sizeof config_ins.cal.gyro_offset);
-	return mpu_write_offsets(off);
+	return mpu_write_offsets(CONFIG_OFFS);
 }
 
 /* Everything the chip must hold; run at boot and after a fault. */
@@ -204,10 +201,8 @@ static bool sensor_bringup(void)
 			e = mpu_read_offsets(sensor_base);
 		if (e == MPU_OK) {
 			sensor_have_base = true;
-			if (!sensor_have_cal) {
-				memcpy(config_ins.cal.acc_offset, sensor_base, 3 * sizeof(int16_t));
-				memcpy(config_ins.cal.gyro_offset, sensor_base + 3, 3 * sizeof(int16_t));
-			}
+			if (!sensor_have_cal)
+				memcpy(CONFIG_OFFS, sensor_base, CONFIG_OFFS_SIZE);
 		}
 	}
 	if (e == MPU_OK) {
@@ -261,8 +256,7 @@ void sensor_write_offsets(void)
 
 void sensor_factory_offsets(void)
 {
-	memcpy(config_ins.cal.acc_offset, sensor_base, 3 * sizeof(int16_t));
-	memcpy(config_ins.cal.gyro_offset, sensor_base + 3, 3 * sizeof(int16_t));
+	memcpy(CONFIG_OFFS, sensor_base, CONFIG_OFFS_SIZE);
 	sensor_write_offsets();
 }
 
@@ -369,10 +363,7 @@ bool sensor_poll(struct mpu_sample *s, uint16_t *t_drdy, uint16_t *t_read, bool 
 
 void sensor_apply_offsets(struct mpu_sample *s)
 {
-	int16_t reg[MPU6050_N_OFFS];
-	memcpy(reg, config_ins.cal.acc_offset, 3 * sizeof(int16_t));
-	memcpy(reg + 3, config_ins.cal.gyro_offset, 3 * sizeof(int16_t));
 	struct mpu_config c;
 	config_chip(&c);   /* the chip may be absent on a bench that only injects */
-	mpu_apply_offsets(s, reg, sensor_base, &c);
+	mpu_apply_offsets(s, CONFIG_OFFS, sensor_base, &c);
 }

@@ -18,6 +18,12 @@
 #define STORE_HDR_LEN      7
 #define STORE_BODY_LEN     (param_count() * 4u + sizeof(ins_cal_result_t))
 
+__attribute__((noinline))
+uint16_t store_crc16(uint16_t crc, uint8_t b)
+{
+	return _crc16_update(crc, b);
+}
+
 static enum { STORE_IDLE, STORE_SAVING, STORE_ERASING } store_job;
 static uint16_t store_pos, store_crc;
 
@@ -64,7 +70,7 @@ enum store_state store_load(void)
 	if (len > E2END - STORE_REC_ADDR - STORE_HDR_LEN - 2)
 		return STORE_CORRUPT;
 	for (uint16_t i = 0; i < STORE_HDR_LEN + len; i++)
-		crc = _crc16_update(crc, store_rd(i));
+		crc = store_crc16(crc, store_rd(i));
 	if ((store_rd(STORE_HDR_LEN + len) | (uint16_t)store_rd(STORE_HDR_LEN + len + 1) << 8) != crc)
 		return STORE_CORRUPT;
 	for (uint16_t i = 0; i < STORE_HDR_LEN; i++)
@@ -124,7 +130,7 @@ bool store_poll(void)
 		 * leaves a consistent record. */
 		if (store_pos < body_end) {
 			b = store_byte(store_pos);
-			store_crc = _crc16_update(store_crc, b);
+			store_crc = store_crc16(store_crc, b);
 		} else {
 			b = store_pos == body_end ? (uint8_t)store_crc : (uint8_t)(store_crc >> 8);
 		}

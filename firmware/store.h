@@ -14,6 +14,9 @@ enum store_state {
 	STORE_OLD = 3,
 };
 
+/* avr-libc's _crc16_update, one copy for the record and the parameter layout. */
+uint16_t store_crc16(uint16_t crc, uint8_t b);
+
 /* Count this boot; returns the boots since the EEPROM was erased, this one included. */
 uint16_t store_count_boot(void);
 
