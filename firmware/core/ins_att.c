@@ -98,8 +98,10 @@ void ins_att_align(ins_att_t *a, const int32_t acc[3])
     }
     if (n < 0.25f || n > 2.25f)   /* not gravity alone: keep the previous estimate */
         return;
-    float y = 1.0f;                 /* Newton 1/sqrt(n): no libm sqrt in the image */
-    for (uint8_t i = 0; i < 30; i++)
+    /* Newton 1/sqrt(n) from 1 (n is within a factor 2.25 of 1): quadratic, 6 steps reach
+     * float precision; no libm sqrt in the image */
+    float y = 1.0f;
+    for (uint8_t i = 0; i < 6; i++)
         y = y * (1.5f - 0.5f * n * y * y);
     for (uint8_t i = 0; i < 3; i++)
         a->g[i] = (int32_t)(v[i] * y * 1073741824.0f);
