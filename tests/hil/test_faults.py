@@ -380,6 +380,15 @@ def test_every_sensor_fault_ends_the_run_naming_it(spec, says):
     assert result.error == f"fault {spec}: {says}"
 
 
+def test_faults_combine_and_each_is_named():
+    result = run(["stuck@0.3-0.5", "bit-errors@0:1e-5", "nack@0.6"])
+    parts = result.error.split("; ")
+    assert parts[0] == "fault stuck@0.3-0.5: the firmware reported 'MPU6050 fault: stuck data'"
+    assert parts[1] == "fault nack@0.6: the firmware reported 'MPU6050 fault: I2C NACK'"
+    assert len(parts) == 2  # the bit errors were tolerable: counted in `link`, no error
+    assert [f["name"] for f in result.metrics["faults"]] == ["stuck", "bit-errors", "nack"]
+
+
 def test_a_reset_mid_run_is_reported_and_never_merged():
     result = run(["wdt-reset@0.5"])
     assert "fault wdt-reset@0.5: the firmware restarted" in result.error
