@@ -337,8 +337,8 @@ def test_eeprom_corruption_before_boot_is_found(tmp_path):
 # --- the host: a faulted run ends with an error naming the fault, nothing lost --------------
 
 
-def run(faults, seconds=1.0, tlog=None):
-    opts = runner.RunOptions(runner.still_profile(seconds), faults=faults, calibrate=False,
+def run(faults, seconds=1.0, tlog=None, calibrate=False):
+    opts = runner.RunOptions(runner.still_profile(seconds), faults=faults, calibrate=calibrate,
                              tlog=tlog)
     return runner.run_profile(SimTarget(ELF), opts)
 
@@ -378,6 +378,14 @@ def _tlog_frames(path: Path) -> bytes:
 def test_every_sensor_fault_ends_the_run_naming_it(spec, says):
     result = run([spec], seconds=0.8)
     assert result.error == f"fault {spec}: {says}"
+
+
+def test_a_corrupted_calibration_record_ends_the_run_naming_it():
+    """The calibrated unit's EEPROM (a record) with bits flipped before boot."""
+    result = run(["eeprom-corrupt"], seconds=0.5, calibrate=True)
+    assert result.error == ("fault eeprom-corrupt: the firmware found its EEPROM record "
+                            "corrupt and booted with defaults")
+    assert result.capture.of_type("RIG_BOOT_INFO")[0].eeprom_state == 2
 
 
 def test_faults_combine_and_each_is_named():
