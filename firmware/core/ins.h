@@ -1,21 +1,27 @@
 /* ins.h - the portable estimation core: noise filter, attitude, gravity removal, integration.
  *
  * One sample flows through three stages, kept separate so the firmware can stamp Timer1
- * between them:  ins_filter() -> ins_fuse() -> ins_integrate().
+ * between them:  ins_filter() -> ins_fuse() -> ins_integrate(); ins_output() converts the
+ * estimate to the RIG_SAMPLE units on demand (telemetry).
  * Two pipelines, selectable at run time in the config:
- *  - INS_PIPELINE_DEFAULT: fixed point, calibrated (matrix + residual), gravity-vector attitude
- *    (2-state Kalman per tangent axis, steady-state gains), accel correction only while still,
- *    stillness detection + zero-velocity update + linear removal of the velocity drift.
- *  - INS_PIPELINE_SEED: the thesis in float: its filters, TKJ Kalman on Euler angles,
- *    g*sin/cos gravity removal, trapezoid with its slow-pass drift removal, no ZUPT.
+ *  - INS_PIPELINE_DEFAULT: fixed point, calibrated (int16 matrix + residual), gravity-vector
+ *    attitude (the 2-state Kalman per tangent axis, steady-state gains; the accelerometer
+ *    corrects only with blocks of samples that were still), stillness detection, zero-velocity
+ *    update and linear removal of the velocity drift over the move. ATmega328P, avr-gcc -Os:
+ *    ~2,900 cycles per sample at p99 (filter ~1,000, fuse ~940, integrate ~920), 5,600 on the
+ *    sample that ends an attitude block (every 128th); ins_output() ~6,000.
+ *  - INS_PIPELINE_SEED: the thesis in float: its filters, TKJ Kalman on roll and pitch from
+ *    its eq. 3.12-3.13 (both elevation angles), g*sin/cos gravity removal, trapezoid with its
+ *    slow-pass drift removal, no ZUPT. ~41,000 cycles per sample: under 390 Hz on the Uno.
  * Frames: sensor axes as the MPU6050 prints them. Velocity/position are integrated in the
- * sensor frame as it was when last still (valid while the attitude does not change during a
- * move, as on the rail).
- * Attitude convention (both pipelines): unit gravity (specific force at rest) in sensor axes
+ * sensor frame (valid while the attitude does not change during a move, as on the rail).
+ * Attitude convention of the default pipeline: unit gravity (specific force at rest) in
+ * sensor axes
  *   g = (-sin(pitch) cos(roll), sin(roll), cos(pitch) cos(roll)),
  *   pitch = atan2(-gx, gz) in (-pi, pi], roll = atan2(gy, hypot(gx, gz)) in [-pi/2, pi/2].
  * Pitch is defined through +-90 deg and beyond; roll through +-90 deg (pitch is then
- * undefined, but the gravity vector is not): compare tilts as angles between gravity vectors.
+ * undefined, but the gravity vector is not): compare tilts as angles between gravity vectors
+ * (ins_output_t.grav gives the vector). The seed's angles match this for tilts about one axis.
  * No globals, no statics holding state: everything is in ins_t. */
 #ifndef INS_H
 #define INS_H
@@ -36,8 +42,9 @@ typedef enum {
 
 typedef enum {
     INS_DRIFT_NONE = 0,
-    INS_DRIFT_SLOWPASS = 1, /* thesis eq. 3.10-3.11 between the integration steps */
-    INS_DRIFT_ZUPT = 2      /* stillness -> zero velocity, linear velocity-drift removal */
+    INS_DRIFT_SLOWPASS = 1, /* thesis eq. 3.10-3.11 between the integration steps (seed) */
+    INS_DRIFT_ZUPT = 2      /* stillness -> zero velocity, linear velocity-drift removal
+                             * (default pipeline) */
 } ins_drift_t;
 
 typedef struct {
@@ -53,7 +60,8 @@ typedef struct {
     int16_t noise_big;       /* noise filter: jumps above pass through (LSB at +-8 g, 200) */
     int16_t noise_small;     /* jumps above are averaged, below low-passed (150) */
     float noise_npl;         /* low-pass factor for small jumps (0.01) */
-    float att_q_angle;       /* attitude Kalman (thesis 0.001, 0.003, 0.03) */
+    float att_q_angle;       /* attitude Kalman (thesis 0.001, 0.003, 0.03; the default
+                              * pipeline uses 0.001, 1e-7, 0.3: see ins_config_default) */
     float att_q_bias;
     float att_r;
     float still_acc_mg;      /* stillness: low-passed free acceleration below, per axis */

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).parent))
 import core_reference as ref  # noqa: E402
+
 from rig.core import Core  # noqa: E402
 
 _CORE = None

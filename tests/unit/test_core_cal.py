@@ -10,11 +10,26 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).parent))
-import core_reference as ref  # noqa: E402
-from rig.core import (CAL_CONVERGED, CAL_FAILED_MOVED, CAL_FAILED_NO_CONVERGENCE,  # noqa: E402
-                      CAL_MODE_DEFAULT, CAL_MODE_SEED, EV_ITERATION_DONE, EV_RUNNING,
-                      Calibration, CalResult, CalSix, CalTurn, Core, Raw, i16x3)
 import ctypes as C  # noqa: E402
+
+import core_reference as ref  # noqa: E402
+
+from rig.core import (  # noqa: E402
+    CAL_CONVERGED,
+    CAL_FAILED_MOVED,
+    CAL_FAILED_NO_CONVERGENCE,
+    CAL_MODE_DEFAULT,
+    CAL_MODE_SEED,
+    EV_ITERATION_DONE,
+    EV_RUNNING,
+    Calibration,
+    CalResult,
+    CalSix,
+    CalTurn,
+    Core,
+    Raw,
+    i16x3,
+)
 
 _CORE = None
 
@@ -100,7 +115,7 @@ def test_default_mode_converges_in_two_iterations_within_3_s(ab, gb, fac, seed):
     assert np.all(np.abs(a) <= 0.75)
     assert np.all(np.abs(g) <= 0.02)
     # bit 0 of the accel registers (reserved) is preserved
-    assert all((o & 1) == (f & 1) for o, f in zip(cal.result.acc_offset, fac))
+    assert all((o & 1) == (f & 1) for o, f in zip(cal.result.acc_offset, fac, strict=True))
     assert cal.status.ready == 0x3F
 
 

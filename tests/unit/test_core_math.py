@@ -17,7 +17,7 @@ def core():
 
 @given(st.integers(0, 2**32 - 1))
 def test_isqrt_is_the_exact_floor(x):
-    r = Core_cached().isqrt(x)
+    r = core_lib().isqrt(x)
     assert r * r <= x < (r + 1) * (r + 1)
 
 
@@ -31,7 +31,7 @@ def test_isqrt_edges(core):
 def test_div_q15_is_the_exact_floor(den, data):
     num = data.draw(st.integers(0, den))
     expect = 32768 if num == den else (num << 15) // den
-    assert Core_cached().div_q15(num, den) == expect
+    assert core_lib().div_q15(num, den) == expect
 
 
 BOUND_BAM = 2  # ins_math.h: at most 2 BAM16 units (1.9e-4 rad)
@@ -48,9 +48,9 @@ def bam_error(core, y, x):
 @given(st.integers(-(2**30) + 1, 2**30 - 1), st.integers(-(2**30) + 1, 2**30 - 1))
 def test_atan2_within_its_bound(y, x):
     if x == 0 and y == 0:
-        assert Core_cached().atan2_bam(0, 0) == 0
+        assert core_lib().atan2_bam(0, 0) == 0
         return
-    assert bam_error(Core_cached(), y, x) <= BOUND_BAM
+    assert bam_error(core_lib(), y, x) <= BOUND_BAM
 
 
 def test_atan2_within_its_bound_on_a_dense_circle_and_at_the_axes(core):
@@ -64,14 +64,14 @@ def test_atan2_within_its_bound_on_a_dense_circle_and_at_the_axes(core):
     assert core.atan2_bam(0, 1000) == 0
     assert core.atan2_bam(1000, 0) == 16384
     assert core.atan2_bam(-1000, 0) == -16384
-    assert abs(core.atan2_bam(0, -1000)) == 32768 % 65536 or core.atan2_bam(0, -1000) == -32768
+    assert core.atan2_bam(0, -1000) == -32768   # pi wraps to -pi in BAM16
 
 
 _CORE = None
 
 
-def Core_cached():
-    """hypothesis tests cannot take function-scoped fixtures: one library per process."""
+def core_lib():
+    """hypothesis tests do not take function-scoped fixtures: one library per process."""
     global _CORE
     if _CORE is None:
         _CORE = Core()

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-import core_reference as ref  # noqa: E402
 import ctypes as C  # noqa: E402
+
+import core_reference as ref  # noqa: E402
 
 from rig.core import CalResult, CalSix, CalTurn, Core, Raw, i16x3  # noqa: E402
 
