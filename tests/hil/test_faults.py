@@ -184,7 +184,8 @@ def test_faulted_runs_are_deterministic():
     ("int-stop", "MPU6050 fault: no data-ready"),
     pytest.param("stuck", "MPU6050 fault: stuck data", marks=pytest.mark.xfail(
         strict=True, reason="the firmware declares stuck data after STUCK_N = 10 identical "
-        "processed samples: 19 ms while it processes about every other data-ready")),
+        "processed samples: 17-19 ms while it processes about every other data-ready (the "
+        "STALE flag comes at 4 ms)")),
 ])
 def test_sensor_fault_is_detected_within_10ms_reported_and_recovered(name, text):
     fid = kind(name)
