@@ -3,6 +3,7 @@
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -114,3 +115,20 @@ def test_any_text_parses_or_is_a_rig_error(text):
             assert index >= 0 and fid in faults.BY_ID
             kind = faults.BY_ID[fid]
             assert value == 0 or kind.low <= value <= kind.high
+
+
+def test_message_cycles_place_each_frame_at_the_tick_its_last_byte_went_out():
+    class Frame:  # what message_cycles uses of a message: its length on the wire
+        def get_msgbuf(self):
+            return bytes(21)
+
+    tx = np.array([[16000, 10], [32000, 42], [48000, 63]])  # bytes out by each tick
+    assert faults.message_cycles([Frame()] * 3, tx) == [32000, 32000, 48000]
+    assert faults.message_cycles([Frame()] * 3, np.zeros((0, 2), int)) == [0, 0, 0]
+
+
+@pytest.mark.parametrize("mcusr, cause", [(0x01, "power-on"), (0x02, "external"),
+                                          (0x04, "brown-out"), (0x08, "watchdog"),
+                                          (0x0A, "watchdog"), (0, "unknown")])
+def test_reset_cause_names_the_mcusr_bit(mcusr, cause):
+    assert faults.reset_cause(mcusr) == cause
