@@ -10,7 +10,7 @@
 
 static ins_cal_t cal;
 static bool cal_on;
-static ins_cal_event_t cal_ev;        /* last event the sample path saw, for cal_poll() */
+static uint8_t cal_ev;                /* last event the sample path saw, for cal_poll() */
 static bool cal_ev_new;
 static uint8_t cal_sys, cal_comp;
 static int16_t cal_prev[6];           /* registers before the start, restored on failure */

@@ -28,7 +28,7 @@ static uint8_t cmd_storage(uint16_t action, uint8_t sys, uint8_t comp)
 	if (store_busy() || cal_running())
 		return MAV_RESULT_TEMPORARILY_REJECTED;
 	if (action == 0) {
-		enum store_state st = store_load();
+		uint8_t st = store_load();
 		if (st == STORE_LOADED) {
 			param_apply_all();
 			sensor_write_offsets();

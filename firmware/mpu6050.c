@@ -9,7 +9,7 @@
 
 static uint8_t mpu_addr = MPU6050_ADDR;
 
-static enum mpu_err mpu_err_of(enum twi_state st)
+static uint8_t mpu_err_of(uint8_t st)
 {
 	switch (st) {
 	case TWI_IDLE:
@@ -25,7 +25,7 @@ static enum mpu_err mpu_err_of(enum twi_state st)
 
 int8_t mpu_read_poll(void)
 {
-	enum twi_state st = twi_state();
+	uint8_t st = twi_state();
 	if (st != TWI_BUSY) {
 		clock_alarm_off();
 		return (int8_t)mpu_err_of(st);
@@ -43,7 +43,7 @@ static void mpu_start(uint8_t reg, uint8_t *buf, uint8_t n, bool read)
 }
 
 /* Configuration-path transfer: sleeps until the TWI interrupt or the timeout alarm ends it. */
-static enum mpu_err mpu_xfer(uint8_t reg, uint8_t *buf, uint8_t n, bool read)
+static uint8_t mpu_xfer(uint8_t reg, uint8_t *buf, uint8_t n, bool read)
 {
 	int8_t r;
 	mpu_start(reg, buf, n, read);
@@ -53,17 +53,17 @@ static enum mpu_err mpu_xfer(uint8_t reg, uint8_t *buf, uint8_t n, bool read)
 			clock_sleep();
 		sei();
 	}
-	return (enum mpu_err)r;
+	return (uint8_t)r;
 }
 
-static enum mpu_err mpu_write_reg(uint8_t reg, uint8_t val)
+static uint8_t mpu_write_reg(uint8_t reg, uint8_t val)
 {
 	return mpu_xfer(reg, &val, 1, false);
 }
 
-enum mpu_err mpu_probe(uint8_t *who)
+uint8_t mpu_probe(uint8_t *who)
 {
-	enum mpu_err e = MPU_ERR_NACK;
+	uint8_t e = MPU_ERR_NACK;
 	*who = 0;
 	for (uint8_t i = 0; i < 2 && e != MPU_OK; i++) {
 		mpu_addr = i ? MPU6050_ADDR_ALT : MPU6050_ADDR;
@@ -75,15 +75,15 @@ enum mpu_err mpu_probe(uint8_t *who)
 	return *who == MPU6050_WHO_AM_I_VALUE ? MPU_OK : MPU_ERR_ID;
 }
 
-enum mpu_err mpu_reset(void)
+uint8_t mpu_reset(void)
 {
-	enum mpu_err e = mpu_write_reg(MPU6050_REG_PWR_MGMT_1, MPU6050_PWR_MGMT_1_DEVICE_RESET);
+	uint8_t e = mpu_write_reg(MPU6050_REG_PWR_MGMT_1, MPU6050_PWR_MGMT_1_DEVICE_RESET);
 	if (e == MPU_OK)
 		_delay_ms(MPU6050_RESET_MS);
 	return e;
 }
 
-enum mpu_err mpu_configure(const struct mpu_config *cfg)
+uint8_t mpu_configure(const struct mpu_config *cfg)
 {
 	/* Gyro output is 8 kHz with the DLPF off (0 or 7), else 1 kHz. */
 	uint16_t gyro_hz = (cfg->dlpf_cfg == 0 || cfg->dlpf_cfg == 7) ? 8000 : 1000;
@@ -98,7 +98,7 @@ enum mpu_err mpu_configure(const struct mpu_config *cfg)
 		{ MPU6050_REG_INT_ENABLE, MPU6050_INT_ENABLE_DATA_RDY_EN },
 	};
 	for (uint8_t i = 0; i < sizeof seq / sizeof seq[0]; i++) {
-		enum mpu_err e = mpu_write_reg(seq[i][0], seq[i][1]);
+		uint8_t e = mpu_write_reg(seq[i][0], seq[i][1]);
 		if (e != MPU_OK)
 			return e;
 	}
@@ -106,16 +106,16 @@ enum mpu_err mpu_configure(const struct mpu_config *cfg)
 }
 
 /* Offsets live in two register blocks (accel at 0x06, gyro at 0x13), 3 big-endian words each. */
-static enum mpu_err mpu_offs_block(uint8_t reg, uint8_t b[6], bool read)
+static uint8_t mpu_offs_block(uint8_t reg, uint8_t b[6], bool read)
 {
 	return mpu_xfer(reg, b, 6, read);
 }
 
-enum mpu_err mpu_read_offsets(int16_t off[MPU6050_N_OFFS])
+uint8_t mpu_read_offsets(int16_t off[MPU6050_N_OFFS])
 {
 	uint8_t b[6];
 	for (uint8_t blk = 0; blk < 2; blk++) {
-		enum mpu_err e = mpu_offs_block(blk ? MPU6050_REG_XG_OFFS_USRH : MPU6050_REG_XA_OFFS_H,
+		uint8_t e = mpu_offs_block(blk ? MPU6050_REG_XG_OFFS_USRH : MPU6050_REG_XA_OFFS_H,
 						b, true);
 		if (e != MPU_OK)
 			return e;
@@ -125,11 +125,11 @@ enum mpu_err mpu_read_offsets(int16_t off[MPU6050_N_OFFS])
 	return MPU_OK;
 }
 
-enum mpu_err mpu_write_offsets(const int16_t off[MPU6050_N_OFFS])
+uint8_t mpu_write_offsets(const int16_t off[MPU6050_N_OFFS])
 {
 	uint8_t b[6];
 	/* Accel bit 0 is reserved: keep what the chip has there. */
-	enum mpu_err e = mpu_offs_block(MPU6050_REG_XA_OFFS_H, b, true);
+	uint8_t e = mpu_offs_block(MPU6050_REG_XA_OFFS_H, b, true);
 	for (uint8_t blk = 0; blk < 2 && e == MPU_OK; blk++) {
 		for (uint8_t i = 0; i < 3; i++) {
 			uint16_t v = (uint16_t)off[blk * 3 + i];

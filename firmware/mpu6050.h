@@ -63,11 +63,11 @@ struct mpu_sample {
 
 /* Find the chip at 0x68 or 0x69 and read WHO_AM_I into *who (0 if nobody answered).
  * MPU_ERR_ID if it answered with another value: the caller decides whether to go on. */
-enum mpu_err mpu_probe(uint8_t *who);
-enum mpu_err mpu_reset(void);
-enum mpu_err mpu_configure(const struct mpu_config *cfg);
-enum mpu_err mpu_read_offsets(int16_t off[MPU6050_N_OFFS]);
-enum mpu_err mpu_write_offsets(const int16_t off[MPU6050_N_OFFS]);
+uint8_t mpu_probe(uint8_t *who);
+uint8_t mpu_reset(void);
+uint8_t mpu_configure(const struct mpu_config *cfg);
+uint8_t mpu_read_offsets(int16_t off[MPU6050_N_OFFS]);
+uint8_t mpu_write_offsets(const int16_t off[MPU6050_N_OFFS]);
 
 /* Non-blocking burst read of the 14 data bytes; poll mpu_read_poll(). */
 void mpu_read_start(uint8_t buf[MPU6050_DATA_LEN]);

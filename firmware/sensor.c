@@ -22,7 +22,8 @@ static struct mpu_config sensor_cfg;          /* as last written to the chip */
 static struct mpu_sample *sensor_dst;       /* the caller's sample, read into in place */
 /* READ_DONE: a configuration transfer needed the bus, so the sample read was waited for and
  * its result kept (sensor_read_r, sensor_read_t) for sensor_poll(). */
-static enum { SENSOR_IDLE, SENSOR_READING, SENSOR_READ_DONE, SENSOR_DOWN } sensor_st;
+enum { SENSOR_IDLE, SENSOR_READING, SENSOR_READ_DONE, SENSOR_DOWN };
+static uint8_t sensor_st;
 static int8_t sensor_read_r;
 static uint16_t sensor_read_t;
 static uint16_t sensor_cur_stamp;
@@ -33,8 +34,8 @@ static uint8_t sensor_last_tick;           /* last good read, bring-up or listen
 static uint8_t sensor_drdy_seen;           /* sensor_drdy_n when last looked at */
 static uint32_t sensor_drdy_t;             /* clock_cycles() then */
 static uint32_t sensor_drdy_limit;         /* cycles without data-ready that make a fault */
-static enum sensor_fault sensor_reported;   /* fault last announced by STATUSTEXT */
-static enum sensor_fault sensor_flt;
+static uint8_t sensor_reported;   /* fault last announced by STATUSTEXT */
+static uint8_t sensor_flt;
 
 /* Shared with the data-ready interrupt. */
 static volatile bool sensor_pending, sensor_inproc;
@@ -92,7 +93,7 @@ uint8_t sensor_who_am_i(void)
 	return sensor_who;
 }
 
-enum sensor_fault sensor_fault(void)
+uint8_t sensor_fault(void)
 {
 	return sensor_flt;
 }
@@ -130,7 +131,7 @@ static const char sensor_fault_names[][18] PROGMEM = {
 
 /* Faults are announced from sensor_report(), outside the sample path: a STATUSTEXT there
  * would cost the sample its time and the stack its depth. */
-static void sensor_raise(enum sensor_fault f)
+static void sensor_raise(uint8_t f)
 {
 	sensor_good = 0;
 	sensor_flt = f;
@@ -138,7 +139,7 @@ static void sensor_raise(enum sensor_fault f)
 
 void sensor_report(void)
 {
-	enum sensor_fault f = sensor_flt;
+	uint8_t f = sensor_flt;
 	if (f == sensor_reported)
 		return;
 	sensor_reported = f;
@@ -150,7 +151,7 @@ void sensor_report(void)
 				 f == SENSOR_FAULT_TIMEOUT ? PSTR(", bus recovered") : PSTR(""));
 }
 
-static enum sensor_fault sensor_fault_of(enum mpu_err e)
+static uint8_t sensor_fault_of(uint8_t e)
 {
 	switch (e) {
 	case MPU_ERR_TIMEOUT:
@@ -179,7 +180,7 @@ static void sensor_bus_take(void)
 	sensor_st = SENSOR_READ_DONE;
 }
 
-static enum mpu_err sensor_offsets_out(void)
+static uint8_t sensor_offsets_out(void)
 {
 	sensor_bus_take();
 	return mpu_write_offsets(CONFIG_OFFS);
@@ -188,7 +189,7 @@ static enum mpu_err sensor_offsets_out(void)
 /* Everything the chip must hold; run at boot and after a fault. */
 static bool sensor_bringup(void)
 {
-	enum mpu_err e = mpu_probe(&sensor_who);
+	uint8_t e = mpu_probe(&sensor_who);
 	if (e == MPU_ERR_ID) {
 		/* Clones answer with other values and mostly work: say so and go on. */
 		mav_statustext_P(MAV_SEVERITY_WARNING, PSTR("MPU6050 WHO_AM_I 0x%x, expected 0x%x"),
@@ -240,7 +241,7 @@ void sensor_configure(void)
 		return;   /* the next bring-up writes it */
 	sensor_bus_take();
 	config_chip(&sensor_cfg);
-	enum mpu_err e = mpu_configure(&sensor_cfg);
+	uint8_t e = mpu_configure(&sensor_cfg);
 	sensor_mark_alive();
 	if (e != MPU_OK) {
 		sensor_raise(sensor_fault_of(e));
@@ -344,7 +345,7 @@ bool sensor_poll(struct mpu_sample *s, uint16_t *t_drdy, uint16_t *t_read, bool 
 			return true;
 		}
 		/* The sample is lost; the next data-ready retries. */
-		sensor_raise(sensor_fault_of((enum mpu_err)r));
+		sensor_raise(sensor_fault_of((uint8_t)r));
 		sensor_sample_end();
 		if (++sensor_errs >= SENSOR_ERRS_DOWN)
 			sensor_st = SENSOR_DOWN;

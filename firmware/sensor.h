@@ -51,7 +51,7 @@ uint32_t sensor_overruns(void);
 
 /* Stuck-data verdict from the sample path. */
 void sensor_stuck(bool stuck);
-enum sensor_fault sensor_fault(void);
+uint8_t sensor_fault(void);
 /* STATUSTEXT for a fault that began or ended since the last call (main loop). */
 void sensor_report(void);
 

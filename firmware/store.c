@@ -24,7 +24,8 @@ uint16_t store_crc16(uint16_t crc, uint8_t b)
 	return _crc16_update(crc, b);
 }
 
-static enum { STORE_IDLE, STORE_SAVING, STORE_ERASING } store_job;
+enum { STORE_IDLE, STORE_SAVING, STORE_ERASING };
+static uint8_t store_job;
 static uint16_t store_pos, store_crc;
 
 __attribute__((noinline))
@@ -60,7 +61,7 @@ static uint8_t store_rd(uint16_t off)
 }
 
 __attribute__((noinline))
-enum store_state store_load(void)
+uint8_t store_load(void)
 {
 	uint16_t crc = 0xFFFF, total = STORE_HDR_LEN + STORE_BODY_LEN;
 	if (store_rd(0) != STORE_MAGIC0 || store_rd(1) != STORE_MAGIC1)

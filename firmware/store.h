@@ -21,7 +21,7 @@ uint16_t store_crc16(uint16_t crc, uint8_t b);
 uint16_t store_count_boot(void);
 
 /* Check the record and, only if it is whole and of this layout, apply it to the config. */
-enum store_state store_load(void);
+uint8_t store_load(void);
 
 /* Write or invalidate the record in the background, one byte per store_poll(): the EEPROM
  * takes 3.4 ms a byte and the sample loop must keep running. */

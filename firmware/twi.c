@@ -44,9 +44,9 @@ void twi_start(uint8_t addr, uint8_t reg, uint8_t *buf, uint8_t n, bool read)
 	TWCR = TWI_GO | _BV(TWSTA);
 }
 
-enum twi_state twi_state(void)
+uint8_t twi_state(void)
 {
-	return (enum twi_state)twi_st;
+	return (uint8_t)twi_st;
 }
 
 uint16_t twi_done_stamp(void)

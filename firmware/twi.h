@@ -22,7 +22,7 @@ void twi_init(void);
  * caller checks twi_state() and times the transfer out with twi_recover(). */
 void twi_start(uint8_t addr, uint8_t reg, uint8_t *buf, uint8_t n, bool read);
 
-enum twi_state twi_state(void);
+uint8_t twi_state(void);
 
 /* Timer1 stamp taken in the interrupt that completed the last transfer. */
 uint16_t twi_done_stamp(void);
