@@ -192,7 +192,9 @@ void ins_init(ins_t *s, const ins_config_t *cfg)
     float k8 = (float)ins_acc_lsb_per_g(cfg->acc_fs_g) / 4096.0f;
     ins_noise_init(&s->nf, cfg->filter, cfg->sma_n, cfg->kalman_q, cfg->kalman_r,
                    round16(cfg->noise_big * k8), round16(cfg->noise_small * k8), cfg->noise_npl);
-    if (cfg->pipeline == INS_PIPELINE_SEED)
+    if (!INS_SEED_BUILT)
+        s->cfg.pipeline = INS_PIPELINE_DEFAULT;   /* not in this image: see ins_seed.h */
+    if (INS_SEED_BUILT && s->cfg.pipeline == INS_PIPELINE_SEED)
         ins_seed_init(s);
     else
         fix_init(s);
@@ -209,7 +211,7 @@ static int32_t mul_q16(int32_t a, uint16_t m)
 
 void ins_filter(ins_t *s, const ins_raw_t *raw)
 {
-    if (s->cfg.pipeline == INS_PIPELINE_SEED) {
+    if (INS_SEED_BUILT && s->cfg.pipeline == INS_PIPELINE_SEED) {
         ins_seed_filter(s, raw);
         return;
     }
@@ -277,7 +279,7 @@ void ins_filter(ins_t *s, const ins_raw_t *raw)
 
 void ins_fuse(ins_t *s, const ins_raw_t *raw)
 {
-    if (s->cfg.pipeline == INS_PIPELINE_SEED) {
+    if (INS_SEED_BUILT && s->cfg.pipeline == INS_PIPELINE_SEED) {
         ins_seed_fuse(s, raw);
         return;
     }
@@ -356,7 +358,7 @@ static void snapshot(ins_fix_t *f)
 
 void ins_integrate(ins_t *s)
 {
-    if (s->cfg.pipeline == INS_PIPELINE_SEED) {
+    if (INS_SEED_BUILT && s->cfg.pipeline == INS_PIPELINE_SEED) {
         ins_seed_integrate(s);
         return;
     }
@@ -427,7 +429,7 @@ void ins_integrate(ins_t *s)
 
 void ins_zero_position(ins_t *s)
 {
-    if (s->cfg.pipeline == INS_PIPELINE_SEED) {
+    if (INS_SEED_BUILT && s->cfg.pipeline == INS_PIPELINE_SEED) {
         ins_seed_zero(s);
     } else {
         ins_fix_t *f = &s->u.fx;
@@ -447,7 +449,7 @@ void ins_zero_position(ins_t *s)
 
 void ins_output(ins_t *s, ins_output_t *out)
 {
-    if (s->cfg.pipeline != INS_PIPELINE_SEED) {
+    if (!INS_SEED_BUILT || s->cfg.pipeline != INS_PIPELINE_SEED) {
         const ins_fix_t *f = &s->u.fx;
         for (uint8_t i = 0; i < 3; i++) {
             s->vel[i] = sat16(ins_shr32(mul_q16(f->ax[i].vsum, f->vel_mul), f->vel_shift));
@@ -459,7 +461,7 @@ void ins_output(ins_t *s, ins_output_t *out)
         out->pos[i] = s->pos[i];
     }
     out->still = s->still;
-    if (s->cfg.pipeline == INS_PIPELINE_SEED) {
+    if (INS_SEED_BUILT && s->cfg.pipeline == INS_PIPELINE_SEED) {
         ins_seed_output(s, out);
         return;
     }

@@ -4,8 +4,9 @@
  * with sin/cos of those angles (eq. 3.16-3.17, with the evident intent: the printed sign of
  * x and cos for y are garbled), trapezoid (eq. 3.9) with the slow-pass drift removal
  * (eq. 3.10-3.11) between the integrations. No stillness, no ZUPT. */
-#include <math.h>
 #include "ins_seed.h"
+#ifndef INS_NO_SEED
+#include <math.h>
 
 #define G_MS2 9.80665f
 #define PI_F 3.14159265f
@@ -81,7 +82,7 @@ static float slowpass(float *u, float *x_prev, float x, float alpha)
 
 static int16_t sat16f(float v)
 {
-    return (int16_t)(v > 32767.0f ? 32767 : v < -32768.0f ? -32768 : (int16_t)lrintf(v));
+    return (int16_t)(v > 32767.0f ? 32767 : v < -32768.0f ? -32768 : v < 0 ? v - 0.5f : v + 0.5f);
 }
 
 void ins_seed_integrate(ins_t *s)
@@ -138,3 +139,4 @@ void ins_seed_output(ins_t *s, ins_output_t *out)
     out->roll = f->angle[0];
     out->pitch = f->angle[1];
 }
+#endif /* INS_NO_SEED */
