@@ -6,7 +6,7 @@ from pathlib import Path
 
 from serial.tools import list_ports
 
-from rig import RigError, paths
+from rig import RigError, mpu6050, paths
 
 # USB bridges found on Unos and their clones: (VID, PID or None for any) -> description.
 UNO_BRIDGES = {
@@ -80,9 +80,15 @@ class SerialTarget:
 
     def _handshake(self, timeout: float, firmware):
         """Opening the port resets a Uno (DTR): Optiboot runs about a second, then the firmware
-        boots and announces itself; its hashes must match this build."""
+        boots and announces itself. A port that does not reset the board (a pty, a board
+        without auto-reset) is asked for the boot info instead. The hashes must match."""
         from rig import dialect
-        boot = self.link.wait_for("RIG_BOOT_INFO", timeout=timeout)
+        m = dialect.module()
+        try:
+            boot = self.link.wait_for("RIG_BOOT_INFO", timeout=timeout / 2)
+        except RigError:
+            self.link.send(_command(REQUEST_MESSAGE, m.MAVLINK_MSG_ID_RIG_BOOT_INFO))
+            boot = self.link.wait_for("RIG_BOOT_INFO", timeout=timeout / 2)
         if boot.dialect_hash != dialect.dialect_hash():
             raise RigError(f"the Uno on {self.port} speaks another MAVLink dialect "
                            f"({boot.dialect_hash:#010x}, host {dialect.dialect_hash():#010x}); "
@@ -92,6 +98,37 @@ class SerialTarget:
             raise RigError(f"the Uno on {self.port} runs firmware {boot.fw_hash:#010x}, this "
                            f"build is {expected:#010x}; flash it with --rig-flash or `rig flash`")
         return boot
+
+    def _set_params(self, plan) -> list:
+        """PARAM_SETs go first, each waiting for its reply: the chip's configuration must be
+        known before the counts are quantised for it. Returns the replies."""
+        replies = []
+        for _, msg in sorted(plan.messages, key=lambda x: x[0]):
+            if msg.get_type() == "PARAM_SET":
+                self.link.send(msg)
+                name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
+                replies.append(self.link.wait_for("PARAM_VALUE", timeout=2.0,
+                                                  condition=lambda v, n=name: v.param_id == n))
+        return replies
+
+    def _chip_settings(self, factory_offsets) -> tuple[mpu6050.ChipSettings, list]:
+        """The chip's register settings as the firmware configured them (its parameters), and
+        the parameter list it sent."""
+        from rig import dialect
+        m = dialect.module()
+        self.link.send(m.MAVLink_param_request_list_message(1, 1))
+        values, count, listed = {}, None, []
+        while count is None or len(values) < count:
+            v = self.link.wait_for("PARAM_VALUE", timeout=2.0)
+            values[v.param_id] = v.param_value
+            count = v.param_count
+            listed.append(v)
+        rate = int(values.get("RATE_HZ", 1000))
+        return mpu6050.ChipSettings(
+            afs_sel=mpu6050.ACCEL_RANGE_G.index(int(values.get("ACC_FS", 2))),
+            fs_sel=mpu6050.GYRO_RANGE_DPS.index(int(values.get("GYR_FS", 250))),
+            dlpf_cfg=int(values.get("DLPF_CFG", 0)), smplrt_div=1000 // rate - 1,
+            accel_offsets=factory_offsets), listed
 
     def close(self) -> None:
         self.link.close()
@@ -109,7 +146,7 @@ class SerialTarget:
 
         import numpy as np
 
-        from rig import dialect, imu, mpu6050
+        from rig import dialect, imu
         from rig.link import LinkClosed
         from rig.target import Capture, concat_truth
         from rig.tlog import TlogWriter
@@ -119,9 +156,16 @@ class SerialTarget:
                            "--rig-mode physical at the bench")
         m = dialect.module()
         sensor = imu.Sensor(unit.preset, unit.seed)
-        quantiser = mpu6050.Quantiser(mpu6050.ChipSettings(
-            accel_offsets=sensor.chip.accel_factory_offsets))
-        messages, truth_parts, stop = [], [], threading.Event()
+        setup = self._set_params(plan)
+        # The switch restarts the estimation core; the link waits until the firmware is back.
+        self.link.send(_command(m.MAV_CMD_RIG_SET_SOURCE, m.RIG_SOURCE_INJECTION))
+        setup.append(self.link.wait_for(
+            "COMMAND_ACK", timeout=2.0, condition=lambda a: a.command == m.MAV_CMD_RIG_SET_SOURCE))
+        time.sleep(SOURCE_SWITCH_S)
+        settings, listed = self._chip_settings(sensor.chip.accel_factory_offsets)
+        quantiser = mpu6050.Quantiser(settings)
+        # the boot info came with the handshake: the session starts from it
+        messages, truth_parts, stop = [self.boot, *setup, *listed], [], threading.Event()
         log = TlogWriter(tlog) if tlog else None
 
         closed = []  # the port went away (unplugged): the run's error, after all it received
@@ -141,9 +185,8 @@ class SerialTarget:
         started = time.monotonic()
         error = None
         try:
-            self.link.send(m.MAVLink_command_long_message(
-                1, 1, m.MAV_CMD_RIG_SET_SOURCE, 0, m.RIG_SOURCE_INJECTION, 0, 0, 0, 0, 0, 0))
-            pending = sorted(plan.messages, key=lambda x: x[0])
+            pending = sorted((x for x in plan.messages if x[1].get_type() != "PARAM_SET"),
+                             key=lambda x: x[0])
             for truth, inputs in sensor.stream(plan.profile, chunk=50):
                 counts = quantiser.push(inputs.accel, inputs.gyro, inputs.temperature)
                 for i, k in enumerate(counts.index):
@@ -165,8 +208,7 @@ class SerialTarget:
             stop.set()
             thread.join(timeout=2)
             try:
-                self.link.send(m.MAVLink_command_long_message(
-                    1, 1, m.MAV_CMD_RIG_SET_SOURCE, 0, m.RIG_SOURCE_SENSOR, 0, 0, 0, 0, 0, 0))
+                self.link.send(_command(m.MAV_CMD_RIG_SET_SOURCE, m.RIG_SOURCE_SENSOR))
             except RigError:
                 pass
             if log is not None:
@@ -180,6 +222,16 @@ class SerialTarget:
         return Capture(messages=messages, truth=truth, sample_stim=stim,
                        link=self.link.stats.as_dict(), events=None, sim_s=len(truth) / 1000,
                        wall_s=time.monotonic() - started, error=error)
+
+
+REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE of common.xml, which the firmware answers
+SOURCE_SWITCH_S = 0.3  # the firmware restarts its core on a source switch (~0.2 s today)
+
+
+def _command(cmd: int, p1: float = 0.0):
+    from rig import dialect
+    m = dialect.module()
+    return m.MAVLink_command_long_message(1, 1, cmd, 0, p1, 0, 0, 0, 0, 0, 0)
 
 
 def _build_hash(firmware) -> int | None:
