@@ -205,23 +205,26 @@ void mav_heartbeat(uint8_t system_status)
 /* A small printf for STATUSTEXT (avr-libc's vfprintf costs 1.4 KB of flash): %S flash string,
  * %s RAM string of at most 16 characters (a param_id need not be terminated), %u / %d 16-bit
  * integers, %x one byte as two hex digits. Output stops at the field's 50 characters. */
-static char *mav_put(char *o, char *end, char c)
+/* A number as text into d (7 bytes, written from the end): the start of its digits. */
+static char *mav_num(char *d, char conv, int16_t v)
 {
-	if (o < end)
-		*o++ = c;
-	return o;
-}
-
-static char *mav_put_uint(char *o, char *end, uint16_t v)
-{
-	char d[5];
-	uint8_t n = 0;
+	char *o = d + 6;
+	bool neg = conv == 'd' && v < 0;
+	uint16_t u = neg ? (uint16_t)-v : (uint16_t)v;
+	uint8_t base = 10, min = 1, nd = 0;
+	if (conv == 'x') {   /* one byte, two digits */
+		base = 16;
+		min = 2;
+		u &= 0xFF;
+	}
+	*o = 0;
 	do {
-		d[n++] = (char)('0' + v % 10);
-		v /= 10;
-	} while (v);
-	while (n)
-		o = mav_put(o, end, d[--n]);
+		uint8_t k = u % base;
+		*--o = (char)(k < 10 ? '0' + k : 'A' + k - 10);
+		u /= base;
+	} while (++nd < min || u);
+	if (neg)
+		*--o = '-';
 	return o;
 }
 
@@ -229,38 +232,34 @@ __attribute__((noinline))
 void mav_statustext_P(uint8_t severity, const char *fmt_P, ...)
 {
 	mavlink_statustext_t p;
-	char *o = p.text, *end = p.text + sizeof p.text;
+	uint8_t n = 0;
 	va_list ap;
 	memset(&p, 0, sizeof p);
 	p.severity = severity;
 	va_start(ap, fmt_P);
 	for (char c; (c = (char)pgm_read_byte(fmt_P++));) {
+		/* Every piece is a string appended by the one loop below. */
+		char num[7];
+		const char *t = num;
+		bool flash = false;
+		uint8_t max = sizeof p.text;
 		if (c != '%') {
-			o = mav_put(o, end, c);
-			continue;
-		}
-		c = (char)pgm_read_byte(fmt_P++);
-		if (c == 'S') {
-			for (const char *t = va_arg(ap, const char *); (c = (char)pgm_read_byte(t++));)
-				o = mav_put(o, end, c);
+			num[0] = c;
+			num[1] = 0;
+		} else if ((c = (char)pgm_read_byte(fmt_P++)) == 'S') {
+			t = va_arg(ap, const char *);
+			flash = true;
 		} else if (c == 's') {
-			const char *t = va_arg(ap, const char *);
-			for (uint8_t i = 0; i < 16 && t[i]; i++)
-				o = mav_put(o, end, t[i]);
-		} else if (c == 'x') {
-			uint8_t v = (uint8_t)va_arg(ap, int);
-			for (uint8_t sh = 8; sh;) {
-				sh -= 4;
-				uint8_t d = (v >> sh) & 15;
-				o = mav_put(o, end, (char)(d < 10 ? '0' + d : 'A' + d - 10));
-			}
-		} else if (c == 'd') {
-			int16_t v = (int16_t)va_arg(ap, int);
-			if (v < 0)
-				o = mav_put(o, end, '-');
-			o = mav_put_uint(o, end, v < 0 ? (uint16_t)-v : (uint16_t)v);
-		} else {   /* 'u' */
-			o = mav_put_uint(o, end, (uint16_t)va_arg(ap, unsigned));
+			t = va_arg(ap, const char *);
+			max = 16;
+		} else {
+			t = mav_num(num, c, (int16_t)va_arg(ap, int));
+		}
+		for (uint8_t i = 0; i < max && n < sizeof p.text; i++) {
+			char ch = flash ? (char)pgm_read_byte(t + i) : t[i];
+			if (!ch)
+				break;
+			p.text[n++] = ch;
 		}
 	}
 	va_end(ap);
