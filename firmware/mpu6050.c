@@ -43,17 +43,22 @@ static void mpu_start(uint8_t reg, uint8_t *buf, uint8_t n, bool read)
 }
 
 /* Configuration-path transfer: sleeps until the TWI interrupt or the timeout alarm ends it. */
-static uint8_t mpu_xfer(uint8_t reg, uint8_t *buf, uint8_t n, bool read)
+int8_t mpu_wait(void)
 {
 	int8_t r;
-	mpu_start(reg, buf, n, read);
 	while ((r = mpu_read_poll()) < 0) {
 		cli();
 		if (twi_state() == TWI_BUSY && !clock_alarm_rang)
 			clock_sleep();
 		sei();
 	}
-	return (uint8_t)r;
+	return r;
+}
+
+static uint8_t mpu_xfer(uint8_t reg, uint8_t *buf, uint8_t n, bool read)
+{
+	mpu_start(reg, buf, n, read);
+	return (uint8_t)mpu_wait();
 }
 
 static uint8_t mpu_write_reg(uint8_t reg, uint8_t val)
@@ -179,12 +184,19 @@ void mpu_apply_offsets(struct mpu_sample *s, const int16_t reg[MPU6050_N_OFFS],
 	 * chip adds before rounding; these counts are rounded already, so the gyro can differ
 	 * from the chip's by one count. */
 	int16_t kg = (int16_t)mpu_gyro_lsb_per_dps_x10(cfg->fs_sel);
-	for (uint8_t i = 0; i < 3; i++) {
-		int32_t da = ((int32_t)(reg[i] & ~1) - (base[i] & ~1)) * (8 >> cfg->afs_sel);
+	int16_t *w = s->acc;   /* acc[3], temp, gyro[3]: one loop over both, temp skipped */
+	for (uint8_t i = 0; i < MPU6050_N_OFFS; i++) {
+		bool gyro = i >= 3;
+		int16_t mask = gyro ? ~0 : ~1;
+		int32_t d = (int32_t)(reg[i] & mask) - (base[i] & mask);
 		/* floor(d kg / 328 + 1/2) with d kg + 164 shifted positive (|d kg| < 2^18 x 328),
 		 * as C's division truncates */
-		int32_t dg = ((int32_t)reg[3 + i] - base[3 + i]) * kg + 164 + 328L * 262144;
-		s->acc[i] = mpu_sat(s->acc[i] + da);
-		s->gyro[i] = mpu_sat(s->gyro[i] + (dg / 328 - 262144));
+		if (gyro)
+			d = (d * kg + 164 + 328L * 262144) / 328 - 262144;
+		else
+			d *= 8 >> cfg->afs_sel;
+		if (i == 3)
+			w++;
+		w[i] = mpu_sat(w[i] + d);
 	}
 }

@@ -75,6 +75,8 @@ void mpu_read_start(uint8_t buf[MPU6050_DATA_LEN]);
  * busy when the Timer1 alarm armed by mpu_read_start() rings (1 ms: a 14-byte read takes
  * 0.4 ms at 400 kHz) is MPU_ERR_TIMEOUT, and the bus is then recovered. */
 int8_t mpu_read_poll(void);
+/* Sleep until the transfer in flight ends (or times out); its mpu_read_poll() result. */
+int8_t mpu_wait(void);
 /* Big-endian words to the sample; buf may be s itself (each word is read before written). */
 void mpu_decode(const uint8_t buf[MPU6050_DATA_LEN], struct mpu_sample *s);
 

@@ -168,14 +168,7 @@ static void sensor_bus_take(void)
 {
 	if (sensor_st != SENSOR_READING)
 		return;
-	int8_t r;
-	while ((r = mpu_read_poll()) < 0) {
-		cli();
-		if (twi_state() == TWI_BUSY && !clock_alarm_rang)
-			clock_sleep();
-		sei();
-	}
-	sensor_read_r = r;
+	sensor_read_r = mpu_wait();
 	sensor_read_t = twi_done_stamp();
 	sensor_st = SENSOR_READ_DONE;
 }
