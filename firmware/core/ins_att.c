@@ -129,18 +129,15 @@ __attribute__((noinline)) static void correct(ins_att_t *a, const int32_t *sm,
     int16_t my = clamp16(sm[1] >> (INS_ATT_BLOCK_SHIFT - 2));
     int16_t mz = clamp16(sm[2] >> (INS_ATT_BLOCK_SHIFT - 2));
     /* e = g x m (Q28), kept as Q20 (clamped at +-0.03 rad: larger disagreements move the
-     * bias no faster) */
-    int16_t e[3];
-    e[0] = clamp16(((int32_t)gy * mz - (int32_t)gz * my + 128) >> 8);
-    e[1] = clamp16(((int32_t)gz * mx - (int32_t)gx * mz + 128) >> 8);
-    e[2] = clamp16(((int32_t)gx * my - (int32_t)gy * mx + 128) >> 8);
-    /* angle: g += k0 (m - g): Q14 * Q15 = Q29 */
-    a->g[0] += ((int32_t)clamp16((int32_t)mx - gx) * a->k0) << 1;
-    a->g[1] += ((int32_t)clamp16((int32_t)my - gy) * a->k0) << 1;
-    a->g[2] += ((int32_t)clamp16((int32_t)mz - gz) * a->k0) << 1;
+     * bias no faster); e_i = g_j m_k - g_k m_j with (i, j, k) cyclic */
+    int16_t g[3] = {gx, gy, gz}, m[3] = {mx, my, mz};
     for (uint8_t i = 0; i < 3; i++) {
+        uint8_t j = i == 2 ? 0 : i + 1, k = i == 0 ? 2 : i - 1;
+        int16_t e = clamp16((ins_mul16_call(g[j], m[k]) - ins_mul16_call(g[k], m[j]) + 128) >> 8);
+        /* angle: g += k0 (m - g): Q14 * Q15 = Q29 */
+        a->g[i] += ins_mul16_call(clamp16((int32_t)m[i] - g[i]), a->k0) << 1;
         /* bias: TKJ b += k1 y, y = -e, k1 < 0: b += |k1| e */
-        int32_t db = (int32_t)e[i] * a->k1;
+        int32_t db = ins_mul16_call(e, a->k1);
         db = a->k1_shift == 16 ? db >> 16 : a->k1_shift == 8 ? db >> 8 : db;
         /* zero-rate update: b moves 1/4 of the way to the block's mean rate; the mean in
          * units of 2^-16 rate is sum << (16 - block shift) */
