@@ -15,7 +15,7 @@ static uint8_t cmd_store_sys, cmd_store_comp;
 
 /* A command parameter as an integer: its value if it is a whole number in 0..65534, else
  * 0xFFFF (no command takes that value): one float comparison path for all of them. */
-static uint16_t cmd_uint(float v)
+__attribute__((noinline)) static uint16_t cmd_uint(float v)
 {
 	int32_t i = (int32_t)v;
 	return i >= 0 && i < 0xFFFF && (float)i == v ? (uint16_t)i : 0xFFFF;
