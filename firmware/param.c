@@ -16,20 +16,24 @@
 #define PA_CORE  2   /* the estimation core restarts from the new config */
 #define PA_BAUD  4
 
-/* Value checks beyond [lo, hi]. */
-enum { PC_RANGE, PC_RATE, PC_ACC_FS, PC_GYR_FS, PC_BAUD };
+/* Value checks beyond [lo, hi], in the high nibble of param_def.how: a set of values (the
+ * first three, param_sets) or the UART's rates. */
+#define PC_RANGE   0x00
+#define PC_RATE    0x10
+#define PC_ACC_FS  0x20
+#define PC_GYR_FS  0x30
+#define PC_BAUD    0x40
 
 struct param_def {
 	char name[13];       /* the longest name has 12 characters (MAVLink allows 16) */
 	void *var;
 	float lo, hi;
 	uint8_t type;        /* MAV_PARAM_TYPE_*; integers travel as their value in the float */
-	uint8_t check;
-	uint8_t apply;
+	uint8_t how;         /* PC_* | PA_* */
 };
 
 #define P(name, var, type, lo, hi, check, apply) \
-	{ name, (void *)&(var), lo, hi, MAV_PARAM_TYPE_##type, check, apply }
+	{ name, (void *)&(var), lo, hi, MAV_PARAM_TYPE_##type, (check) | (apply) }
 
 static const struct param_def param_table[] PROGMEM = {
 	P("RATE_HZ", config_ins.rate_hz, UINT16, 100, 1000, PC_RATE, PA_CHIP | PA_CORE),
@@ -116,17 +120,16 @@ static const char param_why_acc[] PROGMEM = "not 2/4/8/16 g";
 static const char param_why_gyr[] PROGMEM = "not 250/500/1000/2000 dps";
 static const char param_why_baud[] PROGMEM = "not 115200/1000000";
 
-static bool param_in(float v, const uint16_t *set_P, uint8_t n)
-{
-	for (uint8_t i = 0; i < n; i++)
-		if (v == pgm_read_word(&set_P[i]))
-			return true;
-	return false;
-}
-
-static const uint16_t param_rates[] PROGMEM = { 100, 200, 250, 500, 1000 };
-static const uint16_t param_acc_fs[] PROGMEM = { 2, 4, 8, 16 };
-static const uint16_t param_gyr_fs[] PROGMEM = { 250, 500, 1000, 2000 };
+/* The sets of PC_RATE, PC_ACC_FS, PC_GYR_FS, each ended by 0, and why a value is not in them. */
+static const uint16_t param_sets[] PROGMEM = {
+	100, 200, 250, 500, 1000, 0,
+	2, 4, 8, 16, 0,
+	250, 500, 1000, 2000, 0,
+};
+static const uint8_t param_set_at[] PROGMEM = { 0, 6, 11 };
+static const char *const param_why_set[] PROGMEM = {
+	param_why_rate, param_why_acc, param_why_gyr, param_why_baud,
+};
 
 static const char *param_check_def(const struct param_def *d, float v)
 {
@@ -134,19 +137,28 @@ static const char *param_check_def(const struct param_def *d, float v)
 		return param_why_nan;
 	if (v < d->lo || v > d->hi)
 		return param_why_range;
-	if (d->type != MAV_PARAM_TYPE_REAL32 && v != (float)(int32_t)v)
+	if (d->type == MAV_PARAM_TYPE_REAL32)
+		return NULL;
+	int32_t n = (int32_t)v;
+	if (v != (float)n)
 		return param_why_int;
-	switch (d->check) {
-	case PC_RATE:
-		return param_in(v, param_rates, 5) ? NULL : param_why_rate;
-	case PC_ACC_FS:
-		return param_in(v, param_acc_fs, 4) ? NULL : param_why_acc;
-	case PC_GYR_FS:
-		return param_in(v, param_gyr_fs, 4) ? NULL : param_why_gyr;
-	case PC_BAUD:
-		return uart_baud_valid((uint32_t)v) ? NULL : param_why_baud;
+	uint8_t c = d->how >> 4;
+	if (!c)
+		return NULL;
+	if (c == PC_BAUD >> 4) {
+		if (uart_baud_valid((uint32_t)n))
+			return NULL;
+	} else {
+		/* in range, so n is at most 2000 */
+		for (const uint16_t *p = param_sets + pgm_read_byte(&param_set_at[c - 1]);; p++) {
+			uint16_t w = pgm_read_word(p);
+			if (!w)
+				break;
+			if (w == (uint16_t)n)
+				return NULL;
+		}
 	}
-	return NULL;
+	return (const char *)pgm_read_word(&param_why_set[c - 1]);
 }
 
 const char *param_check(uint8_t i, float v)
@@ -250,7 +262,7 @@ void param_on_set(const char *id, float value)
 	}
 	param_def((uint8_t)i, &d);
 	const char *why = param_check_def(&d, value);
-	if (!why && (d.apply & (PA_CHIP | PA_CORE)) && cal_running())
+	if (!why && (d.how & (PA_CHIP | PA_CORE)) && cal_running())
 		why = PSTR("calibration running");
 	if (why) {
 		mav_statustext_P(MAV_SEVERITY_WARNING, PSTR("%s refused: %S"), d.name, why);
@@ -258,12 +270,12 @@ void param_on_set(const char *id, float value)
 		return;
 	}
 	param_write(&d, value);
-	if (d.apply & PA_CHIP)
+	if (d.how & PA_CHIP)
 		sensor_configure();
-	if (d.apply & PA_CORE)
+	if (d.how & PA_CORE)
 		sample_restart();
 	param_send((uint8_t)i);
-	if (d.apply & PA_BAUD) {
+	if (d.how & PA_BAUD) {
 		/* The reply goes out at the old rate; the host follows once it has it. */
 		while (!uart_tx_idle())
 			;
