@@ -338,8 +338,9 @@ static void reanchor(ins_fix_t *f)
     int32_t m = age > 16000 ? 16000 : (int32_t)age;   /* a few hundred in use */
     for (uint8_t i = 0; i < 3; i++) {
         ins_axis_t *a = &f->ax[i];
-        /* the velocity offset snap_v over m samples added 2 m snap_v to the trapezoid sums */
-        int32_t dv = ins_mul16x32((int16_t)(2 * m), a->snap_v);
+        /* the velocity offset snap_v over m samples added 2 m snap_v to the trapezoid sums
+         * (a plain product: once per block, flash matters more) */
+        int32_t dv = (int32_t)(2 * m) * a->snap_v;
         int32_t dp = f->psum_shift16 ? (dv + 32768L) >> 16 : (dv + 128) >> 8;
         a->psum = a->hold_p + (a->psum - a->snap_p) - dp;
         a->vsum -= a->snap_v;
