@@ -54,16 +54,11 @@ uint16_t twi_done_stamp(void)
 	return twi_stamp;
 }
 
-static void twi_finish(uint8_t st)
-{
-	TWCR = _BV(TWEN) | _BV(TWINT) | _BV(TWSTO);
-	twi_stamp = clock_stamp();
-	twi_st = st;
-	clock_events |= CLOCK_EV_TWI;
-}
+#define TWI_GOING 0xFF   /* no end yet: not a twi_state */
 
 ISR(TWI_vect)
 {
+	uint8_t end = TWI_GOING;
 	CLOCK_WAKE();
 	switch (TW_STATUS) {
 	case TW_START:
@@ -84,7 +79,7 @@ ISR(TWI_vect)
 			TWDR = twi_buf[twi_idx++];
 			TWCR = TWI_GO;
 		} else {
-			twi_finish(TWI_IDLE);
+			end = TWI_IDLE;
 		}
 		break;
 	case TW_MR_DATA_ACK:
@@ -92,16 +87,16 @@ ISR(TWI_vect)
 		/* fall through */
 	case TW_MR_SLA_ACK:
 		/* ACK every byte but the last, which is NACKed to end the read. */
-		TWCR = (uint8_t)(twi_idx + 1 < twi_len ? TWI_GO | _BV(TWEA) : TWI_GO);
+		TWCR = (uint8_t)((uint8_t)(twi_idx + 1) < twi_len ? TWI_GO | _BV(TWEA) : TWI_GO);
 		break;
 	case TW_MR_DATA_NACK:
 		twi_buf[twi_idx++] = TWDR;
-		twi_finish(TWI_IDLE);
+		end = TWI_IDLE;
 		break;
 	case TW_MT_SLA_NACK:
 	case TW_MT_DATA_NACK:
 	case TW_MR_SLA_NACK:
-		twi_finish(TWI_ERR_NACK);
+		end = TWI_ERR_NACK;
 		break;
 	case TW_MT_ARB_LOST:
 		TWCR = _BV(TWEN) | _BV(TWINT);   /* release the bus, no STOP: it is not ours */
@@ -109,8 +104,14 @@ ISR(TWI_vect)
 		clock_events |= CLOCK_EV_TWI;
 		break;
 	default:   /* TW_BUS_ERROR and anything unexpected */
-		twi_finish(TWI_ERR_BUS);
+		end = TWI_ERR_BUS;
 		break;
+	}
+	if (end != TWI_GOING) {   /* STOP, stamp, done */
+		TWCR = _BV(TWEN) | _BV(TWINT) | _BV(TWSTO);
+		twi_stamp = clock_stamp();
+		twi_st = end;
+		clock_events |= CLOCK_EV_TWI;
 	}
 }
 
