@@ -119,14 +119,16 @@ static bool sensor_drdy_late(void)
 	return now - sensor_drdy_t > sensor_drdy_limit;
 }
 
-static const char sensor_fault_names[][18] PROGMEM = {
-	"",
-	"no answer",
-	"I2C timeout",
-	"I2C NACK",
-	"I2C bus error",
-	"no data-ready",
-	"stuck data",
+static const char sensor_fn_absent[] PROGMEM = "no answer";
+static const char sensor_fn_timeout[] PROGMEM = "I2C timeout, bus recovered";
+static const char sensor_fn_nack[] PROGMEM = "I2C NACK";
+static const char sensor_fn_bus[] PROGMEM = "I2C bus error";
+static const char sensor_fn_drdy[] PROGMEM = "no data-ready";
+static const char sensor_fn_stuck[] PROGMEM = "stuck data";
+/* By fault, from SENSOR_FAULT_ABSENT. */
+static const char *const sensor_fault_names[] PROGMEM = {
+	sensor_fn_absent, sensor_fn_timeout, sensor_fn_nack, sensor_fn_bus, sensor_fn_drdy,
+	sensor_fn_stuck,
 };
 
 /* Faults are announced from sensor_report(), outside the sample path: a STATUSTEXT there
@@ -146,9 +148,8 @@ void sensor_report(void)
 	if (f == SENSOR_FAULT_NONE)
 		mav_statustext_P(MAV_SEVERITY_INFO, PSTR("MPU6050 recovered"));
 	else
-		mav_statustext_P(MAV_SEVERITY_CRITICAL, PSTR("MPU6050 fault: %S%S"),
-				 sensor_fault_names[f],
-				 f == SENSOR_FAULT_TIMEOUT ? PSTR(", bus recovered") : PSTR(""));
+		mav_statustext_P(MAV_SEVERITY_CRITICAL, PSTR("MPU6050 fault: %S"),
+				 (const char *)pgm_read_word(&sensor_fault_names[f - 1]));
 }
 
 static uint8_t sensor_fault_of(uint8_t e)
