@@ -24,43 +24,49 @@
 #define PC_GYR_FS  0x30
 #define PC_BAUD    0x40
 
+/* The name is in param_names (same order). The longest has 12 characters (MAVLink allows 16);
+ * the layout CRC takes each as 13 bytes, zero-padded. */
+#define PARAM_NAME_LEN 13
+
 struct param_def {
-	char name[13];       /* the longest name has 12 characters (MAVLink allows 16) */
 	void *var;
 	float lo, hi;
 	uint8_t type;        /* MAV_PARAM_TYPE_*; integers travel as their value in the float */
 	uint8_t how;         /* PC_* | PA_* */
 };
 
-#define P(name, var, type, lo, hi, check, apply) \
-	{ name, (void *)&(var), lo, hi, MAV_PARAM_TYPE_##type, (check) | (apply) }
+#define PARAM_LIST(X) \
+	X("RATE_HZ", config_ins.rate_hz, UINT16, 100, 1000, PC_RATE, PA_CHIP | PA_CORE) \
+	X("ACC_FS", config_ins.acc_fs_g, UINT8, 2, 16, PC_ACC_FS, PA_CHIP | PA_CORE) \
+	X("GYR_FS", config_ins.gyro_fs_dps, UINT16, 250, 2000, PC_GYR_FS, PA_CHIP | PA_CORE) \
+	X("DLPF_CFG", config_fw.dlpf_cfg, UINT8, 0, 6, PC_RANGE, PA_CHIP) \
+	X("PIPELINE", config_ins.pipeline, UINT8, 0, 1, PC_RANGE, PA_CORE) \
+	X("FILTER", config_ins.filter, UINT8, 0, 3, PC_RANGE, PA_CORE) \
+	X("SMA_N", config_ins.sma_n, UINT8, 1, INS_SMA_MAX, PC_RANGE, PA_CORE) \
+	X("KF_Q", config_ins.kalman_q, REAL32, 1e-6f, 1e6f, PC_RANGE, PA_CORE) \
+	X("KF_R", config_ins.kalman_r, REAL32, 1e-6f, 1e6f, PC_RANGE, PA_CORE) \
+	X("NF_HI", config_ins.noise_big, INT16, 1, 32767, PC_RANGE, PA_CORE) \
+	X("NF_LO", config_ins.noise_small, INT16, 0, 32767, PC_RANGE, PA_CORE) \
+	X("NF_NPL", config_ins.noise_npl, REAL32, 0, 1, PC_RANGE, PA_CORE) \
+	X("ATT_Q_ANG", config_ins.att_q_angle, REAL32, 1e-9f, 10, PC_RANGE, PA_CORE) \
+	X("ATT_Q_BIAS", config_ins.att_q_bias, REAL32, 1e-9f, 10, PC_RANGE, PA_CORE) \
+	X("ATT_R", config_ins.att_r, REAL32, 1e-9f, 100, PC_RANGE, PA_CORE) \
+	X("ZUPT_ACC_MG", config_ins.still_acc_mg, REAL32, 0.1f, 1000, PC_RANGE, PA_CORE) \
+	X("ZUPT_GYR_DPS", config_ins.still_gyro_dps, REAL32, 0.01f, 100, PC_RANGE, PA_CORE) \
+	X("ZUPT_N", config_ins.still_n, UINT16, 1, 10000, PC_RANGE, PA_CORE) \
+	X("DRIFT_MODE", config_ins.drift, UINT8, 0, 2, PC_RANGE, PA_CORE) \
+	X("DRIFT_ALPHA", config_ins.slowpass_alpha, REAL32, 0, 1, PC_RANGE, PA_CORE) \
+	X("CAL_MODE", config_fw.cal_mode, UINT8, 0, 1, PC_RANGE, 0) \
+	X("TLM_DIV", config_fw.tlm_div, UINT8, 1, 255, PC_RANGE, 0) \
+	X("STUCK_N", config_fw.stuck_n, UINT16, 0, 60000, PC_RANGE, 0) \
+	X("BAUD", config_fw.baud, UINT32, 115200, 1000000, PC_BAUD, PA_BAUD)
 
-static const struct param_def param_table[] PROGMEM = {
-	P("RATE_HZ", config_ins.rate_hz, UINT16, 100, 1000, PC_RATE, PA_CHIP | PA_CORE),
-	P("ACC_FS", config_ins.acc_fs_g, UINT8, 2, 16, PC_ACC_FS, PA_CHIP | PA_CORE),
-	P("GYR_FS", config_ins.gyro_fs_dps, UINT16, 250, 2000, PC_GYR_FS, PA_CHIP | PA_CORE),
-	P("DLPF_CFG", config_fw.dlpf_cfg, UINT8, 0, 6, PC_RANGE, PA_CHIP),
-	P("PIPELINE", config_ins.pipeline, UINT8, 0, 1, PC_RANGE, PA_CORE),
-	P("FILTER", config_ins.filter, UINT8, 0, 3, PC_RANGE, PA_CORE),
-	P("SMA_N", config_ins.sma_n, UINT8, 1, INS_SMA_MAX, PC_RANGE, PA_CORE),
-	P("KF_Q", config_ins.kalman_q, REAL32, 1e-6f, 1e6f, PC_RANGE, PA_CORE),
-	P("KF_R", config_ins.kalman_r, REAL32, 1e-6f, 1e6f, PC_RANGE, PA_CORE),
-	P("NF_HI", config_ins.noise_big, INT16, 1, 32767, PC_RANGE, PA_CORE),
-	P("NF_LO", config_ins.noise_small, INT16, 0, 32767, PC_RANGE, PA_CORE),
-	P("NF_NPL", config_ins.noise_npl, REAL32, 0, 1, PC_RANGE, PA_CORE),
-	P("ATT_Q_ANG", config_ins.att_q_angle, REAL32, 1e-9f, 10, PC_RANGE, PA_CORE),
-	P("ATT_Q_BIAS", config_ins.att_q_bias, REAL32, 1e-9f, 10, PC_RANGE, PA_CORE),
-	P("ATT_R", config_ins.att_r, REAL32, 1e-9f, 100, PC_RANGE, PA_CORE),
-	P("ZUPT_ACC_MG", config_ins.still_acc_mg, REAL32, 0.1f, 1000, PC_RANGE, PA_CORE),
-	P("ZUPT_GYR_DPS", config_ins.still_gyro_dps, REAL32, 0.01f, 100, PC_RANGE, PA_CORE),
-	P("ZUPT_N", config_ins.still_n, UINT16, 1, 10000, PC_RANGE, PA_CORE),
-	P("DRIFT_MODE", config_ins.drift, UINT8, 0, 2, PC_RANGE, PA_CORE),
-	P("DRIFT_ALPHA", config_ins.slowpass_alpha, REAL32, 0, 1, PC_RANGE, PA_CORE),
-	P("CAL_MODE", config_fw.cal_mode, UINT8, 0, 1, PC_RANGE, 0),
-	P("TLM_DIV", config_fw.tlm_div, UINT8, 1, 255, PC_RANGE, 0),
-	P("STUCK_N", config_fw.stuck_n, UINT16, 0, 60000, PC_RANGE, 0),
-	P("BAUD", config_fw.baud, UINT32, 115200, 1000000, PC_BAUD, PA_BAUD),
-};
+#define P_NAME(name, var, type, lo, hi, check, apply) name "\0"
+#define P_DEF(name, var, type, lo, hi, check, apply) \
+	{ (void *)&(var), lo, hi, MAV_PARAM_TYPE_##type, (check) | (apply) },
+
+static const char param_names[] PROGMEM = PARAM_LIST(P_NAME);
+static const struct param_def param_table[] PROGMEM = { PARAM_LIST(P_DEF) };
 
 #define PARAM_N (sizeof param_table / sizeof param_table[0])
 
@@ -71,6 +77,16 @@ static void param_def(uint8_t i, struct param_def *d)
 	memcpy_P(d, &param_table[i], sizeof *d);
 }
 
+/* Parameter i's name (flash, NUL-terminated). */
+static const char *param_name(uint8_t i)
+{
+	const char *n = param_names;
+	while (i--)
+		while (pgm_read_byte(n++))
+			;
+	return n;
+}
+
 uint8_t param_count(void)
 {
 	return PARAM_N;
@@ -79,12 +95,16 @@ uint8_t param_count(void)
 uint16_t param_layout(void)
 {
 	uint16_t crc = 0xFFFF;
+	const char *n = param_names;
 	for (uint8_t i = 0; i < PARAM_N; i++) {
-		struct param_def d;
-		param_def(i, &d);
-		for (uint8_t k = 0; k < sizeof d.name; k++)
-			crc = store_crc16(crc, (uint8_t)d.name[k]);
-		crc = store_crc16(crc, d.type);
+		/* the name zero-padded to 13 bytes, then the type */
+		uint8_t c = 1;
+		for (uint8_t k = 0; k < PARAM_NAME_LEN; k++) {
+			if (c)
+				c = pgm_read_byte(n++);
+			crc = store_crc16(crc, c);
+		}
+		crc = store_crc16(crc, pgm_read_byte(&param_table[i].type));
 	}
 	return crc;
 }
@@ -206,8 +226,13 @@ static void param_send(uint8_t i)
 	struct param_def d;
 	mavlink_param_value_t p;
 	param_def(i, &d);
-	memset(p.param_id, 0, sizeof p.param_id);
-	memcpy(p.param_id, d.name, sizeof d.name);
+	const char *n = param_name(i);
+	for (uint8_t k = 0; k < sizeof p.param_id; k++) {   /* zero-padded */
+		char c = (char)pgm_read_byte(n);
+		p.param_id[k] = c;
+		if (c)
+			n++;
+	}
 	p.param_value = param_read(&d);
 	p.param_type = d.type;
 	p.param_count = PARAM_N;
@@ -215,11 +240,15 @@ static void param_send(uint8_t i)
 	MAV_SEND(PARAM_VALUE, &p);
 }
 
-static int16_t param_find(const char *id)
+static int8_t param_find(const char *id)
 {
-	for (uint8_t i = 0; i < PARAM_N; i++)
-		if (!strncmp_P(id, param_table[i].name, 16))   /* a param_id has 16 bytes */
-			return i;
+	const char *n = param_names;
+	for (uint8_t i = 0; i < PARAM_N; i++) {
+		if (!strncmp_P(id, n, 16))   /* a param_id has 16 bytes */
+			return (int8_t)i;
+		while (pgm_read_byte(n++))
+			;
+	}
 	return -1;
 }
 
@@ -254,7 +283,7 @@ void param_on_request_read(const char *id, int16_t index)
 __attribute__((noinline))
 void param_on_set(const char *id, float value)
 {
-	int16_t i = param_find(id);
+	int8_t i = param_find(id);
 	struct param_def d;
 	if (i < 0) {
 		mav_statustext_P(MAV_SEVERITY_WARNING, PSTR("PARAM_SET: no parameter %s"), id);
@@ -265,7 +294,8 @@ void param_on_set(const char *id, float value)
 	if (!why && (d.how & (PA_CHIP | PA_CORE)) && cal_running())
 		why = PSTR("calibration running");
 	if (why) {
-		mav_statustext_P(MAV_SEVERITY_WARNING, PSTR("%s refused: %S"), d.name, why);
+		mav_statustext_P(MAV_SEVERITY_WARNING, PSTR("%S refused: %S"), param_name((uint8_t)i),
+				 why);
 		param_send((uint8_t)i);   /* the unchanged value */
 		return;
 	}
