@@ -72,7 +72,7 @@ static const struct param_def param_table[] PROGMEM = { PARAM_LIST(P_DEF) };
 
 static int16_t param_list_next = -1;   /* next index a list request still owes, or -1 */
 
-static void param_def(uint8_t i, struct param_def *d)
+__attribute__((noinline)) static void param_def(uint8_t i, struct param_def *d)
 {
 	memcpy_P(d, &param_table[i], sizeof *d);
 }
