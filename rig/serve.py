@@ -71,15 +71,32 @@ class Relay:
                     self._from_client()
 
     def _accept(self) -> None:
-        conn, addr = self.server.accept()
+        try:
+            conn, addr = self.server.accept()
+        except OSError:
+            return  # it gave up before we took it
+        if self.client is not None and self._client_gone():
+            self._drop_client()  # it hung up, and the new one is its reconnect
         if self.client is not None:
             self.log(f"refused {addr[0]}:{addr[1]}: one ground station at a time")
             conn.close()
             return
-        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        try:
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        except OSError:
+            conn.close()
+            return
         self.client = conn
         self.sel.register(conn, selectors.EVENT_READ, "client")
         self.log(f"client {addr[0]}:{addr[1]} connected")
+
+    def _client_gone(self) -> bool:
+        try:
+            return self.client.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT) == b""
+        except BlockingIOError:
+            return False
+        except OSError:
+            return True
 
     def _drop_client(self) -> None:
         self.sel.unregister(self.client)
