@@ -111,6 +111,7 @@ uint8_t mpu_configure(const struct mpu_config *cfg)
 }
 
 /* Offsets live in two register blocks (accel at 0x06, gyro at 0x13), 3 big-endian words each. */
+__attribute__((noinline))
 static uint8_t mpu_offs_block(uint8_t reg, uint8_t b[6], bool read)
 {
 	return mpu_xfer(reg, b, 6, read);

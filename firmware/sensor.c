@@ -133,6 +133,7 @@ static const char *const sensor_fault_names[] PROGMEM = {
 
 /* Faults are announced from sensor_report(), outside the sample path: a STATUSTEXT there
  * would cost the sample its time and the stack its depth. */
+__attribute__((noinline))
 static void sensor_raise(uint8_t f)
 {
 	sensor_good = 0;
@@ -152,6 +153,7 @@ void sensor_report(void)
 				 (const char *)pgm_read_word(&sensor_fault_names[f - 1]));
 }
 
+__attribute__((noinline))
 static uint8_t sensor_fault_of(uint8_t e)
 {
 	switch (e) {
@@ -174,6 +176,7 @@ static void sensor_bus_take(void)
 	sensor_st = SENSOR_READ_DONE;
 }
 
+__attribute__((noinline))
 static uint8_t sensor_offsets_out(void)
 {
 	sensor_bus_take();

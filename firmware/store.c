@@ -55,6 +55,7 @@ static uint8_t store_byte(uint16_t i)
 	return ((const uint8_t *)&config_ins.cal)[i - param_count() * 4u];
 }
 
+__attribute__((noinline))
 static uint8_t store_rd(uint16_t off)
 {
 	return eeprom_read_byte((const uint8_t *)(STORE_REC_ADDR + off));
