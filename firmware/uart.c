@@ -35,7 +35,6 @@ void uart_init(uint32_t baud)
 		UCSR0B |= _BV(UDRIE0);
 }
 
-__attribute__((noinline))
 static uint8_t uart_tx_room(uint8_t head)
 {
 	int16_t n = (int16_t)uart_tx_tail - head - 1;
