@@ -120,7 +120,9 @@ static void sample_send_attitude(const ins_output_t *o, const struct mpu_sample 
 	p.roll = o->roll;
 	p.pitch = o->pitch;
 	p.yaw = 0;
-	for (uint8_t i = 0; i < 3; i++)   /* rollspeed, pitchspeed, yawspeed */
+	uint8_t n = 3;
+	__asm__("" : "+r"(n));   /* opaque count: a loop, not three unrolled float calls */
+	for (uint8_t i = 0; i < n; i++)   /* rollspeed, pitchspeed, yawspeed */
 		(&p.rollspeed)[i] = s->gyro[i] * sample_rad_per_count;
 	MAV_TRY_SEND(ATTITUDE, &p);
 }
