@@ -18,14 +18,16 @@
 #include <avr/interrupt.h>
 #include <avr/wdt.h>
 
-static uint32_t main_next_hb;
+/* HEARTBEAT every 244 Timer1 ticks (0.9994 s); the loop never stalls for the 256 ticks that
+ * would wrap the difference (the watchdog bites after 500 ms). */
+#define MAIN_HB_TICKS 244
+static uint8_t main_hb_tick;   /* clock_tick of the last HEARTBEAT */
 static uint8_t main_tick;   /* clock_tick at the last periodic check */
 
 static void main_periodic(void)
 {
-	uint32_t now = clock_ms();
-	if ((int32_t)(now - main_next_hb) >= 0) {
-		main_next_hb += 1000;
+	if ((uint8_t)(clock_tick - main_hb_tick) >= MAIN_HB_TICKS) {
+		main_hb_tick += MAIN_HB_TICKS;
 		bool bad = sample_source() == RIG_SOURCE_SENSOR && sensor_fault() != SENSOR_FAULT_NONE;
 		mav_heartbeat(bad ? MAV_STATE_CRITICAL : MAV_STATE_ACTIVE);
 	}
@@ -63,7 +65,7 @@ int main(void)
 	sensor_listen(true);
 	boot_stack_free = stack_free();
 	boot_send_info();
-	main_next_hb = clock_ms();
+	main_hb_tick = clock_tick - MAIN_HB_TICKS;   /* the first one at once */
 	wdt_enable(WDTO_500MS);
 
 	struct mpu_sample s;   /* the bus reads into it: one object for the whole loop */
