@@ -166,6 +166,7 @@ uint16_t mpu_accel_lsb_per_g(uint8_t afs_sel)
 	return (uint16_t)(16384u >> afs_sel);
 }
 
+__attribute__((noinline))
 uint16_t mpu_gyro_lsb_per_dps_x10(uint8_t fs_sel)
 {
 	static const uint16_t lsb[4] PROGMEM = { 1310, 655, 328, 164 };

@@ -215,6 +215,7 @@ void param_store_value(uint8_t i, float v)
 	param_write(&d, v);
 }
 
+__attribute__((noinline))
 void param_apply_all(void)
 {
 	sensor_configure();

@@ -232,6 +232,7 @@ void sensor_init(bool have_cal)
 	sensor_bringup();
 }
 
+__attribute__((noinline))
 void sensor_configure(void)
 {
 	if (sensor_st == SENSOR_DOWN)
