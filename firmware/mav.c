@@ -5,7 +5,6 @@
 #include "sample.h"
 
 #include <avr/pgmspace.h>
-#include <stdarg.h>
 #include <stddef.h>
 #include <string.h>
 
@@ -229,14 +228,13 @@ static char *mav_num(char *d, char conv, int16_t v)
 }
 
 __attribute__((noinline))
-void mav_statustext_P(uint8_t severity, const char *fmt_P, ...)
+void mav_text_P(uint8_t severity, const char *fmt_P, uintptr_t a, uintptr_t b)
 {
 	mavlink_statustext_t p;
 	uint8_t n = 0;
-	va_list ap;
+	uintptr_t arg[2] = { a, b }, *ap = arg;
 	memset(&p, 0, sizeof p);
 	p.severity = severity;
-	va_start(ap, fmt_P);
 	for (char c; (c = (char)pgm_read_byte(fmt_P++));) {
 		/* Every piece is a string appended by the one loop below. */
 		char num[7];
@@ -247,13 +245,13 @@ void mav_statustext_P(uint8_t severity, const char *fmt_P, ...)
 			num[0] = c;
 			num[1] = 0;
 		} else if ((c = (char)pgm_read_byte(fmt_P++)) == 'S') {
-			t = va_arg(ap, const char *);
+			t = (const char *)*ap++;
 			flash = true;
 		} else if (c == 's') {
-			t = va_arg(ap, const char *);
+			t = (const char *)*ap++;
 			max = 16;
 		} else {
-			t = mav_num(num, c, (int16_t)va_arg(ap, int));
+			t = mav_num(num, c, (int16_t)*ap++);
 		}
 		for (uint8_t i = 0; i < max && n < sizeof p.text; i++) {
 			char ch = flash ? (char)pgm_read_byte(t + i) : t[i];
@@ -262,7 +260,6 @@ void mav_statustext_P(uint8_t severity, const char *fmt_P, ...)
 			p.text[n++] = ch;
 		}
 	}
-	va_end(ap);
 	MAV_SEND(STATUSTEXT, &p);
 }
 

@@ -35,8 +35,13 @@ void mav_try_send(uint16_t msgid, const void *payload, uint16_t len_crc);
 uint16_t mav_take_drops(void);
 
 void mav_heartbeat(uint8_t system_status);
-/* STATUSTEXT from a flash format string: %S flash string, %s param_id, %u %d %x (mav.c). */
-void mav_statustext_P(uint8_t severity, const char *fmt_P, ...);
+/* STATUSTEXT from a flash format string: %S flash string, %s param_id, %u %d %x (mav.c), with
+ * up to two arguments. Fixed-argument underneath: a variadic call pushes its arguments on the
+ * stack and takes them off again at every call site. */
+void mav_text_P(uint8_t severity, const char *fmt_P, uintptr_t a, uintptr_t b);
+#define MAV_TEXT_AB(x, a, b, ...) (uintptr_t)(a), (uintptr_t)(b)
+#define mav_statustext_P(severity, fmt_P, ...) \
+	mav_text_P(severity, fmt_P, MAV_TEXT_AB(~, ##__VA_ARGS__, 0, 0))
 void mav_command_ack(uint16_t command, uint8_t result, uint8_t progress, uint8_t sys, uint8_t comp);
 
 #endif
