@@ -164,8 +164,9 @@ static void fix_init(ins_t *s)
     f->still_rate = round16(cfg->still_gyro_dps * PI_F / 180.0f / rate * (float)(1UL << k));
 
     /* output scales: vsum unit = g/2^20 * dt/2 (m/s); psum unit = vsum unit * dt/2 (m) times
-     * 2^16 from 500 Hz up (range +-330 m at 1 kHz), else 2^8 */
-    f->psum_shift16 = cfg->rate_hz >= 500;
+     * 2^16 at 1 kHz (range +-330 m), else 2^8 (+-5 m at 500 Hz, more below): at 500 Hz the
+     * 2^16 unit needs a position multiplier beyond the signed 16 bits it is applied with */
+    f->psum_shift16 = cfg->rate_hz > 500;
     float cv = G_MS2 / one / (2.0f * rate) * 1.0e4f;            /* 0.1 mm/s per vsum unit */
     float cp = G_MS2 / one / (4.0f * rate * rate) * 1.0e6f *   /* um per psum unit */
                (f->psum_shift16 ? 65536.0f : 256.0f);
