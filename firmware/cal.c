@@ -33,6 +33,12 @@ static void cal_offsets_to_chip(const int16_t *off)
 	sensor_write_offsets();
 }
 
+__attribute__((noinline))
+static void cal_ack(uint8_t result, uint8_t progress)
+{
+	mav_command_ack(MAV_CMD_PREFLIGHT_CALIBRATION, result, progress, cal_sys, cal_comp);
+}
+
 bool cal_start(uint8_t sys, uint8_t comp)
 {
 	if (cal_on)
@@ -44,7 +50,7 @@ bool cal_start(uint8_t sys, uint8_t comp)
 	cal_comp = comp;
 	cal_ev_new = false;
 	cal_on = true;
-	mav_command_ack(MAV_CMD_PREFLIGHT_CALIBRATION, MAV_RESULT_IN_PROGRESS, 0, sys, comp);
+	cal_ack(MAV_RESULT_IN_PROGRESS, 0);
 	return true;
 }
 
@@ -105,20 +111,17 @@ void cal_poll(void)
 		cal_offsets_to_chip(cal.result.acc_offset);
 		cal_on = false;
 		cal_send_status(cal.status.iteration);
-		mav_command_ack(MAV_CMD_PREFLIGHT_CALIBRATION, MAV_RESULT_ACCEPTED, 100, cal_sys,
-				cal_comp);
+		cal_ack(MAV_RESULT_ACCEPTED, 100);
 		sample_restart();   /* the core starts over with the new calibration (last: it
 				     * takes cal's memory as scratch) */
 		return;
 	default:   /* failed: moved or no convergence */
 		cal_cancel();
 		cal_send_status(cal.status.iteration);
-		mav_statustext_P(MAV_SEVERITY_WARNING,
-				 cal_ev == INS_CAL_EV_FAILED_MOVED ?
-					 PSTR("calibration failed: the unit moved") :
-					 PSTR("calibration failed: no convergence"));
-		mav_command_ack(MAV_CMD_PREFLIGHT_CALIBRATION, MAV_RESULT_FAILED, 0, cal_sys,
-				cal_comp);
+		mav_statustext_P(MAV_SEVERITY_WARNING, PSTR("calibration failed: %S"),
+				 cal_ev == INS_CAL_EV_FAILED_MOVED ? PSTR("the unit moved") :
+				 PSTR("no convergence"));
+		cal_ack(MAV_RESULT_FAILED, 0);
 		return;
 	}
 }
