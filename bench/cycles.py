@@ -1,47 +1,86 @@
-"""Firmware cycles per stage at 1 kHz on `rail`: the default pipeline beside the thesis's
-(the seed configuration). Stage figures come from the firmware's RIG_TIMING (its own cycle
-counter), per-sample compute from RIG_SAMPLE and CPU duty from the debug pin the emulator
-timed; all are exact simulated cycles."""
+"""Firmware cycles per stage at 1 kHz on `rail`, and the default pipeline beside the thesis's.
+
+The firmware image carries only the default pipeline (the thesis's does not fit beside it),
+so there are two measurements, both exact simulated cycles:
+- the firmware at 1 kHz: its own per-stage statistics (RIG_TIMING windows, Timer1 stamps),
+  per-sample compute (RIG_SAMPLE) and CPU duty from the debug pin the emulator timed;
+- the estimation core alone (bench.core_avr), both pipelines on the counts of that run
+  (seed configuration: PIPELINE 1, FILTER kalman): the stage table and the ratio.
+"""
 
 import numpy as np
 
-from bench import common
-from rig import runner
+from bench import common, core_avr
+from rig import analysis, imu, motion, mpu6050, runner
 from rig.target import SimTarget
 
-STAGES = ("bus read", "filter", "fusion", "integration", "telemetry", "total")
+FIRMWARE_STAGES = ("bus read", "filter", "fusion", "integration", "telemetry", "total")
 PROFILE = "rail"
+RATE_HZ = 1000
+CPU_HZ = 16_000_000
 
 
-def measure(target, **config) -> dict:
-    res = runner.run_profile(target, runner.RunOptions(PROFILE, seed=1, rate_hz=1000, **config))
+def firmware(target) -> tuple[dict, runner.RunResult]:
+    res = runner.run_profile(target, runner.RunOptions(PROFILE, seed=1, rate_hz=RATE_HZ))
     timing = res.capture.of_type("RIG_TIMING")
     if not timing:
         raise RuntimeError("the firmware sent no RIG_TIMING")
-    means = np.array([t.stage_mean for t in timing], dtype=float)
-    maxes = np.array([t.stage_max for t in timing], dtype=float)
+    windows = timing[1:] or timing  # the first window holds boot and set-up
+    means = np.array([t.stage_mean for t in windows], dtype=float)
+    maxes = np.array([t.stage_max for t in windows], dtype=float)
     lat = res.metrics["latency"]
     return {
-        "stage_mean": dict(zip(STAGES, means.mean(axis=0).tolist(), strict=True)),
-        "stage_max": dict(zip(STAGES, maxes.max(axis=0).tolist(), strict=True)),
-        "timing_messages": len(timing),
-        "compute_cycles_p50": lat["compute_cycles_p50"],
-        "compute_cycles_p99": lat["compute_cycles_p99"],
-        "compute_cycles_max": lat["compute_cycles_max"],
-        "cpu_duty": lat["cpu_duty"],
+        "stage_mean": dict(zip(FIRMWARE_STAGES, means.mean(axis=0).tolist(), strict=True)),
+        "stage_max": dict(zip(FIRMWARE_STAGES, maxes.max(axis=0).tolist(), strict=True)),
+        "timing_windows": len(windows),
+        **{k: lat[k] for k in ("compute_cycles_p50", "compute_cycles_p99",
+                               "compute_cycles_max", "cpu_duty")},
         "overruns": res.metrics["samples"]["overruns"],
         "samples_received": res.metrics["samples"]["received"],
         "samples_sent": res.metrics["samples"]["sent"],
-    }
+    }, res
+
+
+def _stats(values: np.ndarray) -> dict:
+    return {"mean": float(values.mean()), "p50": analysis.percentile(values, 50),
+            "p99": analysis.percentile(values, 99), "max": float(values.max())}
+
+
+def core(acc, gyro, acc_residual, gyro_residual) -> dict:
+    per = core_avr.cycles(acc, gyro, acc_residual, gyro_residual)
+    out = {}
+    for pipeline, stages in per.items():
+        total = sum(stages[s] for s in ("filter", "fusion", "integration"))
+        out[pipeline] = {**{s: _stats(v) for s, v in stages.items()},
+                         "compute": _stats(total),
+                         "rate_ceiling_hz": CPU_HZ / analysis.percentile(total, 99)}
+    out["seed_over_default"] = {
+        s: {k: out["seed"][s][k] / out["default"][s][k] for k in ("mean", "p99")}
+        for s in (*core_avr.STAGES, "compute")}
+    return out
+
+
+def _host_counts():
+    """Rail counts from the host quantiser (identical to the emulated chip's), uncalibrated:
+    only for when the firmware is not built."""
+    sensor = imu.Sensor("typical", 1)
+    _, inputs = sensor.run(motion.load(PROFILE))
+    raw = mpu6050.raw_counts(
+        inputs, mpu6050.ChipSettings(accel_offsets=sensor.chip.accel_factory_offsets))
+    return raw.accel, raw.gyro
 
 
 def run() -> dict:
-    common.need_firmware()
-    target = SimTarget()
-    default = measure(target)
-    seed = measure(target, **common.SEED_CONFIG)
-    ratio = {s: seed["stage_mean"][s] / default["stage_mean"][s]
-             if default["stage_mean"][s] else None for s in STAGES}
-    return {"profile": PROFILE, "rate_hz": 1000, "budget_cycles": 16000,
-            "default": default, "seed": seed, "seed_over_default_mean": ratio,
-            "seed_over_default_p50": seed["compute_cycles_p50"] / default["compute_cycles_p50"]}
+    out = {"profile": PROFILE, "rate_hz": RATE_HZ, "budget_cycles": CPU_HZ // RATE_HZ}
+    if common.firmware_built():
+        out["firmware"], res = firmware(SimTarget())
+        offsets = res.metrics["calibration"].get("offsets") or {}
+        counts = (res.run.acc, res.run.gyro, offsets.get("acc_residual", [0.0] * 3),
+                  offsets.get("gyro_residual", [0.0] * 3))
+        out["core_counts"] = "RIG_SAMPLE counts of the firmware run, its calibration residuals"
+    else:
+        out["firmware"] = None
+        counts = (*_host_counts(), [0.0] * 3, [0.0] * 3)
+        out["core_counts"] = "host-quantised rail counts, uncalibrated (firmware not built)"
+    out["core"] = core(*counts)
+    return out

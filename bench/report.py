@@ -1,6 +1,6 @@
 """results.json -> markdown: one table per section, figures only from the results."""
 
-from bench import accuracy, cycles
+from bench import accuracy, core_avr, cycles
 
 
 def _f(v, digits=3):
@@ -22,17 +22,33 @@ def _table(header: list[str], rows: list[list]) -> list[str]:
 
 
 def _cycles(r: dict) -> list[str]:
-    d, s = r["default"], r["seed"]
-    rows = [[st, _f(d["stage_mean"][st]), _f(d["stage_max"][st]), _f(s["stage_mean"][st]),
-             _f(s["stage_max"][st]), _f(r["seed_over_default_mean"][st])] for st in cycles.STAGES]
-    for key in ("compute_cycles_p50", "compute_cycles_p99", "compute_cycles_max", "cpu_duty",
-                "overruns"):
-        ratio = s[key] / d[key] if key.startswith("compute") and d[key] else None
-        rows.append([key, _f(d[key]), "", _f(s[key]), "", _f(ratio) if ratio else ""])
-    return [f"Cycles per sample at {r['rate_hz']} Hz on `{r['profile']}` (budget "
-            f"{r['budget_cycles']:,} cycles per sample), from the emulator:", "",
-            *_table(["stage", "default mean", "default max", "seed mean", "seed max",
-                     "seed / default"], rows)]
+    out = []
+    fw = r["firmware"]
+    if fw:
+        rows = [[st, _f(fw["stage_mean"][st]), _f(fw["stage_max"][st])]
+                for st in cycles.FIRMWARE_STAGES]
+        rows += [[k.replace("_", " "), _f(fw[k]), ""]
+                 for k in ("compute_cycles_p50", "compute_cycles_p99", "compute_cycles_max",
+                           "cpu_duty", "overruns")]
+        out += [f"The firmware (default pipeline) at {r['rate_hz']} Hz on `{r['profile']}`, "
+                f"{fw['timing_windows']} RIG_TIMING windows (budget {r['budget_cycles']:,} "
+                "cycles per sample):", "", *_table(["stage", "mean", "max"], rows), ""]
+    else:
+        out += ["The firmware is not built: no firmware figures.", ""]
+    c = r["core"]
+    rows = []
+    for st in (*core_avr.STAGES, "compute"):
+        d, s, q = c["default"][st], c["seed"][st], c["seed_over_default"][st]
+        rows.append([st if st != "compute" else "compute (filter + fusion + integration)",
+                     _f(d["mean"]), _f(d["p99"]), _f(s["mean"]), _f(s["p99"]),
+                     f"{_f(q['mean'])}x / {_f(q['p99'])}x"])
+    rows.append(["rate ceiling from compute p99, Hz", _f(c["default"]["rate_ceiling_hz"]), "",
+                 _f(c["seed"]["rate_ceiling_hz"]), "", ""])
+    out += [f"The estimation core alone on the emulated ATmega328P, default beside the seed "
+            f"configuration, on {r['core_counts']}:", "",
+            *_table(["stage", "default mean", "default p99", "seed mean", "seed p99",
+                     "seed / default (mean / p99)"], rows)]
+    return out
 
 
 def _speed(r: dict) -> list[str]:
@@ -151,12 +167,16 @@ def _headline(sections: dict) -> list[list]:
     rows = []
     c = result("cycles")
     if c:
-        d, s = c["default"], c["seed"]
-        rows += [["firmware compute per sample at 1 kHz, p50 / p99 cycles",
-                  f"{_f(d['compute_cycles_p50'])} / {_f(d['compute_cycles_p99'])}",
-                  f"thesis pipeline {_f(s['compute_cycles_p50'])} / "
-                  f"{_f(s['compute_cycles_p99'])} ({_f(c['seed_over_default_p50'])}x)"],
-                 ["CPU duty at 1 kHz", _f(d["cpu_duty"]), f"thesis pipeline {_f(s['cpu_duty'])}"]]
+        fw, core = c["firmware"], c["core"]
+        if fw:
+            rows += [["firmware compute per sample at 1 kHz, p50 / p99 cycles",
+                      f"{_f(fw['compute_cycles_p50'])} / {_f(fw['compute_cycles_p99'])}",
+                      f"budget {_f(c['budget_cycles'])}"],
+                     ["firmware CPU duty at 1 kHz", _f(fw["cpu_duty"]), ""]]
+        d, s = core["default"]["compute"], core["seed"]["compute"]
+        rows.append(["core compute per sample on the AVR, p99 cycles", _f(d["p99"]),
+                     f"thesis pipeline {_f(s['p99'])} "
+                     f"({_f(core['seed_over_default']['compute']['p99'])}x)"])
     sp = result("speed")
     if sp:
         full = sp.get("full_1000hz")
