@@ -69,23 +69,19 @@ int main(void)
 	wdt_enable(WDTO_500MS);
 
 	struct mpu_sample s;   /* the bus reads into it: one object for the whole loop */
+	struct sample_in in;
 	for (;;) {
-		uint16_t t_drdy, t_read;
-		uint32_t index;
-		uint8_t flags;
-		bool overrun, got = false;
+		bool got = false;
 		wdt_reset();
-		if (sensor_poll(&s, &t_drdy, &t_read, &overrun)) {
-			index = sample_count();
-			flags = overrun ? RIG_SAMPLE_OVERRUN : 0;
+		if (sensor_poll(&s, &in)) {
+			in.index = sample_count();
 			got = true;
-		} else if (sample_injected(&s, &t_drdy, &index, &flags)) {
-			t_read = t_drdy;
+		} else if (sample_injected(&s, &in)) {
 			got = true;
 		}
 		if (got) {
 			sample_telemetry();   /* the previous record, if still due */
-			if (sample_process(&s, t_drdy, t_read, index, flags))
+			if (sample_process(&s, in.t_drdy, in.t_read, in.index, in.flags))
 				sample_telemetry();
 			continue;
 		}

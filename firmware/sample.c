@@ -314,7 +314,7 @@ bool sample_injection_due(void)
 }
 
 __attribute__((noinline))
-bool sample_injected(struct mpu_sample *s, uint16_t *t, uint32_t *index, uint8_t *flags)
+bool sample_injected(struct mpu_sample *s, struct sample_in *in)
 {
 	if (!sample_inj_due)
 		return false;
@@ -324,15 +324,15 @@ bool sample_injected(struct mpu_sample *s, uint16_t *t, uint32_t *index, uint8_t
 	s->temp = m->temp;
 	memcpy(s->gyro, m->gyro, sizeof s->gyro);
 	sensor_apply_offsets(s);
-	*flags = RIG_SAMPLE_INJECTED;
+	in->flags = RIG_SAMPLE_INJECTED;
 	if (m->sample > sample_inj_next && sample_inj_next) {
 		/* Lost on the way in (RX ring full): the loop did not keep up. */
-		*flags |= RIG_SAMPLE_OVERRUN;
+		in->flags |= RIG_SAMPLE_OVERRUN;
 		sample_inj_lost += m->sample - sample_inj_next;
 	}
 	sample_inj_next = m->sample + 1;
-	*t = sample_inj_t;
-	*index = m->sample;
+	in->t_drdy = in->t_read = sample_inj_t;   /* no bus read */
+	in->index = m->sample;
 	return true;
 }
 

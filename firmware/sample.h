@@ -5,6 +5,7 @@
 
 #include "mav.h"
 #include "mpu6050.h"
+#include "sensor.h"
 
 #include <stdbool.h>
 #include <stdint.h>
@@ -39,7 +40,7 @@ uint8_t sample_source(void);
  * sample_injected(): the counts as the chip would give them, the arrival stamp, index and
  * flags for sample_process(). */
 void sample_on_inject(const mavlink_rig_inject_t *m);
-bool sample_injected(struct mpu_sample *s, uint16_t *t, uint32_t *index, uint8_t *flags);
+bool sample_injected(struct mpu_sample *s, struct sample_in *in);
 bool sample_injection_due(void);
 
 void sample_stream(bool on);

@@ -300,7 +300,7 @@ bool sensor_pending_work(void)
 }
 
 __attribute__((noinline))
-bool sensor_poll(struct mpu_sample *s, uint16_t *t_drdy, uint16_t *t_read, bool *overrun)
+bool sensor_poll(struct mpu_sample *s, struct sample_in *in)
 {
 	uint8_t idle_ticks = (uint8_t)(clock_tick - sensor_last_tick);
 	switch (sensor_st) {
@@ -337,9 +337,9 @@ bool sensor_poll(struct mpu_sample *s, uint16_t *t_drdy, uint16_t *t_read, bool 
 			sensor_errs = 0;
 			sensor_mark_alive();
 			mpu_decode((const uint8_t *)sensor_dst, sensor_dst);
-			*t_drdy = sensor_cur_stamp;
-			*t_read = t;
-			*overrun = sensor_cur_ovr;
+			in->t_drdy = sensor_cur_stamp;
+			in->t_read = t;
+			in->flags = sensor_cur_ovr ? RIG_SAMPLE_OVERRUN : 0;
 			return true;
 		}
 		/* The sample is lost; the next data-ready retries. */

@@ -32,11 +32,18 @@ void sensor_factory_offsets(void);
 /* Sensor mode takes data-ready; injection mode leaves the chip running unheard. */
 void sensor_listen(bool on);
 
+/* A sample's stamps and record fields on their way from its source to sample_process(). */
+struct sample_in {
+	uint16_t t_drdy, t_read;   /* Timer1 stamps: data-ready (or arrival), read done */
+	uint32_t index;
+	uint8_t flags;             /* RIG_SAMPLE_FLAGS known so far */
+};
+
 /* Start a read on data-ready, finish it, supervise. The bus reads into *s, which must stay
- * the same object across calls (main's). True when *s holds a new sample; then
- * *t_drdy and *t_read are its Timer1 stamps and *overrun tells whether its data-ready came
- * while the previous sample was in process. */
-bool sensor_poll(struct mpu_sample *s, uint16_t *t_drdy, uint16_t *t_read, bool *overrun);
+ * the same object across calls (main's). True when *s holds a new sample; then in has its
+ * Timer1 stamps and RIG_SAMPLE_OVERRUN in flags if its data-ready came while the previous
+ * sample was in process (index is the caller's). */
+bool sensor_poll(struct mpu_sample *s, struct sample_in *in);
 /* A read is in flight: the bus is taken. */
 bool sensor_reading(void);
 /* Something for sensor_poll(): a data-ready to serve or a read that has ended. */
