@@ -1,21 +1,22 @@
 """Accuracy beside reference filters on the same emulated stimulus and seeds.
 
-Per seed and profile, our firmware runs twice on the emulator (default pipeline, and the
-thesis's float pipeline as the firmware's seed configuration); the reference AHRS filters get
-the raw counts of the default run (same chip, same stimulus, same seed), corrected with the
-unit's calibration residuals as the firmware corrects them. All are scored by rig.analysis on
-the same truth. Figures are means over the seeds.
+Per seed and profile, our firmware runs once on the emulator. Everything else gets the raw
+counts that run read (same chip, same stimulus, same seed), corrected with the unit's
+calibration residuals as the firmware corrects them: the thesis's float pipeline (the core's
+seed configuration, PIPELINE 1 with FILTER kalman) on the host build of the same C core via
+rig.replay, since the Uno image leaves it out, and the reference AHRS filters. All are scored
+by rig.analysis on the same truth. Figures are means over the seeds.
 """
 
 import numpy as np
 
 from bench import common, reference
-from rig import analysis, runner
+from rig import analysis, replay, runner
 from rig.target import SimTarget
 
 TILT_PROFILES = ("tilt", "tilt-roll")
 RAIL = "rail"
-OURS, THESIS = "ours (default pipeline)", "thesis float pipeline (seed config)"
+OURS, THESIS = "ours (default pipeline)", "thesis float pipeline (seed config, replayed)"
 COLUMNS = [(p, k) for p in TILT_PROFILES
            for k in ("tilt_err_still_deg", "tilt_err_peak_deg", "tilt_err_steady_deg")] + \
           [(RAIL, "error_m"), (RAIL, "hold_drift_m")]
@@ -43,11 +44,12 @@ def _firmware_scores(res):
 
 def one(target, profile: str, seed: int) -> dict:
     ours = runner.run_profile(target, runner.RunOptions(profile, seed=seed))
-    thesis = runner.run_profile(target, runner.RunOptions(profile, seed=seed,
-                                                          **common.SEED_CONFIG))
     rate = ours.metrics["rate_hz"]
+    score = replay.displacement if profile == RAIL else replay.angle
+    thesis = score(ours.run, ours.metrics["calibration"], rate_hz=rate, seed=True,
+                   filter=common.SEED_FILTER)
     acc, gyro = _counts_to_si(ours)
-    out = {OURS: _firmware_scores(ours), THESIS: _firmware_scores(thesis)}
+    out = {OURS: _firmware_scores(ours), THESIS: thesis}
     for name, fn in reference.FILTERS.items():
         up, lin = fn(acc, gyro, rate)
         out[name] = _score(profile, ours.run, up, reference.trapezoid(lin, rate), rate)

@@ -13,8 +13,8 @@ from rig import paths
 ROOT = paths.ROOT
 HERE = ROOT / "bench"
 SEEDS = (1, 2, 3, 4, 5)
-SEED_CONFIG = {"params": {"PIPELINE": 1}, "filter": "kalman"}
-"""The thesis's float pipeline, as the firmware's seed configuration (RunOptions fields)."""
+SEED_FILTER = "kalman"
+"""The thesis's float pipeline is the core's seed configuration with this noise filter."""
 
 
 def machine() -> dict:
