@@ -70,7 +70,7 @@ static const struct param_def param_table[] PROGMEM = { PARAM_LIST(P_DEF) };
 
 #define PARAM_N (sizeof param_table / sizeof param_table[0])
 
-static int16_t param_list_next = -1;   /* next index a list request still owes, or -1 */
+static int8_t param_list_next = -1;    /* next index a list request still owes, or -1 */
 
 __attribute__((noinline)) static void param_def(uint8_t i, struct param_def *d)
 {
