@@ -69,6 +69,7 @@ static const char param_names[] PROGMEM = PARAM_LIST(P_NAME);
 static const struct param_def param_table[] PROGMEM = { PARAM_LIST(P_DEF) };
 
 #define PARAM_N (sizeof param_table / sizeof param_table[0])
+_Static_assert(PARAM_N == PARAM_COUNT, "param.h");
 
 static int8_t param_list_next = -1;    /* next index a list request still owes, or -1 */
 

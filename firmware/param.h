@@ -5,6 +5,8 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+/* The table's length (param.c checks it), for sizes known at compile time. */
+#define PARAM_COUNT 24
 uint8_t param_count(void);
 /* CRC of the table's names and types: an EEPROM record written for another table is old. */
 uint16_t param_layout(void);

@@ -31,7 +31,8 @@ static uint16_t sample_stat_n;
 static uint8_t sample_stat_log2;     /* statistics window: 2^log2 samples, about a second */
 static bool sample_stat_full;
 static uint32_t sample_stat_t0;
-static uint32_t sample_budget;       /* cycles from data-ready that leave room for telemetry */
+static uint16_t sample_budget;       /* cycles from data-ready within which telemetry still fits,
+				      * less one, at most 65535 */
 
 #define SAMPLE_GCS_HZ 50
 /* Telemetry takes up to ~10,000 cycles with the UART interrupts it shares the CPU with. */
@@ -54,7 +55,8 @@ void sample_restart(void)
 	while ((1u << (l + 1)) <= config_ins.rate_hz + config_ins.rate_hz / 2)
 		l++;
 	sample_stat_log2 = l;
-	sample_budget = config_period() - SAMPLE_TLM_CYCLES;
+	uint32_t b = config_period() - SAMPLE_TLM_CYCLES - 1;
+	sample_budget = b > 0xFFFF ? 0xFFFF : (uint16_t)b;
 }
 
 void sample_zero_position(void)
@@ -288,7 +290,7 @@ bool sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 	/* Now if it fits before the next data-ready; else while the bus reads the next sample
 	 * (the CPU only waits then): at 1 kHz the 0.55 ms read and the telemetry overlap. */
 	return sample_src == RIG_SOURCE_INJECTION ||
-	       (uint16_t)(clock_stamp() - t_drdy) < sample_budget;
+	       (uint16_t)(clock_stamp() - t_drdy) <= sample_budget;
 }
 
 /* The last RIG_INJECT, kept for the main loop: processed from the mav_poll() call it came

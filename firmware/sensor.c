@@ -29,7 +29,7 @@ static uint16_t sensor_read_t;
 static uint16_t sensor_cur_stamp;
 static bool sensor_cur_ovr;
 static uint8_t sensor_errs;
-static uint16_t sensor_good;
+static uint8_t sensor_good;
 static uint8_t sensor_last_tick;           /* last good read, bring-up or listen */
 static uint8_t sensor_drdy_seen;           /* sensor_drdy_n when last looked at */
 static uint32_t sensor_drdy_t;             /* clock_cycles() then */

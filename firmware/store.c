@@ -26,7 +26,10 @@ uint16_t store_crc16(uint16_t crc, uint8_t b)
 
 enum { STORE_IDLE, STORE_SAVING, STORE_ERASING };
 static uint8_t store_job;
-static uint16_t store_pos, store_crc;
+/* The whole record is shorter than 256 bytes: positions in it are bytes. */
+_Static_assert(STORE_HDR_LEN + sizeof(float) * PARAM_COUNT + sizeof(ins_cal_result_t) + 2 < 256, "store_pos");
+static uint8_t store_pos;
+static uint16_t store_crc;
 
 __attribute__((noinline))
 uint16_t store_count_boot(void)
@@ -38,7 +41,7 @@ uint16_t store_count_boot(void)
 }
 
 /* Byte i of the record as it would be written from the live configuration (crc excluded). */
-static uint8_t store_byte(uint16_t i)
+static uint8_t store_byte(uint8_t i)
 {
 	uint16_t layout = param_layout(), len = STORE_BODY_LEN;
 	if (i < STORE_HDR_LEN) {
@@ -76,7 +79,7 @@ uint8_t store_load(void)
 	if ((store_rd(STORE_HDR_LEN + len) | (uint16_t)store_rd(STORE_HDR_LEN + len + 1) << 8) != crc)
 		return STORE_CORRUPT;
 	for (uint16_t i = 0; i < STORE_HDR_LEN; i++)
-		if (store_rd(i) != store_byte(i))
+		if (store_rd(i) != store_byte((uint8_t)i))
 			return STORE_OLD;
 	/* Whole and current. A value this table refuses means another firmware wrote it: check
 	 * them all before applying any. */
