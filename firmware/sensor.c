@@ -103,9 +103,16 @@ static void sensor_mark_alive(void)
 	sensor_last_tick = clock_tick;
 	sensor_drdy_t = clock_cycles();
 	sensor_drdy_seen = sensor_drdy_n;
+}
+
+/* The chip's registers from the configuration, and the data-ready timeout for its rate. */
+static uint8_t sensor_chip_config(void)
+{
+	config_chip(&sensor_cfg);
 	/* Data-ready is missing after two periods and a millisecond: within 10 ms at 1 kHz,
 	 * counting the up to 4 ms until the Timer1 tick that runs the check. */
 	sensor_drdy_limit = config_period() * 2 + CLOCK_CYCLES_PER_MS;
+	return mpu_configure(&sensor_cfg);
 }
 
 static bool sensor_drdy_late(void)
@@ -204,8 +211,7 @@ static bool sensor_bringup(void)
 		}
 	}
 	if (e == MPU_OK) {
-		config_chip(&sensor_cfg);
-		e = mpu_configure(&sensor_cfg);
+		e = sensor_chip_config();
 	}
 	if (e == MPU_OK)
 		e = sensor_offsets_out();
@@ -238,8 +244,7 @@ void sensor_configure(void)
 	if (sensor_st == SENSOR_DOWN)
 		return;   /* the next bring-up writes it */
 	sensor_bus_take();
-	config_chip(&sensor_cfg);
-	uint8_t e = mpu_configure(&sensor_cfg);
+	uint8_t e = sensor_chip_config();
 	sensor_mark_alive();
 	if (e != MPU_OK) {
 		sensor_raise(sensor_fault_of(e));
