@@ -189,14 +189,19 @@ void mpu_apply_offsets(struct mpu_sample *s, const int16_t reg[MPU6050_N_OFFS],
 	int16_t *w = s->acc;   /* acc[3], temp, gyro[3]: one loop over both, temp skipped */
 	for (uint8_t i = 0; i < MPU6050_N_OFFS; i++) {
 		bool gyro = i >= 3;
-		int16_t mask = gyro ? ~0 : ~1;
-		int32_t d = (int32_t)(reg[i] & mask) - (base[i] & mask);
+		int16_t r = reg[i], b = base[i];
+		if (!gyro) {
+			r &= ~1;
+			b &= ~1;
+		}
+		int32_t d = (int32_t)r - b;
 		/* floor(d kg / 328 + 1/2) with d kg + 164 shifted positive (|d kg| < 2^18 x 328),
 		 * as C's division truncates */
 		if (gyro)
 			d = (d * kg + 164 + 328L * 262144) / 328 - 262144;
 		else
-			d *= 8 >> cfg->afs_sel;
+			for (uint8_t k = cfg->afs_sel; k < 3; k++)   /* x 8 >> AFS_SEL */
+				d += d;
 		if (i == 3)
 			w++;
 		w[i] = mpu_sat(w[i] + d);
