@@ -92,22 +92,26 @@ uint8_t mpu_configure(const struct mpu_config *cfg)
 {
 	/* Gyro output is 8 kHz with the DLPF off (0 or 7), else 1 kHz. */
 	uint16_t gyro_hz = (cfg->dlpf_cfg == 0 || cfg->dlpf_cfg == 7) ? 8000 : 1000;
-	const uint8_t seq[][2] = {
-		{ MPU6050_REG_PWR_MGMT_1, MPU6050_PWR_MGMT_1_CLKSEL_PLL_XGYRO },  /* wake, PLL */
-		{ MPU6050_REG_INT_ENABLE, 0 },   /* quiet while the rate changes */
-		{ MPU6050_REG_SMPLRT_DIV, (uint8_t)(gyro_hz / cfg->rate_hz - 1) },
-		{ MPU6050_REG_CONFIG, MPU6050_CONFIG_DLPF_CFG(cfg->dlpf_cfg) },
-		{ MPU6050_REG_GYRO_CONFIG, MPU6050_GYRO_CONFIG_FS_SEL(cfg->fs_sel) },
-		{ MPU6050_REG_ACCEL_CONFIG, MPU6050_ACCEL_CONFIG_AFS_SEL(cfg->afs_sel) },
-		{ MPU6050_REG_INT_PIN_CFG, MPU6050_INT_PIN_CFG_INT_RD_CLEAR },
-		{ MPU6050_REG_INT_ENABLE, MPU6050_INT_ENABLE_DATA_RDY_EN },
+	/* SMPLRT_DIV, CONFIG, GYRO_CONFIG, ACCEL_CONFIG are consecutive: one burst write */
+	_Static_assert(MPU6050_REG_CONFIG == MPU6050_REG_SMPLRT_DIV + 1 &&
+		       MPU6050_REG_GYRO_CONFIG == MPU6050_REG_SMPLRT_DIV + 2 &&
+		       MPU6050_REG_ACCEL_CONFIG == MPU6050_REG_SMPLRT_DIV + 3, "register map");
+	uint8_t rates[4] = {
+		(uint8_t)(gyro_hz / cfg->rate_hz - 1),
+		MPU6050_CONFIG_DLPF_CFG(cfg->dlpf_cfg),
+		MPU6050_GYRO_CONFIG_FS_SEL(cfg->fs_sel),
+		MPU6050_ACCEL_CONFIG_AFS_SEL(cfg->afs_sel),
 	};
-	for (uint8_t i = 0; i < sizeof seq / sizeof seq[0]; i++) {
-		uint8_t e = mpu_write_reg(seq[i][0], seq[i][1]);
-		if (e != MPU_OK)
-			return e;
-	}
-	return MPU_OK;
+	uint8_t e = mpu_write_reg(MPU6050_REG_PWR_MGMT_1, MPU6050_PWR_MGMT_1_CLKSEL_PLL_XGYRO);
+	if (e == MPU_OK)   /* quiet while the rate changes */
+		e = mpu_write_reg(MPU6050_REG_INT_ENABLE, 0);
+	if (e == MPU_OK)
+		e = mpu_xfer(MPU6050_REG_SMPLRT_DIV, rates, sizeof rates, false);
+	if (e == MPU_OK)
+		e = mpu_write_reg(MPU6050_REG_INT_PIN_CFG, MPU6050_INT_PIN_CFG_INT_RD_CLEAR);
+	if (e == MPU_OK)
+		e = mpu_write_reg(MPU6050_REG_INT_ENABLE, MPU6050_INT_ENABLE_DATA_RDY_EN);
+	return e;
 }
 
 /* Offsets live in two register blocks (accel at 0x06, gyro at 0x13), 3 big-endian words each. */
