@@ -30,36 +30,88 @@
 
 struct param_def {
 	void *var;
-	float lo, hi;
+	uint8_t lo, hi;      /* limits, as indices into param_limits */
 	uint8_t type;        /* MAV_PARAM_TYPE_*; integers travel as their value in the float */
 	uint8_t how;         /* PC_* | PA_* */
 };
 
+/* The distinct limits of the table, by index (a byte each in param_def). */
+enum {
+	L_100,
+	L_1000,
+	L_2,
+	L_16,
+	L_250,
+	L_2000,
+	L_0,
+	L_6,
+	L_1,
+	L_3,
+	L_SMA,
+	L_1em6,
+	L_1e6,
+	L_32767,
+	L_1em9,
+	L_10,
+	L_0_1,
+	L_0_01,
+	L_10000,
+	L_255,
+	L_60000,
+	L_115200,
+	L_1000000,
+};
+static const float param_limits[] PROGMEM = {
+	[L_100] = 100,
+	[L_1000] = 1000,
+	[L_2] = 2,
+	[L_16] = 16,
+	[L_250] = 250,
+	[L_2000] = 2000,
+	[L_0] = 0,
+	[L_6] = 6,
+	[L_1] = 1,
+	[L_3] = 3,
+	[L_SMA] = INS_SMA_MAX,
+	[L_1em6] = 1e-6f,
+	[L_1e6] = 1e6f,
+	[L_32767] = 32767,
+	[L_1em9] = 1e-9f,
+	[L_10] = 10,
+	[L_0_1] = 0.1f,
+	[L_0_01] = 0.01f,
+	[L_10000] = 10000,
+	[L_255] = 255,
+	[L_60000] = 60000,
+	[L_115200] = 115200,
+	[L_1000000] = 1000000,
+};
+
 #define PARAM_LIST(X) \
-	X("RATE_HZ", config_ins.rate_hz, UINT16, 100, 1000, PC_RATE, PA_CHIP | PA_CORE) \
-	X("ACC_FS", config_ins.acc_fs_g, UINT8, 2, 16, PC_ACC_FS, PA_CHIP | PA_CORE) \
-	X("GYR_FS", config_ins.gyro_fs_dps, UINT16, 250, 2000, PC_GYR_FS, PA_CHIP | PA_CORE) \
-	X("DLPF_CFG", config_fw.dlpf_cfg, UINT8, 0, 6, PC_RANGE, PA_CHIP) \
-	X("PIPELINE", config_ins.pipeline, UINT8, 0, 1, PC_RANGE, PA_CORE) \
-	X("FILTER", config_ins.filter, UINT8, 0, 3, PC_RANGE, PA_CORE) \
-	X("SMA_N", config_ins.sma_n, UINT8, 1, INS_SMA_MAX, PC_RANGE, PA_CORE) \
-	X("KF_Q", config_ins.kalman_q, REAL32, 1e-6f, 1e6f, PC_RANGE, PA_CORE) \
-	X("KF_R", config_ins.kalman_r, REAL32, 1e-6f, 1e6f, PC_RANGE, PA_CORE) \
-	X("NF_HI", config_ins.noise_big, INT16, 1, 32767, PC_RANGE, PA_CORE) \
-	X("NF_LO", config_ins.noise_small, INT16, 0, 32767, PC_RANGE, PA_CORE) \
-	X("NF_NPL", config_ins.noise_npl, REAL32, 0, 1, PC_RANGE, PA_CORE) \
-	X("ATT_Q_ANG", config_ins.att_q_angle, REAL32, 1e-9f, 10, PC_RANGE, PA_CORE) \
-	X("ATT_Q_BIAS", config_ins.att_q_bias, REAL32, 1e-9f, 10, PC_RANGE, PA_CORE) \
-	X("ATT_R", config_ins.att_r, REAL32, 1e-9f, 100, PC_RANGE, PA_CORE) \
-	X("ZUPT_ACC_MG", config_ins.still_acc_mg, REAL32, 0.1f, 1000, PC_RANGE, PA_CORE) \
-	X("ZUPT_GYR_DPS", config_ins.still_gyro_dps, REAL32, 0.01f, 100, PC_RANGE, PA_CORE) \
-	X("ZUPT_N", config_ins.still_n, UINT16, 1, 10000, PC_RANGE, PA_CORE) \
-	X("DRIFT_MODE", config_ins.drift, UINT8, 0, 2, PC_RANGE, PA_CORE) \
-	X("DRIFT_ALPHA", config_ins.slowpass_alpha, REAL32, 0, 1, PC_RANGE, PA_CORE) \
-	X("CAL_MODE", config_fw.cal_mode, UINT8, 0, 1, PC_RANGE, 0) \
-	X("TLM_DIV", config_fw.tlm_div, UINT8, 1, 255, PC_RANGE, 0) \
-	X("STUCK_N", config_fw.stuck_n, UINT16, 0, 60000, PC_RANGE, 0) \
-	X("BAUD", config_fw.baud, UINT32, 115200, 1000000, PC_BAUD, PA_BAUD)
+	X("RATE_HZ", config_ins.rate_hz, UINT16, L_100, L_1000, PC_RATE, PA_CHIP | PA_CORE) \
+	X("ACC_FS", config_ins.acc_fs_g, UINT8, L_2, L_16, PC_ACC_FS, PA_CHIP | PA_CORE) \
+	X("GYR_FS", config_ins.gyro_fs_dps, UINT16, L_250, L_2000, PC_GYR_FS, PA_CHIP | PA_CORE) \
+	X("DLPF_CFG", config_fw.dlpf_cfg, UINT8, L_0, L_6, PC_RANGE, PA_CHIP) \
+	X("PIPELINE", config_ins.pipeline, UINT8, L_0, L_1, PC_RANGE, PA_CORE) \
+	X("FILTER", config_ins.filter, UINT8, L_0, L_3, PC_RANGE, PA_CORE) \
+	X("SMA_N", config_ins.sma_n, UINT8, L_1, L_SMA, PC_RANGE, PA_CORE) \
+	X("KF_Q", config_ins.kalman_q, REAL32, L_1em6, L_1e6, PC_RANGE, PA_CORE) \
+	X("KF_R", config_ins.kalman_r, REAL32, L_1em6, L_1e6, PC_RANGE, PA_CORE) \
+	X("NF_HI", config_ins.noise_big, INT16, L_1, L_32767, PC_RANGE, PA_CORE) \
+	X("NF_LO", config_ins.noise_small, INT16, L_0, L_32767, PC_RANGE, PA_CORE) \
+	X("NF_NPL", config_ins.noise_npl, REAL32, L_0, L_1, PC_RANGE, PA_CORE) \
+	X("ATT_Q_ANG", config_ins.att_q_angle, REAL32, L_1em9, L_10, PC_RANGE, PA_CORE) \
+	X("ATT_Q_BIAS", config_ins.att_q_bias, REAL32, L_1em9, L_10, PC_RANGE, PA_CORE) \
+	X("ATT_R", config_ins.att_r, REAL32, L_1em9, L_100, PC_RANGE, PA_CORE) \
+	X("ZUPT_ACC_MG", config_ins.still_acc_mg, REAL32, L_0_1, L_1000, PC_RANGE, PA_CORE) \
+	X("ZUPT_GYR_DPS", config_ins.still_gyro_dps, REAL32, L_0_01, L_100, PC_RANGE, PA_CORE) \
+	X("ZUPT_N", config_ins.still_n, UINT16, L_1, L_10000, PC_RANGE, PA_CORE) \
+	X("DRIFT_MODE", config_ins.drift, UINT8, L_0, L_2, PC_RANGE, PA_CORE) \
+	X("DRIFT_ALPHA", config_ins.slowpass_alpha, REAL32, L_0, L_1, PC_RANGE, PA_CORE) \
+	X("CAL_MODE", config_fw.cal_mode, UINT8, L_0, L_1, PC_RANGE, 0) \
+	X("TLM_DIV", config_fw.tlm_div, UINT8, L_1, L_255, PC_RANGE, 0) \
+	X("STUCK_N", config_fw.stuck_n, UINT16, L_0, L_60000, PC_RANGE, 0) \
+	X("BAUD", config_fw.baud, UINT32, L_115200, L_1000000, PC_BAUD, PA_BAUD)
 
 #define P_NAME(name, var, type, lo, hi, check, apply) name "\0"
 #define P_DEF(name, var, type, lo, hi, check, apply) \
@@ -156,7 +208,7 @@ static const char *param_check_def(const struct param_def *d, float v)
 {
 	if (v != v)
 		return param_why_nan;
-	if (v < d->lo || v > d->hi)
+	if (v < pgm_read_float(&param_limits[d->lo]) || v > pgm_read_float(&param_limits[d->hi]))
 		return param_why_range;
 	if (d->type == MAV_PARAM_TYPE_REAL32)
 		return NULL;
