@@ -67,7 +67,7 @@ static uint8_t store_rd(uint16_t off)
 __attribute__((noinline))
 uint8_t store_load(void)
 {
-	uint16_t crc = 0xFFFF, total = STORE_HDR_LEN + STORE_BODY_LEN;
+	uint16_t crc = 0xFFFF;
 	if (store_rd(0) != STORE_MAGIC0 || store_rd(1) != STORE_MAGIC1)
 		return STORE_NONE;
 	/* The header says how long the body is, so the CRC can be checked whatever the layout. */
@@ -78,25 +78,25 @@ uint8_t store_load(void)
 		crc = store_crc16(crc, store_rd(i));
 	if ((store_rd(STORE_HDR_LEN + len) | (uint16_t)store_rd(STORE_HDR_LEN + len + 1) << 8) != crc)
 		return STORE_CORRUPT;
-	for (uint16_t i = 0; i < STORE_HDR_LEN; i++)
-		if (store_rd(i) != store_byte((uint8_t)i))
+	for (uint8_t i = 0; i < STORE_HDR_LEN; i++)
+		if (store_rd(i) != store_byte(i))
 			return STORE_OLD;
 	/* Whole and current. A value this table refuses means another firmware wrote it: check
 	 * them all before applying any. */
 	for (uint8_t pass = 0; pass < 2; pass++) {
 		for (uint8_t p = 0; p < param_count(); p++) {
 			float v;
-			for (uint8_t k = 0; k < 4; k++)
-				((uint8_t *)&v)[k] = store_rd(STORE_HDR_LEN + p * 4u + k);
+			eeprom_read_block(&v, (const void *)(STORE_REC_ADDR + STORE_HDR_LEN + p * 4u),
+					  sizeof v);
 			if (!pass && param_check(p, v))
 				return STORE_OLD;
 			if (pass)
 				param_store_value(p, v);
 		}
 	}
-	uint8_t *cal = (uint8_t *)&config_ins.cal;
-	for (uint16_t i = param_count() * 4u; i < total - STORE_HDR_LEN; i++)
-		*cal++ = store_rd(STORE_HDR_LEN + i);
+	eeprom_read_block(&config_ins.cal,
+			  (const void *)(STORE_REC_ADDR + STORE_HDR_LEN + param_count() * 4u),
+			  sizeof config_ins.cal);
 	return STORE_LOADED;
 }
 
