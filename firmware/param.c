@@ -131,7 +131,7 @@ __attribute__((noinline)) static void param_def(uint8_t i, struct param_def *d)
 }
 
 /* Parameter i's name (flash, NUL-terminated). */
-static const char *param_name(uint8_t i)
+__attribute__((noinline)) static const char *param_name(uint8_t i)
 {
 	const char *n = param_names;
 	while (i--)
