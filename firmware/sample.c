@@ -167,9 +167,9 @@ static void sample_send_gcs(const ins_output_t *o, const struct mpu_sample *s)
 	sample_gcs_k = k + 1 >= n ? 0 : k + 1;
 	if (k == 0 && o)
 		sample_send_attitude(o, s);
-	if (k == n / 3)
+	if (k == (uint8_t)(n / 3u))   /* unsigned: no signed division routine */
 		sample_send_position();
-	if (k == 2 * n / 3)
+	if (k == (uint8_t)(2u * n / 3u))
 		sample_send_raw(s);
 }
 
