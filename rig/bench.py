@@ -167,6 +167,8 @@ class SerialTarget:
         # the boot info came with the handshake: the session starts from it
         messages, truth_parts, stop = [self.boot, *setup, *listed], [], threading.Event()
         log = TlogWriter(tlog) if tlog else None
+        if log is not None:
+            log.write(messages)  # the .tlog holds the whole session, the handshake too
 
         closed = []  # the port went away (unplugged): the run's error, after all it received
 
