@@ -380,7 +380,6 @@ def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
                run_start: int = 0) -> dict:
     """The metrics JSON (contract in the README): every key present, null where it does not
     apply."""
-    s = samples_of(capture)
     n_expected = int(profile.duration * rate_hz)
     received = 0 if run is None else len(run.t)
     overrun_flag = _mav().RIG_SAMPLE_OVERRUN
@@ -390,8 +389,9 @@ def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
         "filter": options.filter or "default", "imu": options.imu,
         "samples": {"sent": n_expected, "received": received,
                     "lost": int(capture.link["lost"]),
-                    "overruns": int(((s["flags"] & overrun_flag) != 0).sum())
-                    if s["flags"].size else 0},
+                    # over the profile only: setting parameters restarts the core (overruns)
+                    "overruns": 0 if run is None
+                    else int(((run.flags & overrun_flag) != 0).sum())},
         "calibration": cal or {"converged": None, "iterations": None, "still_s": None,
                                "residual_accel_mg": None, "residual_gyro_dps": None},
         "latency": dict.fromkeys(("compute_cycles_p50", "compute_cycles_p99",
