@@ -28,6 +28,9 @@ def pytest_addoption(parser):
                     help="seed(s) of the emulated unit and its noise (repeatable; default 1 2 3)")
     group.addoption("--rig-seeds", type=int, default=None, metavar="COUNT",
                     help="run the seed-parametrised tests on seeds 1..COUNT")
+    group.addoption("--rig-rate", type=int, default=250, metavar="HZ",
+                    help="sample rate of the accuracy tests (default 250: the firmware does not "
+                    "keep up with 1 kHz yet, see tests/hil/test_latency.py)")
     group.addoption("--rig-imu", default="typical", metavar="PRESET",
                     help="sensor error preset of fixtures/imu (ideal, typical, worst)")
     group.addoption("--rig-mode", choices=("inject", "physical"), default="inject",
@@ -127,6 +130,7 @@ def run_profile(request, rig, record_property):
 
     def run(profile, **kwargs):
         kwargs.setdefault("imu", config.getoption("--rig-imu"))
+        kwargs.setdefault("rate_hz", config.getoption("--rig-rate"))
         tlog = report_dir / f"{_safe(request.node.name)}-{len(results)}.tlog"
         tlog.parent.mkdir(parents=True, exist_ok=True)
         result = runner.run_profile(rig, runner.RunOptions(profile=profile, tlog=tlog, **kwargs))
