@@ -88,89 +88,23 @@ uint32_t sample_count(void)
 	return sample_n;
 }
 
-/* noinline, like the senders below: inlined, each message's struct would hold its own stack
- * slot at once, ~170 bytes of a 2 KB SRAM. */
-__attribute__((noinline))
-static void sample_send_record(const ins_output_t *o, const struct mpu_sample *s, uint32_t index,
-			       uint16_t compute, uint16_t latency, uint8_t flags)
-{
-	mavlink_rig_sample_t p;
-	/* pos, roll, pitch and acc_f, vel are laid out alike in both: two copies, not five */
-	_Static_assert(offsetof(ins_output_t, roll) == offsetof(ins_output_t, pos) + 12 &&
-		       offsetof(ins_output_t, pitch) == offsetof(ins_output_t, roll) + 4 &&
-		       offsetof(ins_output_t, vel) == offsetof(ins_output_t, acc_f) + 6 &&
-		       offsetof(mavlink_rig_sample_t, roll) == offsetof(mavlink_rig_sample_t, pos) + 12 &&
-		       offsetof(mavlink_rig_sample_t, pitch) == offsetof(mavlink_rig_sample_t, roll) + 4 &&
-		       offsetof(mavlink_rig_sample_t, vel) == offsetof(mavlink_rig_sample_t, acc_f) + 6,
-		       "layouts");
-	p.sample = index;
-	memcpy(p.pos, o->pos, 20);
-	memcpy(p.acc, s->acc, sizeof p.acc);
-	memcpy(p.gyro, s->gyro, sizeof p.gyro);
-	memcpy(p.acc_f, o->acc_f, 12);
-	p.compute_cycles = compute;
-	p.latency_cycles = latency;
-	p.flags = flags;
-	MAV_TRY_SEND(RIG_SAMPLE, &p);
-}
-
-__attribute__((noinline))
-static void sample_send_attitude(const ins_output_t *o, const struct mpu_sample *s)
-{
-	mavlink_attitude_t p;
-	p.time_boot_ms = clock_ms();
-	p.roll = o->roll;
-	p.pitch = o->pitch;
-	p.yaw = 0;
-	uint8_t n = 3;
-	__asm__("" : "+r"(n));   /* opaque count: a loop, not three unrolled float calls */
-	for (uint8_t i = 0; i < n; i++)   /* rollspeed, pitchspeed, yawspeed */
-		(&p.rollspeed)[i] = s->gyro[i] * sample_rad_per_count;
-	MAV_TRY_SEND(ATTITUDE, &p);
-}
-
-__attribute__((noinline))
-static void sample_send_position(void)
-{
-	mavlink_local_position_ned_t p;
-	p.time_boot_ms = clock_ms();
-	for (uint8_t i = 0; i < 3; i++) {
-		(&p.x)[i] = sample_ins.pos[i] * 1e-6f;    /* um -> m */
-		(&p.vx)[i] = sample_ins.vel[i] * 1e-4f;   /* 0.1 mm/s -> m/s */
-	}
-	MAV_TRY_SEND(LOCAL_POSITION_NED, &p);
-}
-
-__attribute__((noinline))
-static void sample_send_raw(const struct mpu_sample *s)
-{
-	mavlink_raw_imu_t p = {
-		.time_usec = (uint64_t)clock_ms() * 1000u,
-		.xacc = s->acc[0], .yacc = s->acc[1], .zacc = s->acc[2],
-		.xgyro = s->gyro[0], .ygyro = s->gyro[1], .zgyro = s->gyro[2],
-		.xmag = 0, .ymag = 0, .zmag = 0,
-		.id = 0,
-		/* cdegC = TEMP_OUT / 3.4 + 3653, 1/3.4 as 19275 / 65536 (no division); 0 would
-		 * mean "no sensor", so 1 */
-		.temperature = (int16_t)(((int32_t)s->temp * 19275 >> 16) + 3653) ?: 1,
-	};
-	MAV_TRY_SEND(RAW_IMU, &p);
-}
-
 /* ATTITUDE, LOCAL_POSITION_NED and RAW_IMU at ~50 Hz each, on different samples so that no
  * sample carries more than one of them (at rates of 150 Hz and up). o: the outputs, computed
  * only if this sample carries a record or an ATTITUDE. */
-static void sample_send_gcs(const ins_output_t *o, const struct mpu_sample *s)
+enum { SAMPLE_TX_ATTITUDE, SAMPLE_TX_POSITION, SAMPLE_TX_RAW };
+static void sample_send(uint8_t what, const ins_output_t *o);
+
+static void sample_send_gcs(const ins_output_t *o)
 {
 	uint8_t n = (uint8_t)(config_ins.rate_hz / SAMPLE_GCS_HZ);
 	uint8_t k = sample_gcs_k;
 	sample_gcs_k = k + 1 >= n ? 0 : k + 1;
 	if (k == 0 && o)
-		sample_send_attitude(o, s);
+		sample_send(SAMPLE_TX_ATTITUDE, o);
 	if (k == (uint8_t)(n / 3u))   /* unsigned: no signed division routine */
-		sample_send_position();
+		sample_send(SAMPLE_TX_POSITION, o);
 	if (k == (uint8_t)(2u * n / 3u))
-		sample_send_raw(s);
+		sample_send(SAMPLE_TX_RAW, o);
 }
 
 static bool sample_saturated(const struct mpu_sample *s)
@@ -203,6 +137,81 @@ bool sample_telemetry_stale(void)
 	return sample_rec.due && (uint8_t)(clock_tick - sample_rec.tick) >= 2;
 }
 
+/* noinline, like sample_send(): inlined, the message's struct would hold its stack slot
+ * under the caller's, in 2 KB of SRAM. The record of the last sample. */
+__attribute__((noinline))
+static void sample_send_record(const ins_output_t *o)
+{
+	const struct mpu_sample *s = &sample_prev;
+	mavlink_rig_sample_t p;
+	/* pos, roll, pitch and acc_f, vel are laid out alike in both: two copies, not five */
+	_Static_assert(offsetof(ins_output_t, roll) == offsetof(ins_output_t, pos) + 12 &&
+		       offsetof(ins_output_t, pitch) == offsetof(ins_output_t, roll) + 4 &&
+		       offsetof(ins_output_t, vel) == offsetof(ins_output_t, acc_f) + 6 &&
+		       offsetof(mavlink_rig_sample_t, roll) == offsetof(mavlink_rig_sample_t, pos) + 12 &&
+		       offsetof(mavlink_rig_sample_t, pitch) == offsetof(mavlink_rig_sample_t, roll) + 4 &&
+		       offsetof(mavlink_rig_sample_t, vel) == offsetof(mavlink_rig_sample_t, acc_f) + 6,
+		       "layouts");
+	p.sample = sample_rec.index;
+	memcpy(p.pos, o->pos, 20);
+	memcpy(p.acc, s->acc, sizeof p.acc);
+	memcpy(p.gyro, s->gyro, sizeof p.gyro);
+	memcpy(p.acc_f, o->acc_f, 12);
+	p.compute_cycles = sample_rec.compute;
+	p.latency_cycles = sample_rec.latency;
+	p.flags = sample_rec.flags;
+	MAV_TRY_SEND(RIG_SAMPLE, &p);
+}
+
+/* The three GCS messages from one frame and one send (noinline, as above); o: the outputs
+ * (ATTITUDE only), the counts are sample_prev's. */
+__attribute__((noinline))
+static void sample_send(uint8_t what, const ins_output_t *o)
+{
+	const struct mpu_sample *s = &sample_prev;
+	union {
+		mavlink_attitude_t att;
+		mavlink_local_position_ned_t pos;
+		mavlink_raw_imu_t raw;
+	} p;
+	uint16_t id, lc;
+	uint32_t ms = clock_ms();
+	if (what == SAMPLE_TX_ATTITUDE) {
+		p.att.time_boot_ms = ms;
+		p.att.roll = o->roll;
+		p.att.pitch = o->pitch;
+		p.att.yaw = 0;
+		uint8_t n = 3;
+		__asm__("" : "+r"(n));   /* opaque count: a loop, not three unrolled float calls */
+		for (uint8_t i = 0; i < n; i++)   /* rollspeed, pitchspeed, yawspeed */
+			(&p.att.rollspeed)[i] = s->gyro[i] * sample_rad_per_count;
+		id = MAVLINK_MSG_ID_ATTITUDE;
+		lc = MAV_LEN_CRC(ATTITUDE);
+	} else if (what == SAMPLE_TX_POSITION) {
+		p.pos.time_boot_ms = ms;
+		for (uint8_t i = 0; i < 3; i++) {
+			(&p.pos.x)[i] = sample_ins.pos[i] * 1e-6f;    /* um -> m */
+			(&p.pos.vx)[i] = sample_ins.vel[i] * 1e-4f;   /* 0.1 mm/s -> m/s */
+		}
+		id = MAVLINK_MSG_ID_LOCAL_POSITION_NED;
+		lc = MAV_LEN_CRC(LOCAL_POSITION_NED);
+	} else {
+		p.raw = (mavlink_raw_imu_t){
+			.time_usec = (uint64_t)ms * 1000u,
+			.xacc = s->acc[0], .yacc = s->acc[1], .zacc = s->acc[2],
+			.xgyro = s->gyro[0], .ygyro = s->gyro[1], .zgyro = s->gyro[2],
+			.xmag = 0, .ymag = 0, .zmag = 0,
+			.id = 0,
+			/* cdegC = TEMP_OUT / 3.4 + 3653, 1/3.4 as 19275 / 65536 (no division); 0
+			 * would mean "no sensor", so 1 */
+			.temperature = (int16_t)(((int32_t)s->temp * 19275 >> 16) + 3653) ?: 1,
+		};
+		id = MAVLINK_MSG_ID_RAW_IMU;
+		lc = MAV_LEN_CRC(RAW_IMU);
+	}
+	mav_try_send(id, &p, lc);
+}
+
 __attribute__((noinline))
 void sample_telemetry(void)
 {
@@ -218,10 +227,9 @@ void sample_telemetry(void)
 		ins_output(&sample_ins, &out);
 	if (record) {
 		sample_tlm_k = 0;
-		sample_send_record(&out, &sample_prev, sample_rec.index, sample_rec.compute,
-				   sample_rec.latency, sample_rec.flags);
+		sample_send_record(&out);
 	}
-	sample_send_gcs(have_out ? &out : NULL, &sample_prev);
+	sample_send_gcs(have_out ? &out : NULL);
 	uint16_t d = clock_stamp() - t0;
 	sample_stat(SAMPLE_ST_TLM, d);
 	sample_stat(SAMPLE_ST_TOTAL, sample_rec.compute + d);
