@@ -12,9 +12,9 @@
 
 #include <stdint.h>
 
-/* always_inline: -Os would otherwise make these calls, and the call and its register moves
- * cost more than the multiply */
-#define INS_INLINE static inline __attribute__((always_inline))
+/* Out of line, one copy each: inlined at every use they cost ~1.9 KB of the Uno's flash, which
+ * the image does not have; the call and its register moves cost ~10-20 cycles a product. */
+#define INS_INLINE static __attribute__((noinline, unused))
 
 /* a * b, exact */
 INS_INLINE int32_t ins_mul16(int16_t a, int16_t b)
