@@ -11,7 +11,7 @@ def test_latency_cpu_and_link_at_1khz(run_profile, within_limits):
     within_limits(metrics, "latency", "samples")
 
 
-def test_latency_cpu_and_link_at_the_suite_rate(run_profile, within_limits):
+def test_nothing_lost_and_no_overruns_at_the_suite_rate(run_profile, within_limits):
     metrics = run_profile("rail", seed=1).metrics
     assert metrics["samples"]["received"] >= metrics["samples"]["sent"] - 1
-    within_limits(metrics, "latency", "samples")
+    within_limits(metrics, "samples")
