@@ -13,6 +13,8 @@ import math
 import re
 from dataclasses import dataclass
 
+import numpy as np
+
 from rig import RigError
 
 SAMPLE_HZ = 1000  # stimulus samples per second (the chip's internal clock)
@@ -182,8 +184,6 @@ def message_cycles(messages: list, tx) -> list[int]:
     """The simulated cycle by which each message had been handed to the host, from the
     harness's `tx` events (cycle, bytes so far) and the frames' lengths. Exact on a clean
     link; link faults shift it by the bytes they added or removed."""
-    import numpy as np
-
     ends = np.cumsum([len(m.get_msgbuf()) for m in messages])
     if not len(tx):
         return [0] * len(messages)
