@@ -40,13 +40,15 @@ def main(argv: list[str]) -> int:
             entry = {"error": f"{type(e).__name__}: {e}",
                      "traceback": traceback.format_exc(limit=4)}
             failed.append(name)
-        entry["ran_utc"] = common.machine()["date_utc"]
+        now = common.machine()
+        entry["ran_utc"], entry["firmware_hash"] = now["date_utc"], now["firmware_hash"]
         entry["duration_s"] = time.perf_counter() - start
         sections[name] = entry
-        RESULTS.write_text(json.dumps(results, indent=1, sort_keys=False) + "\n")
-    md = report.render(results, [n for n in SECTIONS if n in sections])
-    MARKDOWN.write_text(md)
-    report.update_readme(common.ROOT / "README.md", results)
+        # written after every section, so a long run interrupted late keeps what it measured
+        RESULTS.write_text(json.dumps(results, indent=1) + "\n")
+        md = report.render(results, [n for n in SECTIONS if n in sections])
+        MARKDOWN.write_text(md)
+        report.update_readme(common.ROOT / "README.md", results)
     print(md)
     if failed:
         print(f"bench: failed sections: {', '.join(failed)} (see {RESULTS})", file=sys.stderr)

@@ -14,6 +14,9 @@ from bench import common, reference
 from rig import analysis, replay, runner
 from rig.target import SimTarget
 
+# The rate the HIL suite judges accuracy at (its --rig-rate default): the firmware does not
+# keep up at 1 kHz yet, and a run that drops samples would measure the drops, not the filters.
+RATE_HZ = 250
 TILT_PROFILES = ("tilt", "tilt-roll")
 RAIL = "rail"
 OURS, THESIS = "ours (default pipeline)", "thesis float pipeline (seed config, replayed)"
@@ -43,13 +46,14 @@ def _firmware_scores(res):
 
 
 def one(target, profile: str, seed: int) -> dict:
-    ours = runner.run_profile(target, runner.RunOptions(profile, seed=seed))
+    ours = runner.run_profile(target, runner.RunOptions(profile, seed=seed, rate_hz=RATE_HZ))
     rate = ours.metrics["rate_hz"]
     score = replay.displacement if profile == RAIL else replay.angle
     thesis = score(ours.run, ours.metrics["calibration"], rate_hz=rate, seed=True,
                    filter=common.SEED_FILTER)
     acc, gyro = _counts_to_si(ours)
-    out = {OURS: _firmware_scores(ours), THESIS: thesis}
+    out = {OURS: _firmware_scores(ours), THESIS: thesis,
+           "samples": {k: ours.metrics["samples"][k] for k in ("overruns", "lost")}}
     for name, fn in reference.FILTERS.items():
         up, lin = fn(acc, gyro, rate)
         out[name] = _score(profile, ours.run, up, reference.trapezoid(lin, rate), rate)
@@ -77,6 +81,9 @@ def run() -> dict:
         col = f"{profile}.{key}"
         others = [table[n][col] for n in filters if n != OURS and table[n][col] is not None]
         lead[col] = table[OURS][col] is not None and all(table[OURS][col] < v for v in others)
-    return {"seeds": list(common.SEEDS), "statistic": "mean over seeds", "filters": filters,
+    dropped = sum(r["samples"]["overruns"] + r["samples"]["lost"]
+                  for p in per_seed.values() for r in p.values())
+    return {"rate_hz": RATE_HZ, "samples_dropped": dropped,
+            "seeds": list(common.SEEDS), "statistic": "mean over seeds", "filters": filters,
             "columns": [f"{p}.{k}" for p, k in COLUMNS], "table": table, "ours_leads": lead,
             "per_seed": per_seed}

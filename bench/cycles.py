@@ -83,4 +83,9 @@ def run() -> dict:
         counts = (*_host_counts(), [0.0] * 3, [0.0] * 3)
         out["core_counts"] = "host-quantised rail counts, uncalibrated (firmware not built)"
     out["core"] = core(*counts)
+    if out["firmware"]:
+        # Same core sources in both: the difference is what the firmware adds inside the
+        # stages it stamps (interrupts landing there, its own build's inlining).
+        out["firmware_minus_core_compute_p50"] = (out["firmware"]["compute_cycles_p50"]
+                                                  - out["core"]["default"]["compute"]["p50"])
     return out

@@ -48,21 +48,26 @@ def _cycles(r: dict) -> list[str]:
             f"configuration, on {r['core_counts']}:", "",
             *_table(["stage", "default mean", "default p99", "seed mean", "seed p99",
                      "seed / default (mean / p99)"], rows)]
+    if "firmware_minus_core_compute_p50" in r:
+        out += ["", f"The firmware's compute p50 exceeds the core alone by "
+                    f"{_f(r['firmware_minus_core_compute_p50'])} cycles per sample: interrupts "
+                    "landing inside its stamped stages and its own build's inlining."]
     return out
 
 
 def _speed(r: dict) -> list[str]:
-    rows = [["idle test firmware", "-", _f(r["idle"]["sim_s"]), _f(r["idle"]["wall_s"]),
-             _f(r["idle"]["rtf"]), _f(r["idle"]["child_cpu_s"] / r["idle"]["sim_s"]), "-"]]
+    rows = [["idle test firmware", "-", "-", _f(r["idle"]["sim_s"]), _f(r["idle"]["wall_s"]),
+             _f(r["idle"]["rtf"]), _f(r["idle"]["child_cpu_s"] / r["idle"]["sim_s"]), "-", "-"]]
     for key in (k for k in r if k.startswith("full_")):
         x = r[key]
-        rows.append([f"firmware, `{speed_profile()}`", x["rate_hz"], _f(x["sim_s"]),
-                     _f(x["wall_s"]), _f(x["rtf"]), _f(x["harness_cpu_s"] / x["sim_s"]),
-                     _f(x["host_cpu_s"] / x["sim_s"])])
+        rows.append([f"firmware, `{speed_profile()}`", x["rate_hz"], _f(x["samples_received"]),
+                     _f(x["sim_s"]), _f(x["wall_s"]), _f(x["rtf"]),
+                     _f(x["harness_cpu_s"] / x["sim_s"]), _f(x["host_cpu_s"] / x["sim_s"]),
+                     _f(x["load_average_1min"])])
     out = [f"Simulated s per wall s (target >= {_f(r['target_rtf'])}x at 1 kHz: "
            f"{'met' if r.get('full_1000hz', {}).get('meets_target') else 'NOT met'}):", "",
-           *_table(["run", "rate Hz", "sim s", "wall s", "x real time",
-                    "harness CPU s / sim s", "host CPU s / sim s"], rows)]
+           *_table(["run", "rate Hz", "RIG_SAMPLE decoded", "sim s", "wall s", "x real time",
+                    "harness CPU s / sim s", "host CPU s / sim s", "load avg"], rows)]
     if "firmware" in r:
         out += ["", f"Full firmware: {r['firmware']}."]
     p = r.get("profile_1000hz")
@@ -74,15 +79,17 @@ def _speed(r: dict) -> list[str]:
                                                        key=lambda kv: -kv[1])]
                         + [[f"alone: {k.removesuffix('_s_per_sim_s').replace('_', ' ')}",
                             _f(v)] for k, v in p["alone_s_per_sim_s"].items()]),
-                "", "Host functions by own time (cProfile, all threads):", "",
+                "", "Host functions by own CPU time (cProfile, all threads):", "",
                 *_table(["function", "calls", "own s", "cumulative s"],
                         [[f"`{t['function']}`", _f(t["calls"]), _f(t["tottime_s"]),
                           _f(t["cumtime_s"])] for t in p["top_tottime"][:6]])]
     b = r.get("biggest_cost")
     if b:
         out += ["", f"Biggest cost at 1 kHz: **{b['what']}**, {_f(b['cpu_s_per_sim_s'])} CPU s "
-                    f"per simulated s (the whole run takes {_f(b['wall_s_per_sim_s'])} wall s "
-                    "per simulated s)."]
+                    f"per simulated s. All processes together use {_f(b['all_cpu_s_per_sim_s'])}"
+                    f" CPU s per simulated s but the run takes {_f(b['wall_s_per_sim_s'])} wall "
+                    "s: the rest is waiting (lockstep hand-offs between host and harness, and "
+                    f"the other work on the 2 cores: load average {_f(b['load_average_1min'])})."]
     return out
 
 
@@ -121,8 +128,9 @@ def _accuracy(r: dict) -> list[str]:
             best = min(vals, key=vals.get) if vals else "n/a"
             leads.append(f"**no** (best: {best})")
     rows.append(leads)
-    return [f"Tilt error (°) on `tilt` / `tilt-roll` and displacement on `{accuracy.RAIL}`, "
-            f"{r['statistic']} {r['seeds']}; n/a: does not apply:", "",
+    return [f"Tilt error (°) on `tilt` / `tilt-roll` and displacement on `{accuracy.RAIL}` at "
+            f"{r['rate_hz']} Hz, {r['statistic']} {r['seeds']} ({r['samples_dropped']} samples "
+            "dropped by the firmware in all these runs); n/a: does not apply:", "",
             *_table(header, rows)]
 
 
@@ -144,14 +152,21 @@ def render(results: dict, order: list[str]) -> str:
     m = results["machine"]
     out = [f"Measured {m['date_utc']} UTC on {m['nproc']} x {m['cpu']}, git {m['git']}, "
            f"firmware {m['firmware_hash'] or 'not built'}.", ""]
+    hashes = {results["sections"][n].get("firmware_hash") for n in order}
+    if len(hashes) > 1:
+        out += [f"The firmware was rebuilt between sections (hashes {sorted(map(str, hashes))}): "
+                "see each section's firmware_hash in results.json.", ""]
     for name in order:
         title, fn = RENDER[name]
         entry = results["sections"][name]
         out += [f"### {title}", ""]
         if "error" in entry:
             out += [f"Not measured: {entry['error']}"]
-        else:
+            continue
+        try:
             out += fn(entry["result"])
+        except KeyError as e:  # results of an older bench, kept from a partial run
+            out += [f"Not shown: the stored result lacks {e} (rerun `python -m bench {name}`)"]
         out.append("")
     return "\n".join(out)
 
@@ -214,8 +229,9 @@ def readme(results: dict) -> str:
         out += [f"Not measured in this run: {', '.join(failed)} (see bench/results.md).", ""]
     b = sections.get("speed", {}).get("result", {}).get("biggest_cost")
     if b:
-        out += [f"Biggest remaining cost: {b['what']} at 1 kHz, {_f(b['cpu_s_per_sim_s'])} CPU s "
-                "per simulated s.", ""]
+        out += [f"Biggest remaining cost: the {b['what']} at 1 kHz, {_f(b['cpu_s_per_sim_s'])} "
+                f"CPU s per simulated s of {_f(b['wall_s_per_sim_s'])} wall s (details in "
+                "bench/results.md).", ""]
     out.append(README_END)
     return "\n".join(out) + "\n"
 

@@ -11,11 +11,12 @@ import time
 from bench import common
 
 WORKERS = (1, 2)
-TIMEOUT_S = 1800
+TIMEOUT_S = 1500
 
 
 def suite(workers: int) -> dict:
-    cmd = [sys.executable, "-m", "pytest", "-m", "hil", "-q", "-n", str(workers)]
+    # tests/hil named so that a unit test being edited elsewhere cannot break collection
+    cmd = [sys.executable, "-m", "pytest", "-m", "hil", "-q", "-n", str(workers), "tests/hil"]
     start = time.perf_counter()
     r = subprocess.run(cmd, cwd=common.ROOT, capture_output=True, text=True, timeout=TIMEOUT_S)
     wall = time.perf_counter() - start

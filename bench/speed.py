@@ -8,6 +8,7 @@ then split by process and thread (CPU seconds per simulated second) and profiled
 
 import cProfile
 import io
+import os
 import pstats
 import threading
 import time
@@ -44,12 +45,13 @@ def idle() -> dict:
 @contextmanager
 def per_thread(profile: bool):
     """CPU seconds per thread started inside the block (by thread name) plus the calling
-    thread's; with profile=True, one cProfile per thread, merged at the end."""
+    thread's; with profile=True, one cProfile per thread on that thread's CPU clock (so time
+    spent blocked in select or on a lock does not count), merged at the end."""
     cpu, profs = {}, []
     original = threading.Thread.run
 
     def run(self):
-        prof = cProfile.Profile() if profile else None
+        prof = cProfile.Profile(time.thread_time) if profile else None
         start = time.thread_time()
         if prof:
             profs.append(prof)
@@ -62,7 +64,7 @@ def per_thread(profile: bool):
             cpu[self.name] = cpu.get(self.name, 0.0) + time.thread_time() - start
 
     threading.Thread.run = run
-    main = cProfile.Profile() if profile else None
+    main = cProfile.Profile(time.thread_time) if profile else None
     start = time.thread_time()
     if main:
         profs.append(main)
@@ -88,6 +90,7 @@ def full(rate_hz: int, profile: bool = False) -> dict:
            "frames": res.metrics["link"]["frames"],
            "bytes": res.metrics["link"]["bytes_received"],
            "harness_cpu_s": t["child_cpu_s"], "host_cpu_s": t["host_cpu_s"],
+           "load_average_1min": os.getloadavg()[0],
            "thread_cpu_s": dict(threads["cpu"])}
     if profile:
         merged = pstats.Stats(*threads["profiles"], stream=io.StringIO())
@@ -140,7 +143,7 @@ def run() -> dict:
              **{f"host thread {k}": v / sim_s for k, v in prof["thread_cpu_s"].items()}}
     out["profile_1000hz"] = {
         "note": "CPU s per simulated s under cProfile (host threads inflated by it); "
-                "harness from the reaped child's rusage",
+                "harness from the reaped child's rusage; functions by own CPU time",
         "cpu_s_per_sim_s": costs,
         "alone_s_per_sim_s": components(res),
         "top_tottime": prof["top_tottime"],
@@ -151,5 +154,7 @@ def run() -> dict:
               **{f"host thread {k}": v for k, v in plain["thread_cpu_s"].items()}}
     biggest = max(shares, key=shares.get)
     out["biggest_cost"] = {"what": biggest, "cpu_s_per_sim_s": shares[biggest] / plain["sim_s"],
-                           "wall_s_per_sim_s": 1 / plain["rtf"]}
+                           "wall_s_per_sim_s": 1 / plain["rtf"],
+                           "all_cpu_s_per_sim_s": sum(shares.values()) / plain["sim_s"],
+                           "load_average_1min": plain["load_average_1min"]}
     return out

@@ -68,17 +68,21 @@ def _pymavlink(chunks) -> int:
 
 
 def measure(data: bytes) -> dict:
-    """Best of REPEATS for each parser; both must decode every frame."""
+    """Best of REPEATS for each parser, the two alternating so both see the same load from
+    other processes; both must decode every frame."""
     chunks = _chunks(data)
-    out = {"bytes": len(data)}
-    for name, fn in (("rig_parser", _rig_parser), ("pymavlink_parse_buffer", _pymavlink)):
-        best, frames = float("inf"), 0
-        for _ in range(REPEATS):
+    parsers = {"rig_parser": _rig_parser, "pymavlink_parse_buffer": _pymavlink}
+    best, frames = dict.fromkeys(parsers, float("inf")), {}
+    for _ in range(REPEATS):
+        for name, fn in parsers.items():
             t = time.perf_counter()
-            frames = fn(chunks)
-            best = min(best, time.perf_counter() - t)
-        out[name] = {"frames": frames, "s": best, "frames_per_s": frames / best,
-                     "mb_per_s": len(data) / best / 1e6}
+            frames[name] = fn(chunks)
+            best[name] = min(best[name], time.perf_counter() - t)
+    out = {"bytes": len(data)}
+    for name in parsers:
+        out[name] = {"frames": frames[name], "s": best[name],
+                     "frames_per_s": frames[name] / best[name],
+                     "mb_per_s": len(data) / best[name] / 1e6}
     out["ratio"] = out["rig_parser"]["frames_per_s"] / out["pymavlink_parse_buffer"]["frames_per_s"]
     return out
 
