@@ -183,7 +183,7 @@ def test_faulted_runs_are_deterministic():
     ("bus-low", "MPU6050 fault: I2C timeout"),
     pytest.param("int-stop", "MPU6050 fault: no data-ready", marks=pytest.mark.xfail(
         strict=True, reason="the firmware checks for a missing data-ready on its 4.1 ms Timer1 "
-        "tick: 9 to 11 ms depending on the tick's phase, 11 ms in this run")),
+        "tick: 6 to 11 ms depending on the tick's phase, 11 ms in this run")),
     pytest.param("stuck", "MPU6050 fault: stuck data", marks=pytest.mark.xfail(
         strict=True, reason="the firmware declares stuck data after STUCK_N = 10 identical "
         "processed samples: 18 ms while it processes about every other data-ready (the STALE "
