@@ -2,15 +2,17 @@
 exposed on a pty: handshake, hash check, raw-count injection, metrics."""
 
 import threading
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from rig import RigError, imu, paths, runner
+from rig import RigError, analysis, imu, paths, replay, runner
 from rig.bench import SerialTarget
 from rig.sim import Harness
 
 pytestmark = pytest.mark.sim_only
+RATE_HZ = 250  # injection at 1 kHz overloads the loop (see shortfalls.SLOW_AT_1KHZ)
 
 
 @pytest.fixture
@@ -34,27 +36,28 @@ def uno_on_a_pty():
         stop.set()
 
 
-def test_serial_target_calibrates_and_runs_a_profile_by_injection(uno_on_a_pty):
+def test_serial_target_injects_a_profile_and_the_estimates_follow_the_counts(uno_on_a_pty):
     with SerialTarget(uno_on_a_pty) as target:
         assert target.boot.who_am_i == 0x68
-        unit = runner.Unit(preset="typical", seed=1)
-        plan = runner.calibration_plan()
-        # one record in four: injection at 1 kHz over the link leaves the loop little room
-        plan.messages.insert(0, (0, runner.param_set("TLM_DIV", 4)))
-        cal = runner.calibration_metrics(target.execute(plan, unit),
-                                         runner.BOOT_S + runner.CAL_S)
-        assert cal["converged"], cal
         result = runner.run_profile(target, runner.RunOptions(
-            runner.still_profile(2.0), params={"RATE_HZ": 500, "TLM_DIV": 1},
-            calibrate=False))
+            "tilt", params={"RATE_HZ": RATE_HZ}, calibrate=False))
     m = result.metrics
-    assert m["rig"] == f"serial:{uno_on_a_pty}" and m["rate_hz"] == 500
-    assert m["samples"]["received"] >= 0.95 * m["samples"]["sent"]
-    # injected counts carry the host's sample index: the records align with the truth
+    assert m["rig"] == f"serial:{uno_on_a_pty}" and m["rate_hz"] == RATE_HZ
+    assert m["samples"]["received"] >= 0.98 * m["samples"]["sent"]
     run = result.run
-    assert np.all(np.diff(run.t) > 0)
-    # calibrated by injection, flat and still reads flat
-    assert m["angle"]["tilt_err_still_deg"] < 0.2
+    assert np.all(np.diff(run.t) > 0)  # injected samples carry the host's index
+    # same counts in, same estimates out: the injected samples (the core restarted on the
+    # switch to injection) through the host build give the firmware's attitude; a record the
+    # firmware processed but could not send (link full) is missing here, hence the median
+    rec = runner.samples_of(result.capture)
+    out = replay.pipeline_outputs(SimpleNamespace(acc=rec["acc"], gyro=rec["gyro"]), None,
+                                  seed=False, rate_hz=RATE_HZ)
+    err = analysis.tilt_error_deg(analysis.up_from_roll_pitch(rec["roll"], rec["pitch"]),
+                                  out["up"])
+    assert np.median(err) < 0.1, np.median(err)
+    # and it followed the 90 degree tilt (uncalibrated: the gyro bias leaves some degrees)
+    turned = analysis.tilt_error_deg(out["up"][-1], out["up"][0])
+    assert 70 < turned < 110, turned
 
 
 def test_serial_target_refuses_a_firmware_mismatch(uno_on_a_pty, tmp_path):
