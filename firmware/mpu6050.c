@@ -177,6 +177,7 @@ uint16_t mpu_gyro_lsb_per_dps_x10(uint8_t fs_sel)
 	return pgm_read_word(&lsb[fs_sel & 3]);
 }
 
+__attribute__((noinline))
 static int16_t mpu_sat(int32_t v)
 {
 	return v > INT16_MAX ? INT16_MAX : v < INT16_MIN ? INT16_MIN : (int16_t)v;

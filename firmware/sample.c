@@ -64,6 +64,7 @@ void sample_zero_position(void)
 	ins_zero_position(&sample_ins);
 }
 
+__attribute__((noinline))
 uint8_t sample_source(void)
 {
 	return sample_src;
