@@ -1,9 +1,10 @@
-"""`python -m bench [SECTION ...]`: run the benchmark sections (all by default, in order),
-write bench/results.json and bench/results.md, print the tables, and refresh the generated
-block of the README's Benchmarks section.
+"""`python -m bench [SECTION ...] | --render`: run the benchmark sections (all by default, in
+order), write bench/results.json and bench/results.md, print the tables, and refresh the
+generated block of the README's Benchmarks section.
 
 A section that fails is recorded with its error and the rest still run. Naming sections runs
-only those and keeps the other sections' last results in results.json.
+only those and keeps the other sections' last results in results.json; --render only renders
+the stored results again.
 """
 
 import json
@@ -20,7 +21,17 @@ RESULTS = common.HERE / "results.json"
 MARKDOWN = common.HERE / "results.md"
 
 
+def render(results: dict) -> str:
+    md = report.render(results, [n for n in SECTIONS if n in results["sections"]])
+    MARKDOWN.write_text(md)
+    report.update_readme(common.ROOT / "README.md", results)
+    return md
+
+
 def main(argv: list[str]) -> int:
+    if argv == ["--render"]:
+        print(render(json.loads(RESULTS.read_text())))
+        return 0
     unknown = [a for a in argv if a not in SECTIONS]
     if unknown:
         print(f"unknown section(s) {', '.join(unknown)}; choose from {', '.join(SECTIONS)}",
@@ -46,9 +57,7 @@ def main(argv: list[str]) -> int:
         sections[name] = entry
         # written after every section, so a long run interrupted late keeps what it measured
         RESULTS.write_text(json.dumps(results, indent=1) + "\n")
-        md = report.render(results, [n for n in SECTIONS if n in sections])
-        MARKDOWN.write_text(md)
-        report.update_readme(common.ROOT / "README.md", results)
+        md = render(results)
     print(md)
     if failed:
         print(f"bench: failed sections: {', '.join(failed)} (see {RESULTS})", file=sys.stderr)

@@ -232,6 +232,13 @@ def readme(results: dict) -> str:
         out += [f"Biggest remaining cost: the {b['what']} at 1 kHz, {_f(b['cpu_s_per_sim_s'])} "
                 f"CPU s per simulated s of {_f(b['wall_s_per_sim_s'])} wall s (details in "
                 "bench/results.md).", ""]
+    fw = (sections.get("cycles", {}).get("result") or {}).get("firmware")
+    if fw:
+        stages = {k: v for k, v in fw["stage_mean"].items() if k != "total"}
+        top = max(stages, key=stages.get)
+        out += [f"In the firmware at 1 kHz the largest stage is {top}, {_f(stages[top])} cycles "
+                f"a sample on average; all stages together {_f(fw['stage_mean']['total'])} of "
+                f"the {_f(sections['cycles']['result']['budget_cycles'])} available.", ""]
     out.append(README_END)
     return "\n".join(out) + "\n"
 
