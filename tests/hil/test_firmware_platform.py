@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from shortfalls import SLOW_AT_1KHZ
 
 from rig import dialect, paths
 from rig.link import HOST_COMPONENT, HOST_SYSTEM, Parser
@@ -133,6 +134,7 @@ def params_of(r: Run) -> dict:
 # --- bring-up ------------------------------------------------------------------------------
 
 
+@SLOW_AT_1KHZ
 def test_boot_genuine_chip_streams_at_1khz():
     r = run([2000])
     (boot,) = r.of("RIG_BOOT_INFO")
@@ -166,6 +168,7 @@ def test_boot_genuine_chip_streams_at_1khz():
     assert timing.stack_free >= 256
 
 
+@SLOW_AT_1KHZ
 def test_boot_clone_who_am_i_is_named_and_tolerated():
     r = run([1200], who_am_i=0x98)
     (boot,) = r.of("RIG_BOOT_INFO")
@@ -175,12 +178,14 @@ def test_boot_clone_who_am_i_is_named_and_tolerated():
     assert len(r.of("RIG_SAMPLE")) > 1000
 
 
+@SLOW_AT_1KHZ
 def test_boot_at_alternate_address():
     r = run([500], mpu_addr=0x69)
     assert r.of("RIG_BOOT_INFO")[0].who_am_i == 0x68
     assert len(r.of("RIG_SAMPLE")) > 350  # 100 ms of bring-up (reset) included
 
 
+@SLOW_AT_1KHZ
 def test_stuck_data_is_a_fault_until_the_data_move_again():
     frozen = np.tile(STILL, (1500, 1))
     r = run([500, frozen, 1500])
@@ -265,6 +270,7 @@ def test_stream_zero_source_and_unknown_commands():
     assert 250 <= gap <= 320  # the stream stopped for ~300 samples, counting went on
 
 
+@SLOW_AT_1KHZ
 def test_reboot_through_the_watchdog():
     host = Host()
     r = run([300, host.command(mod.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1), 600])
@@ -274,6 +280,7 @@ def test_reboot_through_the_watchdog():
     assert second.reset_cause & 8 and second.boot_count == first.boot_count + 1
 
 
+@SLOW_AT_1KHZ
 def test_calibration_converges_and_writes_the_offset_registers():
     host = Host()
     r = run([500, host.command(mod.MAV_CMD_PREFLIGHT_CALIBRATION, 0, 0, 0, 0, 1), 6000,
@@ -309,6 +316,7 @@ def motion(n, seed=0):
     return np.column_stack([a, w, np.full(n, 25.0)])
 
 
+@SLOW_AT_1KHZ
 def test_injection_gives_the_same_estimates_as_i2c():
     stim = motion(1500)
     host = Host()
@@ -334,6 +342,7 @@ def test_injection_gives_the_same_estimates_as_i2c():
         assert (g.roll, g.pitch) == (m.roll, m.pitch), g.sample
 
 
+@SLOW_AT_1KHZ
 def test_injection_applies_the_offset_registers_like_the_chip():
     """Calibration on injected counts: the firmware plays the chip's offset registers."""
     host = Host()
@@ -357,6 +366,7 @@ def test_injection_applies_the_offset_registers_like_the_chip():
 # --- overruns ------------------------------------------------------------------------------
 
 
+@SLOW_AT_1KHZ
 def test_lost_injections_are_counted_and_flagged():
     """Three RIG_INJECT a millisecond is beyond the loop (parse, estimate, a record each): the
     messages the RX ring cannot hold are lost, and each gap in the indices is flagged on the
@@ -383,6 +393,7 @@ def test_lost_injections_are_counted_and_flagged():
     assert r.of("RIG_TIMING")[-1].overruns >= lost
 
 
+@SLOW_AT_1KHZ
 def test_every_data_ready_is_processed_or_counted():
     """At 1 kHz with the thesis's float pipeline: every data-ready of the emulated chip that
     found a sample in process is counted; its sample is then either read late (the record is
@@ -409,6 +420,7 @@ def test_every_data_ready_is_processed_or_counted():
 REC = 16  # record address in the EEPROM image (firmware/store.c)
 
 
+@SLOW_AT_1KHZ
 def test_eeprom_round_trip_and_corrupt_or_old_records_are_ignored(tmp_path):
     host = Host()
     ee = tmp_path / "eeprom.bin"

@@ -88,7 +88,10 @@ def test_reconnect_and_a_second_client(served):
     first = connect(port, proc)
     second = socket.create_connection(("127.0.0.1", port), timeout=5)
     second.settimeout(5)
-    assert second.recv(1024) == b""  # refused: closed at once, one ground station at a time
+    try:  # refused: closed at once (a reset if our bytes were unread), one station at a time
+        assert second.recv(1024) == b""
+    except ConnectionResetError:
+        pass
     second.close()
     first.close()
     again = connect(port, proc)  # a reconnect sees the Uno again
