@@ -88,8 +88,13 @@ def _speed(r: dict) -> list[str]:
         out += ["", f"Biggest cost at 1 kHz: **{b['what']}**, {_f(b['cpu_s_per_sim_s'])} CPU s "
                     f"per simulated s. All processes together use {_f(b['all_cpu_s_per_sim_s'])}"
                     f" CPU s per simulated s but the run takes {_f(b['wall_s_per_sim_s'])} wall "
-                    "s: the rest is waiting (lockstep hand-offs between host and harness, and "
-                    f"the other work on the 2 cores: load average {_f(b['load_average_1min'])})."]
+                    "s: the rest is time no process of the run was on a CPU (hand-offs between "
+                    "host and harness, or the 2 cores busy with other work: load average "
+                    f"{_f(b['load_average_1min'])}). The harness runs "
+                    f"{_f(b['simulated_mcycles_per_harness_cpu_s'])} M simulated cycles per CPU s;"
+                    " with the idle firmware it costs "
+                    f"{_f(b['harness_idle_cpu_s_per_sim_s'])} CPU s per simulated s, so nearly "
+                    "all of its cost is simavr executing the firmware's instructions."]
     return out
 
 
@@ -230,8 +235,10 @@ def readme(results: dict) -> str:
     b = sections.get("speed", {}).get("result", {}).get("biggest_cost")
     if b:
         out += [f"Biggest remaining cost: the {b['what']} at 1 kHz, {_f(b['cpu_s_per_sim_s'])} "
-                f"CPU s per simulated s of {_f(b['wall_s_per_sim_s'])} wall s (details in "
-                "bench/results.md).", ""]
+                f"CPU s per simulated s of {_f(b['wall_s_per_sim_s'])} wall s, nearly all of it "
+                f"simavr executing firmware instructions "
+                f"({_f(b['simulated_mcycles_per_harness_cpu_s'])} M simulated cycles per CPU s; "
+                "details in bench/results.md).", ""]
     fw = (sections.get("cycles", {}).get("result") or {}).get("firmware")
     if fw:
         stages = {k: v for k, v in fw["stage_mean"].items() if k != "total"}

@@ -22,6 +22,7 @@ from rig.link import Parser
 from rig.sim import Harness, fw_elf
 from rig.target import CHUNK, SimTarget
 
+CPU_HZ = 16_000_000
 IDLE_SIM_S = 60
 RATES = (100, 500, 1000)
 TARGET_RTF = 10.0
@@ -156,5 +157,9 @@ def run() -> dict:
     out["biggest_cost"] = {"what": biggest, "cpu_s_per_sim_s": shares[biggest] / plain["sim_s"],
                            "wall_s_per_sim_s": 1 / plain["rtf"],
                            "all_cpu_s_per_sim_s": sum(shares.values()) / plain["sim_s"],
+                           # the idle firmware's harness: chip model and stream handling only
+                           "harness_idle_cpu_s_per_sim_s": out["idle"]["harness_cpu_per_sim_s"],
+                           "simulated_mcycles_per_harness_cpu_s":
+                               CPU_HZ / 1e6 * plain["sim_s"] / plain["harness_cpu_s"],
                            "load_average_1min": plain["load_average_1min"]}
     return out
