@@ -1,6 +1,6 @@
 """results.json -> markdown: one table per section, figures only from the results."""
 
-from bench import accuracy, core_avr, cycles
+from bench import accuracy, core_avr, cycles, speed
 
 
 def _f(v, digits=3):
@@ -60,7 +60,7 @@ def _speed(r: dict) -> list[str]:
              _f(r["idle"]["rtf"]), _f(r["idle"]["child_cpu_s"] / r["idle"]["sim_s"]), "-", "-"]]
     for key in (k for k in r if k.startswith("full_")):
         x = r[key]
-        rows.append([f"firmware, `{speed_profile()}`", x["rate_hz"], _f(x["samples_received"]),
+        rows.append([f"firmware, `{speed.PROFILE}`", x["rate_hz"], _f(x["samples_received"]),
                      _f(x["sim_s"]), _f(x["wall_s"]), _f(x["rtf"]),
                      _f(x["harness_cpu_s"] / x["sim_s"]), _f(x["host_cpu_s"] / x["sim_s"]),
                      _f(x["load_average_1min"])])
@@ -96,11 +96,6 @@ def _speed(r: dict) -> list[str]:
                     f"{_f(b['harness_idle_cpu_s_per_sim_s'])} CPU s per simulated s, so nearly "
                     "all of its cost is simavr executing the firmware's instructions."]
     return out
-
-
-def speed_profile() -> str:
-    from bench import speed
-    return speed.PROFILE
 
 
 def _throughput(r: dict) -> list[str]:
