@@ -34,7 +34,6 @@ trusts a nominal 1 kHz sees on a real unit. Sensor.stream() evaluates truth at t
 """
 
 import math
-import tomllib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -150,19 +149,7 @@ class SensorInputs:
 
 def load_preset(name_or_path: str | Path) -> Preset:
     """A built-in preset by name (fixtures/imu/NAME.toml) or a TOML file by path."""
-    path = Path(name_or_path)
-    if path.suffix != ".toml" and not path.exists():
-        path = paths.IMU_PRESETS / f"{name_or_path}.toml"
-        if not path.exists():
-            known = ", ".join(sorted(p.stem for p in paths.IMU_PRESETS.glob("*.toml")))
-            raise RigError(f"no IMU preset named {name_or_path!r}; built-ins: {known}, "
-                           "or give the path of a .toml file")
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise RigError(f"cannot read IMU preset {path}: {exc.strerror}") from exc
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise RigError(f"{path}: not valid TOML ({exc})") from exc
+    data, path = paths.load_fixture(name_or_path, paths.IMU_PRESETS, "IMU preset")
     return preset_from_dict(data, source=str(path), name=path.stem)
 
 

@@ -18,7 +18,6 @@ Earth rotation (15 °/h) is not modelled: it is far below the gyro's bias tolera
 """
 
 import math
-import tomllib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -293,19 +292,8 @@ class Profile:
 
 def load(name_or_path: str | Path) -> Profile:
     """A built-in profile by name (fixtures/profiles/NAME.toml) or a TOML file by path."""
-    path = Path(name_or_path)
-    if path.suffix != ".toml" and not path.exists():
-        path = paths.PROFILES / f"{name_or_path}.toml"
-        if not path.exists():
-            known = ", ".join(builtin_names())
-            raise RigError(f"no profile named {name_or_path!r}; built-ins: {known}, "
-                           "or give the path of a .toml file")
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise RigError(f"cannot read profile {path}: {exc.strerror}") from exc
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise RigError(f"{path}: not valid TOML ({exc}); see docs/profiles.md") from exc
+    data, path = paths.load_fixture(name_or_path, paths.PROFILES, "profile",
+                                    hint="; see docs/profiles.md")
     return from_dict(data, source=str(path), name=path.stem)
 
 

@@ -1,5 +1,6 @@
 """Where the repository keeps things: build products, fixtures."""
 
+import tomllib
 from pathlib import Path
 
 from rig import RigError
@@ -26,3 +27,23 @@ def built(path: Path) -> Path:
     if not path.exists():
         raise RigError(f"{path.relative_to(ROOT)} is not built; run `make build` in {ROOT}")
     return path
+
+
+def load_fixture(name_or_path: str | Path, folder: Path, what: str, hint: str = "") -> tuple:
+    """A built-in fixture by name (folder/NAME.toml) or a TOML file by path: (data, path).
+
+    `what` names the kind in errors ("profile", "IMU preset"); `hint` is added to a TOML error.
+    """
+    path = Path(name_or_path)
+    if path.suffix != ".toml" and not path.exists():
+        path = folder / f"{name_or_path}.toml"
+        if not path.exists():
+            known = ", ".join(sorted(p.stem for p in folder.glob("*.toml")))
+            raise RigError(f"no {what} named {str(name_or_path)!r}; built-ins: {known}, "
+                           "or give the path of a .toml file")
+    try:
+        return tomllib.loads(path.read_text()), path
+    except OSError as exc:
+        raise RigError(f"cannot read {what} {path}: {exc.strerror}") from exc
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise RigError(f"{path}: not valid TOML ({exc}){hint}") from exc
