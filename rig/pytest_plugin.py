@@ -185,7 +185,7 @@ def pytest_terminal_summary(terminalreporter, config):
     lines = [header]
     for name, props in _rows:
         lines.append([name, str(props["profile"])]
-                     + [report._fmt(props.get(c)) for c in _SUMMARY_COLUMNS])
+                     + [report.fmt(props.get(c)) for c in _SUMMARY_COLUMNS])
     widths = [max(len(r[i]) for r in lines) for i in range(len(header))]
     for r in lines:
         terminalreporter.write_line("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))

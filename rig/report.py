@@ -8,7 +8,7 @@ from rich.console import Console
 from rich.table import Table
 
 
-def _fmt(value) -> str:
+def fmt(value) -> str:
     if value is None:
         return "-"
     if isinstance(value, bool):
@@ -16,7 +16,7 @@ def _fmt(value) -> str:
     if isinstance(value, float):
         return f"{value:.4g}"
     if isinstance(value, list):
-        return " ".join(_fmt(v) for v in value)
+        return " ".join(fmt(v) for v in value)
     return str(value)
 
 
@@ -40,7 +40,7 @@ def print_metrics(metrics: dict, console: Console | None = None) -> None:
     table.add_column("value", justify="right")
     for name, value in flatten(metrics).items():
         if value is not None and name not in ("profile", "rig", "seed"):
-            table.add_row(name, _fmt(value))
+            table.add_row(name, fmt(value))
     (console or Console()).print(table)
 
 
@@ -53,8 +53,8 @@ def print_accept(record: dict, console: Console | None = None) -> None:
         table.add_column(col)
     for item in record["items"]:
         bound = {"max": "<=", "min": ">=", "eq": "="}[item["bound"]]
-        table.add_row(item["item"], _fmt(item["value"]), f"{bound} {_fmt(item['limit'])}",
-                      _fmt(item["margin"]),
+        table.add_row(item["item"], fmt(item["value"]), f"{bound} {fmt(item['limit'])}",
+                      fmt(item["margin"]),
                       "[green]pass[/green]" if item["passed"] else "[red]FAIL[/red]")
     console.print(table)
     console.print(record["verdict"], soft_wrap=True)
@@ -134,8 +134,8 @@ def write_accept(directory: Path, record: dict) -> Path:
         plots = plot_run(directory, "accept", record["run"])
     rows = "".join(
         f"<tr class={'pass' if i['passed'] else 'fail'}><td>{html.escape(i['item'])}</td>"
-        f"<td>{html.escape(_fmt(i['value']))}</td><td>{i['bound']} {_fmt(i['limit'])}</td>"
-        f"<td>{_fmt(i['margin'])}</td><td>{'PASS' if i['passed'] else 'FAIL'}</td></tr>"
+        f"<td>{html.escape(fmt(i['value']))}</td><td>{i['bound']} {fmt(i['limit'])}</td>"
+        f"<td>{fmt(i['margin'])}</td><td>{'PASS' if i['passed'] else 'FAIL'}</td></tr>"
         for i in record["items"])
     imgs = "".join(f'<img src="{p.name}">' for p in plots)
     verdict = "pass" if record["passed"] else "fail"

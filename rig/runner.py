@@ -262,15 +262,16 @@ def calibrated_unit(target, preset: str, seed: int) -> tuple[Unit, dict]:
     stem = UNITS / f"{fw}-{Path(preset).stem}-{seed}"
     eeprom, record = stem.with_suffix(".eeprom"), stem.with_suffix(".json")
     if not (eeprom.exists() and record.exists()):
-        work = Path(tempfile.mkdtemp(prefix="rig-unit-")) / "eeprom.bin"
-        unit = Unit(preset=preset, seed=seed, eeprom=work)
-        capture = target.execute(calibration_plan(), unit)
-        check_boot(capture)
-        cal = calibration_metrics(capture, BOOT_S + CAL_S)
-        if not cal["converged"]:
-            raise RigError(f"calibration of the emulated {preset} unit (seed {seed}) did not "
-                           f"converge (state {cal.get('state')}); see `rig accept --seed {seed}`")
-        shutil.move(work, eeprom)
+        with tempfile.TemporaryDirectory(prefix="rig-unit-") as tmp:
+            work = Path(tmp) / "eeprom.bin"
+            capture = target.execute(calibration_plan(), Unit(preset, seed, work))
+            check_boot(capture)
+            cal = calibration_metrics(capture, BOOT_S + CAL_S)
+            if not cal["converged"]:
+                raise RigError(f"calibration of the emulated {preset} unit (seed {seed}) did "
+                               f"not converge (state {cal.get('state')}); see "
+                               f"`rig accept --seed {seed}`")
+            shutil.move(work, eeprom)
         record.write_text(json.dumps(cal))
     return Unit(preset=preset, seed=seed, eeprom=eeprom), json.loads(record.read_text())
 
