@@ -13,6 +13,7 @@ import threading
 from rig import RigError, imu, motion, runner
 from rig.target import CHUNK, SimTarget
 
+CLIENT_STALL_S = 2.0  # a ground station that takes no bytes this long is dropped
 LOOP_HOURS = 24  # the profile repeats for this long: a day of a ground station's attention
 
 
@@ -86,6 +87,7 @@ class Relay:
         except OSError:
             conn.close()
             return
+        conn.settimeout(CLIENT_STALL_S)  # one that stops reading must not stall the emulator
         self.client = conn
         self.sel.register(conn, selectors.EVENT_READ, "client")
         self.log(f"client {addr[0]}:{addr[1]} connected")
@@ -105,11 +107,13 @@ class Relay:
         self.log("client disconnected; waiting for the next one")
 
     def _to_client(self, data: bytes) -> None:
+        """A station that reads paces the emulator; one that takes nothing for CLIENT_STALL_S
+        is let go, so the emulator never hangs on it."""
         if self.client is None:
             return
         try:
             self.client.sendall(data)
-        except OSError:
+        except OSError:  # closed, reset, or timed out
             self._drop_client()
 
     def _from_client(self) -> None:
