@@ -93,12 +93,15 @@ class Relay:
         self.log(f"client {addr[0]}:{addr[1]} connected")
 
     def _client_gone(self) -> bool:
+        self.client.setblocking(False)
         try:
-            return self.client.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT) == b""
+            return self.client.recv(1, socket.MSG_PEEK) == b""
         except BlockingIOError:
             return False
         except OSError:
             return True
+        finally:
+            self.client.settimeout(CLIENT_STALL_S)
 
     def _drop_client(self) -> None:
         self.sel.unregister(self.client)
