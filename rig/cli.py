@@ -89,6 +89,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--hex", type=Path, default=None, help="image (default build/firmware/ins.hex)")
 
     sub.add_parser("ports", help="list serial ports and guess which are Unos")
+
+    p = sub.add_parser("live", help="live plot of acceleration, attitude and position",
+                       description="Plot a running rig live: the emulated Uno at real time "
+                       "(default) or a Uno on --rig serial:PORT.")
+    _add_target_options(p)
+    p.add_argument("--profile", default="still", help="profile the emulated fixture loops")
+    p.add_argument("--seconds", type=float, default=None, help="stop after this long")
+    p.add_argument("--save", type=Path, default=None,
+                   help="draw off screen and write the plot as a PNG (no display needed)")
     return parser
 
 
@@ -108,6 +117,9 @@ def main(argv: list[str] | None = None) -> int:
             return _run(args)
         if args.command == "accept":
             return _accept(args)
+        if args.command == "live":
+            from rig import live
+            return live.live(args)
         if args.command == "sim":
             from rig import serve
             return serve.serve(args)

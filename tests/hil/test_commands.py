@@ -115,3 +115,11 @@ def test_judge_of_the_metrics_matches_the_limits_file():
     for section in limits:
         assert section in METRIC_KEYS or section in ("temperature",), section
     assert analysis.judge({}, limits) == []
+
+
+def test_live_plots_a_running_emulated_uno(tmp_path):
+    png = tmp_path / "live.png"
+    proc = rig("live", "--seconds", "2", "--save", str(png))
+    assert proc.returncode == 0, proc.stderr
+    n = int(proc.stdout.split("rig: ")[1].split()[0])
+    assert n > 500 and png.stat().st_size > 10_000  # samples arrived and were drawn

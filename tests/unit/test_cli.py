@@ -13,7 +13,7 @@ def rig(*args, timeout=60):
                           timeout=timeout)
 
 
-@pytest.mark.parametrize("command", [[], ["run"], ["accept"], ["sim", "serve"], ["flash"],
+@pytest.mark.parametrize("command", [[], ["run"], ["accept"], ["sim", "serve"], ["flash"], ["live"],
                                      ["ports"]])
 def test_every_command_has_help(command):
     proc = rig(*command, "--help")

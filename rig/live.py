@@ -1,0 +1,131 @@
+"""`rig live`: a live plot of acceleration, attitude and position from a running rig, what the
+thesis did in MATLAB. The emulated Uno runs a profile at real time; a real one is read from its
+port. Without a display (or with --save) the plot is drawn off screen and written as a PNG."""
+
+import collections
+import threading
+import time
+
+import numpy as np
+
+from rig import imu, motion, runner
+from rig.link import Link, LinkClosed
+
+WINDOW_S = 10.0  # seconds of history on screen
+
+
+class Traces:
+    """The newest WINDOW_S of RIG_SAMPLE records, filled by a reader thread."""
+
+    def __init__(self, rate_hz: int = 1000):
+        n = int(WINDOW_S * rate_hz)
+        self.rows = collections.deque(maxlen=n)
+        self.lock = threading.Lock()
+        self.rate_hz = rate_hz
+
+    def add(self, msg) -> None:
+        with self.lock:
+            self.rows.append((msg.sample / self.rate_hz, *msg.acc_f, msg.roll, msg.pitch,
+                              *(p * 1e-6 for p in msg.pos)))
+
+    def arrays(self) -> np.ndarray:
+        with self.lock:
+            return np.array(self.rows, dtype=float).reshape(-1, 9)
+
+
+def read(link: Link, traces: Traces, stop: threading.Event) -> None:
+    try:
+        while not stop.is_set():
+            for msg in link.recv(0.1):
+                if msg.get_type() == "RIG_SAMPLE":
+                    traces.add(msg)
+    except LinkClosed:
+        stop.set()
+
+
+def draw(traces: Traces, fig, axes) -> None:
+    a = traces.arrays()
+    for ax in axes:
+        ax.cla()
+    if len(a):
+        t = a[:, 0]
+        axes[0].plot(t, a[:, 1:4], lw=0.7)
+        axes[0].set(ylabel="accel counts", title="filtered acceleration x y z")
+        axes[1].plot(t, np.degrees(a[:, 4:6]), lw=0.8)
+        axes[1].set(ylabel="deg", title="roll, pitch")
+        axes[2].plot(t, a[:, 6:9], lw=0.8)
+        axes[2].set(xlabel="s", ylabel="m", title="position x y z")
+    fig.tight_layout()
+
+
+def live(args) -> int:
+    import matplotlib
+    if args.save:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    stop = threading.Event()
+    traces = Traces()
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    with _source(args) as link:
+        reader = threading.Thread(target=read, args=(link, traces, stop), daemon=True)
+        reader.start()
+        deadline = time.monotonic() + args.seconds if args.seconds else None
+        interactive = not args.save
+        if interactive:
+            plt.show(block=False)
+        while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
+            draw(traces, fig, axes)
+            if interactive:
+                if not plt.fignum_exists(fig.number):
+                    break
+                plt.pause(0.1)
+            else:
+                time.sleep(0.1)
+        stop.set()
+        reader.join(timeout=2)
+    draw(traces, fig, axes)
+    if args.save:
+        fig.savefig(args.save, dpi=90)
+        print(f"rig: {len(traces.arrays())} samples plotted into {args.save}")
+    return 0
+
+
+class _source:
+    """The link to watch: the emulated Uno (at real time, the profile on a loop) or a port."""
+
+    def __init__(self, args):
+        self.args = args
+        self.harness = None
+        self.stop = threading.Event()
+
+    def __enter__(self) -> Link:
+        if self.args.rig != "sim":
+            self.link = Link(self.args.rig.split(":", 1)[1], baud=self.args.baud)
+            return self.link
+        from rig.serve import looped
+        from rig.sim import Harness
+        from rig.target import CHUNK, SimTarget
+
+        target = SimTarget(self.args.firmware)
+        unit, _ = runner.calibrated_unit(target, self.args.imu, self.args.seed)
+        sensor = imu.Sensor(self.args.imu, self.args.seed)
+        profile = looped(motion.load(self.args.profile))
+        self.harness = Harness(target.elf, eeprom=unit.eeprom, realtime=True,
+                               accel_factory=sensor.chip.accel_factory_offsets).__enter__()
+
+        def produce():
+            for _, inputs in sensor.stream(profile, chunk=CHUNK):
+                if self.stop.is_set():
+                    return
+                self.harness.send_samples(inputs.stimulus())
+
+        threading.Thread(target=produce, name="rig-live-stimulus", daemon=True).start()
+        self.link = Link(self.harness.url)
+        return self.link
+
+    def __exit__(self, *exc) -> None:
+        self.stop.set()
+        self.link.close()
+        if self.harness is not None:
+            self.harness.close()
