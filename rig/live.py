@@ -5,10 +5,10 @@ port. Without a display (or with --save) the plot is drawn off screen and writte
 import collections
 import threading
 import time
+from contextlib import contextmanager
 
 import numpy as np
 
-from rig import imu, motion, runner
 from rig.link import Link, LinkClosed
 
 WINDOW_S = 10.0  # seconds of history on screen
@@ -91,41 +91,14 @@ def live(args) -> int:
     return 0
 
 
-class _source:
+@contextmanager
+def _source(args):
     """The link to watch: the emulated Uno (at real time, the profile on a loop) or a port."""
-
-    def __init__(self, args):
-        self.args = args
-        self.harness = None
-        self.stop = threading.Event()
-
-    def __enter__(self) -> Link:
-        if self.args.rig != "sim":
-            self.link = Link(self.args.rig.split(":", 1)[1], baud=self.args.baud)
-            return self.link
-        from rig.serve import looped
-        from rig.sim import Harness
-        from rig.target import CHUNK, SimTarget
-
-        target = SimTarget(self.args.firmware)
-        unit, _ = runner.calibrated_unit(target, self.args.imu, self.args.seed)
-        sensor = imu.Sensor(self.args.imu, self.args.seed)
-        profile = looped(motion.load(self.args.profile))
-        self.harness = Harness(target.elf, eeprom=unit.eeprom, realtime=True,
-                               accel_factory=sensor.chip.accel_factory_offsets).__enter__()
-
-        def produce():
-            for _, inputs in sensor.stream(profile, chunk=CHUNK):
-                if self.stop.is_set():
-                    return
-                self.harness.send_samples(inputs.stimulus())
-
-        threading.Thread(target=produce, name="rig-live-stimulus", daemon=True).start()
-        self.link = Link(self.harness.url)
-        return self.link
-
-    def __exit__(self, *exc) -> None:
-        self.stop.set()
-        self.link.close()
-        if self.harness is not None:
-            self.harness.close()
+    if args.rig != "sim":
+        with Link(args.rig.split(":", 1)[1], baud=args.baud) as link:
+            yield link
+        return
+    from rig.serve import looping_uno
+    with looping_uno(args.profile, args.imu, args.seed, realtime=True,
+                     firmware=args.firmware) as harness, Link(harness.url) as link:
+        yield link

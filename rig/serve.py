@@ -9,6 +9,7 @@ by having its connection closed, and while nobody listens the output is dropped.
 import selectors
 import socket
 import threading
+from contextlib import contextmanager
 
 from rig import RigError, imu, motion, runner
 from rig.target import CHUNK, SimTarget
@@ -130,20 +131,20 @@ class Relay:
         self.upstream.sendall(data)
 
 
-def serve(args) -> int:
+@contextmanager
+def looping_uno(profile_name: str, preset: str, seed: int, *, realtime: bool,
+                firmware=None):
+    """An emulated, calibrated Uno whose fixture loops the profile until the block ends: the
+    harness, fed from a thread."""
     from rig.sim import Harness
 
-    host, port = parse_address(args.tcp)
-    profile = looped(motion.load(args.profile))
-    target = SimTarget()
-    unit, _ = runner.calibrated_unit(target, args.imu, args.seed)
-    sensor = imu.Sensor(args.imu, args.seed)
-    server = listen(host, port)
+    profile = looped(motion.load(profile_name))
+    target = SimTarget(firmware)
+    unit, _ = runner.calibrated_unit(target, preset, seed)
+    sensor = imu.Sensor(preset, seed)
     stop = threading.Event()
-    with Harness(target.elf, eeprom=unit.eeprom, realtime=args.realtime,
+    with Harness(target.elf, eeprom=unit.eeprom, realtime=realtime,
                  accel_factory=sensor.chip.accel_factory_offsets) as harness:
-        up_host, up_port = harness.url.removeprefix("socket://").rsplit(":", 1)
-        upstream = socket.create_connection((up_host, int(up_port)))
 
         def produce():
             for _, inputs in sensor.stream(profile, chunk=CHUNK):
@@ -151,7 +152,20 @@ def serve(args) -> int:
                     return
                 harness.send_samples(inputs.stimulus())
 
-        threading.Thread(target=produce, name="rig-serve-stimulus", daemon=True).start()
+        threading.Thread(target=produce, name="rig-loop-stimulus", daemon=True).start()
+        try:
+            yield harness
+        finally:
+            stop.set()
+
+
+def serve(args) -> int:
+    host, port = parse_address(args.tcp)
+    server = listen(host, port)
+    stop = threading.Event()
+    with looping_uno(args.profile, args.imu, args.seed, realtime=args.realtime) as harness:
+        up_host, up_port = harness.url.removeprefix("socket://").rsplit(":", 1)
+        upstream = socket.create_connection((up_host, int(up_port)))
         bound = server.getsockname()
         print(f"rig: an emulated Uno ({args.profile}, seed {args.seed}) serves MAVLink on "
               f"tcp:{bound[0]}:{bound[1]}; Ctrl-C stops", flush=True)
@@ -164,4 +178,3 @@ def serve(args) -> int:
             upstream.close()
             server.close()
     return 0
-
