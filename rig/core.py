@@ -7,6 +7,7 @@ Used by the core unit tests and by the bench.
 """
 
 import ctypes as C
+from functools import cache
 
 import numpy as np
 
@@ -243,6 +244,12 @@ class Core:
         k0, k1 = C.c_float(), C.c_float()
         self.lib.ins_att_gains(q_angle, q_bias, r, dt, C.byref(k0), C.byref(k1))
         return k0.value, k1.value
+
+
+@cache
+def shared() -> Core:
+    """The host library, loaded and checked once per process."""
+    return Core()
 
 
 class Pipeline:

@@ -11,13 +11,13 @@ in the Uno's flash beside the default pipeline, so the AVR image leaves it out (
 import numpy as np
 
 from rig import analysis
-from rig.core import Core
+from rig.core import shared
 
 
 def pipeline_outputs(run, calibration: dict | None, *, seed: bool, filter: str | None = None,
                      rate_hz: int = 1000) -> dict:
     """The core's outputs for the run's counts: pos_m (N, 3) and up (N, 3) per record."""
-    core = Core()
+    core = shared()
     fields = {"rate_hz": rate_hz}
     if filter is not None:
         fields["filter"] = filter

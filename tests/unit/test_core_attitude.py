@@ -10,16 +10,9 @@ from hypothesis import strategies as st
 sys.path.insert(0, str(Path(__file__).parent))
 import core_reference as ref  # noqa: E402
 
-from rig.core import Core  # noqa: E402
+from rig.core import shared  # noqa: E402
 
-_CORE = None
-
-
-def core():
-    global _CORE
-    if _CORE is None:
-        _CORE = Core()
-    return _CORE
+core = shared  # the host library, loaded once
 
 
 def static_counts(up, n, rng, noise=True):

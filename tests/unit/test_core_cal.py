@@ -26,19 +26,12 @@ from rig.core import (  # noqa: E402
     CalResult,
     CalSix,
     CalTurn,
-    Core,
     Raw,
     i16x3,
+    shared,
 )
 
-_CORE = None
-
-
-def core():
-    global _CORE
-    if _CORE is None:
-        _CORE = Core()
-    return _CORE
+core = shared  # the host library, loaded once
 
 
 class Chip:

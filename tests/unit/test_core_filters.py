@@ -10,16 +10,9 @@ from hypothesis import strategies as st
 sys.path.insert(0, str(Path(__file__).parent))
 import core_reference as ref  # noqa: E402
 
-from rig.core import ACC_ONE, DRIFT_NONE, FILTER_NONE, Core  # noqa: E402
+from rig.core import ACC_ONE, DRIFT_NONE, FILTER_NONE, shared  # noqa: E402
 
-_CORE = None
-
-
-def core():
-    global _CORE
-    if _CORE is None:
-        _CORE = Core()
-    return _CORE
+core = shared  # the host library, loaded once
 
 
 counts = st.integers(-32768, 32767)
