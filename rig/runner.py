@@ -149,17 +149,17 @@ def samples_of(capture: Capture) -> dict:
     return {n: np.array([getattr(r, n) for r in recs]) for n in names}
 
 
-END_MARGIN = 20  # records: a report followed by fewer came as the stimulus ended
-
-
-def _before_end(capture: Capture, name: str) -> list:
-    """Messages of a type that the run went on after (at least END_MARGIN records followed):
-    once the stimulus ends the chip stops sampling and the firmware rightly reports that
-    within a few milliseconds; it is not the run's fault."""
-    is_sample = np.array([m.get_type() == "RIG_SAMPLE" for m in capture.messages], dtype=int)
-    after = is_sample[::-1].cumsum()[::-1]  # records from each message on
-    return [m for m, n in zip(capture.messages, after, strict=True)
-            if m.get_type() == name and n >= END_MARGIN]
+def _during_stimulus(capture: Capture, name: str) -> list:
+    """Messages of a type the firmware sent while the stimulus ran. Once it ends the chip
+    stops sampling and the firmware rightly reports that in the drain; that is not the run's
+    fault. The harness's `tx` events place every frame in simulated time."""
+    if capture.events is None:
+        return capture.of_type(name)
+    from rig.sim.faults import message_cycles
+    end = len(capture.truth) * CYCLES_PER_SAMPLE
+    cycles = message_cycles(capture.messages, capture.events.tx)
+    return [m for m, c in zip(capture.messages, cycles, strict=True)
+            if m.get_type() == name and c <= end]
 
 
 def check_boot(capture: Capture, faulted: bool = False) -> None:
@@ -174,7 +174,7 @@ def check_boot(capture: Capture, faulted: bool = False) -> None:
     if boots[0].dialect_hash != dialect.dialect_hash():
         raise RigError(f"the firmware speaks another dialect (hash {boots[0].dialect_hash:#x}, "
                        f"host {dialect.dialect_hash():#x}): rebuild and flash it")
-    for text in [] if faulted else _before_end(capture, "STATUSTEXT"):
+    for text in [] if faulted else _during_stimulus(capture, "STATUSTEXT"):
         if text.severity <= _mav().MAV_SEVERITY_ERROR:
             raise RigError(f"the firmware reported: {text.text}")
 
