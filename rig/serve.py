@@ -94,9 +94,12 @@ class Relay:
         self.log(f"client {addr[0]}:{addr[1]} connected")
 
     def _client_gone(self) -> bool:
+        """Has the current station hung up? What it sent before that still goes upstream."""
         self.client.setblocking(False)
         try:
-            return self.client.recv(1, socket.MSG_PEEK) == b""
+            while data := self.client.recv(65536):
+                self.upstream.sendall(data)
+            return True
         except BlockingIOError:
             return False
         except OSError:
