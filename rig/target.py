@@ -81,11 +81,13 @@ class SimTarget:
     name = "sim"
     emulated = True
 
-    def __init__(self, firmware: Path | None = None, uart: str = "tcp"):
+    def __init__(self, firmware: Path | None = None, uart: str = "tcp", harness_args=()):
         self.elf = Path(firmware) if firmware else paths.built(paths.FIRMWARE_ELF)
         if not self.elf.is_file():
             raise RigError(f"firmware {self.elf} does not exist; build it with `make firmware`")
         self.uart = uart
+        self.harness_args = list(harness_args)
+        """Extra rig-harness options for every session (bench/profile.py: --profile FILE)."""
 
     def close(self) -> None:
         """Nothing to release between sessions: each session's harness is reaped at its end."""
@@ -107,7 +109,8 @@ class SimTarget:
         started = time.monotonic()
         error = None
         with Harness(self.elf, uart=self.uart, eeprom=unit.eeprom, who_am_i=unit.who_am_i,
-                     accel_factory=sensor.chip.accel_factory_offsets) as harness:
+                     accel_factory=sensor.chip.accel_factory_offsets,
+                     extra_args=self.harness_args) as harness:
             clock = SampleClock(rate_hz)
             link = Link(harness.url, tlog=tlog, clock=clock, writer=harness.send_uart)
             producer = threading.Thread(target=self._produce, name="rig-plan", daemon=True,

@@ -38,6 +38,10 @@ avr_t *g_avr;
 int g_exiting;
 static const char *eeprom_path;
 static unsigned drain_ms = 20;
+/* --profile: cycles spent at each flash word (word address), written at exit for bench/profile.py */
+#define PROFILE_WORDS 16384
+static const char *profile_path;
+static uint64_t *profile_cycles;
 int g_realtime;
 static volatile sig_atomic_t signalled, reset_button;
 static avr_cycle_count_t finished; /* cycle at which the drain ended */
@@ -91,6 +95,22 @@ static void eeprom_save(void)
 				strerror(errno));
 }
 
+static void profile_save(void)
+{
+	if (!profile_cycles)
+		return;
+	FILE *f = fopen(profile_path, "w");
+	if (!f) {
+		fprintf(stderr, "rig-harness: could not write the profile %s (%s)\n", profile_path,
+				strerror(errno));
+		return;
+	}
+	for (unsigned w = 0; w < PROFILE_WORDS; w++)
+		if (profile_cycles[w])
+			fprintf(f, "%04x %llu\n", w * 2, (unsigned long long)profile_cycles[w]);
+	fclose(f);
+}
+
 /* --- ending the run ---------------------------------------------------------------------- */
 
 void harness_exit(int status)
@@ -101,6 +121,7 @@ void harness_exit(int status)
 	uart_flush_all();
 	uart_close();
 	eeprom_save();
+	profile_save();
 	event("exit %llu %d", (unsigned long long)(finished ? finished : g_avr->cycle), status);
 	events_close();
 	exit(status);
@@ -210,7 +231,8 @@ int main(int argc, char **argv)
 		{ "eeprom", required_argument, 0, 'p' }, { "events", required_argument, 0, 'v' },
 		{ "mpu-addr", required_argument, 0, 'a' }, { "who-am-i", required_argument, 0, 'w' },
 		{ "accel-factory", required_argument, 0, 'f' }, { "realtime", no_argument, 0, 'r' },
-		{ "drain-ms", required_argument, 0, 'd' }, { 0, 0, 0, 0 } };
+		{ "drain-ms", required_argument, 0, 'd' }, { "profile", required_argument, 0, 'P' },
+		{ 0, 0, 0, 0 } };
 	opterr = 0;
 	int c;
 	char *end;
@@ -221,6 +243,10 @@ int main(int argc, char **argv)
 		case 'p': eeprom_path = optarg; break;
 		case 'v': events_path = optarg; break;
 		case 'r': g_realtime = 1; break;
+		case 'P':
+			profile_path = optarg;
+			profile_cycles = calloc(PROFILE_WORDS, sizeof *profile_cycles);
+			break;
 		case 'a': {
 			long a = strtol(optarg, &end, 0);
 			if (*end || (a != 0x68 && a != 0x69))
@@ -302,7 +328,13 @@ int main(int argc, char **argv)
 	mpu_start();
 
 	for (;;) {
+		/* a profile counts the cycles of each instruction (and of the interrupt entry it
+		 * may be followed by) at its address; sleeps are counted at the sleep */
+		avr_flashaddr_t pc = g_avr->pc;
+		avr_cycle_count_t c0 = g_avr->cycle;
 		int state = avr_run(g_avr);
+		if (profile_cycles && pc / 2 < PROFILE_WORDS)
+			profile_cycles[pc / 2] += g_avr->cycle - c0;
 		if (state == cpu_Crashed || state == cpu_Done) {
 			fprintf(stderr, "rig-harness: the firmware %s at PC 0x%04x (cycle %llu)\n",
 					state == cpu_Crashed ? "crashed" : "halted (sleep with interrupts off)",
