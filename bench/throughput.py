@@ -27,7 +27,7 @@ def synthetic_frames(n: int = N_FRAMES) -> bytes:
     for i in range(n):
         msg = m.MAVLink_rig_sample_message(
             i, acc[i].tolist(), gyro[i].tolist(), acc[i].tolist(), [i % 100, 0, -3],
-            [i * 7, i, -i], 0.001 * (i % 50), -0.002 * (i % 70), 3000 + i % 200, 3400, 0)
+            [i * 7, i, -i], [i % 50, -(i % 70), 16380], 3000 + i % 200, 3400, 0)
         out += msg.pack(mav)
         mav.seq = (mav.seq + 1) & 0xFF
     return bytes(out)

@@ -145,16 +145,14 @@ static void sample_send_record(const ins_output_t *o)
 {
 	const struct mpu_sample *s = &sample_prev;
 	mavlink_rig_sample_t p;
-	/* pos, roll, pitch and acc_f, vel are laid out alike in both: two copies, not five */
-	_Static_assert(offsetof(ins_output_t, roll) == offsetof(ins_output_t, pos) + 12 &&
-		       offsetof(ins_output_t, pitch) == offsetof(ins_output_t, roll) + 4 &&
-		       offsetof(ins_output_t, vel) == offsetof(ins_output_t, acc_f) + 6 &&
-		       offsetof(mavlink_rig_sample_t, roll) == offsetof(mavlink_rig_sample_t, pos) + 12 &&
-		       offsetof(mavlink_rig_sample_t, pitch) == offsetof(mavlink_rig_sample_t, roll) + 4 &&
+	/* acc_f, vel are laid out alike in both: one copy, not two */
+	_Static_assert(offsetof(ins_output_t, vel) == offsetof(ins_output_t, acc_f) + 6 &&
 		       offsetof(mavlink_rig_sample_t, vel) == offsetof(mavlink_rig_sample_t, acc_f) + 6,
 		       "layouts");
 	p.sample = sample_rec.index;
-	memcpy(p.pos, o->pos, 20);
+	memcpy(p.pos, o->pos, sizeof p.pos);
+	for (uint8_t i = 0; i < 3; i++)   /* Q30 -> Q14: the upper word, rounded */
+		p.up[i] = (int16_t)((o->grav[i] + 32768L) >> 16);
 	memcpy(p.acc, s->acc, sizeof p.acc);
 	memcpy(p.gyro, s->gyro, sizeof p.gyro);
 	memcpy(p.acc_f, o->acc_f, 12);
@@ -179,8 +177,7 @@ static void sample_send(uint8_t what, const ins_output_t *o)
 	uint32_t ms = clock_ms();
 	if (what == SAMPLE_TX_ATTITUDE) {
 		p.att.time_boot_ms = ms;
-		p.att.roll = o->roll;
-		p.att.pitch = o->pitch;
+		ins_roll_pitch(o->grav, &p.att.roll, &p.att.pitch);
 		p.att.yaw = 0;
 		uint8_t n = 3;
 		__asm__("" : "+r"(n));   /* opaque count: a loop, not three unrolled float calls */
@@ -221,7 +218,7 @@ void sample_telemetry(void)
 	sample_rec.due = false;
 	uint16_t t0 = clock_stamp();
 	ins_output_t out;
-	/* Roll/pitch (two atan2) are computed only for the samples that carry them. */
+	/* The outputs are converted only for the samples that carry them. */
 	bool record = sample_streaming && ++sample_tlm_k >= config_fw.tlm_div;
 	bool have_out = record || sample_gcs_k == 0;
 	if (have_out)

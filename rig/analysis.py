@@ -33,14 +33,17 @@ def windows(moving: np.ndarray) -> Windows:
     return Windows(slice(0, idx[0]), slice(idx[0], idx[-1] + 1), slice(idx[-1] + 1, n))
 
 
-def up_from_roll_pitch(roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:
-    """Unit 'up' vector in sensor axes from the firmware's roll and pitch (RIG_SAMPLE).
+UP_ONE = 16384
+"""RIG_SAMPLE.up is a unit vector in Q14."""
 
-    The convention (firmware/core/ins.h) is defined through +-90 degrees about either axis:
-    up = (-sin(pitch) cos(roll), sin(roll), cos(pitch) cos(roll)); a flat sensor reads +1 g on z.
-    """
-    cr = np.cos(roll)
-    return np.stack([-np.sin(pitch) * cr, np.sin(roll), np.cos(pitch) * cr], axis=-1)
+
+def roll_pitch_from_up(up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Roll and pitch (rad) of 'up' vectors in sensor axes, the firmware's convention
+    (firmware/core/ins.h): up = (-sin(pitch) cos(roll), sin(roll), cos(pitch) cos(roll)), so
+    pitch = atan2(-x, z) through +-180 degrees and roll = atan2(y, hypot(x, z)) through +-90;
+    a flat sensor reads +1 g on z."""
+    x, y, z = up[..., 0], up[..., 1], up[..., 2]
+    return np.arctan2(y, np.hypot(x, z)), np.arctan2(-x, z)
 
 
 def tilt_error_deg(up_est: np.ndarray, up_true: np.ndarray) -> np.ndarray:

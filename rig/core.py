@@ -79,8 +79,8 @@ class Config(C.Structure):
 
 
 class Output(C.Structure):
-    _fields_ = [("acc_f", i16x3), ("vel", i16x3), ("pos", i32x3), ("roll", C.c_float),
-                ("pitch", C.c_float), ("still", C.c_uint8), ("acc", i32x3), ("grav", i32x3)]
+    _fields_ = [("acc_f", i16x3), ("vel", i16x3), ("pos", i32x3), ("still", C.c_uint8),
+                ("acc", i32x3), ("grav", i32x3)]
 
 
 class Noise(C.Structure):
@@ -159,6 +159,7 @@ class Core:
         _sig(lib, "ins_integrate", None, P(State))
         _sig(lib, "ins_zero_position", None, P(State))
         _sig(lib, "ins_output", None, P(State), P(Output))
+        _sig(lib, "ins_roll_pitch", None, P(C.c_int32), P(C.c_float), P(C.c_float))
         _sig(lib, "ins_cal_result_default", None, P(CalResult))
         _sig(lib, "ins_cal_start", None, P(Cal), C.c_int, P(C.c_int16), P(C.c_int16),
              C.c_uint8, C.c_uint16)
@@ -282,10 +283,12 @@ class Pipeline:
         gyro = np.asarray(gyro, dtype=np.int16)
         n = len(acc)
         keep = range(0, n, every)
-        res = {k: [] for k in ("acc_f", "vel", "pos", "roll", "pitch", "still", "acc", "grav")}
+        fields = ("acc_f", "vel", "pos", "still", "acc", "grav")
+        res = {k: [] for k in (*fields, "roll", "pitch")}
         lib, st = self.core.lib, C.byref(self.state)
         raw = Raw()
         out = Output()
+        roll, pitch = C.c_float(), C.c_float()
         for i in range(n):
             raw.acc[:] = acc[i].tolist()
             raw.gyro[:] = gyro[i].tolist()
@@ -294,9 +297,13 @@ class Pipeline:
             lib.ins_integrate(st)
             if i % every == 0:
                 lib.ins_output(st, C.byref(out))
-                for k in res:
+                for k in fields:
                     v = getattr(out, k)
                     res[k].append(list(v) if hasattr(v, "__len__") else v)
+                # the firmware's ATTITUDE angles, from the same vector
+                lib.ins_roll_pitch(out.grav, C.byref(roll), C.byref(pitch))
+                res["roll"].append(roll.value)
+                res["pitch"].append(pitch.value)
         out_arr = {k: np.asarray(v) for k, v in res.items()}
         out_arr["index"] = np.asarray(keep)
         out_arr["vel_ms"] = out_arr["vel"] * 1e-4

@@ -9,6 +9,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
+from rig import analysis
 from rig.link import Link, LinkClosed
 
 WINDOW_S = 10.0  # seconds of history on screen
@@ -25,7 +26,8 @@ class Traces:
 
     def add(self, msg) -> None:
         with self.lock:
-            self.rows.append((msg.sample / self.rate_hz, *msg.acc_f, msg.roll, msg.pitch,
+            roll, pitch = analysis.roll_pitch_from_up(np.array(msg.up, dtype=float))
+            self.rows.append((msg.sample / self.rate_hz, *msg.acc_f, roll, pitch,
                               *(p * 1e-6 for p in msg.pos)))
 
     def arrays(self) -> np.ndarray:

@@ -56,6 +56,8 @@ class Run:
     acc_f: np.ndarray
     vel: np.ndarray
     pos: np.ndarray
+    up: np.ndarray
+    """Estimated gravity direction in sensor axes, unit vectors."""
     roll: np.ndarray
     pitch: np.ndarray
     compute_cycles: np.ndarray
@@ -144,7 +146,7 @@ def prefixed(profile: motion.Profile, seconds: float) -> motion.Profile:
 def samples_of(capture: Capture) -> dict:
     """RIG_SAMPLE fields as arrays, one row per record."""
     recs = capture.of_type("RIG_SAMPLE")
-    names = ("sample", "acc", "gyro", "acc_f", "vel", "pos", "roll", "pitch",
+    names = ("sample", "acc", "gyro", "acc_f", "vel", "pos", "up",
              "compute_cycles", "latency_cycles", "flags")
     return {n: np.array([getattr(r, n) for r in recs]) for n in names}
 
@@ -364,11 +366,13 @@ def align(capture: Capture, start: int, rate_hz: int) -> Run | None:
     rate = truth.rate[k]
     speed = np.linalg.norm(truth.vel[k], axis=1)
     rotating = np.linalg.norm(rate, axis=1) > 1e-9
+    up = s["up"][sel] / analysis.UP_ONE
+    roll, pitch = analysis.roll_pitch_from_up(up)
     return Run(
         t=(k - start) / INTERNAL_RATE_HZ,
         acc=s["acc"][sel], gyro=s["gyro"][sel], acc_f=s["acc_f"][sel],
         vel=s["vel"][sel] * 1e-4, pos=s["pos"][sel] * 1e-6,
-        roll=s["roll"][sel], pitch=s["pitch"][sel],
+        up=up, roll=roll, pitch=pitch,
         compute_cycles=s["compute_cycles"][sel], latency_cycles=s["latency_cycles"][sel],
         flags=s["flags"][sel],
         truth_pos=truth.pos[k] - truth.pos[k[0]], truth_vel=truth.vel[k],
@@ -424,6 +428,5 @@ def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
     if translating.any():
         metrics["displacement"] = analysis.displacement(run.pos, run.truth_pos, w, rate_hz)
     if run.rotating.any() or not w.has_motion:
-        metrics["angle"] = analysis.angle(analysis.up_from_roll_pitch(run.roll, run.pitch),
-                                          run.truth_up, w, run.rotating, rate_hz)
+        metrics["angle"] = analysis.angle(run.up, run.truth_up, w, run.rotating, rate_hz)
     return metrics

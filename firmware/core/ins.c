@@ -487,11 +487,15 @@ void ins_output(ins_t *s, ins_output_t *out)
         out->acc_f[i] = sat16(ins_shr32(f->acc[i], f->acc_f_shift));
         out->grav[i] = g[i];
     }
+}
+
+void ins_roll_pitch(const int32_t grav[3], float *roll, float *pitch)
+{
     /* pitch = atan2(-gx, gz), roll = atan2(gy, hypot(gx, gz)), from the Q30 vector cut to
      * Q14 (a byte shift) so the hypot fits a 32-bit isqrt */
-    int16_t gx = (int16_t)((g[0] + 32768L) >> 16), gy = (int16_t)((g[1] + 32768L) >> 16);
-    int16_t gz = (int16_t)((g[2] + 32768L) >> 16);
+    int16_t gx = (int16_t)((grav[0] + 32768L) >> 16), gy = (int16_t)((grav[1] + 32768L) >> 16);
+    int16_t gz = (int16_t)((grav[2] + 32768L) >> 16);
     uint16_t h = ins_isqrt32((uint32_t)(ins_mul16_call(gx, gx) + ins_mul16_call(gz, gz)));
-    out->pitch = (float)ins_atan2(-(int32_t)gx, gz) * (PI_F / 32768.0f);
-    out->roll = (float)ins_atan2(gy, h) * (PI_F / 32768.0f);
+    *pitch = (float)ins_atan2(-(int32_t)gx, gz) * (PI_F / 32768.0f);
+    *roll = (float)ins_atan2(gy, h) * (PI_F / 32768.0f);
 }

@@ -9,7 +9,7 @@
  *    corrects only with blocks of samples that were still), stillness detection, zero-velocity
  *    update and linear removal of the velocity drift over the move. ATmega328P, avr-gcc -Os:
  *    ~2,900 cycles per sample at p99 (filter ~1,000, fuse ~940, integrate ~920), 5,600 on the
- *    sample that ends an attitude block (every 128th); ins_output() ~6,000.
+ *    sample that ends an attitude block (every 128th); ins_output() ~2,000.
  *  - INS_PIPELINE_SEED: the thesis in float: its filters, TKJ Kalman on roll and pitch from
  *    its eq. 3.12-3.13 (both elevation angles), g*sin/cos gravity removal, trapezoid with its
  *    slow-pass drift removal, no ZUPT. ~41,000 cycles per sample: under 390 Hz on the Uno.
@@ -84,11 +84,9 @@ typedef struct {
     int16_t acc_f[3];  /* calibrated, filtered acceleration, accel counts */
     int16_t vel[3];    /* 0.1 mm/s */
     int32_t pos[3];    /* um */
-    float roll;        /* rad, convention above */
-    float pitch;       /* rad */
     uint8_t still;     /* stillness detector holds the unit still */
     int32_t acc[3];    /* calibrated filtered acceleration, 1 g = 2^20 */
-    int32_t grav[3];   /* estimated unit gravity in sensor axes, Q30 */
+    int32_t grav[3];   /* estimated unit gravity in sensor axes, Q30 (leads the filter delay) */
 } ins_output_t;
 
 /* One axis of the integration (a struct per axis: one pointer walks all fields). */
@@ -181,7 +179,10 @@ void ins_filter(ins_t *s, const ins_raw_t *raw);   /* calibration residual/scale
 void ins_fuse(ins_t *s, const ins_raw_t *raw);     /* attitude */
 void ins_integrate(ins_t *s);                      /* gravity removal, trapezoid, ZUPT / drift */
 void ins_zero_position(ins_t *s);                  /* velocity and position to zero */
-/* Fills all outputs (converting units, computing roll/pitch) and refreshes s->vel, s->pos. */
+/* Fills all outputs (converting units) and refreshes s->vel, s->pos. */
 void ins_output(ins_t *s, ins_output_t *out);
+/* Roll and pitch (rad, the convention above) of a Q30 gravity vector (ins_output_t.grav); the
+ * record carries the vector itself, this is for the 50 Hz ATTITUDE of ground stations. */
+void ins_roll_pitch(const int32_t grav[3], float *roll, float *pitch);
 
 #endif

@@ -136,7 +136,5 @@ void ins_seed_output(ins_t *s, ins_output_t *out)
         out->acc[i] = (int32_t)(f->acc[i] / lsb * one);
         out->grav[i] = (int32_t)(g[i] * 1073741824.0f);
     }
-    out->roll = f->angle[0];
-    out->pitch = f->angle[1];
 }
 #endif /* INS_NO_SEED */

@@ -52,8 +52,7 @@ def test_serial_target_injects_a_profile_and_the_estimates_follow_the_counts(uno
     rec = runner.samples_of(result.capture)
     out = replay.pipeline_outputs(SimpleNamespace(acc=rec["acc"], gyro=rec["gyro"]), None,
                                   seed=False, rate_hz=RATE_HZ)
-    err = analysis.tilt_error_deg(analysis.up_from_roll_pitch(rec["roll"], rec["pitch"]),
-                                  out["up"])
+    err = analysis.tilt_error_deg(rec["up"] / analysis.UP_ONE, out["up"])
     assert np.median(err) < 0.1, np.median(err)
     # and it followed the 90 degree tilt (uncalibrated: the gyro bias leaves some degrees)
     turned = analysis.tilt_error_deg(out["up"][-1], out["up"][0])

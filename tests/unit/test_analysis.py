@@ -10,11 +10,15 @@ from rig import analysis
 angles = st.floats(-np.pi, np.pi, allow_nan=False)
 
 
+def up_from(roll, pitch):
+    """The convention of firmware/core/ins.h, written out."""
+    return np.array([-np.sin(pitch) * np.cos(roll), np.sin(roll), np.cos(pitch) * np.cos(roll)])
+
+
 @given(angles, st.floats(-np.pi / 2, np.pi / 2), st.floats(0.0, np.pi * 0.99),
        st.floats(0, 2 * np.pi))
 def test_tilt_error_equals_the_rotation_between_gravity_vectors(roll, pitch, delta, axis_phi):
-    up = analysis.up_from_roll_pitch(np.array([roll]), np.array([pitch]))[0]
-    assert np.isclose(np.linalg.norm(up), 1.0)
+    up = up_from(roll, pitch)
     # rotate `up` by `delta` about an axis perpendicular to it
     helper = np.array([1.0, 0, 0]) if abs(up[0]) < 0.9 else np.array([0, 1.0, 0])
     e1 = np.cross(up, helper)
@@ -27,17 +31,20 @@ def test_tilt_error_equals_the_rotation_between_gravity_vectors(roll, pitch, del
     assert np.isclose(err, np.degrees(delta), atol=1e-6)
 
 
+@given(st.floats(-np.pi / 2 * 0.999, np.pi / 2 * 0.999), angles,
+       st.floats(0.01, 100.0))
+def test_roll_pitch_from_up_inverts_the_convention_at_any_length(roll, pitch, length):
+    r, p = analysis.roll_pitch_from_up(length * up_from(roll, pitch))
+    assert np.isclose(r, roll, atol=1e-9)
+    assert np.isclose(np.angle(np.exp(1j * (p - pitch))), 0.0, atol=1e-6)
+
+
 def test_up_vector_convention_matches_a_flat_and_a_pitched_sensor():
-    # A flat MPU6050 reads +1 g on z; the firmware's pitch = atan2(-gx, gz) is +90 degrees with
-    # ax = -1 g, and its roll = atan2(gy, hypot(gx, gz)) is +90 degrees with ay = +1 g.
-    assert np.allclose(analysis.up_from_roll_pitch(np.array([0.0]), np.array([0.0])), [0, 0, 1])
-    assert np.allclose(analysis.up_from_roll_pitch(np.array([0.0]), np.array([np.pi / 2])),
-                       [-1, 0, 0])
-    assert np.allclose(analysis.up_from_roll_pitch(np.array([np.pi / 2]), np.array([0.0])),
-                       [0, 1, 0])
-    # roll is defined at 90 degrees of pitch too
-    assert np.allclose(analysis.up_from_roll_pitch(np.array([np.pi / 6]), np.array([np.pi / 2])),
-                       [-np.cos(np.pi / 6), 0.5, 0])
+    # A flat MPU6050 reads +1 g on z; pitch = atan2(-x, z) is +90 degrees with ax = -1 g, and
+    # roll = atan2(y, hypot(x, z)) is +90 degrees with ay = +1 g.
+    assert np.allclose(analysis.roll_pitch_from_up(np.array([0.0, 0, 1])), (0, 0))
+    assert np.allclose(analysis.roll_pitch_from_up(np.array([-1.0, 0, 0])), (0, np.pi / 2))
+    assert np.allclose(analysis.roll_pitch_from_up(np.array([0.0, 1, 0])), (np.pi / 2, 0))
 
 
 @given(hnp.arrays(bool, st.integers(0, 200)))

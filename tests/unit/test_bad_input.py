@@ -275,7 +275,8 @@ def _frames():
     msgs = [mod.MAVLink_heartbeat_message(18, 0, 0, 0, 4, 3),
             mod.MAVLink_statustext_message(2, b"MPU6050 fault: I2C NACK"),
             mod.MAVLink_rig_sample_message(7, [1, -2, 16384], [3, 4, 5], [0, 0, 16000],
-                                           [0, 0, 0], [0, 0, 0], 0.1, -0.2, 900, 1200, 16)]
+                                           [0, 0, 0], [0, 0, 0], [1638, -3277, 15955], 900, 1200,
+                                           16)]
     out = []
     for i in range(9):
         out.append(msgs[i % 3].pack(mav))

@@ -126,7 +126,7 @@ def tilt_figures(core, seed, axis, seed_pipeline=False):
     cfg = calibrated_config(core, rng, unit, seed_pipeline)
     a, d, up = ref.tilt(rng, axis=axis, still=3.0, hold=5.0, **unit)
     r = core.pipeline(cfg).run(a, d)
-    est = r["up"] if not seed_pipeline else ref.up_from_roll_pitch(r["roll"], r["pitch"])
+    est = r["up"]
     err = ref.angle_deg(est, up)
     rot = slice(3000, 4000)
     steady = slice(5000, 9000)        # the hold, after 1 s (as rig.analysis measures)

@@ -112,7 +112,7 @@ def test_round_trip_every_message(loop, cls):
 def test_all_zero_payload_round_trips(loop):
     # MAVLink v2 strips trailing zero bytes down to one; the decoder must pad them back.
     msg = MOD.MAVLink_rig_sample_message(0, [0] * 3, [0] * 3, [0] * 3, [0] * 3, [0] * 3,
-                                         0.0, 0.0, 0, 0, 0)
+                                         [0] * 3, 0, 0, 0)
     frame = loop.pack(msg)
     assert frame[1] == 1  # payload length on the wire
     loop.port.write(frame)

@@ -327,7 +327,7 @@ def server():
 
 def test_socket_peer_close_delivers_everything_then_raises(server, tmp_path):
     url = f"socket://127.0.0.1:{server.getsockname()[1]}"
-    fs = [frame(MOD.MAVLink_rig_sample_message, bytes([i % 255 + 1]) * 53, i % 256)
+    fs = [frame(MOD.MAVLink_rig_sample_message, bytes([i % 255 + 1]) * 51, i % 256)
           for i in range(300)]
     with Link(url, tlog=tmp_path / "run.tlog") as link:
         peer, _ = server.accept()
@@ -445,7 +445,7 @@ def test_reads_from_another_thread_see_a_steady_stream(server):
     # The emulator harness writes while the host reads: frames split at arbitrary points by
     # TCP must all come through.
     url = f"socket://127.0.0.1:{server.getsockname()[1]}"
-    fs = [frame(MOD.MAVLink_rig_sample_message, bytes([7]) * 53, i % 256) for i in range(2000)]
+    fs = [frame(MOD.MAVLink_rig_sample_message, bytes([7]) * 51, i % 256) for i in range(2000)]
     with Link(url) as link:
         peer, _ = server.accept()
 

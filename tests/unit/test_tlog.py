@@ -29,7 +29,7 @@ def traffic():
     for k in range(5):
         out += [
             m.MAVLink_rig_sample_message(k, [1, 2, 3], [4, 5, 6], [7, 8, 9], [1, 1, 1],
-                                         [10, 20, 30], 0.01 * k, -0.02, 900, 1200, 2),
+                                         [10, 20, 30], [-327, 164 * k, 16380], 900, 1200, 2),
             m.MAVLink_raw_imu_message(k * 1000, 100 + k, -200, 16384, 3, -4, 5, 0, 0, 0),
             m.MAVLink_attitude_message(k, 0.1 * k, -0.2, 0.0, 0.0, 0.0, 0.0),
         ]
@@ -120,7 +120,7 @@ def test_simulated_clock_gives_byte_identical_logs(tmp_path):
     record(a, traffic(), SampleClock(500), pieces=1)
     record(b, traffic(), SampleClock(500), pieces=37)
     assert a.read_bytes() == b.read_bytes()
-    assert len(a.read_bytes()) > 1000
+    assert len(a.read_bytes()) > 500  # all of traffic(), not an empty log
 
 
 def test_mavlogdump_reads_the_log(tmp_path):
