@@ -21,7 +21,7 @@ from pathlib import Path
 from rig import paths, runner
 from rig.target import SimTarget
 
-SLEEP_OPCODE = 0x9588
+CPU_HZ = 16_000_000
 
 
 def functions(elf: Path) -> tuple[list[int], list[str]]:
@@ -74,17 +74,20 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--rate", type=int, default=1000)
     ap.add_argument("--top", type=int, default=25)
     ap.add_argument("--no-calibrate", action="store_true")
+    ap.add_argument("--from-s", type=float, default=2.0,
+                    help="count from this simulated second on (after boot and set-up)")
     ap.add_argument("--elf", type=Path, help="firmware ELF (default: the built one)")
     ap.add_argument("--lines", action="store_true", help="fold into source lines (needs -g)")
     args = ap.parse_args(argv)
     elf = args.elf or paths.built(paths.FIRMWARE_ELF)
     with tempfile.TemporaryDirectory() as tmp:
         prof = Path(tmp) / "profile.txt"
-        target = SimTarget(elf, harness_args=["--profile", str(prof)])
+        target = SimTarget(elf, harness_args=["--profile", str(prof), "--profile-from",
+                                              str(int(args.from_s * CPU_HZ))])
         res = runner.run_profile(target, runner.RunOptions(
             args.profile, seed=1, rate_hz=args.rate, calibrate=not args.no_calibrate))
         rows = [line.split() for line in prof.read_text().splitlines()]
-    samples = res.metrics["samples"]["received"] or 1
+    periods = (res.metrics["sim"]["sim_s"] - args.from_s) * args.rate
     starts, names = functions(elf)
     lines = source_lines(elf) if args.lines else {}
     asleep = sleep_addresses(elf)
@@ -100,10 +103,11 @@ def main(argv: list[str]) -> int:
         per_fn[name] = per_fn.get(name, 0) + cyc
         total += cyc
     awake = total - per_fn.get("(asleep)", 0)
-    print(f"{args.profile} at {args.rate} Hz: {samples} samples, {total / samples:,.0f} cycles "
-          f"per sample, {awake / samples:,.0f} awake")
+    print(f"{args.profile} at {args.rate} Hz from {args.from_s:g} s: cycles per sample period "
+          f"({CPU_HZ // args.rate:,}), {awake / periods:,.0f} awake "
+          f"({res.metrics['samples']['overruns']} overruns in the run)")
     for name, cyc in sorted(per_fn.items(), key=lambda kv: -kv[1])[:args.top]:
-        print(f"{cyc / samples:10,.0f}  {100 * cyc / total:5.1f} %  {name}")
+        print(f"{cyc / periods:10,.0f}  {100 * cyc / total:5.1f} %  {name}")
     return 0
 
 

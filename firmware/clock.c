@@ -126,11 +126,26 @@ uint32_t clock_take_idle(void)
 
 void clock_wait_events(void)
 {
+	/* The CPU wakes for every UART and TWI byte but only an event ends the wait: each of those
+	 * wake-ups costs this loop ~25 cycles, with the idle sum kept in registers. */
+	uint32_t idle = clock_idle;
+	sleep_enable();
 	cli();
 	while (!clock_events) {
-		clock_sleep();
+		uint16_t t0 = TCNT1;
+		clock_asleep = 1;
+		sei();
+		sleep_cpu();
+		/* An interrupt already pending at the sleep is served after the instruction that
+		 * follows it (in simavr 1.6 too): that must not be the cli. */
+		__asm__ volatile("nop");
 		cli();
+		/* the waking ISR has run and stamped clock_woke */
+		idle += (uint16_t)((clock_asleep ? TCNT1 : clock_woke) - t0);
+		clock_asleep = 0;
 	}
 	clock_events = 0;
+	clock_idle = idle;
 	sei();
+	sleep_disable();
 }

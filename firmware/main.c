@@ -31,6 +31,7 @@ static void main_periodic(void)
 		bool bad = sample_source() == RIG_SOURCE_SENSOR && sensor_fault() != SENSOR_FAULT_NONE;
 		mav_heartbeat(bad ? MAV_STATE_CRITICAL : MAV_STATE_ACTIVE);
 	}
+	stack_poll();
 }
 
 /* The slow messages go out one per wake-up, so that none of them delays a sample by much. */
@@ -96,7 +97,6 @@ int main(void)
 		cmd_poll();
 		param_poll();
 		sensor_report();
-		stack_poll();
 		/* Once per Timer1 tick (4 ms), whether the loop sleeps or is overloaded. */
 		if (main_tick != clock_tick) {
 			main_tick = clock_tick;

@@ -1,5 +1,7 @@
 #include "mav.h"
 
+#include "crc16.h"
+
 #include "cmd.h"
 #include "param.h"
 #include "sample.h"
@@ -119,33 +121,11 @@ void mav_poll(void)
  * assembly, bytes straight into the TX ring. It took ~4,000 cycles for a RIG_SAMPLE. */
 static uint8_t mav_tx_seq;
 
-/* CRC-16/MCRF4XX over a buffer: avr-libc's _crc_ccitt_update body in the loop (the compiler
- * calls that inline function out of line: 38 cycles a byte instead of 21). */
+/* CRC-16/MCRF4XX over a received buffer. */
 static uint16_t mav_crc(uint16_t crc, const uint8_t *p, uint8_t n)
 {
-	while (n--) {
-		uint8_t d = *p++;
-		__asm__("eor %A0,%1\n\t"
-			"mov __tmp_reg__,%A0\n\t"
-			"swap %A0\n\t"
-			"andi %A0,0xf0\n\t"
-			"eor %A0,__tmp_reg__\n\t"
-			"mov __tmp_reg__,%B0\n\t"
-			"mov %B0,%A0\n\t"
-			"swap %A0\n\t"
-			"andi %A0,0x0f\n\t"
-			"eor __tmp_reg__,%A0\n\t"
-			"lsr %A0\n\t"
-			"eor %B0,%A0\n\t"
-			"eor %A0,%B0\n\t"
-			"lsl %A0\n\t"
-			"lsl %A0\n\t"
-			"lsl %A0\n\t"
-			"eor %A0,__tmp_reg__"
-			: "+d"(crc)
-			: "r"(d)
-			: "r0");
-	}
+	while (n--)
+		crc = crc16_step(crc, *p++);
 	return crc;
 }
 
@@ -159,13 +139,15 @@ void mav_send(uint16_t msgid, const void *payload, uint16_t len_crc)
 		MAVLINK_STX, len, 0, 0, mav_tx_seq++, BOARD_SYSID, BOARD_COMPID,
 		(uint8_t)msgid, (uint8_t)(msgid >> 8), 0,
 	};
-	uint16_t crc = mav_crc(0xFFFF, hdr + 1, sizeof hdr - 1);
-	crc = mav_crc(crc, p, len);
-	crc = mav_crc(crc, &crc_extra, 1);
+	/* One pass: each byte goes into the TX ring with its CRC step on the way. */
+	uart_frame_begin(len + MAVLINK_NUM_NON_PAYLOAD_BYTES);
+	uart_frame_put(hdr, 1, 0);   /* the start byte is outside the CRC */
+	uint16_t crc = uart_frame_put(hdr + 1, sizeof hdr - 1, 0xFFFF);
+	crc = uart_frame_put(p, len, crc);
+	crc = crc16_step(crc, crc_extra);
 	uint8_t ck[2] = { (uint8_t)crc, (uint8_t)(crc >> 8) };
-	uart_write(hdr, sizeof hdr);
-	uart_write(p, len);
-	uart_write(ck, sizeof ck);
+	uart_frame_put(ck, sizeof ck, 0);
+	uart_frame_end();
 }
 
 bool mav_room(uint8_t payload_len)

@@ -24,7 +24,10 @@ void mav_poll(void);
  * fields). One finalize routine for every message keeps flash small; length and CRC extra
  * travel in one word (all ids the firmware sends are below 65536). */
 void mav_send(uint16_t msgid, const void *payload, uint16_t len_crc);
-#define MAV_LEN_CRC(NAME) (MAVLINK_MSG_ID_##NAME##_LEN | (uint16_t)MAVLINK_MSG_ID_##NAME##_CRC << 8)
+/* (a frame must fit the TX ring whole: uart_frame_begin) */
+#define MAV_LEN_CRC(NAME) (MAVLINK_MSG_ID_##NAME##_LEN | (uint16_t)MAVLINK_MSG_ID_##NAME##_CRC << 8 | \
+	0 * sizeof(struct { _Static_assert(MAVLINK_MSG_ID_##NAME##_LEN + MAVLINK_NUM_NON_PAYLOAD_BYTES < \
+					   UART_TX_SIZE, "frame larger than the TX ring"); int x; }))
 #define MAV_SEND(NAME, p) mav_send(MAVLINK_MSG_ID_##NAME, (p), MAV_LEN_CRC(NAME))
 /* Streams drop a frame rather than wait for room, so telemetry never blocks the sample loop;
  * drops are counted and reported. */

@@ -19,6 +19,8 @@ static uint32_t sample_inj_next;     /* injection index expected next */
 static uint32_t sample_inj_lost;     /* injections skipped: the loop fell behind the link */
 static uint8_t sample_tlm_k;         /* samples since the last RIG_SAMPLE */
 static uint8_t sample_gcs_k;         /* position in the 50 Hz cycle of the GCS messages */
+static uint8_t sample_gcs_n;         /* samples per cycle, and where in it the 2nd and 3rd go */
+static uint8_t sample_gcs_at1, sample_gcs_at2;
 static struct mpu_sample sample_prev;
 static uint16_t sample_same;         /* identical samples in a row */
 static float sample_rad_per_count;   /* gyro scale for ATTITUDE */
@@ -51,6 +53,10 @@ void sample_restart(void)
 	sample_rad_per_count = (float)(M_PI / 18) / mpu_gyro_lsb_per_dps_x10(chip.fs_sel);
 	/* The power of two nearest the rate (1024 at 1 kHz): means are then shifts, not six
 	 * 32-bit divisions in the loop. */
+	uint8_t n = (uint8_t)(config_ins.rate_hz / SAMPLE_GCS_HZ);
+	sample_gcs_n = n;
+	sample_gcs_at1 = (uint8_t)(n / 3u);   /* unsigned: no signed division routine */
+	sample_gcs_at2 = (uint8_t)(2u * n / 3u);
 	uint8_t l = 0;
 	while ((1u << (l + 1)) <= config_ins.rate_hz + config_ins.rate_hz / 2)
 		l++;
@@ -97,14 +103,13 @@ static void sample_send(uint8_t what, const ins_output_t *o);
 
 static void sample_send_gcs(const ins_output_t *o)
 {
-	uint8_t n = (uint8_t)(config_ins.rate_hz / SAMPLE_GCS_HZ);
 	uint8_t k = sample_gcs_k;
-	sample_gcs_k = k + 1 >= n ? 0 : k + 1;
+	sample_gcs_k = k + 1 >= sample_gcs_n ? 0 : k + 1;
 	if (k == 0 && o)
 		sample_send(SAMPLE_TX_ATTITUDE, o);
-	if (k == (uint8_t)(n / 3u))   /* unsigned: no signed division routine */
+	if (k == sample_gcs_at1)
 		sample_send(SAMPLE_TX_POSITION, o);
-	if (k == (uint8_t)(2u * n / 3u))
+	if (k == sample_gcs_at2)
 		sample_send(SAMPLE_TX_RAW, o);
 }
 

@@ -40,7 +40,7 @@ static uint16_t stack_last = 0xFFFF;   /* until the first scan completes */
 
 void stack_poll(void)
 {
-	for (uint8_t i = 0; i < 16; i++) {
+	for (uint8_t i = 0; i < 64; i++) {
 		if (stack_scan > &__stack || *stack_scan != STACK_PAINT) {
 			stack_last = (uint16_t)(stack_scan - &_end);
 			stack_scan = &_end;

@@ -10,8 +10,9 @@
 
 static uint8_t twi_sla;        /* SLA+W */
 static uint8_t twi_reg;
-static uint8_t *twi_buf;
-static uint8_t twi_len, twi_idx;
+/* used by name in the ISR's assembly fast path */
+uint8_t *twi_buf __attribute__((used));
+uint8_t twi_len __attribute__((used)), twi_idx __attribute__((used));
 static bool twi_read, twi_reg_sent;
 static volatile uint8_t twi_st = TWI_IDLE;
 static volatile uint16_t twi_stamp;
@@ -56,7 +57,74 @@ uint16_t twi_done_stamp(void)
 
 #define TWI_GOING 0xFF   /* no end yet: not a twi_state */
 
-ISR(TWI_vect)
+/* Data byte received and ACKed: 13 of the 19 interrupts of a 14-byte burst read. Its fast path
+ * here stores the byte and ACKs or NACKs the next in ~45 cycles; every other state goes to the
+ * C handler below (the C version of this path took ~90 cycles). Like any naked ISR it must not
+ * assume r1 is zero: the interrupted code may be in the middle of a mul. */
+ISR(TWI_vect, ISR_NAKED)
+{
+	__asm__ volatile(
+		"	push r24\n"
+		"	in r24, __SREG__\n"
+		"	push r24\n"
+		"	lds r24, %[twsr]\n"
+		"	andi r24, 0xF8\n"
+		"	cpi r24, %[data_ack]\n"
+		"	breq 1f\n"
+		"	pop r24\n"
+		"	out __SREG__, r24\n"
+		"	pop r24\n"
+		"	rjmp __vector_twi_states\n"
+		"1:	push r25\n"
+		"	push r30\n"
+		"	push r31\n"
+		/* CLOCK_WAKE() */
+		"	lds r24, clock_asleep\n"
+		"	tst r24\n"
+		"	breq 2f\n"
+		"	lds r24, %[tcntl]\n"
+		"	lds r25, %[tcnth]\n"
+		"	sts clock_woke+1, r25\n"
+		"	sts clock_woke, r24\n"
+		"	clr r24\n"
+		"	sts clock_asleep, r24\n"
+		"2:	lds r25, twi_idx\n"
+		"	lds r30, twi_buf\n"
+		"	lds r31, twi_buf+1\n"
+		"	add r30, r25\n"
+		"	brcc 4f\n"
+		"	inc r31\n"
+		"4:	lds r24, %[twdr]\n"
+		"	st Z, r24\n"
+		"	inc r25\n"
+		"	sts twi_idx, r25\n"
+		/* ACK the next byte unless it is the last */
+		"	inc r25\n"
+		"	lds r24, twi_len\n"
+		"	cp r25, r24\n"
+		"	ldi r24, %[go_ack]\n"
+		"	brlo 3f\n"
+		"	ldi r24, %[go]\n"
+		"3:	sts %[twcr], r24\n"
+		"	pop r31\n"
+		"	pop r30\n"
+		"	pop r25\n"
+		"	pop r24\n"
+		"	out __SREG__, r24\n"
+		"	pop r24\n"
+		"	reti\n"
+		:
+		: [twsr] "i"(_SFR_MEM_ADDR(TWSR)), [twdr] "i"(_SFR_MEM_ADDR(TWDR)),
+		  [twcr] "i"(_SFR_MEM_ADDR(TWCR)), [data_ack] "i"(TW_MR_DATA_ACK),
+		  [go_ack] "i"(TWI_GO | _BV(TWEA)), [go] "i"(TWI_GO),
+		  [tcntl] "i"(_SFR_MEM_ADDR(TCNT1L)), [tcnth] "i"(_SFR_MEM_ADDR(TCNT1H)));
+}
+
+/* The TWI interrupt's other states: the fast path above jumps here with every register as
+ * the interrupt found it */
+/* (named __vector_* so that the compiler accepts it as a signal handler; it is in no table) */
+__attribute__((signal, used)) void __vector_twi_states(void);
+void __vector_twi_states(void)
 {
 	uint8_t end = TWI_GOING;
 	CLOCK_WAKE();

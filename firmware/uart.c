@@ -6,9 +6,9 @@
 #include <avr/io.h>
 #include <string.h>
 
-/* TX ring: a 1 kHz RIG_SAMPLE stream plus the 50 Hz messages averages ~72 bytes/ms against
- * ~100 bytes/ms of line, in bursts of up to ~110 bytes; 160 bytes (not 256: SRAM) hold that. */
-#define UART_TX_SIZE 160
+/* TX ring (UART_TX_SIZE): a 1 kHz RIG_SAMPLE stream plus the 50 Hz messages averages ~70
+ * bytes/ms against ~100 bytes/ms of line, in bursts of up to ~110 bytes; 160 bytes (not 256:
+ * SRAM) hold that. */
 uint8_t uart_tx_buf[UART_TX_SIZE] __attribute__((used));
 volatile uint8_t uart_tx_head __attribute__((used)), uart_tx_tail __attribute__((used));
 
@@ -51,36 +51,75 @@ bool uart_tx_idle(void)
 	return uart_tx_head == uart_tx_tail && (UCSR0A & _BV(TXC0));
 }
 
-void uart_write(const uint8_t *buf, uint16_t len)
+static uint8_t uart_frame_head;   /* where the frame being put goes on */
+
+void uart_frame_begin(uint8_t n)
 {
-	while (len) {
-		uint8_t h = uart_tx_head;
-		uint8_t room = uart_tx_room(h);
-		if (!room) {
-			/* Full: the UDRE interrupt frees a byte and wakes us. */
-			cli();
-			if (!uart_tx_room(h))
-				clock_sleep();
-			sei();
-			continue;
-		}
-		if (room > len)
-			room = (uint8_t)len;
-		len -= room;
-		/* Up to the end of the ring, then from its start: no wrap test per byte. */
-		uint8_t first = UART_TX_SIZE - h;
-		if (first > room)
-			first = room;
-		memcpy(uart_tx_buf + h, buf, first);
-		memcpy(uart_tx_buf, buf + first, room - first);
-		buf += room;
-		h += room;
-		if (h >= UART_TX_SIZE)
-			h -= UART_TX_SIZE;
-		uart_tx_head = h;
-		UCSR0A = _BV(U2X0) | _BV(TXC0);   /* clear TXC: bytes are pending again */
-		UCSR0B |= _BV(UDRIE0);            /* the ISR only ever clears this bit: no race */
+	cli();
+	while (uart_tx_room(uart_tx_head) < n) {
+		clock_sleep();   /* the UDRE interrupt frees a byte and wakes us */
+		cli();
 	}
+	sei();
+	uart_frame_head = uart_tx_head;
+}
+
+/* k > 0 bytes from p to d, CRC step on the way: 24 cycles a byte (the compiler's loop took 32,
+ * and the CRC then copy before it 30 with the calls). The CRC is crc16.h's. */
+static uint16_t uart_put_run(uint8_t *d, const uint8_t *p, uint8_t k, uint16_t crc)
+{
+	uint8_t c;
+	__asm__ volatile(
+		"1:	ld %[c], X+\n"
+		"	st Z+, %[c]\n"
+		"	eor %A[crc], %[c]\n"
+		"	mov __tmp_reg__, %A[crc]\n"
+		"	swap %A[crc]\n"
+		"	andi %A[crc], 0xf0\n"
+		"	eor %A[crc], __tmp_reg__\n"
+		"	mov __tmp_reg__, %B[crc]\n"
+		"	mov %B[crc], %A[crc]\n"
+		"	swap %A[crc]\n"
+		"	andi %A[crc], 0x0f\n"
+		"	eor __tmp_reg__, %A[crc]\n"
+		"	lsr %A[crc]\n"
+		"	eor %B[crc], %A[crc]\n"
+		"	eor %A[crc], %B[crc]\n"
+		"	lsl %A[crc]\n"
+		"	lsl %A[crc]\n"
+		"	lsl %A[crc]\n"
+		"	eor %A[crc], __tmp_reg__\n"
+		"	dec %[k]\n"
+		"	brne 1b\n"
+		: [crc] "+d"(crc), [k] "+r"(k), "+x"(p), "+z"(d), [c] "=&r"(c)
+		:
+		: "r0", "memory");
+	return crc;
+}
+
+uint16_t uart_frame_put(const uint8_t *p, uint8_t n, uint16_t crc)
+{
+	/* up to the end of the ring, then from its start: no wrap test per byte */
+	uint8_t h = uart_frame_head;
+	uint8_t first = UART_TX_SIZE - h;
+	if (first > n)
+		first = n;
+	if (first)
+		crc = uart_put_run(uart_tx_buf + h, p, first, crc);
+	if (n - first)
+		crc = uart_put_run(uart_tx_buf, p + first, n - first, crc);
+	h += n;
+	if (h >= UART_TX_SIZE)
+		h -= UART_TX_SIZE;
+	uart_frame_head = h;
+	return crc;
+}
+
+void uart_frame_end(void)
+{
+	uart_tx_head = uart_frame_head;
+	UCSR0A = _BV(U2X0) | _BV(TXC0);   /* clear TXC: bytes are pending again */
+	UCSR0B |= _BV(UDRIE0);            /* the ISR only ever clears this bit: no race */
 }
 
 /* One byte per interrupt, every 10 us at 1 Mbaud: at 70 bytes a millisecond this ISR is the
@@ -102,7 +141,8 @@ ISR(USART_UDRE_vect, ISR_NAKED)
 		"	lds r30, %[tcnth]\n"
 		"	sts clock_woke+1, r30\n"
 		"	sts clock_woke, r24\n"
-		"	sts clock_asleep, __zero_reg__\n"
+		"	clr r24\n"   /* not __zero_reg__: r1 is only zero between instructions of C */
+		"	sts clock_asleep, r24\n"
 		"1:	lds r30, uart_tx_tail\n"
 		"	ldi r31, 0\n"
 		"	subi r30, lo8(-(uart_tx_buf))\n"

@@ -16,8 +16,13 @@ uint8_t uart_tx_free(void);
 /* True once every queued byte has left the shift register. */
 bool uart_tx_idle(void);
 
-/* Queue bytes; sleeps while the ring is full. Never call with interrupts disabled. */
-void uart_write(const uint8_t *buf, uint16_t len);
+/* Frames: room for a whole frame of n bytes (n < UART_TX_SIZE) is waited for once (sleeping;
+ * never call with interrupts disabled), then its pieces are put into the ring, each returning
+ * the CRC-16/MCRF4XX continued over its bytes, and the frame is sent from uart_frame_end(). */
+#define UART_TX_SIZE 160
+void uart_frame_begin(uint8_t n);
+uint16_t uart_frame_put(const uint8_t *p, uint8_t n, uint16_t crc);
+void uart_frame_end(void);
 
 /* A received byte is waiting. */
 bool uart_rx_ready(void);

@@ -42,6 +42,7 @@ static unsigned drain_ms = 20;
 #define PROFILE_WORDS 16384
 static const char *profile_path;
 static uint64_t *profile_cycles;
+static avr_cycle_count_t profile_from;   /* --profile-from: count from this cycle on */
 int g_realtime;
 static volatile sig_atomic_t signalled, reset_button;
 static avr_cycle_count_t finished; /* cycle at which the drain ended */
@@ -232,6 +233,7 @@ int main(int argc, char **argv)
 		{ "mpu-addr", required_argument, 0, 'a' }, { "who-am-i", required_argument, 0, 'w' },
 		{ "accel-factory", required_argument, 0, 'f' }, { "realtime", no_argument, 0, 'r' },
 		{ "drain-ms", required_argument, 0, 'd' }, { "profile", required_argument, 0, 'P' },
+		{ "profile-from", required_argument, 0, 'F' },
 		{ 0, 0, 0, 0 } };
 	opterr = 0;
 	int c;
@@ -243,6 +245,11 @@ int main(int argc, char **argv)
 		case 'p': eeprom_path = optarg; break;
 		case 'v': events_path = optarg; break;
 		case 'r': g_realtime = 1; break;
+		case 'F':
+			profile_from = strtoull(optarg, &end, 10);
+			if (*end)
+				usage_error("--profile-from must be a cycle number");
+			break;
 		case 'P':
 			profile_path = optarg;
 			profile_cycles = calloc(PROFILE_WORDS, sizeof *profile_cycles);
@@ -333,7 +340,7 @@ int main(int argc, char **argv)
 		avr_flashaddr_t pc = g_avr->pc;
 		avr_cycle_count_t c0 = g_avr->cycle;
 		int state = avr_run(g_avr);
-		if (profile_cycles && pc / 2 < PROFILE_WORDS)
+		if (profile_cycles && pc / 2 < PROFILE_WORDS && c0 >= profile_from)
 			profile_cycles[pc / 2] += g_avr->cycle - c0;
 		if (state == cpu_Crashed || state == cpu_Done) {
 			fprintf(stderr, "rig-harness: the firmware %s at PC 0x%04x (cycle %llu)\n",
