@@ -385,7 +385,8 @@ def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
                run_start: int = 0) -> dict:
     """The metrics JSON (contract in the README): every key present, null where it does not
     apply."""
-    n_expected = int(profile.duration * rate_hz)
+    # what the stimulus held: the chip's own clock (ppm) sets how many samples the profile took
+    n_expected = -(-(len(capture.truth) - run_start) * rate_hz // INTERNAL_RATE_HZ)
     received = 0 if run is None else len(run.t)
     overrun_flag = _mav().RIG_SAMPLE_OVERRUN
     timing = capture.of_type("RIG_TIMING")

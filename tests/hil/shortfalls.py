@@ -4,8 +4,10 @@ its test says so. Each reason is what was measured."""
 import pytest
 
 SLOW_AT_1KHZ = pytest.mark.xfail(strict=True, reason=(
-    "at 1 kHz with a record per sample the AVR is awake ~21k of 16k cycles per sample "
-    "(estimation ~3.2k, ins_output ~6k per record, platform ~6k): CPU duty 100 %, overruns"))
+    "at 1 kHz with a record per sample the AVR needs ~18k of the 16k cycles per sample "
+    "(`python -m bench.profile still --rate 1000`: UART TX interrupt ~3.4k and frame writing "
+    "~2k for ~72 bytes, outputs and record ~2.3k, estimation ~3.8k, TWI ~1.4k, loop): CPU duty "
+    "100 %, ~12 % of the data-readies missed; TLM_DIV=4 gives 76 % and a few overruns"))
 NO_SCALE_CALIBRATION = pytest.mark.xfail(strict=True, reason=(
     "calibration sets offsets only: the core's six-position and 90-degree-turn scale fits "
     "are not driven by the firmware or `rig accept` yet, so the unit's scale and cross-axis "
