@@ -125,3 +125,28 @@ void cal_poll(void)
 		return;
 	}
 }
+
+/* The scale fit is the host's (rig/scale.py): the firmware only checks, applies and keeps it.
+ * Accel and gyro lie side by side in ins_cal_result_t, so the sensor number is an offset. */
+#define CAL_Q14_ONE 16384
+#define CAL_Q14_MAX (CAL_Q14_ONE + CAL_Q14_ONE / 4)   /* +-1.25 keeps the core's int16
+							* coefficients in range */
+_Static_assert(offsetof(ins_cal_result_t, gyro_matrix) == offsetof(ins_cal_result_t, acc_matrix) + 36 &&
+	       offsetof(ins_cal_result_t, gyro_residual) == offsetof(ins_cal_result_t, acc_residual) + 12,
+	       "cal_on_set");
+
+void cal_on_set(const mavlink_rig_cal_set_t *m)
+{
+	uint8_t sensor = m->sensor;
+	if (cal_on || sensor > 1)
+		return;
+	for (uint8_t i = 0; i < 9; i++)
+		if (m->matrix[i] > CAL_Q14_MAX || m->matrix[i] < -CAL_Q14_MAX)
+			return;
+	float *mat = config_ins.cal.acc_matrix + 9 * sensor;
+	for (uint8_t i = 0; i < 9; i++)
+		mat[i] = m->matrix[i] * (1.0f / CAL_Q14_ONE);
+	memcpy(config_ins.cal.acc_residual + 3 * sensor, m->residual, sizeof m->residual);
+	sample_restart();
+	MAV_SEND(RIG_CAL_SET, m);
+}

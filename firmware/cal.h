@@ -4,6 +4,7 @@
 #define CAL_H
 
 #include "ins.h"
+#include "mav.h"
 
 #include <stdbool.h>
 #include <stdint.h>
@@ -17,6 +18,9 @@ bool cal_running(void);
 void cal_feed(const ins_raw_t *raw);
 /* Main loop, between samples: register writes, RIG_CAL_STATUS, COMMAND_ACK. */
 void cal_poll(void);
+/* RIG_CAL_SET from the host: apply one sensor's matrix and residual, restart the core, and
+ * send the message back as the receipt. */
+void cal_on_set(const mavlink_rig_cal_set_t *m);
 /* The calibration's memory as a configuration's scratch copy while none runs (2 KB of
  * SRAM); callers never run while calibrating. */
 ins_config_t *cal_scratch(void);

@@ -1,5 +1,6 @@
 #include "mav.h"
 
+#include "cal.h"
 #include "cmd.h"
 #include "param.h"
 #include "sample.h"
@@ -28,8 +29,10 @@ static const struct mav_rx_msg mav_rx_table[] PROGMEM = {
 	MAV_RX_T(PARAM_SET, param_set),
 	MAV_RX_T(COMMAND_LONG, command_long),
 	MAV_RX(RIG_INJECT, 0xFF),
+	MAV_RX_T(RIG_CAL_SET, rig_cal_set),
 };
 #define MAV_RX_MAX MAVLINK_MSG_ID_COMMAND_LONG_LEN
+_Static_assert(MAVLINK_MSG_ID_RIG_CAL_SET_LEN <= MAV_RX_MAX, "RIG_CAL_SET does not fit mav_rx");
 
 /* A frame: header (10), payload, CRC (2); the payload zero-filled to the message's length
  * (MAVLink 2 senders trim trailing zeros). */
@@ -61,6 +64,9 @@ static void mav_dispatch(uint16_t msgid, const void *pl, uint8_t sys, uint8_t co
 	}
 	case MAVLINK_MSG_ID_COMMAND_LONG:
 		cmd_on_long(pl, sys, comp);
+		break;
+	case MAVLINK_MSG_ID_RIG_CAL_SET:
+		cal_on_set(pl);
 		break;
 	}
 }
