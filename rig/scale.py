@@ -1,0 +1,254 @@
+"""Scale calibration on the host, from one capture of the tilt table's profile.
+
+The firmware calibrates offsets only (MAV_CMD_PREFLIGHT_CALIBRATION). Scale and cross-axis
+errors need known orientations and turns, which only the fixture knows: the host captures the
+raw counts of a profile such as `six-position`, and fits with the core's own C (rig.core):
+- accel: the mean counts of every static orientation against the true gravity direction
+  (ins_cal_six_*): a 3x3 correction and the bias that goes with it;
+- gyro: the bias-corrected counts integrated over every turn against the turn's true angle
+  (ins_cal_turn_*): one column of the gain per sensor axis that was turned about.
+The result goes to the firmware in two RIG_CAL_SET messages (Q14 matrices) and is kept in
+its EEPROM with MAV_CMD_PREFLIGHT_STORAGE.
+"""
+
+import ctypes as C
+from dataclasses import dataclass
+
+import numpy as np
+
+from rig import RigError, core, dialect, motion, runner
+from rig.mpu6050 import ACCEL_LSB_PER_G, ACCEL_RANGE_G
+from rig.target import INTERNAL_RATE_HZ, Plan
+
+FIXTURE = "six-position"  # the tilt table's calibration profile
+CAPTURE_RATE_HZ = 250  # the firmware keeps up with a record per sample here (not at 1 kHz)
+Q14 = 16384  # RIG_SAMPLE matrices: 16384 is 1
+Q14_MAX = Q14 + Q14 // 4  # the firmware refuses entries beyond +-1.25
+SETTLE_S = 0.5  # of every hold, skipped: the DLPF and the table settle
+HOLD_MIN_S = 1.0  # a hold shorter than this (after settling) gives no orientation
+TURN_MARGIN_S = 0.2  # integrated on both sides of a turn: the DLPF delays the signal
+AXIS_PURITY = 0.999  # a turn counts for a sensor axis when it is about that axis alone
+SET_AT_S = (0.35, 0.6)  # RIG_CAL_SET accel, gyro: a core restart each, one frame at a time
+STORE_AT_S = 0.85
+APPLY_S = 2.0  # the EEPROM save takes ~0.7 s
+
+
+@dataclass
+class Hold:
+    """A static orientation: stimulus samples [start, stop) and the true specific force in
+    sensor axes, in g."""
+
+    start: int
+    stop: int
+    g_true: np.ndarray
+
+
+@dataclass
+class Turn:
+    """A rotation between two holds: integrated over stimulus samples [start, stop), about
+    sensor `axis` by `angle_rad`; the gyro bias comes from the holds on either side."""
+
+    start: int
+    stop: int
+    axis: int
+    angle_rad: float
+    before: Hold
+    after: Hold
+
+
+@dataclass
+class ScaleFit:
+    """What the fit gives: matrices (row-major 3x3) as the firmware will hold them (Q14),
+    the accel residual in counts, and how well the static means fit."""
+
+    acc_matrix: np.ndarray
+    acc_residual: np.ndarray
+    gyro_matrix: np.ndarray
+    gyro_axes: list
+    fit_residual_mg: list
+
+    def as_dict(self) -> dict:
+        return {"acc_matrix": self.acc_matrix.ravel().tolist(),
+                "acc_residual": self.acc_residual.tolist(),
+                "gyro_matrix": self.gyro_matrix.ravel().tolist(),
+                "gyro_axes": list(self.gyro_axes),
+                "fit_residual_mg": list(self.fit_residual_mg)}
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) of every run of True."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
+
+
+def poses(truth: motion.Truth) -> tuple[list[Hold], list[Turn]]:
+    """The fixture's static orientations and the turns between them, from the truth: a hold
+    is a still run (closed-form profiles are exactly still), a turn the move between two
+    holds that rotates about one sensor axis only, without translation."""
+    still = (np.linalg.norm(truth.rate, axis=1) == 0) & (np.linalg.norm(truth.vel, axis=1) == 0)
+    settle, shortest = int(SETTLE_S * INTERNAL_RATE_HZ), int(HOLD_MIN_S * INTERNAL_RATE_HZ)
+    margin = int(TURN_MARGIN_S * INTERNAL_RATE_HZ)
+    runs = [(a, b) for a, b in _runs(still) if b - (a + settle) >= shortest]
+    holds = [Hold(a + settle, b, truth.specific_force[a + settle:b].mean(axis=0)
+                  / motion.STANDARD_GRAVITY) for a, b in runs]
+    turns = []
+    for (_, moved_from), (moved_to, _), before, after in zip(runs, runs[1:], holds, holds[1:],
+                                                              strict=False):
+        rotvec = _rotation_vector(truth.quat[moved_from - 1], truth.quat[moved_to])
+        angle = float(np.linalg.norm(rotvec))
+        axis = int(np.argmax(np.abs(rotvec)))
+        translated = np.linalg.norm(truth.vel[moved_from:moved_to], axis=1).max() > 0
+        if angle > np.radians(10) and abs(rotvec[axis]) >= AXIS_PURITY * angle \
+                and not translated:
+            turns.append(Turn(moved_from - margin, moved_to + margin, axis,
+                              float(np.sign(rotvec[axis]) * angle), before, after))
+    return holds, turns
+
+
+def _rotation_vector(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """Rotation from attitude q0 to q1 in q0's sensor axes, axis x angle (rad)."""
+    d = motion.quat_multiply(motion.quat_conjugate(q0), q1)
+    if d[0] < 0:
+        d = -d
+    s = float(np.linalg.norm(d[1:]))
+    return np.zeros(3) if s == 0 else d[1:] / s * 2.0 * np.arctan2(s, d[0])
+
+
+def quantise(matrix: np.ndarray) -> np.ndarray:
+    """A correction matrix in the firmware's Q14 (int16), refused when implausible."""
+    q = np.rint(np.asarray(matrix, dtype=float).ravel() * Q14)
+    if not np.all(np.isfinite(q)) or np.abs(q).max() > Q14_MAX:
+        raise RigError(f"scale fit: a matrix entry of {np.abs(matrix).max():.3f} is beyond the "
+                       f"firmware's +-{Q14_MAX / Q14:g}: not a plausible unit (was it moved?)")
+    return q.astype(np.int16)
+
+
+def dequantise(q) -> np.ndarray:
+    return (np.asarray(q, dtype=float) / Q14).reshape(3, 3)
+
+
+def _window(capture, start: int, stop: int) -> np.ndarray:
+    """Records computed from stimulus samples [start, stop)."""
+    return (capture.sample_stim >= start) & (capture.sample_stim < stop)
+
+
+def fit(capture, rate_hz: int = CAPTURE_RATE_HZ, acc_fs_g: int = 2,
+        gyro_fs_dps: int = 250) -> ScaleFit:
+    """Fit accel and gyro corrections from a capture of the fixture's profile (raw counts
+    after the offset registers; the ranges of the offset calibration)."""
+    lib = core.shared().lib
+    s = runner.samples_of(capture)
+    holds, turns = poses(capture.truth)
+    result = core.CalResult()
+    lib.ins_cal_result_default(C.byref(result))
+    result.acc_fs_g, result.gyro_fs_dps = acc_fs_g, gyro_fs_dps
+    six = core.CalSix()
+    lib.ins_cal_six_init(C.byref(six))
+    means = []
+    for h in holds:
+        sel = _window(capture, h.start, h.stop)
+        if not sel.any():
+            raise RigError(f"scale fit: no samples in the hold at {h.start / 1000:.1f} s")
+        means.append(s["acc"][sel].mean(axis=0))
+        lib.ins_cal_six_add(C.byref(six), core.f3(*means[-1]), core.f3(*h.g_true))
+    if lib.ins_cal_six_solve(C.byref(six), C.byref(result)) != 0:
+        raise RigError(f"scale fit: the fixture's {len(holds)} static orientations do not span "
+                       "3-D (the six-position profile gives six)")
+    acc_matrix = dequantise(quantise(np.array(result.acc_matrix)))
+    acc_residual = np.array(result.acc_residual, dtype=float)
+    lsb = ACCEL_LSB_PER_G[ACCEL_RANGE_G.index(acc_fs_g)]
+    fitted = (acc_matrix @ (np.array(means) + acc_residual).T).T / lsb
+    fit_mg = (np.linalg.norm(fitted - [h.g_true for h in holds], axis=1) * 1000).tolist()
+    gyro_matrix, axes = _gyro_fit(lib, capture, s, turns, result, rate_hz)
+    return ScaleFit(acc_matrix, acc_residual, gyro_matrix, axes, fit_mg)
+
+
+def _gyro_fit(lib, capture, s: dict, turns: list[Turn], result, rate_hz: int):
+    """Gyro correction from the turns: per sensor axis, every turn about it integrated (bias
+    from the holds either side) against their total true angle. Axes never turned about keep
+    the identity column."""
+    turn = core.CalTurn()
+    lib.ins_cal_turn_init(C.byref(turn))
+    axes = sorted({t.axis for t in turns})
+    for axis in axes:
+        lib.ins_cal_turn_begin(C.byref(turn))
+        total = 0.0
+        for t in (t for t in turns if t.axis == axis):
+            bias = np.mean([s["gyro"][_window(capture, h.start, h.stop)].mean(axis=0)
+                            for h in (t.before, t.after)], axis=0)
+            result.gyro_residual[:] = (-bias).tolist()
+            sel = _window(capture, t.start, t.stop)
+            _check_contiguous(capture.sample_stim[sel], rate_hz, t)
+            raw = core.Raw()
+            for g in s["gyro"][sel]:
+                raw.gyro[:] = g.tolist()
+                lib.ins_cal_turn_feed(C.byref(turn), C.byref(raw), C.byref(result))
+            total += t.angle_rad
+        if lib.ins_cal_turn_end(C.byref(turn), axis, total, rate_hz, C.byref(result)) != 0:
+            raise RigError("scale fit: the gyro gain from the turns is singular")
+    return dequantise(quantise(np.array(result.gyro_matrix))), axes
+
+
+def _check_contiguous(stim: np.ndarray, rate_hz: int, t: Turn) -> None:
+    """Every sample of a turn must be there: a lost one is a lost slice of the angle."""
+    step = INTERNAL_RATE_HZ // rate_hz
+    expected = (t.stop - t.start) // step
+    if stim.size < expected - 1 or (stim.size > 1 and np.diff(stim).max() > step + 1):
+        raise RigError(f"scale fit: samples missing during the turn at {t.start / 1000:.1f} s "
+                       "(overruns or a lossy link): its angle cannot be integrated")
+
+
+# ---- sessions ----------------------------------------------------------------------------
+
+def capture_plan(fixture: motion.Profile) -> tuple[Plan, float]:
+    """The fixture's profile at the capture rate; nothing is stored (the rate is not kept)."""
+    setup_s = runner.BOOT_S + runner.PARAM_AT_S + runner.PARAM_SPACING_S
+    plan = Plan(runner.prefixed(fixture, setup_s),
+                [(int(runner.PARAM_AT_S * INTERNAL_RATE_HZ),
+                  runner.param_set("RATE_HZ", CAPTURE_RATE_HZ))])
+    return plan, setup_s
+
+
+def cal_set_message(sensor: int, matrix: np.ndarray, residual):
+    return dialect.module().MAVLink_rig_cal_set_message(
+        runner.FIRMWARE_SYSTEM, runner.FIRMWARE_COMPONENT, sensor,
+        quantise(matrix).tolist(), [float(v) for v in residual])
+
+
+def apply_plan(result: ScaleFit, gyro_residual, template: motion.Profile) -> Plan:
+    """Send both corrections, then store them, on the fixture at its starting pose."""
+    messages = [cal_set_message(0, result.acc_matrix, result.acc_residual),
+                cal_set_message(1, result.gyro_matrix, gyro_residual)]
+    plan = [(int(at * INTERNAL_RATE_HZ), m) for at, m in zip(SET_AT_S, messages, strict=True)]
+    plan.append((int(STORE_AT_S * INTERNAL_RATE_HZ), runner.store_command()))
+    return Plan(runner.still_profile(APPLY_S, template), plan)
+
+
+def check_applied(capture, plan: Plan) -> None:
+    """The firmware echoed both RIG_CAL_SETs as sent and acknowledged the EEPROM save."""
+    runner.check_boot(capture)
+    sent = [m for _, m in plan.messages if m.get_type() == "RIG_CAL_SET"]
+    echoes = {e.sensor: e for e in capture.of_type("RIG_CAL_SET")}
+    for m in sent:
+        e = echoes.get(m.sensor)
+        if e is None or list(e.matrix) != list(m.matrix) or \
+                not np.array_equal(np.float32(e.residual), np.float32(m.residual)):
+            raise RigError(f"the firmware did not confirm RIG_CAL_SET for sensor {m.sensor} "
+                           "(refused: calibrating, or a matrix entry out of range)")
+    mav = dialect.module()
+    if not any(a.command == mav.MAV_CMD_PREFLIGHT_STORAGE and a.result == mav.MAV_RESULT_ACCEPTED
+               for a in capture.of_type("COMMAND_ACK")):
+        raise RigError("the firmware did not acknowledge saving the scale calibration")
+
+
+def calibrate(target, unit, gyro_residual, fixture: str | motion.Profile = FIXTURE) -> ScaleFit:
+    """Scale-calibrate an offset-calibrated unit on the fixture: capture, fit, apply, store.
+    gyro_residual: the offset calibration's (the gyro fit does not move it)."""
+    profile = fixture if isinstance(fixture, motion.Profile) else motion.load(fixture)
+    plan, _ = capture_plan(profile)
+    capture = target.execute(plan, unit, rate_hz=CAPTURE_RATE_HZ)
+    runner.check_boot(capture)
+    result = fit(capture)
+    apply = apply_plan(result, gyro_residual, profile)
+    check_applied(target.execute(apply, unit), apply)
+    return result
