@@ -1,13 +1,15 @@
 """Strategies: bring a unit to a state (booted, calibrated) and run a profile on it.
 
 `run_profile` is what `rig run` and the pytest fixture `run_profile` call. On the emulator a
-unit is first calibrated the way one coming off the line would be (offsets and residuals kept
-in its EEPROM), once per firmware, preset and seed; the EEPROM image is cached in build/sim/units.
+unit is first calibrated the way one coming off the line would be (offsets and residuals, then
+scale and cross-axis on the tilt table, kept in its EEPROM), once per firmware, preset and seed;
+the EEPROM image is cached in build/sim/units.
 """
 
 import json
 import shutil
 import tempfile
+import zlib
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -254,12 +256,23 @@ def calibration_metrics(capture: Capture, verify_from_s: float) -> dict:
     return block
 
 
-def calibrated_unit(target, preset: str, seed: int) -> tuple[Unit, dict]:
-    """An emulated unit of this preset and seed that went through calibration, with the
-    calibration metrics; its EEPROM image is cached per firmware build."""
+def _unit_key(preset: str, seed: int) -> str:
+    """What a cached unit depends on: the firmware build, the preset and seed, and the scale
+    procedure (its fixture profile and the host code that fits it)."""
+    from rig import scale
     fw = paths.FIRMWARE_HASH.read_text().strip() if paths.FIRMWARE_HASH.exists() else "dev"
+    procedure = zlib.crc32(Path(scale.__file__).read_bytes()
+                           + (paths.PROFILES / f"{scale.FIXTURE}.toml").read_bytes())
+    return f"{fw}-{procedure:08x}-{Path(preset).stem}-{seed}"
+
+
+def calibrated_unit(target, preset: str, seed: int) -> tuple[Unit, dict]:
+    """An emulated unit of this preset and seed that went through calibration as one off the
+    line would: offsets on the still fixture, then scale on the tilt table (rig.scale), both
+    kept in its EEPROM; with the calibration metrics. Cached per firmware build."""
+    from rig import scale
     UNITS.mkdir(parents=True, exist_ok=True)
-    stem = UNITS / f"{fw}-{Path(preset).stem}-{seed}"
+    stem = UNITS / _unit_key(preset, seed)
     eeprom, record = stem.with_suffix(".eeprom"), stem.with_suffix(".json")
     if not (eeprom.exists() and record.exists()):
         with tempfile.TemporaryDirectory(prefix="rig-unit-") as tmp:
@@ -271,6 +284,9 @@ def calibrated_unit(target, preset: str, seed: int) -> tuple[Unit, dict]:
                 raise RigError(f"calibration of the emulated {preset} unit (seed {seed}) did "
                                f"not converge (state {cal.get('state')}); see "
                                f"`rig accept --seed {seed}`")
+            fit = scale.calibrate(target, Unit(preset, seed, work),
+                                  cal["offsets"]["gyro_residual"])
+            cal["scale"] = fit.as_dict()
             shutil.move(work, eeprom)
         record.write_text(json.dumps(cal))
     return Unit(preset=preset, seed=seed, eeprom=eeprom), json.loads(record.read_text())
