@@ -5,6 +5,12 @@ window — residual bias per axis re-measured after calibration, noise density p
 the datasheet, die temperature — each item against fixtures/limits.toml with its margin. With
 `store`, the calibration is saved to EEPROM and proven: the unit is power-cycled, must report
 the record loaded, and its residuals are measured again.
+
+On the tilt table (a fixture that turns, e.g. `six-position`) the offsets are calibrated at the
+table's starting pose, then the table's static orientations and known turns give the scale
+calibration (rig.scale), and the fixture is run once more to verify it: accel and tilt error
+per orientation. Every session is a power cycle, so a tilt-table check keeps the calibration
+in EEPROM from the offsets on.
 """
 
 import math
@@ -15,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rig import RigError, analysis, dialect, motion, paths, runner
+from rig import RigError, analysis, dialect, motion, paths, runner, scale
 from rig.mpu6050 import dlpf_coefficient
 from rig.target import INTERNAL_RATE_HZ, Plan, Unit, open_target
 
@@ -113,11 +119,19 @@ def open_unit(args):
             target.close()
 
 
+def turns(fixture: motion.Profile) -> bool:
+    """Is the fixture the tilt table (it rotates the unit), so that scale can be calibrated?"""
+    return any(seg.kind == "rotate" for seg in fixture.segments)
+
+
 def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
            limits: dict | None = None) -> dict:
     """Run the acceptance check; the record says pass or fail per item and overall."""
     limits = limits or load_limits()
-    capture = au.target.execute(acceptance_plan(au.fixture, store), au.unit)
+    tilt_table = turns(au.fixture)
+    still = runner.still_profile(motion.load("still").duration, au.fixture) if tilt_table \
+        else au.fixture
+    capture = au.target.execute(acceptance_plan(still, store or tilt_table), au.unit)
     runner.check_boot(capture)
     params = runner.params_of(capture)
     verify_from = runner.BOOT_S + runner.CAL_S
@@ -133,6 +147,10 @@ def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
     judged.insert(0, {"item": "calibration.converged", "value": bool(cal["converged"]),
                       "limit": True, "bound": "eq", "passed": bool(cal["converged"]),
                       "margin": None})
+    fit = None
+    if tilt_table and cal["converged"]:
+        fit, metrics["scale"] = _scale(au, offsets)
+        judged += analysis.judge(metrics, {"scale": limits.get("scale", {})})
     if store:
         judged += _prove_store(au, params, offsets, limits)
     boot = capture.of_type("RIG_BOOT_INFO")[0]
@@ -143,8 +161,19 @@ def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
     return {"unit_id": unit_id or au.unit_id, "rig": au.target.name, "seed": au.unit.seed,
             "imu": au.unit.preset, "fw_hash": f"{boot.fw_hash:#010x}",
             "dialect_hash": f"{boot.dialect_hash:#010x}", "limits": limits,
-            "measured": metrics, "offsets": offsets, "items": judged,
+            "measured": metrics, "offsets": offsets,
+            "scale": fit.as_dict() if fit else None, "items": judged,
             "passed": not failed, "verdict": verdict}
+
+
+def _scale(au: AcceptUnit, offsets: dict) -> tuple:
+    """Scale-calibrate on the tilt table, then verify on a second run of it: the fit, and the
+    `scale` metrics (fit residual, distance of the matrices from identity, verified errors)."""
+    fit = scale.calibrate(au.target, au.unit, offsets["gyro_residual"], au.fixture)
+    check = scale.verify(au.target, au.unit, au.fixture)
+    return fit, {"fit_residual_mg": fit.fit_residual_mg, **scale.bounds(fit),
+                 "verify_accel_mg": check["verify_accel_mg"],
+                 "verify_tilt_deg": check["verify_tilt_deg"]}
 
 
 def _die_temperature(capture) -> float | None:

@@ -46,12 +46,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("accept", help="calibration acceptance check of one unit",
-                       description="Calibrate one unit on the still fixture and verify it "
-                       "against fixtures/limits.toml. Exit 0 pass, 1 fail, 2 could not test.")
+                       description="Calibrate one unit on the still fixture (and, on the tilt "
+                       "table, its scale) and verify it against fixtures/limits.toml. Exit 0 "
+                       "pass, 1 fail, 2 could not test.")
     _add_target_options(p)
     p.add_argument("--unit-id", default=None, help="unit identifier written into the record")
     p.add_argument("--fixture", default="still",
-                   help="profile the fixture performs during the check (default still)")
+                   help="profile the fixture performs during the check (default still); "
+                   "six-position, the tilt table, adds the scale calibration")
     p.add_argument("--store", action="store_true",
                    help="save the calibration to EEPROM, reboot, and re-measure")
     p.add_argument("--json", type=Path, help="write the acceptance record as JSON")

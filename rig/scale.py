@@ -252,3 +252,37 @@ def calibrate(target, unit, gyro_residual, fixture: str | motion.Profile = FIXTU
     apply = apply_plan(result, gyro_residual, profile)
     check_applied(target.execute(apply, unit), apply)
     return result
+
+
+def verify(target, unit, fixture: str | motion.Profile = FIXTURE) -> dict:
+    """Run the fixture again on the (power-cycled) unit and measure, per static orientation,
+    the calibrated acceleration's error (mg) and the tilt error (deg) against the truth."""
+    from rig import analysis
+    profile = fixture if isinstance(fixture, motion.Profile) else motion.load(fixture)
+    plan, _ = capture_plan(profile)
+    capture = target.execute(plan, unit, rate_hz=CAPTURE_RATE_HZ)
+    runner.check_boot(capture)
+    s = runner.samples_of(capture)
+    lsb, _ = runner.sensitivities(runner.params_of(capture))
+    up = analysis.up_from_roll_pitch(s["roll"], s["pitch"])
+    truth_up = capture.truth.up()
+    accel_mg, tilt_deg = [], []
+    for h in poses(capture.truth)[0]:
+        sel = _window(capture, h.start, h.stop)
+        accel_mg.append(float(np.linalg.norm(s["acc_f"][sel].mean(axis=0) / lsb - h.g_true)
+                              * 1000))
+        tilt_deg.append(float(analysis.tilt_error_deg(up[sel],
+                                                      truth_up[capture.sample_stim[sel]]).mean()))
+    boot = capture.of_type("RIG_BOOT_INFO")[0]
+    return {"loaded": boot.eeprom_state == 0, "verify_accel_mg": accel_mg,
+            "verify_tilt_deg": tilt_deg}
+
+
+def bounds(result: ScaleFit) -> dict:
+    """How far each correction is from identity: |diagonal - 1| (scale) and the off-diagonal
+    terms (cross-axis), for the plausibility limits."""
+    off = ~np.eye(3, dtype=bool)
+    return {"acc_scale_dev": np.abs(np.diag(result.acc_matrix) - 1).tolist(),
+            "acc_cross": np.abs(result.acc_matrix[off]).tolist(),
+            "gyro_scale_dev": np.abs(np.diag(result.gyro_matrix) - 1).tolist(),
+            "gyro_cross": np.abs(result.gyro_matrix[off]).tolist()}
