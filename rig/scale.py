@@ -127,18 +127,24 @@ def dequantise(q) -> np.ndarray:
     return (np.asarray(q, dtype=float) / Q14).reshape(3, 3)
 
 
-def _window(capture, start: int, stop: int) -> np.ndarray:
+def _window(stim: np.ndarray, start: int, stop: int) -> np.ndarray:
     """Records computed from stimulus samples [start, stop)."""
-    return (capture.sample_stim >= start) & (capture.sample_stim < stop)
+    return (stim >= start) & (stim < stop)
 
 
-def fit(capture, rate_hz: int = CAPTURE_RATE_HZ, acc_fs_g: int = 2,
-        gyro_fs_dps: int = 250) -> ScaleFit:
-    """Fit accel and gyro corrections from a capture of the fixture's profile (raw counts
-    after the offset registers; the ranges of the offset calibration)."""
-    lib = core.shared().lib
+def fit_capture(capture, rate_hz: int = CAPTURE_RATE_HZ) -> ScaleFit:
+    """The fit from a session that ran the fixture's profile (capture_plan)."""
     s = runner.samples_of(capture)
-    holds, turns = poses(capture.truth)
+    return fit(capture.truth, capture.sample_stim, s["acc"], s["gyro"], rate_hz)
+
+
+def fit(truth: motion.Truth, stim: np.ndarray, acc: np.ndarray, gyro: np.ndarray,
+        rate_hz: int = CAPTURE_RATE_HZ, acc_fs_g: int = 2, gyro_fs_dps: int = 250) -> ScaleFit:
+    """Fit accel and gyro corrections from the raw counts of the fixture's profile (after the
+    offset registers; at the ranges of the offset calibration), one row per record, each
+    computed from stimulus sample stim[i] of the truth."""
+    lib = core.shared().lib
+    holds, turns = poses(truth)
     result = core.CalResult()
     lib.ins_cal_result_default(C.byref(result))
     result.acc_fs_g, result.gyro_fs_dps = acc_fs_g, gyro_fs_dps
@@ -146,10 +152,10 @@ def fit(capture, rate_hz: int = CAPTURE_RATE_HZ, acc_fs_g: int = 2,
     lib.ins_cal_six_init(C.byref(six))
     means = []
     for h in holds:
-        sel = _window(capture, h.start, h.stop)
+        sel = _window(stim, h.start, h.stop)
         if not sel.any():
             raise RigError(f"scale fit: no samples in the hold at {h.start / 1000:.1f} s")
-        means.append(s["acc"][sel].mean(axis=0))
+        means.append(acc[sel].mean(axis=0))
         lib.ins_cal_six_add(C.byref(six), core.f3(*means[-1]), core.f3(*h.g_true))
     if lib.ins_cal_six_solve(C.byref(six), C.byref(result)) != 0:
         raise RigError(f"scale fit: the fixture's {len(holds)} static orientations do not span "
@@ -159,28 +165,29 @@ def fit(capture, rate_hz: int = CAPTURE_RATE_HZ, acc_fs_g: int = 2,
     lsb = ACCEL_LSB_PER_G[ACCEL_RANGE_G.index(acc_fs_g)]
     fitted = (acc_matrix @ (np.array(means) + acc_residual).T).T / lsb
     fit_mg = (np.linalg.norm(fitted - [h.g_true for h in holds], axis=1) * 1000).tolist()
-    gyro_matrix, axes = _gyro_fit(lib, capture, s, turns, result, rate_hz)
+    gyro_matrix, axes = _gyro_fit(lib, stim, gyro, turns, result, rate_hz)
     return ScaleFit(acc_matrix, acc_residual, gyro_matrix, axes, fit_mg)
 
 
-def _gyro_fit(lib, capture, s: dict, turns: list[Turn], result, rate_hz: int):
+def _gyro_fit(lib, stim: np.ndarray, gyro: np.ndarray, turns: list[Turn], result,
+              rate_hz: int):
     """Gyro correction from the turns: per sensor axis, every turn about it integrated (bias
     from the holds either side) against their total true angle. Axes never turned about keep
     the identity column."""
     turn = core.CalTurn()
     lib.ins_cal_turn_init(C.byref(turn))
     axes = sorted({t.axis for t in turns})
+    raw = core.Raw()
     for axis in axes:
         lib.ins_cal_turn_begin(C.byref(turn))
         total = 0.0
         for t in (t for t in turns if t.axis == axis):
-            bias = np.mean([s["gyro"][_window(capture, h.start, h.stop)].mean(axis=0)
+            bias = np.mean([gyro[_window(stim, h.start, h.stop)].mean(axis=0)
                             for h in (t.before, t.after)], axis=0)
             result.gyro_residual[:] = (-bias).tolist()
-            sel = _window(capture, t.start, t.stop)
-            _check_contiguous(capture.sample_stim[sel], rate_hz, t)
-            raw = core.Raw()
-            for g in s["gyro"][sel]:
+            sel = _window(stim, t.start, t.stop)
+            _check_contiguous(stim[sel], rate_hz, t)
+            for g in gyro[sel]:
                 raw.gyro[:] = g.tolist()
                 lib.ins_cal_turn_feed(C.byref(turn), C.byref(raw), C.byref(result))
             total += t.angle_rad
@@ -248,7 +255,7 @@ def calibrate(target, unit, gyro_residual, fixture: str | motion.Profile = FIXTU
     plan, _ = capture_plan(profile)
     capture = target.execute(plan, unit, rate_hz=CAPTURE_RATE_HZ)
     runner.check_boot(capture)
-    result = fit(capture)
+    result = fit_capture(capture)
     apply = apply_plan(result, gyro_residual, profile)
     check_applied(target.execute(apply, unit), apply)
     return result
@@ -268,7 +275,7 @@ def verify(target, unit, fixture: str | motion.Profile = FIXTURE) -> dict:
     truth_up = capture.truth.up()
     accel_mg, tilt_deg = [], []
     for h in poses(capture.truth)[0]:
-        sel = _window(capture, h.start, h.stop)
+        sel = _window(capture.sample_stim, h.start, h.stop)
         accel_mg.append(float(np.linalg.norm(s["acc_f"][sel].mean(axis=0) / lsb - h.g_true)
                               * 1000))
         tilt_deg.append(float(analysis.tilt_error_deg(up[sel],
