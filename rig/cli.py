@@ -71,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="inject a fault (emulator only), e.g. nack@2.0")
     p.add_argument("--no-calibrate", action="store_true",
-                   help="skip the unit's calibration before the run")
+                   help="skip the unit's calibration (offsets and scale) before the run")
     p.add_argument("--json", type=Path, help="write the metrics JSON here")
     p.add_argument("--tlog", type=Path, help="record the MAVLink stream as a .tlog here")
     p.add_argument("--report", type=Path, help="write plots and the metrics into DIR")

@@ -61,6 +61,23 @@ def test_accept_store_survives_a_power_cycle():
     assert "store.loaded" in proc.stdout and "store.residual_accel_mg" in proc.stdout
 
 
+def test_accept_on_the_tilt_table_adds_the_scale_items(tmp_path):
+    proc = rig("accept", "--fixture", "six-position", "--seed", "6", "--json",
+               str(tmp_path / "a.json"))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    record = json.loads((tmp_path / "a.json").read_text())
+    names = {i["item"] for i in record["items"]}
+    assert {"scale.fit_residual_mg", "scale.acc_scale_dev", "scale.gyro_cross",
+            "scale.verify_accel_mg", "scale.verify_tilt_deg"} <= names
+    assert len(record["scale"]["acc_matrix"]) == 9 and record["scale"]["gyro_axes"] == [0, 1, 2]
+
+
+def test_accept_on_a_tilt_without_six_orientations_cannot_test():
+    proc = rig("accept", "--fixture", "tilt")
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "do not span 3-D" in proc.stderr
+
+
 def test_run_writes_every_metric_of_the_contract(tmp_path):
     out = tmp_path / "tilt.json"
     tlog = tmp_path / "tilt.tlog"

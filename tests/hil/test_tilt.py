@@ -1,10 +1,9 @@
-"""90 degree tilts about y (pitch) and x (roll): peak and steady tilt error."""
+"""90 degree tilts about y (pitch) and x (roll): peak and steady tilt error, on units calibrated
+for offsets and scale (runner.calibrated_unit)."""
 
 import pytest
-from shortfalls import NO_SCALE_CALIBRATION
 
 
-@NO_SCALE_CALIBRATION
 @pytest.mark.parametrize("profile", ["tilt", "tilt-roll"])
 def test_tilt_error(run_profile, within_limits, seed, profile):
     metrics = run_profile(profile, seed=seed).metrics

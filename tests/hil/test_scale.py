@@ -1,0 +1,60 @@
+"""Scale calibration end to end on the emulated Uno: the host's fit reaches the firmware
+(RIG_CAL_SET echoed), survives a power cycle in EEPROM, and removes the scale and cross-axis
+errors that offsets alone leave."""
+
+import shutil
+
+import numpy as np
+import pytest
+
+from rig import dialect, runner, scale
+from rig.target import INTERNAL_RATE_HZ, Plan, Unit
+
+pytestmark = pytest.mark.sim_only
+CHIP = 4  # one unit: the rail and tilt tests run seeds 1-3 through the same procedure
+
+
+@pytest.fixture(scope="module")
+def offset_calibrated(rig, tmp_path_factory):
+    """A typical unit after the still fixture's offset calibration, stored."""
+    eeprom = tmp_path_factory.mktemp("scale") / "offsets.eeprom"
+    capture = rig.execute(runner.calibration_plan(), Unit("typical", CHIP, eeprom))
+    cal = runner.calibration_metrics(capture, runner.BOOT_S + runner.CAL_S)
+    assert cal["converged"]
+    return eeprom, cal["offsets"]["gyro_residual"]
+
+
+def test_scale_calibration_reaches_the_firmware_survives_a_power_cycle_and_helps(
+        rig, offset_calibrated, tmp_path):
+    eeprom, gyro_residual = offset_calibrated
+    before = scale.verify(rig, Unit("typical", CHIP, eeprom))
+    unit = Unit("typical", CHIP, tmp_path / "scaled.eeprom")
+    shutil.copy(eeprom, unit.eeprom)
+    fit = scale.calibrate(rig, unit, gyro_residual)  # raises unless both echoes match
+    after = scale.verify(rig, unit)  # a new session: a power cycle, from the EEPROM
+    assert after["loaded"]
+    assert fit.gyro_axes == [0, 1, 2]
+    assert max(after["verify_accel_mg"]) < 1.0 < max(before["verify_accel_mg"]) / 5
+    assert max(after["verify_tilt_deg"]) < 0.1 < max(before["verify_tilt_deg"]) / 5
+
+
+def test_cal_set_is_refused_out_of_range_or_while_calibrating(rig, offset_calibrated,
+                                                             tmp_path):
+    mav = dialect.module()
+    eeprom = tmp_path / "unit.eeprom"
+    shutil.copy(offset_calibrated[0], eeprom)
+
+    def cal_set(q):
+        return mav.MAVLink_rig_cal_set_message(runner.FIRMWARE_SYSTEM, runner.FIRMWARE_COMPONENT,
+                                               0, [q, 0, 0, 0, q, 0, 0, 0, q], [1.0, 2.0, 3.0])
+
+    at = [0.35, runner.BOOT_S + 0.2, runner.BOOT_S + 0.5, runner.BOOT_S + runner.CAL_S]
+    plan = Plan(runner.still_profile(at[-1] + 0.5),
+                [(int(s * INTERNAL_RATE_HZ), m) for s, m in zip(at, [
+                    cal_set(scale.Q14_MAX + 1), runner.calibrate_command(),
+                    cal_set(scale.Q14), cal_set(scale.Q14 - 7)], strict=True)])
+    capture = rig.execute(plan, Unit("typical", CHIP, eeprom))
+    runner.check_boot(capture)
+    echoes = capture.of_type("RIG_CAL_SET")
+    assert [e.matrix[0] for e in echoes] == [scale.Q14 - 7]  # only the one after calibration
+    assert np.float32(echoes[0].residual).tolist() == [1.0, 2.0, 3.0]
