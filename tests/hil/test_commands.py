@@ -126,11 +126,12 @@ def test_bad_profile_file_is_named_with_its_segment(tmp_path):
 
 
 def test_judge_of_the_metrics_matches_the_limits_file():
-    # the limits file parses and every section names a metrics block the runner writes
+    # the limits file parses and every section names a metrics block the runner writes, or one
+    # only `rig accept` measures (temperature, scale)
     from rig import accept
     limits = accept.load_limits()
     for section in limits:
-        assert section in METRIC_KEYS or section in ("temperature",), section
+        assert section in METRIC_KEYS or section in ("temperature", "scale"), section
     assert analysis.judge({}, limits) == []
 
 
