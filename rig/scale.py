@@ -22,7 +22,7 @@ from rig.target import INTERNAL_RATE_HZ, Plan
 
 FIXTURE = "six-position"  # the tilt table's calibration profile
 CAPTURE_RATE_HZ = 250  # the firmware keeps up with a record per sample here (not at 1 kHz)
-Q14 = 16384  # RIG_SAMPLE matrices: 16384 is 1
+Q14 = 16384  # RIG_CAL_SET matrices: 16384 is 1
 Q14_MAX = Q14 + Q14 // 4  # the firmware refuses entries beyond +-1.25
 SETTLE_S = 0.5  # of every hold, skipped: the DLPF and the table settle
 HOLD_MIN_S = 1.0  # a hold shorter than this (after settling) gives no orientation
@@ -94,7 +94,10 @@ def poses(truth: motion.Truth) -> tuple[list[Hold], list[Turn]]:
     turns = []
     for (_, moved_from), (moved_to, _), before, after in zip(runs, runs[1:], holds, holds[1:],
                                                               strict=False):
-        rotvec = _rotation_vector(truth.quat[moved_from - 1], truth.quat[moved_to])
+        # the body rate integrated over the physical sample instants: about a sensor axis
+        # this is the rotation vector, whatever the angle
+        span = slice(moved_from - 1, moved_to + 1)
+        rotvec = np.trapezoid(truth.rate[span], truth.t[span], axis=0)
         angle = float(np.linalg.norm(rotvec))
         axis = int(np.argmax(np.abs(rotvec)))
         translated = np.linalg.norm(truth.vel[moved_from:moved_to], axis=1).max() > 0
@@ -103,15 +106,6 @@ def poses(truth: motion.Truth) -> tuple[list[Hold], list[Turn]]:
             turns.append(Turn(moved_from - margin, moved_to + margin, axis,
                               float(np.sign(rotvec[axis]) * angle), before, after))
     return holds, turns
-
-
-def _rotation_vector(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
-    """Rotation from attitude q0 to q1 in q0's sensor axes, axis x angle (rad)."""
-    d = motion.quat_multiply(motion.quat_conjugate(q0), q1)
-    if d[0] < 0:
-        d = -d
-    s = float(np.linalg.norm(d[1:]))
-    return np.zeros(3) if s == 0 else d[1:] / s * 2.0 * np.arctan2(s, d[0])
 
 
 def quantise(matrix: np.ndarray) -> np.ndarray:
@@ -207,13 +201,12 @@ def _check_contiguous(stim: np.ndarray, rate_hz: int, t: Turn) -> None:
 
 # ---- sessions ----------------------------------------------------------------------------
 
-def capture_plan(fixture: motion.Profile) -> tuple[Plan, float]:
+def capture_plan(fixture: motion.Profile) -> Plan:
     """The fixture's profile at the capture rate; nothing is stored (the rate is not kept)."""
     setup_s = runner.BOOT_S + runner.PARAM_AT_S + runner.PARAM_SPACING_S
-    plan = Plan(runner.prefixed(fixture, setup_s),
+    return Plan(runner.prefixed(fixture, setup_s),
                 [(int(runner.PARAM_AT_S * INTERNAL_RATE_HZ),
                   runner.param_set("RATE_HZ", CAPTURE_RATE_HZ))])
-    return plan, setup_s
 
 
 def cal_set_message(sensor: int, matrix: np.ndarray, residual):
@@ -252,7 +245,7 @@ def calibrate(target, unit, gyro_residual, fixture: str | motion.Profile = FIXTU
     """Scale-calibrate an offset-calibrated unit on the fixture: capture, fit, apply, store.
     gyro_residual: the offset calibration's (the gyro fit does not move it)."""
     profile = fixture if isinstance(fixture, motion.Profile) else motion.load(fixture)
-    plan, _ = capture_plan(profile)
+    plan = capture_plan(profile)
     capture = target.execute(plan, unit, rate_hz=CAPTURE_RATE_HZ)
     runner.check_boot(capture)
     result = fit_capture(capture)
@@ -266,7 +259,7 @@ def verify(target, unit, fixture: str | motion.Profile = FIXTURE) -> dict:
     the calibrated acceleration's error (mg) and the tilt error (deg) against the truth."""
     from rig import analysis
     profile = fixture if isinstance(fixture, motion.Profile) else motion.load(fixture)
-    plan, _ = capture_plan(profile)
+    plan = capture_plan(profile)
     capture = target.execute(plan, unit, rate_hz=CAPTURE_RATE_HZ)
     runner.check_boot(capture)
     s = runner.samples_of(capture)
