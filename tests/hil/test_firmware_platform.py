@@ -339,7 +339,7 @@ def test_injection_gives_the_same_estimates_as_i2c():
     for g, m in zip(got, rec, strict=True):
         assert (g.acc, g.gyro) == (m.acc, m.gyro)
         assert (g.acc_f, g.vel, g.pos) == (m.acc_f, m.vel, m.pos), g.sample
-        assert (g.roll, g.pitch) == (m.roll, m.pitch), g.sample
+        assert g.up == m.up, g.sample
 
 
 @SLOW_AT_1KHZ
