@@ -105,7 +105,7 @@ static const float param_limits[] PROGMEM = {
 	X("ATT_R", config_ins.att_r, REAL32, L_1em9, L_100, PC_RANGE, PA_CORE) \
 	X("ZUPT_ACC_MG", config_ins.still_acc_mg, REAL32, L_0_1, L_1000, PC_RANGE, PA_CORE) \
 	X("ZUPT_GYR_DPS", config_ins.still_gyro_dps, REAL32, L_0_01, L_100, PC_RANGE, PA_CORE) \
-	X("ZUPT_N", config_ins.still_n, UINT16, L_1, L_10000, PC_RANGE, PA_CORE) \
+	X("ZUPT_MS", config_ins.still_ms, UINT16, L_1, L_10000, PC_RANGE, PA_CORE) \
 	X("DRIFT_MODE", config_ins.drift, UINT8, L_0, L_2, PC_RANGE, PA_CORE) \
 	X("DRIFT_ALPHA", config_ins.slowpass_alpha, REAL32, L_0, L_1, PC_RANGE, PA_CORE) \
 	X("CAL_MODE", config_fw.cal_mode, UINT8, L_0, L_1, PC_RANGE, 0) \

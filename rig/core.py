@@ -74,7 +74,7 @@ class Config(C.Structure):
                 ("noise_npl", C.c_float), ("att_q_angle", C.c_float),
                 ("att_q_bias", C.c_float), ("att_r", C.c_float),
                 ("still_acc_mg", C.c_float), ("still_gyro_dps", C.c_float),
-                ("still_n", C.c_uint16), ("slowpass_alpha", C.c_float),
+                ("still_ms", C.c_uint16), ("slowpass_alpha", C.c_float),
                 ("lead_us", C.c_uint16), ("cal", CalResult)]
 
 
@@ -115,7 +115,8 @@ class Fix(C.Structure):
                 ("snap_n", C.c_uint32),
                 ("quiet_count", C.c_uint16), ("rate_quiet", C.c_uint16),
                 ("still_acc", C.c_int16),
-                ("still_rate", C.c_int16), ("vel_mul", C.c_uint16), ("pos_mul", C.c_uint16),
+                ("still_rate", C.c_int16), ("still_n", C.c_uint16), ("vel_mul", C.c_uint16),
+                ("pos_mul", C.c_uint16),
                 ("vel_shift", C.c_uint8), ("pos_shift", C.c_uint8),
                 ("psum_shift16", C.c_uint8), ("acc_f_shift", C.c_uint8),
                 ("acc_q", C.c_uint8), ("x_shift", C.c_uint8), ("row", C.c_uint8),

@@ -6,7 +6,7 @@
  *             folded in) plus a constant for the sub-LSB residual: no division, no float.
  *  fuse:      gravity-vector Kalman (ins_att), accel correction only while still.
  *  integrate: free acceleration = accel - gravity; trapezoid sums in integers (exact);
- *             stillness = low-passed free accel and rate under thresholds for still_n samples;
+ *             stillness = low-passed free accel and rate under thresholds for still_ms;
  *             on becoming still: velocity to zero and the velocity drift of the move, taken
  *             as linear from the start of the move, removed from the position.
  * The seed pipeline (the thesis, float) is in ins_seed.c. */
@@ -50,7 +50,7 @@ void ins_config_default(ins_config_t *cfg)
     cfg->att_r = 0.3f;
     cfg->still_acc_mg = 10.0f;
     cfg->still_gyro_dps = 2.0f;
-    cfg->still_n = 250;
+    cfg->still_ms = 250;
     cfg->slowpass_alpha = 1e-4f;  /* the thesis gives no value: ~0.016 Hz at 1 kHz */
     cfg->lead_us = 3700;
     ins_cal_result_default(&cfg->cal);
@@ -162,6 +162,8 @@ static void fix_init(ins_t *s)
     /* stillness thresholds on the low-passed signals */
     f->still_acc = round16(cfg->still_acc_mg * 0.001f * 4096.0f);
     f->still_rate = round16(cfg->still_gyro_dps * PI_F / 180.0f / rate * (float)(1UL << k));
+    uint32_t still_n = (uint32_t)cfg->still_ms * cfg->rate_hz / 1000u;
+    f->still_n = still_n ? (uint16_t)still_n : 1;
 
     /* output scales: vsum unit = g/2^20 * dt/2 (m/s); psum unit = vsum unit * dt/2 (m) times
      * 2^16 at 1 kHz (range +-330 m), else 2^8 (+-5 m at 500 Hz, more below): at 500 Hz the
@@ -405,7 +407,7 @@ void ins_integrate(ins_t *s)
                 f->ax[i].move_psum = f->ax[i].psum;
             }
         }
-        if (++f->quiet_count >= s->cfg.still_n) {
+        if (++f->quiet_count >= f->still_n) {
             s->still = 1;
             if (zupt) {
                 /* ZUPT: still since quiet_start, so the velocity there is drift; taken as

@@ -66,7 +66,7 @@ typedef struct {
     float att_r;
     float still_acc_mg;      /* stillness: low-passed free acceleration below, per axis */
     float still_gyro_dps;    /* and low-passed rate below, per axis */
-    uint16_t still_n;        /* for this many consecutive samples */
+    uint16_t still_ms;       /* for this long (ms; samples at the rate: ins_fix_t.still_n) */
     float slowpass_alpha;    /* thesis eq. 3.10 alpha */
     uint16_t lead_us;        /* the sensor's DLPF group delay: the attitude output is
                               * extrapolated by it (3700: DLPF_CFG 3 as docs/interfaces.md
@@ -127,6 +127,7 @@ typedef struct {
     uint16_t rate_quiet;     /* samples not still but without rotation (recovery) */
     int16_t still_acc;       /* stillness thresholds, units of lp_free and lp_rate */
     int16_t still_rate;
+    uint16_t still_n;        /* cfg.still_ms in samples: the same time at every rate */
     uint16_t vel_mul;        /* vel = ((vsum * vel_mul) >> 16) >> vel_shift */
     uint16_t pos_mul;        /* pos = ((psum * pos_mul) >> 16) >> pos_shift */
     uint8_t vel_shift;

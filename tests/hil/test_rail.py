@@ -1,10 +1,8 @@
 """The 1.2 m one-way rail push: displacement error at the end of the move, drift in the hold."""
 
 import pytest
-from shortfalls import ZUPT_WINDOW_IN_SAMPLES
 
 
-@ZUPT_WINDOW_IN_SAMPLES
 def test_rail_displacement_and_hold(run_profile, within_limits, seed):
     metrics = run_profile("rail", seed=seed).metrics
     assert metrics["displacement"]["truth_m"] == pytest.approx(1.2, abs=1e-6)
