@@ -32,7 +32,7 @@ static uint8_t sensor_errs;
 static uint8_t sensor_good;
 static uint8_t sensor_last_tick;           /* last good read, bring-up or listen */
 static uint8_t sensor_drdy_seen;           /* sensor_drdy_n when last looked at */
-static uint32_t sensor_drdy_t;             /* clock_cycles() then */
+static uint32_t sensor_drdy_due;           /* clock_cycles() then, plus sensor_drdy_limit */
 static uint32_t sensor_drdy_limit;         /* cycles without data-ready that make a fault */
 static uint8_t sensor_reported;   /* fault last announced by STATUSTEXT */
 static uint8_t sensor_flt;
@@ -101,7 +101,7 @@ uint8_t sensor_fault(void)
 static void sensor_mark_alive(void)
 {
 	sensor_last_tick = clock_tick;
-	sensor_drdy_t = clock_cycles();
+	sensor_drdy_due = clock_cycles() + sensor_drdy_limit;
 	sensor_drdy_seen = sensor_drdy_n;
 }
 
@@ -109,21 +109,22 @@ static void sensor_mark_alive(void)
 static uint8_t sensor_chip_config(void)
 {
 	config_chip(&sensor_cfg);
-	/* Data-ready is missing after two periods and a millisecond: within 10 ms at 1 kHz,
-	 * counting the up to 4 ms until the Timer1 tick that runs the check. */
-	sensor_drdy_limit = config_period() * 2 + CLOCK_CYCLES_PER_MS;
+	/* Data-ready is missing when two in a row did not come: two periods and a half after the
+	 * last one was served (2.5 ms at 1 kHz, 25 ms at 100 Hz). */
+	sensor_drdy_limit = config_period() * 5 / 2;
 	return mpu_configure(&sensor_cfg);
 }
 
+/* Called with no transfer in flight, so the Timer1 alarm is free: it is pointed at the
+ * deadline for the loop to wake then (further than a Timer1 wrap away, it rings early and
+ * is pointed again). */
 static bool sensor_drdy_late(void)
 {
-	uint32_t now = clock_cycles();
-	if (sensor_drdy_n != sensor_drdy_seen) {
-		sensor_drdy_seen = sensor_drdy_n;
-		sensor_drdy_t = now;
-		return false;
-	}
-	return now - sensor_drdy_t > sensor_drdy_limit;
+	if (sensor_drdy_n != sensor_drdy_seen)
+		sensor_mark_alive();
+	clock_alarm_at((uint16_t)sensor_drdy_due);
+	/* Read after arming: a deadline that passed meanwhile is seen now, not a wrap later. */
+	return (int32_t)(clock_cycles() - sensor_drdy_due) >= 0;
 }
 
 static const char sensor_fn_absent[] PROGMEM = "no answer";

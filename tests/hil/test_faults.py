@@ -181,9 +181,7 @@ def test_faulted_runs_are_deterministic():
 @pytest.mark.parametrize("name, text", [
     ("nack", "MPU6050 fault: I2C NACK"),
     ("bus-low", "MPU6050 fault: I2C timeout"),
-    pytest.param("int-stop", "MPU6050 fault: no data-ready", marks=pytest.mark.xfail(
-        strict=True, reason="the firmware checks for a missing data-ready on its 4.1 ms Timer1 "
-        "tick: 6 to 11 ms depending on the tick's phase, 11 ms in this run")),
+    ("int-stop", "MPU6050 fault: no data-ready"),
     pytest.param("stuck", "MPU6050 fault: stuck data", marks=pytest.mark.xfail(
         strict=True, reason="the firmware declares stuck data after STUCK_N = 10 identical "
         "processed samples: 18 ms while it processes about every other data-ready (the STALE "
