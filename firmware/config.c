@@ -13,7 +13,9 @@ void config_default(void)
 {
 	ins_config_default(&config_ins);
 	config_fw.baud = UART_BAUD_DEFAULT;
-	config_fw.stuck_n = 10;   /* 10 ms at 1 kHz; real sensors never repeat all 14 bytes */
+	/* 4 ms at 1 kHz: at rest, a noisy chip at the default DLPF_CFG repeats all its counts for
+	 * at most 2 samples in a row (docs/faults.md) */
+	config_fw.stuck_n = 4;
 	config_fw.dlpf_cfg = 3;   /* 44 Hz: the thesis's setting */
 	config_fw.tlm_div = 1;
 	config_fw.cal_mode = INS_CAL_MODE_DEFAULT;

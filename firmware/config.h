@@ -11,7 +11,7 @@
 
 struct config_fw {
 	uint32_t baud;       /* BAUD: 1000000 or 115200 */
-	uint16_t stuck_n;    /* STUCK_N: identical samples in a row that make a stuck-data fault */
+	uint16_t stuck_n;    /* STUCK_N: data-readies with unchanged data that make stuck data */
 	uint8_t dlpf_cfg;    /* DLPF_CFG: MPU6050 CONFIG.DLPF_CFG, 0..6 */
 	uint8_t tlm_div;     /* TLM_DIV: one RIG_SAMPLE every tlm_div samples */
 	uint8_t cal_mode;    /* CAL_MODE: ins_cal_mode_t used by MAV_CMD_PREFLIGHT_CALIBRATION */

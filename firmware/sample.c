@@ -20,7 +20,6 @@ static uint32_t sample_inj_lost;     /* injections skipped: the loop fell behind
 static uint8_t sample_tlm_k;         /* samples since the last RIG_SAMPLE */
 static uint8_t sample_gcs_k;         /* position in the 50 Hz cycle of the GCS messages */
 static struct mpu_sample sample_prev;
-static uint16_t sample_same;         /* identical samples in a row */
 static float sample_rad_per_count;   /* gyro scale for ATTITUDE */
 
 static struct {
@@ -250,16 +249,13 @@ bool sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 	t0 = clock_stamp();
 	/* Stuck data: real sensors never repeat all 14 bytes for long (noise, temperature).
 	 * sample_prev is this sample afterwards, for the record. */
-	if (!memcmp(s, &sample_prev, sizeof *s)) {
+	bool same = !memcmp(s, &sample_prev, sizeof *s);
+	if (same)
 		flags |= RIG_SAMPLE_STALE;
-		if (sample_same < UINT16_MAX)
-			sample_same++;
-	} else {
-		sample_same = 0;
+	else
 		sample_prev = *s;
-	}
 	if (sample_src == RIG_SOURCE_SENSOR) {
-		sensor_stuck(config_fw.stuck_n && sample_same >= config_fw.stuck_n);
+		sensor_check(same);
 		if (sensor_fault() != SENSOR_FAULT_NONE)
 			flags |= RIG_SAMPLE_SENSOR_FAULT;
 	}

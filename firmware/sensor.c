@@ -34,6 +34,9 @@ static uint8_t sensor_last_tick;           /* last good read, bring-up or listen
 static uint8_t sensor_drdy_seen;           /* sensor_drdy_n when last looked at */
 static uint32_t sensor_drdy_due;           /* clock_cycles() then, plus sensor_drdy_limit */
 static uint32_t sensor_drdy_limit;         /* cycles without data-ready that make a fault */
+static uint8_t sensor_cur_n;               /* sensor_drdy_n at the sample being read */
+static uint8_t sensor_prev_n;              /* sensor_drdy_n at the sample checked before */
+static uint16_t sensor_same;               /* data-readies since the data last changed */
 static uint8_t sensor_reported;   /* fault last announced by STATUSTEXT */
 static uint8_t sensor_flt;
 
@@ -285,13 +288,25 @@ void sensor_listen(bool on)
 	sensor_mark_alive();
 }
 
-void sensor_stuck(bool stuck)
+/* Stuck data: the sample repeats the one before. Counted in data-readies since the data
+ * last changed, not in samples checked: an overloaded loop skips some. */
+static bool sensor_stuck(bool same)
 {
-	if (stuck && config_fw.stuck_n) {
+	uint16_t n = config_fw.stuck_n;
+	uint16_t k = same ? sensor_same + (uint8_t)(sensor_cur_n - sensor_prev_n) : 0;
+	sensor_prev_n = sensor_cur_n;
+	if (k > n)
+		k = n;   /* enough to know, and no overflow */
+	sensor_same = k;
+	return n && k == n;
+}
+
+void sensor_check(bool same)
+{
+	if (sensor_stuck(same))
 		sensor_raise(SENSOR_FAULT_STUCK);
-	} else if (sensor_flt != SENSOR_FAULT_NONE && ++sensor_good >= SENSOR_GOOD_UP) {
+	else if (sensor_flt != SENSOR_FAULT_NONE && ++sensor_good >= SENSOR_GOOD_UP)
 		sensor_flt = SENSOR_FAULT_NONE;
-	}
 }
 
 bool sensor_reading(void)
@@ -319,6 +334,7 @@ bool sensor_poll(struct mpu_sample *s, struct sample_in *in)
 			sensor_cur_stamp = sensor_stamp;
 			sensor_cur_ovr = sensor_ovr_new;
 			sensor_ovr_new = false;
+			sensor_cur_n = sensor_drdy_n;
 			sei();
 			sensor_dst = s;
 			mpu_read_start((uint8_t *)s);

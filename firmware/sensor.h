@@ -15,7 +15,7 @@ enum sensor_fault {
 	SENSOR_FAULT_NACK,
 	SENSOR_FAULT_BUS,
 	SENSOR_FAULT_NO_DRDY,     /* data-ready stopped */
-	SENSOR_FAULT_STUCK,       /* identical samples for STUCK_N in a row */
+	SENSOR_FAULT_STUCK,       /* identical data for STUCK_N data-readies */
 };
 
 /* Bring-up: probe, reset, read the factory offsets, configure; then put the calibration's
@@ -56,8 +56,9 @@ void sensor_sample_end(void);
 /* Overruns since boot. */
 uint32_t sensor_overruns(void);
 
-/* Stuck-data verdict from the sample path. */
-void sensor_stuck(bool stuck);
+/* The sample path's check of a sensor sample: same (it repeats the one before) makes stuck
+ * data after STUCK_N data-readies. Good samples end a fault. */
+void sensor_check(bool same);
 uint8_t sensor_fault(void);
 /* STATUSTEXT for a fault that began or ended since the last call (main loop). */
 void sensor_report(void);

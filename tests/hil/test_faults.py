@@ -182,10 +182,7 @@ def test_faulted_runs_are_deterministic():
     ("nack", "MPU6050 fault: I2C NACK"),
     ("bus-low", "MPU6050 fault: I2C timeout"),
     ("int-stop", "MPU6050 fault: no data-ready"),
-    pytest.param("stuck", "MPU6050 fault: stuck data", marks=pytest.mark.xfail(
-        strict=True, reason="the firmware declares stuck data after STUCK_N = 10 identical "
-        "processed samples: 18 ms while it processes about every other data-ready (the STALE "
-        "flag comes within 4 ms)")),
+    ("stuck", "MPU6050 fault: stuck data"),
 ])
 def test_sensor_fault_is_detected_within_10ms_reported_and_recovered(name, text):
     fid = kind(name)

@@ -201,8 +201,8 @@ def test_stuck_data_is_a_fault_until_the_data_move_again():
     runs = np.split(np.array(stale), np.where(np.diff(stale) != 1)[0] + 1)
     stale = list(max(runs, key=len))
     assert 1480 <= len(stale) <= 1500
-    # the fault stands at the 10th repeat (10 ms), and ends 100 good samples after
-    assert faulty[0] - stale[0] == 9
+    # the fault stands at the 4th repeat (STUCK_N = 4 data-readies), ends 100 good samples after
+    assert faulty[0] - stale[0] == 3
     assert 99 <= faulty[-1] - stale[-1] <= 101
 
 
