@@ -255,7 +255,7 @@ bool sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 	else
 		sample_prev = *s;
 	if (sample_src == RIG_SOURCE_SENSOR) {
-		sensor_check(same);
+		sensor_check(same, s->temp);
 		if (sensor_fault() != SENSOR_FAULT_NONE)
 			flags |= RIG_SAMPLE_SENSOR_FAULT;
 	}

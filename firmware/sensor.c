@@ -14,6 +14,7 @@
 #define SENSOR_RETRY_TICKS    61    /* Timer1 ticks (4.1 ms): 250 ms between bring-up attempts */
 #define SENSOR_ERRS_DOWN      3     /* failed reads in a row before re-initialising */
 #define SENSOR_GOOD_UP        100   /* good samples in a row that end a fault */
+#define SENSOR_TEMP_STEP      680   /* TEMP_OUT counts (340 per °C): 2 °C between two samples */
 
 static uint8_t sensor_who;
 static bool sensor_have_base, sensor_have_cal, sensor_on;
@@ -37,6 +38,8 @@ static uint32_t sensor_drdy_limit;         /* cycles without data-ready that mak
 static uint8_t sensor_cur_n;               /* sensor_drdy_n at the sample being read */
 static uint8_t sensor_prev_n;              /* sensor_drdy_n at the sample checked before */
 static uint16_t sensor_same;               /* data-readies since the data last changed */
+static int16_t sensor_temp;                /* TEMP_OUT of the last plausible sample */
+static bool sensor_temp_ok;                /* ... if there is one since the last (re)start */
 static uint8_t sensor_reported;   /* fault last announced by STATUSTEXT */
 static uint8_t sensor_flt;
 
@@ -136,10 +139,11 @@ static const char sensor_fn_nack[] PROGMEM = "I2C NACK";
 static const char sensor_fn_bus[] PROGMEM = "I2C bus error";
 static const char sensor_fn_drdy[] PROGMEM = "no data-ready";
 static const char sensor_fn_stuck[] PROGMEM = "stuck data";
+static const char sensor_fn_temp[] PROGMEM = "temperature step";
 /* By fault, from SENSOR_FAULT_ABSENT. */
 static const char *const sensor_fault_names[] PROGMEM = {
 	sensor_fn_absent, sensor_fn_timeout, sensor_fn_nack, sensor_fn_bus, sensor_fn_drdy,
-	sensor_fn_stuck,
+	sensor_fn_stuck, sensor_fn_temp,
 };
 
 /* Faults are announced from sensor_report(), outside the sample path: a STATUSTEXT there
@@ -197,6 +201,7 @@ static uint8_t sensor_offsets_out(void)
 /* Everything the chip must hold; run at boot and after a fault. */
 static bool sensor_bringup(void)
 {
+	sensor_temp_ok = false;   /* the die may have changed while the chip was down */
 	uint8_t e = mpu_probe(&sensor_who);
 	if (e == MPU_ERR_ID) {
 		/* Clones answer with other values and mostly work: say so and go on. */
@@ -286,6 +291,7 @@ void sensor_listen(bool on)
 		EIMSK &= ~_BV(INT0);
 	sei();
 	sensor_mark_alive();
+	sensor_temp_ok = false;   /* the last sensor sample may be from long ago */
 }
 
 /* Stuck data: the sample repeats the one before. Counted in data-readies since the data
@@ -301,10 +307,26 @@ static bool sensor_stuck(bool same)
 	return n && k == n;
 }
 
-void sensor_check(bool same)
+/* The die's temperature cannot jump between two samples (its thermal time constant is
+ * seconds): a reading more than SENSOR_TEMP_STEP from the last plausible one is the chip or
+ * the bus failing, until the readings are back. */
+static bool sensor_temp_jumped(int16_t t)
+{
+	/* |t - sensor_temp| > STEP, modular: wrong only for a full-scale swing */
+	uint16_t d = (uint16_t)t - (uint16_t)sensor_temp + SENSOR_TEMP_STEP;
+	if (sensor_temp_ok && d > 2 * SENSOR_TEMP_STEP)
+		return true;
+	sensor_temp = t;
+	sensor_temp_ok = true;
+	return false;
+}
+
+void sensor_check(bool same, int16_t temp)
 {
 	if (sensor_stuck(same))
 		sensor_raise(SENSOR_FAULT_STUCK);
+	else if (sensor_temp_jumped(temp))   /* a stuck sample's temperature is no news */
+		sensor_raise(SENSOR_FAULT_TEMP);
 	else if (sensor_flt != SENSOR_FAULT_NONE && ++sensor_good >= SENSOR_GOOD_UP)
 		sensor_flt = SENSOR_FAULT_NONE;
 }

@@ -1,5 +1,6 @@
 /* The MPU6050 as a sample source: bring-up, data-ready, burst reads, offsets, and the fault
- * supervision (bus timeout and recovery, NACK, silent data-ready, stuck data). */
+ * supervision (bus timeout and recovery, NACK, silent data-ready, stuck data, temperature
+ * steps). */
 #ifndef SENSOR_H
 #define SENSOR_H
 
@@ -16,6 +17,7 @@ enum sensor_fault {
 	SENSOR_FAULT_BUS,
 	SENSOR_FAULT_NO_DRDY,     /* data-ready stopped */
 	SENSOR_FAULT_STUCK,       /* identical data for STUCK_N data-readies */
+	SENSOR_FAULT_TEMP,        /* the die's temperature jumped */
 };
 
 /* Bring-up: probe, reset, read the factory offsets, configure; then put the calibration's
@@ -56,9 +58,10 @@ void sensor_sample_end(void);
 /* Overruns since boot. */
 uint32_t sensor_overruns(void);
 
-/* The sample path's check of a sensor sample: same (it repeats the one before) makes stuck
- * data after STUCK_N data-readies. Good samples end a fault. */
-void sensor_check(bool same);
+/* The sample path's checks of a sensor sample: same (it repeats the one before) makes stuck
+ * data after STUCK_N data-readies; temp (TEMP_OUT) a temperature step. Good samples end a
+ * fault. */
+void sensor_check(bool same, int16_t temp);
 uint8_t sensor_fault(void);
 /* STATUSTEXT for a fault that began or ended since the last call (main loop). */
 void sensor_report(void);

@@ -178,16 +178,17 @@ def test_faulted_runs_are_deterministic():
 # --- sensor faults: detected within 10 ms, reported, recovered ------------------------------
 
 
-@pytest.mark.parametrize("name, text", [
-    ("nack", "MPU6050 fault: I2C NACK"),
-    ("bus-low", "MPU6050 fault: I2C timeout"),
-    ("int-stop", "MPU6050 fault: no data-ready"),
-    ("stuck", "MPU6050 fault: stuck data"),
+@pytest.mark.parametrize("name, value, text", [
+    ("nack", 1.0, "MPU6050 fault: I2C NACK"),
+    ("bus-low", 1.0, "MPU6050 fault: I2C timeout"),
+    ("int-stop", 1.0, "MPU6050 fault: no data-ready"),
+    ("stuck", 1.0, "MPU6050 fault: stuck data"),
+    ("temp-step", 15.0, "MPU6050 fault: temperature step"),  # +15 °C within 1 ms
 ])
-def test_sensor_fault_is_detected_within_10ms_reported_and_recovered(name, text):
+def test_sensor_fault_is_detected_within_10ms_reported_and_recovered(name, value, text):
     fid = kind(name)
-    s = session([BOOT, (fid, 1.0), 900, (fid, 0.0), 600])  # a heartbeat falls inside
-    start = s.fault_cycle(fid, 1.0)
+    s = session([BOOT, (fid, value), 900, (fid, 0.0), 600])  # a heartbeat falls inside
+    start = s.fault_cycle(fid, value)
     ms, report = s.first_after(start, is_fault_report)
     DETECTED[name] = ms
     assert report is not None, f"{name}: the firmware never reported the fault"
@@ -241,15 +242,15 @@ def test_clone_who_am_i_is_reported_at_boot_and_the_clone_works():
     assert not any(m.flags & FLAG_FAULT for m in s.of("RIG_SAMPLE"))
 
 
-@pytest.mark.xfail(strict=True, reason="the firmware has no check on the die temperature: a "
-                   "+15 °C step within 1 ms is not reported (issue 10 asks it to be)")
-def test_temperature_step_is_detected_within_10ms():
-    fid = kind("temp-step")
-    s = session([BOOT, (fid, 15.0), 100])
-    ms, report = s.first_after(s.fault_cycle(fid), lambda m: m.get_type() == "STATUSTEXT"
-                               or (m.get_type() == "RIG_SAMPLE" and m.flags & FLAG_FAULT))
-    DETECTED["temp-step"] = ms
-    assert report is not None and ms <= DETECT_MS
+def test_a_slow_temperature_drift_is_no_fault():
+    """The temperature check is a step beyond 2 °C from the last plausible reading: the die
+    warming by 20 °C over a second (far faster than it can) passes."""
+    ramp = still(1000)
+    ramp[:, 6] += np.linspace(0.0, 20.0, len(ramp))
+    s = session([BOOT, ramp])
+    sent = [m for m, c in zip(s.msgs, s.cycles, strict=True) if c <= s.end]  # then INT stops
+    assert sum(m.get_type() == "RIG_SAMPLE" for m in sent) > 500
+    assert not any(is_fault_report(m) for m in sent)
 
 
 # --- link faults: corrupted frames rejected, lost frames counted exactly --------------------
@@ -371,7 +372,7 @@ def _tlog_frames(path: Path) -> bytes:
 @pytest.mark.parametrize("spec, says", [
     ("clone-whoami:0x98", "the firmware reported 'MPU6050 WHO_AM_I 0x98, expected 0x68'"),
     ("saturate@0.5-0.6", "the firmware reported saturated samples (RIG_SAMPLE flag)"),
-    ("temp-step@0.5:+15", "the firmware did not report it"),
+    ("temp-step@0.5:+15", "the firmware reported 'MPU6050 fault: temperature step'"),
 ])
 def test_every_sensor_fault_ends_the_run_naming_it(spec, says):
     result = run([spec], seconds=0.8)
