@@ -30,6 +30,8 @@ static const struct mav_rx_msg mav_rx_table[] PROGMEM = {
 	MAV_RX(RIG_INJECT, 0xFF),
 };
 #define MAV_RX_MAX MAVLINK_MSG_ID_COMMAND_LONG_LEN
+/* Bytes parsed per mav_poll() at most: a frame of the longest message we accept. */
+#define MAV_RX_TURN (MAVLINK_NUM_NON_PAYLOAD_BYTES + MAV_RX_MAX)
 
 /* A frame: header (10), payload, CRC (2); the payload zero-filled to the message's length
  * (MAVLink 2 senders trim trailing zeros). */
@@ -97,8 +99,9 @@ __attribute__((noinline))
 void mav_poll(void)
 {
 	int16_t c;
-	/* One message per call: the caller gets to serve a data-ready between messages. */
-	while ((c = uart_read()) >= 0) {
+	/* One message per call, and at most MAV_RX_TURN bytes: the sample path gets its turn
+	 * between calls however fast bytes come (a flood of bytes that make no frame). */
+	for (uint8_t k = MAV_RX_TURN; k && (c = uart_read()) >= 0; k--) {
 		uint8_t n = mav_rx_n;
 		/* Resynchronise on the start byte; drop frames too long for us, and signed or
 		 * otherwise flagged ones (incompat_flags), at once. */

@@ -16,7 +16,6 @@ volatile uint8_t uart_tx_head __attribute__((used)), uart_tx_tail __attribute__(
 #define UART_RX_SIZE 64
 static uint8_t uart_rx_buf[UART_RX_SIZE];
 static volatile uint8_t uart_rx_head, uart_rx_tail;
-static volatile uint16_t uart_rx_lost;
 
 bool uart_baud_valid(uint32_t baud)
 {
@@ -138,10 +137,10 @@ ISR(USART_RX_vect)
 	CLOCK_WAKE();
 	uint8_t c = UDR0;
 	uint8_t next = (uart_rx_head + 1) & (UART_RX_SIZE - 1);
-	if (next == uart_rx_tail) {
-		uart_rx_lost++;
+	/* Full: the byte is dropped, uncounted (a flood drops most of its bytes here, and lost
+	 * injections show as gaps in their sample index). */
+	if (next == uart_rx_tail)
 		return;
-	}
 	uart_rx_buf[uart_rx_head] = c;
 	uart_rx_head = next;
 	clock_events |= CLOCK_EV_RX;
@@ -160,13 +159,4 @@ int16_t uart_read(void)
 	uint8_t c = uart_rx_buf[t];
 	uart_rx_tail = (t + 1) & (UART_RX_SIZE - 1);
 	return c;
-}
-
-uint16_t uart_rx_overruns(void)
-{
-	uint16_t n;
-	cli();
-	n = uart_rx_lost;
-	sei();
-	return n;
 }

@@ -23,7 +23,5 @@ void uart_write(const uint8_t *buf, uint16_t len);
 bool uart_rx_ready(void);
 /* Next received byte, or -1 if none. */
 int16_t uart_read(void);
-/* Received bytes lost because the RX ring was full. */
-uint16_t uart_rx_overruns(void);
 
 #endif
