@@ -38,8 +38,10 @@ int8_t mpu_read_poll(void)
 
 static void mpu_start(uint8_t reg, uint8_t *buf, uint8_t n, bool read)
 {
-	clock_alarm_at(clock_stamp() + MPU_XFER_TIMEOUT);
 	twi_start(mpu_addr, reg, buf, n, read);
+	/* Armed after the start, so that nothing is kept across a call (no register saves): no
+	 * transfer ends within the microseconds between. */
+	clock_alarm_at(clock_stamp() + MPU_XFER_TIMEOUT);
 }
 
 /* Configuration-path transfer: sleeps until the TWI interrupt or the timeout alarm ends it. */

@@ -124,13 +124,14 @@ static uint8_t sensor_chip_config(void)
 /* Called with no transfer in flight, so the Timer1 alarm is free: it is pointed at the
  * deadline for the loop to wake then (further than a Timer1 wrap away, it rings early and
  * is pointed again). */
+__attribute__((noinline))   /* keeps sensor_poll(), run every loop turn, free of saves */
 static bool sensor_drdy_late(void)
 {
 	if (sensor_drdy_n != sensor_drdy_seen)
 		sensor_mark_alive();
 	clock_alarm_at((uint16_t)sensor_drdy_due);
 	/* Read after arming: a deadline that passed meanwhile is seen now, not a wrap later. */
-	return (int32_t)(clock_cycles() - sensor_drdy_due) >= 0;
+	return (int32_t)(sensor_drdy_due - clock_cycles()) <= 0;
 }
 
 static const char sensor_fn_absent[] PROGMEM = "no answer";
