@@ -289,7 +289,7 @@ def test_bit_errors_flip_the_expected_share_of_bits(clean):
     assert flipped == pytest.approx(1e-3 * 8 * len(a), rel=0.25)
 
 
-@pytest.mark.xfail(strict=True, reason="5000 random bytes at line rate (50 ms) cost 14 of 146 "
+@pytest.mark.xfail(strict=True, reason="5000 random bytes at line rate (50 ms) cost 15 of 147 "
                    "samples: the RX interrupt takes 57 cycles a byte (290k cycles, 36 % of the CPU "
                    "while the flood lasts) and the parser, at most a frame's bytes per loop turn, "
                    "30k, on a loop already ~100 % busy at 1 kHz (SLOW_AT_1KHZ)")
