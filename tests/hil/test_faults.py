@@ -208,6 +208,22 @@ def test_sensor_fault_is_detected_within_10ms_reported_and_recovered(name, value
     assert len(tail) > 50 and not any(m.flags & FLAG_FAULT for m in tail)
 
 
+@pytest.mark.parametrize("rate", [100, 250])
+def test_a_missing_data_ready_is_declared_two_and_a_half_periods_after_the_last(rate):
+    """The data-ready deadline is in sample periods at every rate, on the Timer1 alarm: not
+    before two data-readies are missed, not later than the read and the report after that."""
+    host = mod.MAVLink(None, HOST_SYSTEM, HOST_COMPONENT)
+    rate_set = mod.MAVLink_param_set_message(1, 1, b"RATE_HZ", float(rate),
+                                             mod.MAV_PARAM_TYPE_REAL32).pack(host)
+    fid = kind("int-stop")
+    s = session([rate_set, 800, (fid, 1.0), 200])  # the rate is applied by ~500 ms
+    ints = s.events.int_cycles
+    last = ints[ints < s.fault_cycle(fid)][-1]
+    ms, report = s.first_after(last, is_fault_report)
+    assert report is not None and report.get_type() == "STATUSTEXT"
+    assert 2.5 * 1000 / rate <= ms <= 2.5 * 1000 / rate + 3, ms
+
+
 def test_stuck_data_is_flagged_stale_from_the_second_repeat():
     fid = kind("stuck")
     s = session([BOOT, (fid, 1.0), 50])
