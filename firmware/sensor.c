@@ -302,10 +302,12 @@ static bool sensor_stuck(bool same)
 	uint16_t n = config_fw.stuck_n;
 	uint16_t k = same ? sensor_same + (uint8_t)(sensor_cur_n - sensor_prev_n) : 0;
 	sensor_prev_n = sensor_cur_n;
-	if (k > n)
-		k = n;   /* enough to know, and no overflow */
-	sensor_same = k;
-	return n && k == n;
+	if (k < n) {
+		sensor_same = k;
+		return false;
+	}
+	sensor_same = n;   /* enough to know, and no overflow */
+	return n != 0;     /* STUCK_N 0: never */
 }
 
 /* The die's temperature cannot jump between two samples (its thermal time constant is
