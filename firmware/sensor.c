@@ -33,7 +33,7 @@ static uint8_t sensor_errs;
 static uint8_t sensor_good;
 static uint8_t sensor_last_tick;           /* last good read, bring-up or listen */
 static uint8_t sensor_drdy_seen;           /* sensor_drdy_n when last looked at */
-static uint32_t sensor_drdy_due;           /* clock_cycles() then, plus sensor_drdy_limit */
+static uint32_t sensor_drdy_due;           /* clock_cycles() then + sensor_drdy_limit */
 static uint32_t sensor_drdy_limit;         /* cycles without data-ready that make a fault */
 static uint8_t sensor_cur_n;               /* sensor_drdy_n at the sample being read */
 static uint8_t sensor_prev_n;              /* sensor_drdy_n at the sample checked before */
@@ -124,7 +124,7 @@ static uint8_t sensor_chip_config(void)
 /* Called with no transfer in flight, so the Timer1 alarm is free: it is pointed at the
  * deadline for the loop to wake then (further than a Timer1 wrap away, it rings early and
  * is pointed again). */
-__attribute__((noinline))   /* keeps sensor_poll(), run every loop turn, free of saves */
+__attribute__((noinline))   /* sensor_poll(), run every loop turn, needs no register saves */
 static bool sensor_drdy_late(void)
 {
 	if (sensor_drdy_n != sensor_drdy_seen)
