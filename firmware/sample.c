@@ -22,7 +22,6 @@ static uint8_t sample_gcs_k;         /* position in the 50 Hz cycle of the GCS m
 static uint8_t sample_gcs_n;         /* samples per cycle, and where in it the 2nd and 3rd go */
 static uint8_t sample_gcs_at1, sample_gcs_at2;
 static struct mpu_sample sample_prev;
-static uint16_t sample_same;         /* identical samples in a row */
 static float sample_rad_per_count;   /* gyro scale for ATTITUDE */
 
 static struct {
@@ -252,16 +251,13 @@ bool sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 	t0 = clock_stamp();
 	/* Stuck data: real sensors never repeat all 14 bytes for long (noise, temperature).
 	 * sample_prev is this sample afterwards, for the record. */
-	if (!memcmp(s, &sample_prev, sizeof *s)) {
+	bool same = !memcmp(s, &sample_prev, sizeof *s);
+	if (same)
 		flags |= RIG_SAMPLE_STALE;
-		if (sample_same < UINT16_MAX)
-			sample_same++;
-	} else {
-		sample_same = 0;
+	else
 		sample_prev = *s;
-	}
 	if (sample_src == RIG_SOURCE_SENSOR) {
-		sensor_stuck(config_fw.stuck_n && sample_same >= config_fw.stuck_n);
+		sensor_check(same, s->temp);
 		if (sensor_fault() != SENSOR_FAULT_NONE)
 			flags |= RIG_SAMPLE_SENSOR_FAULT;
 	}

@@ -14,6 +14,7 @@
 #define SENSOR_RETRY_TICKS    61    /* Timer1 ticks (4.1 ms): 250 ms between bring-up attempts */
 #define SENSOR_ERRS_DOWN      3     /* failed reads in a row before re-initialising */
 #define SENSOR_GOOD_UP        100   /* good samples in a row that end a fault */
+#define SENSOR_TEMP_STEP      680   /* TEMP_OUT counts (340 per °C): 2 °C between two samples */
 
 static uint8_t sensor_who;
 static bool sensor_have_base, sensor_have_cal, sensor_on;
@@ -32,8 +33,13 @@ static uint8_t sensor_errs;
 static uint8_t sensor_good;
 static uint8_t sensor_last_tick;           /* last good read, bring-up or listen */
 static uint8_t sensor_drdy_seen;           /* sensor_drdy_n when last looked at */
-static uint32_t sensor_drdy_t;             /* clock_cycles() then */
+static uint32_t sensor_drdy_due;           /* clock_cycles() then + sensor_drdy_limit */
 static uint32_t sensor_drdy_limit;         /* cycles without data-ready that make a fault */
+static uint8_t sensor_cur_n;               /* sensor_drdy_n at the sample being read */
+static uint8_t sensor_prev_n;              /* sensor_drdy_n at the sample checked before */
+static uint16_t sensor_same;               /* data-readies since the data last changed */
+static int16_t sensor_temp;                /* TEMP_OUT of the last plausible sample */
+static bool sensor_temp_ok;                /* ... if there is one since the last (re)start */
 static uint8_t sensor_reported;   /* fault last announced by STATUSTEXT */
 static uint8_t sensor_flt;
 
@@ -101,7 +107,7 @@ uint8_t sensor_fault(void)
 static void sensor_mark_alive(void)
 {
 	sensor_last_tick = clock_tick;
-	sensor_drdy_t = clock_cycles();
+	sensor_drdy_due = clock_cycles() + sensor_drdy_limit;
 	sensor_drdy_seen = sensor_drdy_n;
 }
 
@@ -109,21 +115,23 @@ static void sensor_mark_alive(void)
 static uint8_t sensor_chip_config(void)
 {
 	config_chip(&sensor_cfg);
-	/* Data-ready is missing after two periods and a millisecond: within 10 ms at 1 kHz,
-	 * counting the up to 4 ms until the Timer1 tick that runs the check. */
-	sensor_drdy_limit = config_period() * 2 + CLOCK_CYCLES_PER_MS;
+	/* Data-ready is missing when two in a row did not come: two periods and a half after the
+	 * last one was served (2.5 ms at 1 kHz, 25 ms at 100 Hz). */
+	sensor_drdy_limit = config_period() * 5 / 2;
 	return mpu_configure(&sensor_cfg);
 }
 
+/* Called with no transfer in flight, so the Timer1 alarm is free: it is pointed at the
+ * deadline for the loop to wake then (further than a Timer1 wrap away, it rings early and
+ * is pointed again). */
+__attribute__((noinline))   /* sensor_poll(), run every loop turn, needs no register saves */
 static bool sensor_drdy_late(void)
 {
-	uint32_t now = clock_cycles();
-	if (sensor_drdy_n != sensor_drdy_seen) {
-		sensor_drdy_seen = sensor_drdy_n;
-		sensor_drdy_t = now;
-		return false;
-	}
-	return now - sensor_drdy_t > sensor_drdy_limit;
+	if (sensor_drdy_n != sensor_drdy_seen)
+		sensor_mark_alive();
+	clock_alarm_at((uint16_t)sensor_drdy_due);
+	/* Read after arming: a deadline that passed meanwhile is seen now, not a wrap later. */
+	return (int32_t)(sensor_drdy_due - clock_cycles()) <= 0;
 }
 
 static const char sensor_fn_absent[] PROGMEM = "no answer";
@@ -132,10 +140,11 @@ static const char sensor_fn_nack[] PROGMEM = "I2C NACK";
 static const char sensor_fn_bus[] PROGMEM = "I2C bus error";
 static const char sensor_fn_drdy[] PROGMEM = "no data-ready";
 static const char sensor_fn_stuck[] PROGMEM = "stuck data";
+static const char sensor_fn_temp[] PROGMEM = "temperature step";
 /* By fault, from SENSOR_FAULT_ABSENT. */
 static const char *const sensor_fault_names[] PROGMEM = {
 	sensor_fn_absent, sensor_fn_timeout, sensor_fn_nack, sensor_fn_bus, sensor_fn_drdy,
-	sensor_fn_stuck,
+	sensor_fn_stuck, sensor_fn_temp,
 };
 
 /* Faults are announced from sensor_report(), outside the sample path: a STATUSTEXT there
@@ -193,6 +202,7 @@ static uint8_t sensor_offsets_out(void)
 /* Everything the chip must hold; run at boot and after a fault. */
 static bool sensor_bringup(void)
 {
+	sensor_temp_ok = false;   /* the die may have changed while the chip was down */
 	uint8_t e = mpu_probe(&sensor_who);
 	if (e == MPU_ERR_ID) {
 		/* Clones answer with other values and mostly work: say so and go on. */
@@ -282,15 +292,46 @@ void sensor_listen(bool on)
 		EIMSK &= ~_BV(INT0);
 	sei();
 	sensor_mark_alive();
+	sensor_temp_ok = false;   /* the last sensor sample may be from long ago */
 }
 
-void sensor_stuck(bool stuck)
+/* Stuck data: the sample repeats the one before. Counted in data-readies since the data
+ * last changed, not in samples checked: an overloaded loop skips some. */
+static bool sensor_stuck(bool same)
 {
-	if (stuck && config_fw.stuck_n) {
-		sensor_raise(SENSOR_FAULT_STUCK);
-	} else if (sensor_flt != SENSOR_FAULT_NONE && ++sensor_good >= SENSOR_GOOD_UP) {
-		sensor_flt = SENSOR_FAULT_NONE;
+	uint16_t n = config_fw.stuck_n;
+	uint16_t k = same ? sensor_same + (uint8_t)(sensor_cur_n - sensor_prev_n) : 0;
+	sensor_prev_n = sensor_cur_n;
+	if (k < n) {
+		sensor_same = k;
+		return false;
 	}
+	sensor_same = n;   /* enough to know, and no overflow */
+	return n != 0;     /* STUCK_N 0: never */
+}
+
+/* The die's temperature cannot jump between two samples (its thermal time constant is
+ * seconds): a reading more than SENSOR_TEMP_STEP from the last plausible one is the chip or
+ * the bus failing, until the readings are back. */
+static bool sensor_temp_jumped(int16_t t)
+{
+	/* |t - sensor_temp| > STEP, modular: wrong only for a full-scale swing */
+	uint16_t d = (uint16_t)t - (uint16_t)sensor_temp + SENSOR_TEMP_STEP;
+	if (sensor_temp_ok && d > 2 * SENSOR_TEMP_STEP)
+		return true;
+	sensor_temp = t;
+	sensor_temp_ok = true;
+	return false;
+}
+
+void sensor_check(bool same, int16_t temp)
+{
+	if (sensor_stuck(same))
+		sensor_raise(SENSOR_FAULT_STUCK);
+	else if (sensor_temp_jumped(temp))   /* a stuck sample's temperature is no news */
+		sensor_raise(SENSOR_FAULT_TEMP);
+	else if (sensor_flt != SENSOR_FAULT_NONE && ++sensor_good >= SENSOR_GOOD_UP)
+		sensor_flt = SENSOR_FAULT_NONE;
 }
 
 bool sensor_reading(void)
@@ -318,6 +359,7 @@ bool sensor_poll(struct mpu_sample *s, struct sample_in *in)
 			sensor_cur_stamp = sensor_stamp;
 			sensor_cur_ovr = sensor_ovr_new;
 			sensor_ovr_new = false;
+			sensor_cur_n = sensor_drdy_n;
 			sei();
 			sensor_dst = s;
 			mpu_read_start((uint8_t *)s);

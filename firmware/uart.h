@@ -28,7 +28,5 @@ void uart_frame_end(void);
 bool uart_rx_ready(void);
 /* Next received byte, or -1 if none. */
 int16_t uart_read(void);
-/* Received bytes lost because the RX ring was full. */
-uint16_t uart_rx_overruns(void);
 
 #endif

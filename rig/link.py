@@ -128,6 +128,7 @@ class Parser:
         buf = self._buf
         buf += data
         n = len(buf)
+        base = st.bytes_received - n  # stream offset of buf[0]
         i = 0
         out = []
         while i < n:
@@ -171,6 +172,7 @@ class Parser:
             st.last_seq[sender] = seq
             st.frames += 1
             st.by_type[m._type] += 1
+            m._stream_end = base + j + flen  # bytes of the stream up to this frame's end
             out.append(m)
             i = j + flen
         del buf[:i]

@@ -182,9 +182,10 @@ def reset_cause(mcusr: int) -> str:
 
 def message_cycles(messages: list, tx) -> list[int]:
     """The simulated cycle by which each message had been handed to the host, from the
-    harness's `tx` events (cycle, bytes so far) and the frames' lengths. Exact on a clean
-    link; link faults shift it by the bytes they added or removed."""
-    ends = np.cumsum([len(m.get_msgbuf()) for m in messages])
+    harness's `tx` events (cycle, bytes so far) and where each frame ended in the received
+    stream (rig.link.Parser): exact whatever frames a link fault corrupted; faults that add or
+    remove bytes shift it by those bytes."""
+    ends = np.array([m._stream_end for m in messages])
     if not len(tx):
         return [0] * len(messages)
     at = np.searchsorted(tx[:, 1], ends).clip(max=len(tx) - 1)

@@ -178,21 +178,17 @@ def test_faulted_runs_are_deterministic():
 # --- sensor faults: detected within 10 ms, reported, recovered ------------------------------
 
 
-@pytest.mark.parametrize("name, text", [
-    ("nack", "MPU6050 fault: I2C NACK"),
-    ("bus-low", "MPU6050 fault: I2C timeout"),
-    pytest.param("int-stop", "MPU6050 fault: no data-ready", marks=pytest.mark.xfail(
-        strict=True, reason="the firmware checks for a missing data-ready on its 4.1 ms Timer1 "
-        "tick: 6 to 11 ms depending on the tick's phase, 11 ms in this run")),
-    pytest.param("stuck", "MPU6050 fault: stuck data", marks=pytest.mark.xfail(
-        strict=True, reason="the firmware declares stuck data after STUCK_N = 10 identical "
-        "processed samples: 18 ms while it processes about every other data-ready (the STALE "
-        "flag comes within 4 ms)")),
+@pytest.mark.parametrize("name, value, text", [
+    ("nack", 1.0, "MPU6050 fault: I2C NACK"),
+    ("bus-low", 1.0, "MPU6050 fault: I2C timeout"),
+    ("int-stop", 1.0, "MPU6050 fault: no data-ready"),
+    ("stuck", 1.0, "MPU6050 fault: stuck data"),
+    ("temp-step", 15.0, "MPU6050 fault: temperature step"),  # +15 °C within 1 ms
 ])
-def test_sensor_fault_is_detected_within_10ms_reported_and_recovered(name, text):
+def test_sensor_fault_is_detected_within_10ms_reported_and_recovered(name, value, text):
     fid = kind(name)
-    s = session([BOOT, (fid, 1.0), 900, (fid, 0.0), 600])  # a heartbeat falls inside
-    start = s.fault_cycle(fid, 1.0)
+    s = session([BOOT, (fid, value), 900, (fid, 0.0), 600])  # a heartbeat falls inside
+    start = s.fault_cycle(fid, value)
     ms, report = s.first_after(start, is_fault_report)
     DETECTED[name] = ms
     assert report is not None, f"{name}: the firmware never reported the fault"
@@ -210,6 +206,22 @@ def test_sensor_fault_is_detected_within_10ms_reported_and_recovered(name, text)
     tail = [m for m, c in zip(s.msgs, s.cycles, strict=True)
             if c > s.cycles[s.msgs.index(back)] and m.get_type() == "RIG_SAMPLE"]
     assert len(tail) > 50 and not any(m.flags & FLAG_FAULT for m in tail)
+
+
+@pytest.mark.parametrize("rate", [100, 250])
+def test_a_missing_data_ready_is_declared_two_and_a_half_periods_after_the_last(rate):
+    """The data-ready deadline is in sample periods at every rate, on the Timer1 alarm: not
+    before two data-readies are missed, not later than the read and the report after that."""
+    host = mod.MAVLink(None, HOST_SYSTEM, HOST_COMPONENT)
+    rate_set = mod.MAVLink_param_set_message(1, 1, b"RATE_HZ", float(rate),
+                                             mod.MAV_PARAM_TYPE_REAL32).pack(host)
+    fid = kind("int-stop")
+    s = session([rate_set, 800, (fid, 1.0), 200])  # the rate is applied by ~500 ms
+    ints = s.events.int_cycles
+    last = ints[ints < s.fault_cycle(fid)][-1]
+    ms, report = s.first_after(last, is_fault_report)
+    assert report is not None and report.get_type() == "STATUSTEXT"
+    assert 2.5 * 1000 / rate <= ms <= 2.5 * 1000 / rate + 3, ms
 
 
 def test_stuck_data_is_flagged_stale_from_the_second_repeat():
@@ -246,15 +258,15 @@ def test_clone_who_am_i_is_reported_at_boot_and_the_clone_works():
     assert not any(m.flags & FLAG_FAULT for m in s.of("RIG_SAMPLE"))
 
 
-@pytest.mark.xfail(strict=True, reason="the firmware has no check on the die temperature: a "
-                   "+15 °C step within 1 ms is not reported (issue 10 asks it to be)")
-def test_temperature_step_is_detected_within_10ms():
-    fid = kind("temp-step")
-    s = session([BOOT, (fid, 15.0), 100])
-    ms, report = s.first_after(s.fault_cycle(fid), lambda m: m.get_type() == "STATUSTEXT"
-                               or (m.get_type() == "RIG_SAMPLE" and m.flags & FLAG_FAULT))
-    DETECTED["temp-step"] = ms
-    assert report is not None and ms <= DETECT_MS
+def test_a_slow_temperature_drift_is_no_fault():
+    """The temperature check is a step beyond 2 °C from the last plausible reading: the die
+    warming by 20 °C over a second (far faster than it can) passes."""
+    ramp = still(1000)
+    ramp[:, 6] += np.linspace(0.0, 20.0, len(ramp))
+    s = session([BOOT, ramp])
+    sent = [m for m, c in zip(s.msgs, s.cycles, strict=True) if c <= s.end]  # then INT stops
+    assert sum(m.get_type() == "RIG_SAMPLE" for m in sent) > 500
+    assert not any(is_fault_report(m) for m in sent)
 
 
 # --- link faults: corrupted frames rejected, lost frames counted exactly --------------------
@@ -293,8 +305,10 @@ def test_bit_errors_flip_the_expected_share_of_bits(clean):
     assert flipped == pytest.approx(1e-3 * 8 * len(a), rel=0.25)
 
 
-@pytest.mark.xfail(strict=True, reason="5000 random bytes at line rate (50 ms) cost the firmware "
-                   "samples (19 of 148 here): its RX handling starves the sample path")
+@pytest.mark.xfail(strict=True, reason="5000 random bytes at line rate (50 ms) cost 15 of 147 "
+                   "samples: the RX interrupt takes 57 cycles a byte (290k cycles, 36 % of the CPU "
+                   "while the flood lasts) and the parser, at most a frame's bytes per loop turn, "
+                   "30k, on a loop already ~100 % busy at 1 kHz (SLOW_AT_1KHZ)")
 def test_a_flood_to_the_firmware_loses_no_sample_and_it_still_answers():
     host = mod.MAVLink(None, HOST_SYSTEM, HOST_COMPONENT)
     ask = mod.MAVLink_param_request_read_message(1, 1, b"RATE_HZ", -1).pack(host)
@@ -376,7 +390,7 @@ def _tlog_frames(path: Path) -> bytes:
 @pytest.mark.parametrize("spec, says", [
     ("clone-whoami:0x98", "the firmware reported 'MPU6050 WHO_AM_I 0x98, expected 0x68'"),
     ("saturate@0.5-0.6", "the firmware reported saturated samples (RIG_SAMPLE flag)"),
-    ("temp-step@0.5:+15", "the firmware did not report it"),
+    ("temp-step@0.5:+15", "the firmware reported 'MPU6050 fault: temperature step'"),
 ])
 def test_every_sensor_fault_ends_the_run_naming_it(spec, says):
     result = run([spec], seconds=0.8)

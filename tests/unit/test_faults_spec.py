@@ -8,7 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rig import RigError
+from rig import RigError, dialect
+from rig.link import Parser
 from rig.sim import faults
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -118,13 +119,19 @@ def test_any_text_parses_or_is_a_rig_error(text):
 
 
 def test_message_cycles_place_each_frame_at_the_tick_its_last_byte_went_out():
-    class Frame:  # what message_cycles uses of a message: its length on the wire
-        def get_msgbuf(self):
-            return bytes(21)
-
+    mod = dialect.module()
+    mav = mod.MAVLink(None, 1, 1)
+    frames = []
+    for _ in range(3):
+        frames.append(bytearray(mod.MAVLink_heartbeat_message(18, 0, 0, 0, 4, 3).pack(mav)))
+        mav.seq += 1
+    assert [len(f) for f in frames] == [21, 21, 21]
+    frames[1][-1] ^= 0xFF  # a bit error: the middle frame is rejected, the others stay placed
+    msgs = Parser().feed(b"".join(frames))
+    assert len(msgs) == 2
     tx = np.array([[16000, 10], [32000, 42], [48000, 63]])  # bytes out by each tick
-    assert faults.message_cycles([Frame()] * 3, tx) == [32000, 32000, 48000]
-    assert faults.message_cycles([Frame()] * 3, np.zeros((0, 2), int)) == [0, 0, 0]
+    assert faults.message_cycles(msgs, tx) == [32000, 48000]
+    assert faults.message_cycles(msgs, np.zeros((0, 2), int)) == [0, 0]
 
 
 @pytest.mark.parametrize("mcusr, cause", [(0x01, "power-on"), (0x02, "external"),

@@ -147,7 +147,10 @@ def test_damaged_stream_yields_exactly_the_intact_frames(case, sizes):
 @given(frames(max_frames=20), st.data())
 def test_payload_bit_flips_are_crc_errors(fs, data):
     # A flip after the header keeps the framing, so CRC-16 must catch each one, and the lost
-    # count must name them once a later frame from the same sender arrives.
+    # count must name them once a later frame from the same sender arrives. The stream ends
+    # with a good frame of another sender, as a live link goes on: without it a start byte
+    # among the last damaged frames' bytes could claim a frame longer than what is left, which
+    # the parser rightly waits on.
     flipped = data.draw(st.sets(st.integers(0, len(fs) - 1)))
     stream = bytearray()
     for i, (_, f) in enumerate(fs):
@@ -156,9 +159,10 @@ def test_payload_bit_flips_are_crc_errors(fs, data):
             bit = data.draw(st.integers(10 * 8, len(f) * 8 - 1))
             b[bit // 8] ^= 1 << (bit % 8)
         stream += b
+    stream += frame(MESSAGES[0], b"\x01", 0, sender=(9, 9))
     p, out = parse_all(bytes(stream), [len(stream)])
     assert p.stats.crc_errors == len(flipped)
-    assert len(out) == len(fs) - len(flipped)
+    assert len(out) == len(fs) - len(flipped) + 1
     kept = [i not in flipped for i in range(len(fs))]
     assert p.stats.lost_by_sender == expected_lost([s for s, _ in fs], kept)
 
