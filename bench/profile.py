@@ -74,6 +74,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--rate", type=int, default=1000)
     ap.add_argument("--top", type=int, default=25)
     ap.add_argument("--no-calibrate", action="store_true")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument("--from-s", type=float, default=2.0,
                     help="count from this simulated second on (after boot and set-up)")
     ap.add_argument("--elf", type=Path, help="firmware ELF (default: the built one)")
@@ -85,7 +86,8 @@ def main(argv: list[str]) -> int:
         target = SimTarget(elf, harness_args=["--profile", str(prof), "--profile-from",
                                               str(int(args.from_s * CPU_HZ))])
         res = runner.run_profile(target, runner.RunOptions(
-            args.profile, seed=1, rate_hz=args.rate, calibrate=not args.no_calibrate))
+            args.profile, seed=1, rate_hz=args.rate, calibrate=not args.no_calibrate,
+            params={k: float(v) for k, v in (p.split("=", 1) for p in args.param)}))
         rows = [line.split() for line in prof.read_text().splitlines()]
     periods = (res.metrics["sim"]["sim_s"] - args.from_s) * args.rate
     starts, names = functions(elf)

@@ -44,8 +44,8 @@ static void main_slow(void)
 		drops_due = false;
 		uint16_t drops = mav_take_drops();
 		if (drops)
-			mav_statustext_P(MAV_SEVERITY_WARNING, PSTR("link full: %u frames dropped"),
-					 drops);
+			mav_statustext_P(MAV_SEVERITY_WARNING,
+					 PSTR("telemetry behind: %u frames dropped"), drops);
 	}
 }
 
@@ -80,18 +80,14 @@ int main(void)
 		} else if (sample_injected(&s, &in)) {
 			got = true;
 		}
-		if (got) {
-			sample_telemetry();   /* the previous record, if still due */
-			if (sample_process(&s, in.t_drdy, in.t_read, in.index, in.flags))
-				sample_telemetry();
+		if (got) {   /* the samples first */
+			sample_process(&s, in.t_drdy, in.t_read, in.index, in.flags);
 			continue;
 		}
-		/* The CPU would wait for the bus read: send the last sample's record meanwhile (or
-		 * later on if no read comes). */
-		if (sensor_reading() || sample_telemetry_stale())
-			sample_telemetry();
-		/* Also while a read is in flight: a handler that needs the bus waits for the read
-		 * (sensor.c), and an overloaded loop still serves the link. */
+		/* Then one frame of telemetry, the link and the rest, a bounded piece each per turn:
+		 * a handler that needs the bus waits for a read in flight (sensor.c), and a loop
+		 * short of CPU still serves the link. */
+		bool sent = sample_telemetry();
 		mav_poll();
 		cal_poll();
 		cmd_poll();
@@ -104,7 +100,7 @@ int main(void)
 		} else {
 			main_slow();
 		}
-		if (sensor_pending_work() || sample_injection_due() || uart_rx_ready())
+		if (sent || sensor_pending_work() || sample_injection_due() || uart_rx_ready())
 			continue;
 		clock_wait_events();
 	}

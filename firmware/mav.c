@@ -171,6 +171,11 @@ void mav_try_send(uint16_t msgid, const void *payload, uint16_t len_crc)
 		mav_drops++;
 }
 
+void mav_count_drop(void)
+{
+	mav_drops++;
+}
+
 uint16_t mav_take_drops(void)
 {
 	uint16_t n = mav_drops;

@@ -34,8 +34,10 @@ void mav_send(uint16_t msgid, const void *payload, uint16_t len_crc);
 bool mav_room(uint8_t payload_len);
 void mav_try_send(uint16_t msgid, const void *payload, uint16_t len_crc);
 #define MAV_TRY_SEND(NAME, p) mav_try_send(MAVLINK_MSG_ID_##NAME, (p), MAV_LEN_CRC(NAME))
-/* Stream frames dropped since the last call. */
+/* Stream frames dropped since the last call: no room in the TX ring, or (counted by the
+ * sample path) no CPU left before the next sample. */
 uint16_t mav_take_drops(void);
+void mav_count_drop(void);
 
 void mav_heartbeat(uint8_t system_status);
 /* STATUSTEXT from a flash format string: %S flash string, %s param_id, %u %d %x (mav.c), with

@@ -160,6 +160,16 @@ void mpu_read_start(uint8_t buf[MPU6050_DATA_LEN])
 	mpu_start(MPU6050_REG_ACCEL_XOUT_H, buf, MPU6050_DATA_LEN, true);
 }
 
+void mpu_read_begin(uint8_t buf[MPU6050_DATA_LEN])
+{
+	twi_start(mpu_addr, MPU6050_REG_ACCEL_XOUT_H, buf, MPU6050_DATA_LEN, true);
+}
+
+void mpu_read_arm(uint16_t started)
+{
+	clock_alarm_at(started + MPU_XFER_TIMEOUT);
+}
+
 void mpu_decode(const uint8_t buf[MPU6050_DATA_LEN], struct mpu_sample *s)
 {
 	int16_t *w = s->acc;   /* acc[3], temp, gyro[3] are laid out as on the wire */

@@ -71,6 +71,13 @@ uint8_t mpu_write_offsets(const int16_t off[MPU6050_N_OFFS]);
 
 /* Non-blocking burst read of the 14 data bytes; poll mpu_read_poll(). */
 void mpu_read_start(uint8_t buf[MPU6050_DATA_LEN]);
+/* The same in two halves, for a read started in an interrupt: the bus transfer (no Timer1
+ * access: a 16-bit register written in an ISR under the main loop's use of another corrupts
+ * the shared TEMP byte, and in simavr 1.6 such writes cost Timer1 overflows: a clock 0.8 %
+ * slow, measured), and the timeout alarm
+ * from the start's stamp, armed later by the main loop. */
+void mpu_read_begin(uint8_t buf[MPU6050_DATA_LEN]);
+void mpu_read_arm(uint16_t started);
 /* MPU_OK when done, another error if the transfer failed, or -1 while still in flight. Still
  * busy when the Timer1 alarm armed by mpu_read_start() rings (1 ms: a 14-byte read takes
  * 0.4 ms at 400 kHz) is MPU_ERR_TIMEOUT, and the bus is then recovered. */

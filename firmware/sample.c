@@ -32,12 +32,18 @@ static uint16_t sample_stat_n;
 static uint8_t sample_stat_log2;     /* statistics window: 2^log2 samples, about a second */
 static bool sample_stat_full;
 static uint32_t sample_stat_t0;
-static uint16_t sample_budget;       /* cycles from data-ready within which telemetry still fits,
-				      * less one, at most 65535 */
 
 #define SAMPLE_GCS_HZ 50
-/* Telemetry takes up to ~10,000 cycles with the UART interrupts it shares the CPU with. */
-#define SAMPLE_TLM_CYCLES 10000UL
+
+/* The record of the last sample, due until sent by sample_telemetry(); a record still due
+ * when the next sample is processed is dropped (counted with the link's drops): the samples
+ * go first, the telemetry takes what CPU is left. */
+static struct {
+	uint32_t index;
+	uint16_t compute, latency;
+	uint8_t flags;
+	bool due;
+} sample_rec;
 
 void sample_restart(void)
 {
@@ -46,6 +52,7 @@ void sample_restart(void)
 	ins_config_t *c = cal_scratch();
 	*c = config_ins;
 	ins_init(&sample_ins, c);
+	sample_rec.due = false;   /* its outputs are gone with the old state */
 	/* rad/s per gyro count: pi/180 / (LSB per dps) = (pi/18) / (LSB per dps x 10) */
 	struct mpu_config chip;
 	config_chip(&chip);
@@ -60,8 +67,6 @@ void sample_restart(void)
 	while ((1u << (l + 1)) <= config_ins.rate_hz + config_ins.rate_hz / 2)
 		l++;
 	sample_stat_log2 = l;
-	uint32_t b = config_period() - SAMPLE_TLM_CYCLES - 1;
-	sample_budget = b > 0xFFFF ? 0xFFFF : (uint16_t)b;
 }
 
 void sample_zero_position(void)
@@ -77,7 +82,8 @@ uint8_t sample_source(void)
 
 void sample_set_source(uint8_t src)
 {
-	sample_telemetry();   /* the old source's last record goes out first */
+	while (sample_telemetry())
+		;   /* the old source's last frames go out first */
 	sample_src = src;
 	sample_inj_next = 0;
 	sensor_listen(src == RIG_SOURCE_SENSOR);
@@ -94,22 +100,22 @@ uint32_t sample_count(void)
 	return sample_n;
 }
 
-/* ATTITUDE, LOCAL_POSITION_NED and RAW_IMU at ~50 Hz each, on different samples so that no
- * sample carries more than one of them (at rates of 150 Hz and up). o: the outputs, computed
- * only if this sample carries a record or an ATTITUDE. */
+/* ATTITUDE, LOCAL_POSITION_NED and RAW_IMU at ~50 Hz each, due on different samples so that
+ * no sample brings more than one of them (at rates of 150 Hz and up); sent from the state of
+ * the moment, after the record. */
 enum { SAMPLE_TX_ATTITUDE, SAMPLE_TX_POSITION, SAMPLE_TX_RAW };
-static void sample_send(uint8_t what, const ins_output_t *o);
+static uint8_t sample_gcs_due;   /* bit per SAMPLE_TX_ */
 
-static void sample_send_gcs(const ins_output_t *o)
+static void sample_schedule_gcs(void)
 {
 	uint8_t k = sample_gcs_k;
 	sample_gcs_k = k + 1 >= sample_gcs_n ? 0 : k + 1;
-	if (k == 0 && o)
-		sample_send(SAMPLE_TX_ATTITUDE, o);
+	if (k == 0)
+		sample_gcs_due |= 1 << SAMPLE_TX_ATTITUDE;
 	if (k == sample_gcs_at1)
-		sample_send(SAMPLE_TX_POSITION, o);
+		sample_gcs_due |= 1 << SAMPLE_TX_POSITION;
 	if (k == sample_gcs_at2)
-		sample_send(SAMPLE_TX_RAW, o);
+		sample_gcs_due |= 1 << SAMPLE_TX_RAW;
 }
 
 static bool sample_saturated(const struct mpu_sample *s)
@@ -128,19 +134,6 @@ static void sample_stat(uint8_t stage, uint16_t d)
 		sample_st.max[stage] = d;
 }
 
-/* The record of the last estimate, sent by sample_telemetry(). */
-static struct {
-	uint32_t index;
-	uint16_t compute, latency;
-	uint8_t flags;
-	uint8_t tick;        /* clock_tick when it became due */
-	bool due;
-} sample_rec;
-
-bool sample_telemetry_stale(void)
-{
-	return sample_rec.due && (uint8_t)(clock_tick - sample_rec.tick) >= 2;
-}
 
 /* noinline, like sample_send(): inlined, the message's struct would hold its stack slot
  * under the caller's, in 2 KB of SRAM. The record of the last sample. */
@@ -166,10 +159,10 @@ static void sample_send_record(const ins_output_t *o)
 	MAV_TRY_SEND(RIG_SAMPLE, &p);
 }
 
-/* The three GCS messages from one frame and one send (noinline, as above); o: the outputs
- * (ATTITUDE only), the counts are sample_prev's. */
+/* The three GCS messages from one frame and one send (noinline, as above); the counts are
+ * sample_prev's. */
 __attribute__((noinline))
-static void sample_send(uint8_t what, const ins_output_t *o)
+static void sample_send(uint8_t what)
 {
 	const struct mpu_sample *s = &sample_prev;
 	union {
@@ -181,7 +174,9 @@ static void sample_send(uint8_t what, const ins_output_t *o)
 	uint32_t ms = clock_ms();
 	if (what == SAMPLE_TX_ATTITUDE) {
 		p.att.time_boot_ms = ms;
-		ins_roll_pitch(o->grav, &p.att.roll, &p.att.pitch);
+		int32_t g[3];
+		ins_gravity(&sample_ins, g);
+		ins_roll_pitch(g, &p.att.roll, &p.att.pitch);
 		p.att.yaw = 0;
 		uint8_t n = 3;
 		__asm__("" : "+r"(n));   /* opaque count: a loop, not three unrolled float calls */
@@ -215,40 +210,40 @@ static void sample_send(uint8_t what, const ins_output_t *o)
 }
 
 __attribute__((noinline))
-void sample_telemetry(void)
+bool sample_telemetry(void)
 {
-	if (!sample_rec.due)
-		return;
-	sample_rec.due = false;
-	uint16_t t0 = clock_stamp();
-	ins_output_t out;
-	/* The outputs are converted only for the samples that carry them. */
-	bool record = sample_streaming && ++sample_tlm_k >= config_fw.tlm_div;
-	bool have_out = record || sample_gcs_k == 0;
-	if (have_out)
+	if (sample_rec.due) {
+		sample_rec.due = false;
+		uint16_t t0 = clock_stamp();
+		ins_output_t out;
 		ins_output(&sample_ins, &out);
-	if (record) {
-		sample_tlm_k = 0;
 		sample_send_record(&out);
+		uint16_t d = clock_stamp() - t0;
+		sample_stat(SAMPLE_ST_TLM, d);
+		sample_stat(SAMPLE_ST_TOTAL, sample_rec.compute + d);
+		return true;
 	}
-	sample_send_gcs(have_out ? &out : NULL);
-	uint16_t d = clock_stamp() - t0;
-	sample_stat(SAMPLE_ST_TLM, d);
-	sample_stat(SAMPLE_ST_TOTAL, sample_rec.compute + d);
-	if (++sample_stat_n >> sample_stat_log2)
-		sample_stat_full = true;
+	uint8_t due = sample_gcs_due;
+	if (!due)
+		return false;
+	uint8_t what = due & (1 << SAMPLE_TX_ATTITUDE) ? SAMPLE_TX_ATTITUDE :
+		       due & (1 << SAMPLE_TX_POSITION) ? SAMPLE_TX_POSITION : SAMPLE_TX_RAW;
+	sample_gcs_due = due & ~(1 << what);
+	sample_send(what);
+	return true;
 }
 
 __attribute__((noinline))
-bool sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
+void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
 		    uint8_t flags)
 {
-	/* The previous sample's record, if still due, went out first (sample_next()). */
 	uint16_t t0, t_f, t_u, t_i;
 	ins_raw_t raw;
 
 	/* Compute starts here: the read may have ended while the CPU was busy with telemetry. */
 	t0 = clock_stamp();
+	if (sample_rec.due)
+		mav_count_drop();   /* the last record never found the CPU: this sample goes first */
 	/* Stuck data: real sensors never repeat all 14 bytes for long (noise, temperature).
 	 * sample_prev is this sample afterwards, for the record. */
 	bool same = !memcmp(s, &sample_prev, sizeof *s);
@@ -287,17 +282,24 @@ bool sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 	sample_stat(SAMPLE_ST_FILTER, t_f - t0);
 	sample_stat(SAMPLE_ST_FUSE, t_u - t_f);
 	sample_stat(SAMPLE_ST_INTEGRATE, t_i - t_u);
-	sample_rec.index = index;
-	sample_rec.compute = t_i - t0;
-	sample_rec.latency = t_i - t_drdy;
-	sample_rec.flags = flags;
-	sample_rec.tick = clock_tick;
-	sample_rec.due = true;
+	if (sample_streaming && ++sample_tlm_k >= config_fw.tlm_div) {
+		sample_tlm_k = 0;
+		if (sample_src == RIG_SOURCE_SENSOR && sensor_behind()) {
+			/* The next data-ready came while this sample was in process: its record would
+			 * delay the next samples, which come first. Counted; the host sees the gap. */
+			mav_count_drop();
+		} else {
+			sample_rec.index = index;
+			sample_rec.compute = t_i - t0;
+			sample_rec.latency = t_i - t_drdy;
+			sample_rec.flags = flags;
+			sample_rec.due = true;
+		}
+	}
+	sample_schedule_gcs();
 	sample_n++;
-	/* Now if it fits before the next data-ready; else while the bus reads the next sample
-	 * (the CPU only waits then): at 1 kHz the 0.55 ms read and the telemetry overlap. */
-	return sample_src == RIG_SOURCE_INJECTION ||
-	       (uint16_t)(clock_stamp() - t_drdy) <= sample_budget;
+	if (++sample_stat_n >> sample_stat_log2)
+		sample_stat_full = true;
 }
 
 /* The last RIG_INJECT, kept for the main loop: processed from the mav_poll() call it came

@@ -15,18 +15,16 @@ enum { SAMPLE_ST_READ, SAMPLE_ST_FILTER, SAMPLE_ST_FUSE, SAMPLE_ST_INTEGRATE, SA
        SAMPLE_ST_TOTAL, SAMPLE_N_ST };
 
 /* One sample: its counts (as the chip would give them), data-ready and read-done stamps,
- * the sample index for the record, flags known so far (RIG_SAMPLE_FLAGS). The caller sends
- * the previous record before (sample_telemetry()), and this one after if the result is true
- * (there is time before the next data-ready): called from here, the telemetry's stack frames
- * would sit on top of this one's. */
-bool sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
+ * the sample index for the record, flags known so far (RIG_SAMPLE_FLAGS). Its record is sent
+ * later by sample_telemetry(): called from here, the telemetry's stack frames would sit on top
+ * of this one's. */
+void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
 		    uint8_t flags);
 
-/* The last estimate's record and the ~50 Hz messages, if not sent yet: the main loop calls
- * this while the bus reads the next sample. */
-void sample_telemetry(void);
-/* A record has waited 4 to 8 ms for a bus read to overlap with: no data-ready is coming. */
-bool sample_telemetry_stale(void);
+/* One frame of what is due, the last sample's record first, then the ~50 Hz messages; false
+ * if nothing was. One per main-loop turn: a sample whose read ends meanwhile waits for one
+ * frame at most (the data-ready interrupt starts the reads, so the bus never waits). */
+bool sample_telemetry(void);
 
 /* Restart the estimation core from config_ins (parameters changed, calibration done). */
 void sample_restart(void);

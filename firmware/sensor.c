@@ -24,7 +24,7 @@ static struct mpu_sample *sensor_dst;       /* the caller's sample, read into in
 /* READ_DONE: a configuration transfer needed the bus, so the sample read was waited for and
  * its result kept (sensor_read_r, sensor_read_t) for sensor_poll(). */
 enum { SENSOR_IDLE, SENSOR_READING, SENSOR_READ_DONE, SENSOR_DOWN };
-static uint8_t sensor_st;
+static volatile uint8_t sensor_st;   /* IDLE -> READING also in the data-ready interrupt */
 static int8_t sensor_read_r;
 static uint16_t sensor_read_t;
 static uint16_t sensor_cur_stamp;
@@ -48,22 +48,39 @@ static volatile bool sensor_pending, sensor_inproc;
 static volatile uint16_t sensor_stamp;
 static volatile uint8_t sensor_drdy_n;
 static volatile bool sensor_ovr_new;      /* for the sample whose data-ready is pending */
+/* The data-ready interrupt may start the read itself (idle, listening, nobody else on the
+ * bus, sensor_dst free): then no turn of a busy loop delays the bus, and at 1 kHz the read
+ * (~0.4 ms) is most of the sample's time. Cleared by whoever takes the bus. */
+static volatile bool sensor_isr_may_read;
+static volatile bool sensor_read_unarmed;   /* ... and then its timeout is the loop's to arm */
 static volatile uint32_t sensor_ovr_total;
 
 ISR(INT0_vect)
 {
 	uint16_t t = clock_stamp();
 	CLOCK_WAKE();
+	uint8_t n = sensor_drdy_n + 1;
+	sensor_drdy_n = n;
 	if (sensor_inproc) {
 		sensor_ovr_total++;
 		sensor_ovr_new = true;
 	} else {
 		sensor_inproc = true;
 		board_dbg_high();
+		if (sensor_isr_may_read) {
+			sensor_isr_may_read = false;
+			sensor_cur_stamp = t;
+			sensor_cur_ovr = false;
+			sensor_cur_n = n;
+			sensor_st = SENSOR_READING;
+			sensor_read_unarmed = true;
+			mpu_read_begin((uint8_t *)sensor_dst);
+			clock_events |= CLOCK_EV_DRDY;
+			return;
+		}
 	}
 	sensor_stamp = t;
 	sensor_pending = true;
-	sensor_drdy_n++;
 	clock_events |= CLOCK_EV_DRDY;
 }
 
@@ -182,11 +199,23 @@ static uint8_t sensor_fault_of(uint8_t e)
 	}
 }
 
+/* A read the data-ready interrupt started gets its timeout (an alarm pending from before, the
+ * data-ready deadline, is replaced and forgotten). */
+static void sensor_read_arm(void)
+{
+	if (sensor_read_unarmed) {
+		sensor_read_unarmed = false;
+		mpu_read_arm(sensor_cur_stamp);
+	}
+}
+
 /* Before a configuration transfer: let a sample read in flight end, keeping its result. */
 static void sensor_bus_take(void)
 {
+	sensor_isr_may_read = false;   /* then a read in flight is the last one until we are done */
 	if (sensor_st != SENSOR_READING)
 		return;
+	sensor_read_arm();
 	sensor_read_r = mpu_wait();
 	sensor_read_t = twi_done_stamp();
 	sensor_st = SENSOR_READ_DONE;
@@ -334,9 +363,9 @@ void sensor_check(bool same, int16_t temp)
 		sensor_flt = SENSOR_FAULT_NONE;
 }
 
-bool sensor_reading(void)
+bool sensor_behind(void)
 {
-	return sensor_st == SENSOR_READING;
+	return sensor_pending;
 }
 
 bool sensor_pending_work(void)
@@ -353,27 +382,39 @@ bool sensor_poll(struct mpu_sample *s, struct sample_in *in)
 	case SENSOR_IDLE:
 		if (!sensor_on)
 			return false;
-		if (sensor_pending) {
-			cli();
-			sensor_pending = false;
-			sensor_cur_stamp = sensor_stamp;
-			sensor_cur_ovr = sensor_ovr_new;
-			sensor_ovr_new = false;
-			sensor_cur_n = sensor_drdy_n;
-			sei();
+		sensor_isr_may_read = false;   /* the interrupt keeps off the bus while we look */
+		if (sensor_st != SENSOR_IDLE)
+			return false;              /* it has just started the read */
+		if (!sensor_pending) {
+			if (sensor_drdy_late()) {
+				sensor_raise(SENSOR_FAULT_NO_DRDY);
+				sensor_st = SENSOR_DOWN;
+				return false;
+			}
 			sensor_dst = s;
-			mpu_read_start((uint8_t *)s);
-			sensor_st = SENSOR_READING;
-		} else if (sensor_drdy_late()) {
-			sensor_raise(SENSOR_FAULT_NO_DRDY);
-			sensor_st = SENSOR_DOWN;
+			sensor_isr_may_read = true;
+			if (!sensor_pending)
+				return false;   /* the next data-ready starts its read itself */
+			/* It came while we looked, and left the read to us. */
+			sensor_isr_may_read = false;
 		}
+		cli();
+		sensor_pending = false;
+		sensor_cur_stamp = sensor_stamp;
+		sensor_cur_ovr = sensor_ovr_new;
+		sensor_ovr_new = false;
+		sensor_cur_n = sensor_drdy_n;
+		sei();
+		sensor_dst = s;
+		mpu_read_start((uint8_t *)s);
+		sensor_st = SENSOR_READING;
 		return false;
 	case SENSOR_READING:
 	case SENSOR_READ_DONE: {
 		int8_t r = sensor_read_r;
 		uint16_t t = sensor_read_t;
 		if (sensor_st == SENSOR_READING) {
+			sensor_read_arm();
 			r = mpu_read_poll();
 			if (r < 0)
 				return false;

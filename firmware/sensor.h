@@ -46,8 +46,8 @@ struct sample_in {
  * Timer1 stamps and RIG_SAMPLE_OVERRUN in flags if its data-ready came while the previous
  * sample was in process (index is the caller's). */
 bool sensor_poll(struct mpu_sample *s, struct sample_in *in);
-/* A read is in flight: the bus is taken. */
-bool sensor_reading(void);
+/* A data-ready is waiting for its read: the loop is behind the sensor. */
+bool sensor_behind(void);
 /* Something for sensor_poll(): a data-ready to serve or a read that has ended. */
 bool sensor_pending_work(void);
 

@@ -470,6 +470,16 @@ void ins_output(ins_t *s, ins_output_t *out)
         return;
     }
     const ins_fix_t *f = &s->u.fx;
+    ins_gravity(s, out->grav);
+    for (uint8_t i = 0; i < 3; i++) {
+        out->acc[i] = f->acc[i];
+        out->acc_f[i] = sat16(ins_shr32(f->acc[i], f->acc_f_shift));
+    }
+}
+
+void ins_gravity(const ins_t *s, int32_t g[3])
+{
+    const ins_fix_t *f = &s->u.fx;
     /* the estimate lags the motion by the sensor's filter delay: extrapolate the gravity
      * vector along the current rate by that delay (the integration keeps the delayed one,
      * consistent with the delayed accelerometer) */
@@ -481,13 +491,9 @@ void ins_output(ins_t *s, ins_output_t *out)
     int32_t c[3] = {(int32_t)q[1] * w[2] - (int32_t)q[2] * w[1],
                     (int32_t)q[2] * w[0] - (int32_t)q[0] * w[2],
                     (int32_t)q[0] * w[1] - (int32_t)q[1] * w[0]};
-    int32_t g[3];
     for (uint8_t i = 0; i < 3; i++) {
         int32_t per_sample = (c[i] >> 8) << f->att.pshift;   /* as in ins_att_step */
         g[i] = ge[i] + ins_mul16x32((int16_t)f->lead_q8, per_sample >> 8);
-        out->acc[i] = f->acc[i];
-        out->acc_f[i] = sat16(ins_shr32(f->acc[i], f->acc_f_shift));
-        out->grav[i] = g[i];
     }
 }
 

@@ -182,6 +182,8 @@ void ins_integrate(ins_t *s);                      /* gravity removal, trapezoid
 void ins_zero_position(ins_t *s);                  /* velocity and position to zero */
 /* Fills all outputs (converting units) and refreshes s->vel, s->pos. */
 void ins_output(ins_t *s, ins_output_t *out);
+/* The default pipeline's gravity estimate, ins_output_t.grav (the seed's: ins_output). */
+void ins_gravity(const ins_t *s, int32_t g[3]);
 /* Roll and pitch (rad, the convention above) of a Q30 gravity vector (ins_output_t.grav); the
  * record carries the vector itself, this is for the 50 Hz ATTITUDE of ground stations. */
 void ins_roll_pitch(const int32_t grav[3], float *roll, float *pitch);

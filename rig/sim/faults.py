@@ -211,7 +211,9 @@ def _window(capture, start_cycle: int) -> list:
 
 def _sensor_report(fault: Fault, after: list) -> str | None:
     """What the firmware said about a sensor fault after it began, or None."""
-    texts = [m.text for m in after if m.get_type() == "STATUSTEXT" and "MPU6050" in m.text]
+    # (not "MPU6050 recovered": that ends an earlier fault)
+    texts = [m.text for m in after if m.get_type() == "STATUSTEXT"
+             and m.text.startswith(("MPU6050 fault", "MPU6050 WHO_AM_I"))]
     flags = 0
     for m in after:
         if m.get_type() == "RIG_SAMPLE":

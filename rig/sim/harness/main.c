@@ -43,6 +43,7 @@ static unsigned drain_ms = 20;
 static const char *profile_path;
 static uint64_t *profile_cycles;
 static avr_cycle_count_t profile_from;   /* --profile-from: count from this cycle on */
+static avr_cycle_count_t profile_until = ~0ull;   /* --profile-until: and before this one */
 int g_realtime;
 static volatile sig_atomic_t signalled, reset_button;
 static avr_cycle_count_t finished; /* cycle at which the drain ended */
@@ -234,6 +235,7 @@ int main(int argc, char **argv)
 		{ "accel-factory", required_argument, 0, 'f' }, { "realtime", no_argument, 0, 'r' },
 		{ "drain-ms", required_argument, 0, 'd' }, { "profile", required_argument, 0, 'P' },
 		{ "profile-from", required_argument, 0, 'F' },
+		{ "profile-until", required_argument, 0, 'U' },
 		{ 0, 0, 0, 0 } };
 	opterr = 0;
 	int c;
@@ -249,6 +251,11 @@ int main(int argc, char **argv)
 			profile_from = strtoull(optarg, &end, 10);
 			if (*end)
 				usage_error("--profile-from must be a cycle number");
+			break;
+		case 'U':
+			profile_until = strtoull(optarg, &end, 10);
+			if (*end)
+				usage_error("--profile-until must be a cycle number");
 			break;
 		case 'P':
 			profile_path = optarg;
@@ -340,7 +347,8 @@ int main(int argc, char **argv)
 		avr_flashaddr_t pc = g_avr->pc;
 		avr_cycle_count_t c0 = g_avr->cycle;
 		int state = avr_run(g_avr);
-		if (profile_cycles && pc / 2 < PROFILE_WORDS && c0 >= profile_from)
+		if (profile_cycles && pc / 2 < PROFILE_WORDS && c0 >= profile_from &&
+				c0 < profile_until)
 			profile_cycles[pc / 2] += g_avr->cycle - c0;
 		if (state == cpu_Crashed || state == cpu_Done) {
 			fprintf(stderr, "rig-harness: the firmware %s at PC 0x%04x (cycle %llu)\n",
