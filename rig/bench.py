@@ -1,12 +1,24 @@
 """A real Uno on the bench: finding it and flashing it."""
 
+import bisect
+import os
+import select
 import shutil
 import subprocess
+import termios
+import threading
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+import numpy as np
 from serial.tools import list_ports
 
-from rig import RigError, mpu6050, paths
+from rig import RigError, motion, mpu6050, paths
+from rig.link import Link, LinkClosed
+from rig.target import INTERNAL_RATE_HZ, Capture, concat_truth
+from rig.tlog import TlogWriter
 
 # USB bridges found on Unos and their clones: (VID, PID or None for any) -> description.
 UNO_BRIDGES = {
@@ -61,16 +73,17 @@ class SerialTarget:
 
     `inject` mode streams the plan's sensor data as RIG_INJECT raw counts at the profile's rate,
     quantised on the host by rig.mpu6050 exactly as the emulated chip would; `physical` mode
-    prompts a person through the fixture instead.
+    prompts a person through the fixtures instead (`prompt(step)` for each `Step`, on the
+    terminal by default) while the firmware estimates from its own sensor.
     """
 
     emulated = False
 
     def __init__(self, port: str, *, baud: int = 1_000_000, firmware=None, mode: str = "inject",
-                 handshake_s: float = 5.0, prompt=input):
-        from rig.link import Link
+                 handshake_s: float = 5.0, prompt=None):
         self.name = f"serial:{port}"
-        self.port, self.mode, self.prompt = port, mode, prompt
+        self.port, self.mode = port, mode
+        self.prompt = prompt if prompt is not None else terminal_prompt
         self.link = Link(port, baud=baud)
         try:
             self.boot = self._handshake(handshake_s, firmware)
@@ -140,37 +153,32 @@ class SerialTarget:
         self.close()
 
     def execute(self, plan, unit, *, rate_hz: int = 1000, tlog=None, progress=None):
-        """Stream the plan as injected raw counts in real time and collect what comes back."""
-        import threading
-        import time
-
-        import numpy as np
-
-        from rig import dialect, imu
-        from rig.link import LinkClosed
-        from rig.target import Capture, concat_truth
-        from rig.tlog import TlogWriter
-
+        """Run the plan: stream it as injected raw counts (`inject`), or have a person perform
+        it on the fixtures (`physical`); either way collect what comes back as a Capture."""
         if self.mode == "physical":
-            raise RigError("physical mode needs a person at the fixture; run the suite with "
-                           "--rig-mode physical at the bench")
+            return self._perform(plan, rate_hz, tlog, progress)
+        return self._inject(plan, unit, tlog, progress)
+
+    def _switch_source(self, source: int):
+        """Select the firmware's sample source and wait for its acknowledgement; the switch
+        restarts the estimation core, and the firmware is back SOURCE_SWITCH_S later."""
+        from rig import dialect
         m = dialect.module()
-        sensor = imu.Sensor(unit.preset, unit.seed)
-        setup = self._set_params(plan)
-        # The switch restarts the estimation core; the link waits until the firmware is back.
-        self.link.send(_command(m.MAV_CMD_RIG_SET_SOURCE, m.RIG_SOURCE_INJECTION))
-        setup.append(self.link.wait_for(
-            "COMMAND_ACK", timeout=2.0, condition=lambda a: a.command == m.MAV_CMD_RIG_SET_SOURCE))
+        self.link.send(_command(m.MAV_CMD_RIG_SET_SOURCE, source))
+        ack = self.link.wait_for("COMMAND_ACK", timeout=2.0,
+                                 condition=lambda a: a.command == m.MAV_CMD_RIG_SET_SOURCE)
         time.sleep(SOURCE_SWITCH_S)
-        settings, listed = self._chip_settings(sensor.chip.accel_factory_offsets)
-        quantiser = mpu6050.Quantiser(settings)
-        # the boot info came with the handshake: the session starts from it
-        messages, truth_parts, stop = [self.boot, *setup, *listed], [], threading.Event()
+        return ack
+
+    @contextmanager
+    def _receiving(self, messages: list, tlog):
+        """Append everything the board sends to `messages` (and the .tlog, which holds the
+        whole session, the messages so far included) from a thread while the block runs.
+        Yields a list that receives the error if the port goes away (unplugged)."""
         log = TlogWriter(tlog) if tlog else None
         if log is not None:
-            log.write(messages)  # the .tlog holds the whole session, the handshake too
-
-        closed = []  # the port went away (unplugged): the run's error, after all it received
+            log.write(messages)
+        stop, closed = threading.Event(), []
 
         def reader():
             try:
@@ -184,37 +192,54 @@ class SerialTarget:
 
         thread = threading.Thread(target=reader, name="rig-bench-reader", daemon=True)
         thread.start()
-        started = time.monotonic()
-        error = None
         try:
-            pending = sorted((x for x in plan.messages if x[1].get_type() != "PARAM_SET"),
-                             key=lambda x: x[0])
-            for truth, inputs in sensor.stream(plan.profile, chunk=50):
-                counts = quantiser.push(inputs.accel, inputs.gyro, inputs.temperature)
-                for i, k in enumerate(counts.index):
-                    while pending and pending[0][0] <= k:
-                        self.link.send(pending.pop(0)[1])
-                    self.link.send(m.MAVLink_rig_inject_message(
-                        int(k), counts.accel[i].tolist(), counts.gyro[i].tolist(),
-                        int(counts.temp[i])))
-                    delay = started + (k + 1) / 1000 - time.monotonic()
-                    if delay > 0:
-                        time.sleep(delay)
-                truth_parts.append(truth)
-                if progress is not None:
-                    progress(float(truth.t[-1]))
-            time.sleep(0.2)  # the last records on their way
-        except RigError as e:
-            error = str(e)
+            yield closed
         finally:
             stop.set()
             thread.join(timeout=2)
-            try:
-                self.link.send(_command(m.MAV_CMD_RIG_SET_SOURCE, m.RIG_SOURCE_SENSOR))
-            except RigError:
-                pass
             if log is not None:
                 log.close()
+
+    def _inject(self, plan, unit, tlog, progress):
+        """Stream the plan as injected raw counts in real time and collect what comes back."""
+        from rig import dialect, imu
+
+        m = dialect.module()
+        sensor = imu.Sensor(unit.preset, unit.seed)
+        setup = self._set_params(plan)
+        setup.append(self._switch_source(m.RIG_SOURCE_INJECTION))
+        settings, listed = self._chip_settings(sensor.chip.accel_factory_offsets)
+        quantiser = mpu6050.Quantiser(settings)
+        # the boot info came with the handshake: the session starts from it
+        messages, truth_parts = [self.boot, *setup, *listed], []
+        started = time.monotonic()
+        error = None
+        with self._receiving(messages, tlog) as closed:
+            try:
+                pending = sorted((x for x in plan.messages if x[1].get_type() != "PARAM_SET"),
+                                 key=lambda x: x[0])
+                for truth, inputs in sensor.stream(plan.profile, chunk=50):
+                    counts = quantiser.push(inputs.accel, inputs.gyro, inputs.temperature)
+                    for i, k in enumerate(counts.index):
+                        while pending and pending[0][0] <= k:
+                            self.link.send(pending.pop(0)[1])
+                        self.link.send(m.MAVLink_rig_inject_message(
+                            int(k), counts.accel[i].tolist(), counts.gyro[i].tolist(),
+                            int(counts.temp[i])))
+                        delay = started + (k + 1) / 1000 - time.monotonic()
+                        if delay > 0:
+                            time.sleep(delay)
+                    truth_parts.append(truth)
+                    if progress is not None:
+                        progress(float(truth.t[-1]))
+                time.sleep(0.2)  # the last records on their way
+            except RigError as e:
+                error = str(e)
+            finally:
+                try:
+                    self.link.send(_command(m.MAV_CMD_RIG_SET_SOURCE, m.RIG_SOURCE_SENSOR))
+                except RigError:
+                    pass
         if closed:
             error = closed[0]
         truth = concat_truth(truth_parts)
@@ -225,7 +250,92 @@ class SerialTarget:
                        link=self.link.stats.as_dict(), events=None, sim_s=len(truth) / 1000,
                        wall_s=time.monotonic() - started, error=error)
 
+    def _perform(self, plan, rate_hz: int, tlog, progress):
+        """Physical mode: prompt the person through the plan's steps while the firmware
+        estimates from its own sensor, then place its records on the profile as performed.
 
+        Each rest is timed by the firmware's sample count; a move lasts from the first record
+        the firmware's stillness detector clears to the first it sets again once the operator
+        has answered. The performed profile is the plan's with those durations, so its truth
+        is exact at rest (the start pose, the fixtures' stops) and only a model in between:
+        the Capture says so (truth_at_rest_only), and the motion's own metrics are null."""
+        steps = fixture_steps(plan.profile)  # a profile the fixtures cannot perform fails here
+        if any(msg.get_type() != "PARAM_SET" for _, msg in plan.messages):
+            raise RigError("physical mode sends the firmware parameters only; commands at "
+                           "sample indices need the emulator or inject mode")
+        from rig import dialect
+        m = dialect.module()
+        self.prompt(steps[0])  # the unit at its start pose before the core restarts there
+        setup = self._set_params(plan)
+        setup.append(self._switch_source(m.RIG_SOURCE_SENSOR))
+        while got := self.link.recv(0):  # records from before the restart: not the run's
+            setup.extend(got)
+        messages = [self.boot, *setup]
+        started = time.monotonic()
+        records = _Records(messages, len(messages), rate_hz)
+        starts, error = None, None
+        with self._receiving(messages, tlog) as closed:
+            try:
+                starts = self._prompt_through(steps[1:], records, progress)
+                time.sleep(0.2)  # the last records on their way
+            except RigError as e:
+                error = str(e)
+        if closed:
+            error = closed[0]
+        counts = np.array([r.sample for r in messages if r.get_type() == "RIG_SAMPLE"],
+                          dtype=np.int64)
+        if error is None:
+            truth = performed(plan.profile, np.diff(starts) / rate_hz).truth(INTERNAL_RATE_HZ)
+            # the firmware counts its samples since boot: the run starts at the first step
+            stim = np.where(counts >= starts[0], np.round(
+                (counts - starts[0]) * INTERNAL_RATE_HZ / rate_hz), -1).astype(np.int64)
+        else:  # nothing is aligned: the run's error is what it reports
+            truth, stim = plan.profile.truth(INTERNAL_RATE_HZ), np.full(counts.shape, -1)
+        return Capture(messages=messages, truth=truth, sample_stim=stim,
+                       link=self.link.stats.as_dict(), events=None, sim_s=len(truth) / 1000,
+                       wall_s=time.monotonic() - started, error=error, truth_at_rest_only=True)
+
+    def _prompt_through(self, steps: list, records: "_Records", progress) -> np.ndarray:
+        """Prompt each step and follow it in the record stream. Returns the firmware's sample
+        count at the start of every plan segment, and at the end of the last."""
+        first = records.first(0, None, RECORD_TIMEOUT_S,
+                              "the Uno sent no RIG_SAMPLE after the switch to its sensor")
+        starts, move_from = [first], first
+        for step in steps:
+            begin = starts[-1]
+            self.prompt(step)
+            if step.kind == "still":
+                nominal = begin + np.cumsum([round(d * records.rate_hz) for d in step.durations])
+                end = int(nominal[-1])
+                took = step.seconds * 1.5 + 5.0
+                records.first(end, None, took, f"{step.seconds:g} s of samples took the Uno "
+                              f"more than {took:g} s during '{step.text}'", progress)
+                settled = records.first(
+                    begin, True, STILL_TIMEOUT_S,
+                    f"the firmware never saw the unit still during '{step.text}' (its "
+                    "stillness detector: ZUPT_ACC_MG, ZUPT_GYR_DPS, ZUPT_MS); is it resting, "
+                    "and calibrated (`rig accept --store`)?")
+                moved = records.moved_after_still(begin, end)
+                if moved is not None:
+                    raise RigError(f"the unit moved during '{step.text}', "
+                                   f"{(moved - begin) / records.rate_hz:.1f} s into it; run "
+                                   "it again with hands off the fixture")
+                starts += nominal.tolist()
+                move_from = max(end, settled)
+            else:
+                answered = records.newest()
+                moving = records.first(
+                    move_from, False, MOVE_TIMEOUT_S,
+                    f"the firmware saw no move within {MOVE_TIMEOUT_S:g} s of '{step.text}'")
+                # the rest before it lasted until the move began, which the detector noticed
+                # up to STILL_LAG samples late
+                starts[-1] = max(moving - STILL_LAG, starts[-2] + 1)
+                stopped = records.first(
+                    max(moving, answered), True, MOVE_TIMEOUT_S + step.seconds,
+                    f"the firmware saw no stop within {MOVE_TIMEOUT_S + step.seconds:g} s of "
+                    f"'{step.text}'; let the fixture rest at its stop", progress)
+                starts.append(stopped)
+        return np.array(starts, dtype=np.int64)
 REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE of common.xml, which the firmware answers
 SOURCE_SWITCH_S = 0.3  # the firmware restarts its core on a source switch (~0.2 s today)
 
@@ -243,3 +353,230 @@ def _build_hash(firmware) -> int | None:
     else:
         hash_file = paths.FIRMWARE_HASH
     return int(hash_file.read_text().strip(), 16) if hash_file.exists() else None
+
+
+# ---- physical mode: a person moves the unit on the fixtures ---------------------------------
+
+RAIL_END_STOP_M = 1.2
+"""The rail's end stop, from its start stop along +x (the push of fixtures/profiles/rail.toml)."""
+TABLE_STOP_DEG = 90.0
+"""The tilt table's stop, from flat, about either hinge (x or y)."""
+STOP_REST_S = 1.5
+"""The rest a move must end in: the estimate is read 0.5 s after the stop, the steady tilt from
+1 s on (rig.analysis)."""
+STOP_TOLERANCE_M, STOP_TOLERANCE_DEG = 1e-3, 0.5  # a pose within these is that stop
+MOVE_TIMEOUT_S = 15.0  # from the operator's answer until the firmware sees the move begin
+STILL_TIMEOUT_S = 5.0  # beyond a rest for the firmware's stillness detector to agree
+STILL_LAG = 64  # samples the firmware's stillness detector may take to notice a move (ins.c)
+RECORD_TIMEOUT_S = 2.0  # the firmware streams a record per sample: silence this long is a fault
+OPERATOR_TIMEOUT_S = 600.0  # for the person at the fixture to press Enter
+_AXIS_NAMES = {(1, 0, 0): "x", (0, 1, 0): "y", (0, 0, 1): "z"}
+
+
+@dataclass(frozen=True)
+class Step:
+    """One instruction to the person at the fixture.
+
+    kind: "ready" (bring the unit to its start pose; the run begins when they answer),
+    "still" (keep it still: the target times it) or "move" (push the carriage or tilt the table
+    to a stop; they answer once it rests there). durations: the nominal seconds of each plan
+    segment the step performs (a rest may span several)."""
+
+    kind: str
+    text: str
+    durations: tuple = ()
+
+    @property
+    def seconds(self) -> float:
+        return float(sum(self.durations))
+
+
+def _ordinal(n: int) -> str:
+    return f"{n}{'th' if 10 <= n % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(n % 10, 'th')}"
+
+
+def _axis_name(axis) -> str | None:
+    """x, -y, ... for a unit vector along a coordinate axis, else None."""
+    rounded = tuple(int(round(v)) for v in axis)
+    if not np.allclose(axis, rounded, atol=1e-9):
+        return None
+    name = _AXIS_NAMES.get(tuple(abs(v) for v in rounded))
+    return None if name is None else ("-" if sum(rounded) < 0 else "") + name
+
+
+def _move_text(seg, pos_end, up_end) -> str:
+    """What the person does for one move, from where it ends: the position and the up
+    direction (sensor axes) at its end."""
+    axis = _axis_name(seg.axis)
+    if seg.kind == "translate":
+        if pos_end[0] > RAIL_END_STOP_M / 2:
+            return (f"push the carriage along the rail to its end stop ({RAIL_END_STOP_M:g} m "
+                    f"along +x) in about {seg.duration:g} s")
+        return f"push the carriage back to the rail's start stop in about {seg.duration:g} s"
+    hinge = axis.lstrip("-")
+    if np.degrees(np.arccos(np.clip(up_end[2], -1, 1))) < STOP_TOLERANCE_DEG:
+        return f"tilt the table about its {hinge} hinge back flat in about {seg.duration:g} s"
+    down = int(np.argmax(np.abs(up_end)))
+    side = "up" if up_end[down] > 0 else "down"
+    return (f"tilt the table about its {hinge} hinge to its {TABLE_STOP_DEG:g}° stop in about "
+            f"{seg.duration:g} s, until the board's {'xyz'[down]} axis points {side}")
+
+
+def fixture_steps(profile: motion.Profile) -> list[Step]:
+    """The instructions that perform `profile` on the bench's fixtures, ready first; RigError
+    in one sentence if a move does not end at rest at a fixture stop (the rail's start or end
+    stop, the tilt table flat or at its stop): only there is the truth known."""
+    segments = profile.segments
+    ends = np.cumsum([s.duration for s in segments])
+    at_ends = profile.evaluate(ends)
+    start = profile.evaluate([0.0])
+    flat = motion.quat_rotate(profile.attitude, np.array([0.0, 0.0, 1.0]))[2]
+    stops = (f"the rail stops at 0 and {RAIL_END_STOP_M:g} m along x and the tilt table flat "
+             f"and at {TABLE_STOP_DEG:g}° about x or y, and physical mode compares the estimate "
+             "only there")
+    if np.degrees(np.arccos(np.clip(flat, -1, 1))) > STOP_TOLERANCE_DEG:
+        raise RigError(f"profile '{profile.name}' starts tilted, not at a fixture stop: {stops}")
+    steps = [Step("ready", "put the unit on the fixture at its start pose (the carriage at the "
+                  "rail's start stop, the table flat) and let go")]
+    moves = 0
+    for i, seg in enumerate(segments):
+        if seg.kind == "still":
+            if steps[-1].kind == "still":
+                steps[-1] = Step("still", steps[-1].text, steps[-1].durations + (seg.duration,))
+            else:
+                steps.append(Step("still", "keep the unit still", (seg.duration,)))
+            continue
+        moves += 1
+        amount = f"{seg.amount:g} m" if seg.kind == "translate" \
+            else f"{np.degrees(seg.amount):g}°"
+        what = (f"the {_ordinal(moves)} move of profile '{profile.name}' ({seg.kind} {amount} "
+                f"{'along' if seg.kind == 'translate' else 'about'} "
+                f"{_axis_name(seg.axis) or list(seg.axis)})")
+        pos = at_ends.pos[i]
+        up_end = at_ends.up()[i]
+        tilt = np.degrees(np.arccos(np.clip(np.dot(up_end, start.up()[0]), -1, 1)))
+        axis = _axis_name(seg.axis)
+        at_stop = (np.all(np.abs(pos[1:]) < STOP_TOLERANCE_M)
+                   and min(abs(pos[0]), abs(pos[0] - RAIL_END_STOP_M)) < STOP_TOLERANCE_M
+                   and min(tilt, abs(tilt - TABLE_STOP_DEG)) < STOP_TOLERANCE_DEG)
+        along_fixture = (axis is not None and axis.lstrip("-") == "x") \
+            if seg.kind == "translate" \
+            else (axis is not None and axis.lstrip("-") in "xy" and seg.frame == "nav")
+        if not (at_stop and along_fixture):
+            raise RigError(f"{what} does not end at a fixture stop: {stops}")
+        rest = 0.0
+        for later in segments[i + 1:]:
+            if later.kind != "still":
+                break
+            rest += later.duration
+        if rest < STOP_REST_S:
+            raise RigError(f"{what} is not followed by a rest of at least {STOP_REST_S:g} s at "
+                           "its stop (a still or hold segment), where physical mode reads the "
+                           "estimate")
+        steps.append(Step("move", _move_text(seg, pos, up_end), (seg.duration,)))
+        steps.append(Step("still", "keep the unit still at the stop"))  # its rest fills it
+    return steps
+
+
+def performed(profile: motion.Profile, durations) -> motion.Profile:
+    """The profile as the person performed it: the same segments, each lasting as long as it
+    took (seconds of the firmware's sample count)."""
+    segments = [replace(seg, duration=max(float(d), 1e-3))
+                for seg, d in zip(profile.segments, durations, strict=True)]
+    return motion.Profile(profile.name, segments, description=profile.description,
+                          gravity=profile.gravity,
+                          temperature=float(profile.evaluate([0.0]).temperature[0]),
+                          attitude=profile.attitude, mount=profile.mount)
+
+
+def terminal_prompt(step: Step) -> None:
+    """The person at the fixture, on the terminal (/dev/tty: pytest does not capture it). A
+    rest is counted down; the start and a move wait for Enter."""
+    try:
+        tty = os.open("/dev/tty", os.O_RDWR | os.O_NOCTTY)
+    except OSError:
+        raise RigError("physical mode prompts the person at the fixture on a terminal and this "
+                       "process has none (/dev/tty); run it at the bench from a terminal, "
+                       "without pytest-xdist") from None
+    try:
+        if step.kind == "still":
+            deadline = time.monotonic() + step.seconds
+            while (left := deadline - time.monotonic()) > 0:
+                os.write(tty, f"\rrig: {step.text}: {left:4.1f} s ".encode())
+                time.sleep(min(left, 0.1))
+            os.write(tty, f"\rrig: {step.text}: done  \n".encode())
+            return
+        termios.tcflush(tty, termios.TCIFLUSH)  # an Enter typed ahead answers nothing
+        os.write(tty, f"rig: {step.text}; then press Enter ".encode())
+        ready, _, _ = select.select([tty], [], [], OPERATOR_TIMEOUT_S)
+        if not ready:
+            raise RigError(f"nobody answered '{step.text}' within {OPERATOR_TIMEOUT_S:g} s")
+        os.read(tty, 1024)  # the line typed: a terminal in canonical mode gives it whole
+    finally:
+        os.close(tty)
+
+
+class _Records:
+    """The RIG_SAMPLE records of a physical run as the reader thread appends them to
+    `messages` (from index `skip` on): the firmware's sample count and STILL flag of each."""
+
+    def __init__(self, messages: list, skip: int, rate_hz: int):
+        from rig import dialect
+        self.messages, self.seen, self.rate_hz = messages, skip, rate_hz
+        self.samples: list[int] = []
+        self.still: list[bool] = []
+        self._still_flag = dialect.module().RIG_SAMPLE_STILL
+
+    def _update(self) -> None:
+        n = len(self.messages)
+        for msg in self.messages[self.seen:n]:
+            if msg.get_type() == "RIG_SAMPLE":
+                self.samples.append(msg.sample)
+                self.still.append(bool(msg.flags & self._still_flag))
+        self.seen = n
+
+    def newest(self) -> int:
+        self._update()
+        return self.samples[-1] if self.samples else -1
+
+    def first(self, since: int, still: bool | None, timeout: float, what: str,
+              progress=None) -> int:
+        """The sample count of the first record at or after `since` whose STILL flag is
+        `still` (any record: None), waiting for it up to `timeout` s; RigError(what) then, or
+        if the records stop coming."""
+        deadline = time.monotonic() + timeout
+        i = bisect.bisect_left(self.samples, since)
+        heard = time.monotonic()
+        while True:
+            before = len(self.samples)
+            self._update()
+            if len(self.samples) > before:
+                heard = time.monotonic()
+            for j in range(i, len(self.samples)):
+                if self.samples[j] >= since and (still is None or self.still[j] == still):
+                    return self.samples[j]
+            i = max(i, len(self.samples))
+            now = time.monotonic()
+            if now > deadline:
+                raise RigError(what)
+            if now - heard > RECORD_TIMEOUT_S:
+                raise RigError(f"the Uno sent no RIG_SAMPLE for {RECORD_TIMEOUT_S:g} s while "
+                               f"waiting: {what}")
+            if progress is not None and self.samples:
+                progress((self.samples[-1] - self.samples[0]) / self.rate_hz)
+            time.sleep(0.02)
+
+    def moved_after_still(self, begin: int, end: int) -> int | None:
+        """The sample count of the first record in [begin, end) that is not still although an
+        earlier one in that span was (the unit moved during a rest), or None."""
+        self._update()
+        settled = False
+        for sample, still in zip(self.samples[bisect.bisect_left(self.samples, begin):],
+                                 self.still[bisect.bisect_left(self.samples, begin):],
+                                 strict=True):
+            if sample >= end:
+                break
+            if settled and not still:
+                return sample
+            settled = settled or still
+        return None

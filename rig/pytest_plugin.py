@@ -35,7 +35,8 @@ def pytest_addoption(parser):
     group.addoption("--rig-imu", default="typical", metavar="PRESET",
                     help="sensor error preset of fixtures/imu (ideal, typical, worst)")
     group.addoption("--rig-mode", choices=("inject", "physical"), default="inject",
-                    help="bench: inject the profile as raw counts, or a person moves the unit")
+                    help="bench: inject the profile as raw counts, or a person moves the unit "
+                    "on the fixtures, prompted on the terminal (compared at the fixtures' stops)")
     group.addoption("--rig-report", type=Path, default=None, metavar="DIR",
                     help="write .tlog, metrics JSON and plots of every HIL test into DIR")
 
@@ -46,6 +47,9 @@ def pytest_configure(config):
         "markers", "sim_only: needs emulator-only features (fault injection); skipped on a bench")
     config.addinivalue_line(
         "markers", "physical: a person performs the motion; runs only with --rig-mode physical")
+    if config.getoption("--rig-mode") == "physical" and not _on_bench(config):
+        raise pytest.UsageError("--rig-mode physical needs --rig=serial:PORT: a person moves "
+                                "a real Uno on the fixtures")
 
 
 def _on_bench(config) -> bool:

@@ -446,4 +446,6 @@ def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
         metrics["displacement"] = analysis.displacement(run.pos, run.truth_pos, w, rate_hz)
     if run.rotating.any() or not w.has_motion:
         metrics["angle"] = analysis.angle(run.up, run.truth_up, w, run.rotating, rate_hz)
+        if capture.truth_at_rest_only:  # the peak is during the turn, where no truth is
+            metrics["angle"]["tilt_err_peak_deg"] = None
     return metrics

@@ -64,6 +64,9 @@ class Capture:
     wall_s: float
     error: str | None = None
     """Why the session ended early, or None."""
+    truth_at_rest_only: bool = False
+    """The truth is known only where the fixture rests (a person moved it, rig.bench physical
+    mode) and merely modelled in motion: metrics of the motion itself are null."""
 
     def of_type(self, name: str) -> list:
         return [m for m in self.messages if m.get_type() == name]
