@@ -507,7 +507,7 @@ def terminal_prompt(step: Step) -> None:
             os.write(tty, f"\rrig: {step.text}: done  \n".encode())
             return
         termios.tcflush(tty, termios.TCIFLUSH)  # an Enter typed ahead answers nothing
-        os.write(tty, f"rig: {step.text}; then press Enter ".encode())
+        os.write(tty, f"\nrig: {step.text}; then press Enter ".encode())
         ready, _, _ = select.select([tty], [], [], OPERATOR_TIMEOUT_S)
         if not ready:
             raise RigError(f"nobody answered '{step.text}' within {OPERATOR_TIMEOUT_S:g} s")

@@ -2,11 +2,17 @@
 emulated Uno on a pty: the firmware estimates from its own (emulated) sensor, a scripted
 operator answers every prompt at once, and the emulated fixture performs each move when the
 operator is asked for it. No person needed: these run in CI. The tests a person performs at
-the bench are in test_physical.py."""
+the bench are in test_physical.py; the last test here runs one of them through the plugin with
+a person played at a terminal."""
 
+import os
+import pty
 import queue
 import re
+import select
 import shutil
+import signal
+import sys
 import threading
 import time
 from contextlib import contextmanager
@@ -131,21 +137,6 @@ def test_rail_is_prompted_and_compared_at_the_end_stop(tmp_path):
     assert 10.5 < performed < 14.0, performed  # nominal 10.85 s, plus the operator's reaction
 
 
-def test_tilt_is_prompted_and_compared_at_the_table_stop(tmp_path):
-    with uno_on_a_fixture("tilt", tmp_path) as (url, fixture):
-        operator = ScriptedOperator(fixture)
-        result = run_physically(url, operator, "tilt")
-    assert [s.kind for s in operator.steps] == ["ready", "still", "move", "still"]
-    assert "90° stop" in operator.steps[2].text and "x axis points down" in operator.steps[2].text
-    assert fixture.started == [3.0]
-    assert result.error is None
-    angle = result.metrics["angle"]
-    assert angle["tilt_err_peak_deg"] is None  # unknown during the turn
-    assert angle["tilt_err_still_deg"] < 0.2, angle
-    assert angle["tilt_err_steady_deg"] < 0.2, angle  # emulated runs give 0.01-0.03 deg
-    assert result.metrics["displacement"]["truth_m"] is None
-
-
 def test_a_profile_without_fixture_stops_is_refused_in_one_sentence(tmp_path):
     half_push = motion.from_dict({"segments": [
         {"type": "still", "duration": 3.0},
@@ -185,10 +176,66 @@ def test_a_move_during_a_rest_fails_the_run_naming_the_step(tmp_path):
 
 def test_an_operator_who_does_not_move_is_told_so_in_time(tmp_path, monkeypatch):
     monkeypatch.setattr(bench, "MOVE_TIMEOUT_S", 2.0)  # not 15 s: the test waits for it
-    with uno_on_a_fixture("rail", tmp_path) as (url, fixture):
-        operator = ScriptedOperator(EmulatedFixture(motion.load("still"), fixture.sensor))
+    quick_push = motion.from_dict({"segments": [
+        {"type": "still", "duration": 1.0},
+        {"type": "translate", "axis": "x", "distance": 1.2, "duration": 2.5},
+        {"type": "still", "duration": 2.0}]}, name="quick-push")
+    with uno_on_a_fixture("still", tmp_path) as (url, fixture):
+        operator = ScriptedOperator(fixture)  # the still fixture has no move to perform
         with pytest.raises(RigError, match=r"^the firmware saw no move within 2 s of 'push the "
                            r"carriage along the rail to its end stop \(1.2 m along \+x\) in "
                            r"about 2.5 s'$"):
-            run_physically(url, operator, "rail")
+            run_physically(url, operator, quick_push)
     assert [s.kind for s in operator.steps] == ["ready", "still", "move"]
+
+
+def _at_a_terminal(argv: list[str], fixture: EmulatedFixture, timeout: float = 120.0):
+    """Run argv with a new pty as its terminal, a person at it: whenever it says "press
+    Enter" they do, performing the move on the emulated fixture first if it asks for one.
+    Returns everything the terminal showed and the exit status."""
+    pid, fd = pty.fork()
+    if pid == 0:  # the child: its /dev/tty is the pty
+        os.chdir(paths.ROOT)
+        os.execve(argv[0], argv, os.environ)
+    shown, answered, deadline = "", 0, time.monotonic() + timeout
+    try:
+        while time.monotonic() < deadline:
+            asked = shown.split("press Enter")
+            if len(asked) - 1 > answered:
+                if any(verb in asked[answered] for verb in ("push the", "tilt the")):
+                    fixture.perform_next_move()
+                os.write(fd, b"\n")
+                answered += 1
+            ready, _, _ = select.select([fd], [], [], 0.1)
+            if ready:
+                try:
+                    chunk = os.read(fd, 4096)
+                except OSError:  # the child has gone
+                    break
+                if not chunk:
+                    break
+                shown += chunk.decode(errors="replace")
+    finally:
+        os.close(fd)
+        if time.monotonic() >= deadline:
+            os.kill(pid, signal.SIGKILL)
+        _, status = os.waitpid(pid, 0)
+    return shown, os.waitstatus_to_exitcode(status)
+
+
+def test_the_physical_tests_run_through_the_plugin_with_a_person_at_the_terminal(tmp_path):
+    # what a person at the bench runs (README), the emulated Uno on a pty as the board
+    with uno_on_a_fixture("tilt", tmp_path) as (url, fixture):
+        shown, status = _at_a_terminal(
+            [sys.executable, "-m", "pytest", "-q", "-p", "no:xdist",
+             "tests/hil/test_physical.py::test_tilt_table_stop[tilt]",
+             f"--rig=serial:{url}", "--rig-mode", "physical"], fixture)
+    assert status == 0, shown
+    assert "1 passed" in shown
+    assert fixture.started == [3.0]
+    for told in ("rig: put the unit on the fixture at its start pose",
+                 "rig: keep the unit still: done",
+                 "rig: tilt the table about its y hinge to its 90° stop in about 1 s, until the "
+                 "board's x axis points down; then press Enter",
+                 "rig: keep the unit still at the stop: done"):
+        assert told in shown, shown
