@@ -314,7 +314,8 @@ class SerialTarget:
                     begin, True, STILL_TIMEOUT_S,
                     f"the firmware never saw the unit still during '{step.text}' (its "
                     "stillness detector: ZUPT_ACC_MG, ZUPT_GYR_DPS, ZUPT_MS); is it resting, "
-                    "and calibrated (`rig accept --store`)?")
+                    "and its sensor calibrated at rest and stored (MAV_CMD_PREFLIGHT_CALIBRATION, "
+                    "MAV_CMD_PREFLIGHT_STORAGE)?")
                 moved = records.moved_after_still(begin, end)
                 if moved is not None:
                     raise RigError(f"the unit moved during '{step.text}', "

@@ -82,12 +82,13 @@ class ScriptedOperator:
 
 
 @contextmanager
-def uno_on_a_fixture(profile_name: str, tmp_path, seed: int = 1):
-    """A calibrated emulated Uno (offsets and scale in its EEPROM, as `rig accept --store`
-    leaves a bench unit) on a pty, in real time, on the emulated fixture of the profile."""
-    unit, _ = runner.calibrated_unit(SimTarget(), "typical", seed)
+def uno_on_a_fixture(profile_name: str, tmp_path, seed: int = 1, calibrated: bool = True):
+    """An emulated Uno on a pty, in real time, on the emulated fixture of the profile;
+    calibrated: with its offsets and scale in its EEPROM, as a unit off the line."""
     eeprom = tmp_path / "eeprom.bin"
-    shutil.copy(unit.eeprom, eeprom)  # every boot counts in the EEPROM: not the cached one
+    if calibrated:
+        unit, _ = runner.calibrated_unit(SimTarget(), "typical", seed)
+        shutil.copy(unit.eeprom, eeprom)  # every boot counts in the EEPROM: not the cached one
     sensor = imu.Sensor("typical", seed)
     fixture = EmulatedFixture(motion.load(profile_name), sensor)
     with Harness(paths.FIRMWARE_ELF, uart="pty", realtime=True, eeprom=eeprom,
@@ -189,6 +190,15 @@ def test_an_operator_who_does_not_move_is_told_so_in_time(tmp_path, monkeypatch)
     assert [s.kind for s in operator.steps] == ["ready", "still", "move"]
 
 
+def test_an_uncalibrated_unit_is_told_so(tmp_path, monkeypatch):
+    monkeypatch.setattr(bench, "STILL_TIMEOUT_S", 1.0)
+    with uno_on_a_fixture("rail", tmp_path, calibrated=False) as (url, fixture):
+        # its gyro bias (up to 20 deg/s) is far above the stillness threshold (2 deg/s)
+        with pytest.raises(RigError, match=r"^the firmware never saw the unit still during "
+                           r"'keep the unit still' .* calibrated at rest and stored "):
+            run_physically(url, ScriptedOperator(fixture), "rail")
+
+
 def _at_a_terminal(argv: list[str], fixture: EmulatedFixture, timeout: float = 120.0):
     """Run argv with a new pty as its terminal, a person at it: whenever it says "press
     Enter" they do, performing the move on the emulated fixture first if it asks for one.
@@ -239,3 +249,4 @@ def test_the_physical_tests_run_through_the_plugin_with_a_person_at_the_terminal
                  "board's x axis points down; then press Enter",
                  "rig: keep the unit still at the stop: done"):
         assert told in shown, shown
+
