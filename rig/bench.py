@@ -337,6 +337,8 @@ class SerialTarget:
                     f"'{step.text}'; let the fixture rest at its stop", progress)
                 starts.append(stopped)
         return np.array(starts, dtype=np.int64)
+
+
 REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE of common.xml, which the firmware answers
 SOURCE_SWITCH_S = 0.3  # the firmware restarts its core on a source switch (~0.2 s today)
 
@@ -405,17 +407,16 @@ def _axis_name(axis) -> str | None:
     return None if name is None else ("-" if sum(rounded) < 0 else "") + name
 
 
-def _move_text(seg, pos_end, up_end) -> str:
-    """What the person does for one move, from where it ends: the position and the up
-    direction (sensor axes) at its end."""
-    axis = _axis_name(seg.axis)
+def _move_text(seg, pos_end, up_end, tilt_deg: float) -> str:
+    """What the person does for one move, from where it ends: the position, the up direction
+    (sensor axes) and the tilt from the start pose at its end."""
     if seg.kind == "translate":
         if pos_end[0] > RAIL_END_STOP_M / 2:
             return (f"push the carriage along the rail to its end stop ({RAIL_END_STOP_M:g} m "
                     f"along +x) in about {seg.duration:g} s")
         return f"push the carriage back to the rail's start stop in about {seg.duration:g} s"
-    hinge = axis.lstrip("-")
-    if np.degrees(np.arccos(np.clip(up_end[2], -1, 1))) < STOP_TOLERANCE_DEG:
+    hinge = _axis_name(seg.axis).lstrip("-")
+    if tilt_deg < STOP_TOLERANCE_DEG:
         return f"tilt the table about its {hinge} hinge back flat in about {seg.duration:g} s"
     down = int(np.argmax(np.abs(up_end)))
     side = "up" if up_end[down] > 0 else "down"
@@ -430,7 +431,7 @@ def fixture_steps(profile: motion.Profile) -> list[Step]:
     segments = profile.segments
     ends = np.cumsum([s.duration for s in segments])
     at_ends = profile.evaluate(ends)
-    start = profile.evaluate([0.0])
+    ups, up_start = at_ends.up(), profile.evaluate([0.0]).up()[0]
     flat = motion.quat_rotate(profile.attitude, np.array([0.0, 0.0, 1.0]))[2]
     stops = (f"the rail stops at 0 and {RAIL_END_STOP_M:g} m along x and the tilt table flat "
              f"and at {TABLE_STOP_DEG:g}° about x or y, and physical mode compares the estimate "
@@ -454,15 +455,13 @@ def fixture_steps(profile: motion.Profile) -> list[Step]:
                 f"{'along' if seg.kind == 'translate' else 'about'} "
                 f"{_axis_name(seg.axis) or list(seg.axis)})")
         pos = at_ends.pos[i]
-        up_end = at_ends.up()[i]
-        tilt = np.degrees(np.arccos(np.clip(np.dot(up_end, start.up()[0]), -1, 1)))
-        axis = _axis_name(seg.axis)
+        tilt = float(np.degrees(np.arccos(np.clip(np.dot(ups[i], up_start), -1, 1))))
         at_stop = (np.all(np.abs(pos[1:]) < STOP_TOLERANCE_M)
                    and min(abs(pos[0]), abs(pos[0] - RAIL_END_STOP_M)) < STOP_TOLERANCE_M
                    and min(tilt, abs(tilt - TABLE_STOP_DEG)) < STOP_TOLERANCE_DEG)
-        along_fixture = (axis is not None and axis.lstrip("-") == "x") \
-            if seg.kind == "translate" \
-            else (axis is not None and axis.lstrip("-") in "xy" and seg.frame == "nav")
+        # the rail runs along x, the table's hinges along x and y
+        hinge = (_axis_name(seg.axis) or "?").lstrip("-")
+        along_fixture = hinge == "x" if seg.kind == "translate" else hinge in ("x", "y")
         if not (at_stop and along_fixture):
             raise RigError(f"{what} does not end at a fixture stop: {stops}")
         rest = 0.0
@@ -474,7 +473,7 @@ def fixture_steps(profile: motion.Profile) -> list[Step]:
             raise RigError(f"{what} is not followed by a rest of at least {STOP_REST_S:g} s at "
                            "its stop (a still or hold segment), where physical mode reads the "
                            "estimate")
-        steps.append(Step("move", _move_text(seg, pos, up_end), (seg.duration,)))
+        steps.append(Step("move", _move_text(seg, pos, ups[i], tilt), (seg.duration,)))
         steps.append(Step("still", "keep the unit still at the stop"))  # its rest fills it
     return steps
 
@@ -482,6 +481,7 @@ def fixture_steps(profile: motion.Profile) -> list[Step]:
 def performed(profile: motion.Profile, durations) -> motion.Profile:
     """The profile as the person performed it: the same segments, each lasting as long as it
     took (seconds of the firmware's sample count)."""
+    # a rest of less than a sample (rounded away) still needs a duration to be evaluated
     segments = [replace(seg, duration=max(float(d), 1e-3))
                 for seg, d in zip(profile.segments, durations, strict=True)]
     return motion.Profile(profile.name, segments, description=profile.description,
