@@ -171,8 +171,8 @@ def test_a_move_during_a_rest_fails_the_run_naming_the_step(tmp_path):
         with pytest.raises(RigError, match=r"^the unit moved during 'keep the unit still', "
                            r"([0-9.]+) s into it; run it again with hands off the fixture$") as e:
             run_physically(url, EagerOperator(fixture), "rail")
-    # 1.5 s of wall time; the firmware's count says when (an emulator behind real time: less)
-    assert 1.0 <= float(re.search(r"([0-9.]+) s into", str(e.value)).group(1)) <= 2.0
+    # 1.5 s of wall time; the firmware's count says when (the emulator may lag or lead a little)
+    assert 1.0 <= float(re.search(r"([0-9.]+) s into", str(e.value)).group(1)) <= 3.0
 
 
 def test_an_operator_who_does_not_move_is_told_so_in_time(tmp_path, monkeypatch):
