@@ -28,9 +28,9 @@ def pytest_addoption(parser):
                     help="seed(s) of the emulated unit and its noise (repeatable; default 1 2 3)")
     group.addoption("--rig-seeds", type=int, default=None, metavar="COUNT",
                     help="run the seed-parametrised tests on seeds 1..COUNT")
-    group.addoption("--rig-rate", type=int, default=500, metavar="HZ",
-                    help="sample rate of the accuracy tests (default 500: the firmware does not "
-                    "keep up with 1 kHz and a record per sample yet, see "
+    group.addoption("--rig-rate", type=int, default=1000, metavar="HZ",
+                    help="sample rate of the accuracy tests (default 1000, the firmware's; it "
+                    "estimates every sample there but sends about 2 records in 3, see "
                     "tests/hil/test_latency.py)")
     group.addoption("--rig-imu", default="typical", metavar="PRESET",
                     help="sensor error preset of fixtures/imu (ideal, typical, worst)")

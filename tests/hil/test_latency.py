@@ -11,7 +11,8 @@ def test_latency_cpu_and_link_at_1khz(run_profile, within_limits):
     within_limits(metrics, "latency", "samples")
 
 
-def test_nothing_lost_and_no_overruns_at_the_suite_rate(run_profile, within_limits):
-    metrics = run_profile("rail", seed=1).metrics
+def test_nothing_lost_and_no_overruns_at_500hz(run_profile, within_limits):
+    """Half the firmware's rate: a record per sample, every one sent."""
+    metrics = run_profile("rail", seed=1, rate_hz=500).metrics
     assert metrics["samples"]["received"] >= metrics["samples"]["sent"] - 1
     within_limits(metrics, "samples")
