@@ -96,7 +96,8 @@ class Att(C.Structure):
                 ("prev_m", i32x3), ("prev_w", i32x3), ("n2", C.c_int32), ("k0", C.c_int16),
                 ("k1", C.c_int16), ("k1_shift", C.c_uint8), ("pshift", C.c_uint8),
                 ("count", C.c_uint8), ("blk_still", C.c_uint8), ("prev_ok", C.c_uint8),
-                ("phase", C.c_uint8), ("aligned", C.c_uint8)]
+                ("phase", C.c_uint8), ("blocks", C.c_uint8),
+                ("block_n", C.c_uint8)]
 
 
 class Axis(C.Structure):
@@ -111,16 +112,16 @@ class Fix(C.Structure):
                 ("off_w", i16x3), ("cross_a", i32x3), ("cross_w", i32x3), ("acc", i32x3),
                 ("rate", i16x3),
                 ("rate_free", i16x3), ("att", Att), ("ax", Axis * 3), ("n", C.c_uint32),
-                ("move_start", C.c_uint32), ("quiet_start", C.c_uint32),
-                ("snap_n", C.c_uint32),
+                ("move_start", C.c_uint32), ("snap_n", C.c_uint32),
                 ("quiet_count", C.c_uint16), ("rate_quiet", C.c_uint16),
+                ("recover_n", C.c_uint16),
                 ("still_acc", C.c_int16),
                 ("still_rate", C.c_int16), ("still_n", C.c_uint16), ("vel_mul", C.c_uint16),
                 ("pos_mul", C.c_uint16),
                 ("vel_shift", C.c_uint8), ("pos_shift", C.c_uint8),
                 ("psum_shift16", C.c_uint8), ("acc_f_shift", C.c_uint8),
                 ("acc_q", C.c_uint8), ("x_shift", C.c_uint8), ("row", C.c_uint8),
-                ("lead_q8", C.c_uint16), ("started", C.c_uint8)]
+                ("lead_q8", C.c_int16), ("lp_shift", C.c_uint8), ("started", C.c_uint8)]
 
 
 class Flt(C.Structure):

@@ -17,13 +17,20 @@
 
 #define PI_F 3.14159265f
 #define G_MS2 9.80665f
-#define ALIGN_N 512
 /* Not still, yet no rotation for this long (longer than any rail push): the gravity estimate
  * must be off by more than the stillness threshold; let the accelerometer pull it back. */
-#define RECOVER_N 4000
-/* Samples the stillness detector may take to notice a move (low-pass tau 16 and the
- * threshold crossing: ~30 at a gentle start) */
-#define STILL_LAG 64
+#define RECOVER_MS 4000
+/* Windows that were tuned in samples at 1 kHz, bounded in time so that they hold at every
+ * rate (1 kHz and 500 Hz as they were). The stillness low-passes: tau 16 samples, at most
+ * 40 ms (500 Hz 32 ms, 100 Hz 40 ms: 16 samples there lagged the end of a move by 0.3 s).
+ * The attitude blocks: 128 samples, at most 256 ms (100 Hz: 16; 1.28 s delayed the first
+ * correction after a move by 2.6 s, and let the position drift b T^2 between the ZUPT's
+ * re-anchorings on the block boundary). The accelerometer's pull at the start: the first
+ * four blocks (512 samples at 1 kHz and 500 Hz; 0.64 s at 100 Hz, where 512 samples
+ * outlasted the 3 s before the rail push and pulled the push into the tilt). */
+#define STILL_LP_MS 40
+#define BLOCK_MS 256
+#define ALIGN_BLOCKS 4
 
 void ins_config_default(ins_config_t *cfg)
 {
@@ -81,6 +88,12 @@ static int16_t round16(float v)
     return (int16_t)(v < 0 ? v - 0.5f : v + 0.5f);
 }
 
+/* ms at the configured rate, in samples (rounded down) */
+__attribute__((noinline)) static uint16_t ms_samples(const ins_config_t *cfg, uint16_t ms)
+{
+    return (uint16_t)((uint32_t)ms * cfg->rate_hz / 1000u);
+}
+
 static int32_t round32(float v)
 {
     return (int32_t)(v < 0 ? v - 0.5f : v + 0.5f);
@@ -95,6 +108,17 @@ static float residual_scale_acc(const ins_config_t *cfg)
 static float residual_scale_gyro(const ins_config_t *cfg)
 {
     return ins_gyro_lsb_per_dps(cfg->gyro_fs_dps) / ins_gyro_lsb_per_dps(cfg->cal.gyro_fs_dps);
+}
+
+/* An output multiplier in [2^14, 2^15) for c units per sum unit: 15 bits of precision, and
+ * signed 16x16 products; returns its shift (out = ((sum * mul) >> 16) >> shift). */
+static uint8_t out_scale(float c, uint16_t *mul)
+{
+    uint8_t sh = 0;
+    while (sh < 30 && c * 65536.0f * (float)(1UL << (sh + 1)) < 32767.0f)
+        sh++;
+    *mul = (uint16_t)(c * 65536.0f * (float)(1UL << sh) + 0.5f);
+    return sh;
 }
 
 static void fix_init(ins_t *s)
@@ -155,15 +179,27 @@ static void fix_init(ins_t *s)
         }
         f->off_w[i] = round16(off * kw);
     }
-    ins_att_init(&f->att, cfg->att_q_angle, cfg->att_q_bias, cfg->att_r, cfg->rate_hz, k);
+    /* att_r is per sample: below 500 Hz it is scaled down with the rate, so that the
+     * accelerometer's pull keeps 500 Hz's time constant (~0.9 s; at 100 Hz it would be 1.8 s) */
+    float r = cfg->att_r;
+    if (cfg->rate_hz < 500)
+        r *= rate * (1.0f / 500.0f);
+    uint8_t bs = log2_u16(ms_samples(cfg, BLOCK_MS));
+    ins_att_init(&f->att, cfg->att_q_angle, cfg->att_q_bias, r, cfg->rate_hz, k,
+                 bs > INS_ATT_BLOCK_SHIFT ? INS_ATT_BLOCK_SHIFT : bs < 2 ? 2 : bs);
 
-    f->lead_q8 = (uint16_t)((float)cfg->lead_us * 1e-6f * rate * 256.0f + 0.5f);
+    /* the gyro integration turns g by each rate sample over the interval ending at it: it
+     * leads by half a sample (at 100 Hz 5 ms, more than the DLPF delay) */
+    f->lead_q8 = round16(((float)cfg->lead_us * 1e-6f * rate - 0.5f) * 256.0f);
 
     /* stillness thresholds on the low-passed signals */
     f->still_acc = round16(cfg->still_acc_mg * 0.001f * 4096.0f);
     f->still_rate = round16(cfg->still_gyro_dps * PI_F / 180.0f / rate * (float)(1UL << k));
-    uint32_t still_n = (uint32_t)cfg->still_ms * cfg->rate_hz / 1000u;
-    f->still_n = still_n ? (uint16_t)still_n : 1;
+    uint16_t still_n = ms_samples(cfg, cfg->still_ms);
+    f->still_n = still_n ? still_n : 1;
+    uint8_t ls = log2_u16(ms_samples(cfg, STILL_LP_MS));
+    f->lp_shift = ls > 4 ? 4 : ls < 1 ? 1 : ls;
+    f->recover_n = ms_samples(cfg, RECOVER_MS);
 
     /* output scales: vsum unit = g/2^20 * dt/2 (m/s); psum unit = vsum unit * dt/2 (m) times
      * 2^16 at 1 kHz (range +-330 m), else 2^8 (+-5 m at 500 Hz, more below): at 500 Hz the
@@ -172,17 +208,8 @@ static void fix_init(ins_t *s)
     float cv = G_MS2 / one / (2.0f * rate) * 1.0e4f;            /* 0.1 mm/s per vsum unit */
     float cp = G_MS2 / one / (4.0f * rate * rate) * 1.0e6f *   /* um per psum unit */
                (f->psum_shift16 ? 65536.0f : 256.0f);
-    /* multipliers in [2^14, 2^15): 15 bits of precision, and signed 16x16 products */
-    uint8_t vs = 0;
-    while (vs < 30 && cv * 65536.0f * (float)(1UL << (vs + 1)) < 32767.0f)
-        vs++;
-    f->vel_shift = vs;
-    f->vel_mul = (uint16_t)(cv * 65536.0f * (float)(1UL << vs) + 0.5f);
-    uint8_t ps = 0;
-    while (ps < 30 && cp * 65536.0f * (float)(1UL << (ps + 1)) < 32767.0f)
-        ps++;
-    f->pos_shift = ps;
-    f->pos_mul = (uint16_t)(cp * 65536.0f * (float)(1UL << ps) + 0.5f);
+    f->vel_shift = out_scale(cv, &f->vel_mul);
+    f->pos_shift = out_scale(cp, &f->pos_mul);
 }
 
 void ins_init(ins_t *s, const ins_config_t *cfg)
@@ -291,10 +318,10 @@ void ins_fuse(ins_t *s, const ins_raw_t *raw)
         ins_att_align(&f->att, f->acc);
         f->started = 1;
     }
-    /* the accelerometer pulls the tilt only while still; and during the first samples (the
+    /* the accelerometer pulls the tilt only while still; and during the first blocks (the
      * unit is at rest when the estimation starts, right after calibration), so that a
      * first-sample alignment error cannot keep stillness from ever being detected */
-    uint8_t pull = s->still || f->n < ALIGN_N || f->rate_quiet >= RECOVER_N;
+    uint8_t pull = s->still || f->att.blocks < ALIGN_BLOCKS || f->rate_quiet >= f->recover_n;
     ins_att_step(&f->att, f->rate, f->acc, pull, f->rate_free);
 }
 
@@ -317,12 +344,20 @@ INS_INLINE uint8_t axis_step(ins_fix_t *f, ins_axis_t *a, int32_t acc, int32_t g
      * multiply instead of a 10-bit shift loop; 61 ug steps, constant while the attitude
      * is, so the ZUPT's linear drift removal takes them with the rest of the bias) */
     int32_t fr = acc - ins_mul16((int16_t)((grav + 32768L) >> 16), 64);
-    /* low-passes with tau = 16 samples keep the noise under the thresholds */
+    /* low-passes (tau 2^lp_shift samples, 16 at 1 kHz) keep the noise under the thresholds;
+     * one shift loop for both (a variable shift is a loop on AVR anyway), lp_shift >= 1 */
     int16_t fr16 = sat16((fr + 128) >> 8);
-    a->lp_free += (int16_t)(fr16 - a->lp_free) >> 4;
-    a->lp_rate += (int16_t)(rate - a->lp_rate) >> 4;
-    uint8_t rq = abs16(a->lp_rate) <= f->still_rate;
-    uint8_t quiet = (uint8_t)((rq << 1) | (rq && abs16(a->lp_free) <= f->still_acc));
+    int16_t df = (int16_t)(fr16 - a->lp_free), dr = (int16_t)(rate - a->lp_rate);
+    uint8_t ls = f->lp_shift;
+    do {
+        df >>= 1;
+        dr >>= 1;
+    } while (--ls);
+    int16_t lf = a->lp_free += df;
+    int16_t lr = a->lp_rate += dr;
+    uint8_t quiet = 0;
+    if (abs16(lr) <= f->still_rate)
+        quiet = abs16(lf) <= f->still_acc ? 3 : 2;
     int32_t v = a->vsum + fr + a->free_prev;
     int32_t t = v + a->vsum_prev;   /* trapezoid, rounded to psum's resolution */
     a->psum += f->psum_shift16 ? (t + 32768L) >> 16 : (t + 128) >> 8;
@@ -374,7 +409,7 @@ void ins_integrate(ins_t *s)
     quiet &= axis_step(f, &f->ax[2], f->acc[2], f->att.g[2], f->rate_free[2]);
     /* bit 1 of quiet: the rate alone is quiet */
     if ((quiet & 2) && !s->still) {
-        if (f->rate_quiet < RECOVER_N)
+        if (f->rate_quiet < f->recover_n)
             f->rate_quiet++;
     } else {
         f->rate_quiet = 0;
@@ -385,14 +420,17 @@ void ins_integrate(ins_t *s)
         if (!quiet) {
             s->still = 0;
             f->quiet_count = 0;
-            /* the move began up to the detector's delay ago: after the snapshot if that is
-             * old enough (then its drift goes), else somewhere near it (the drift since the
-             * last re-anchoring, a few hundred samples of bias, stays for the ZUPT) */
-            if (zupt && f->n - f->snap_n >= STILL_LAG) {
+            /* the move began up to the detector's delay ago (taken as half an attitude block:
+             * 64 samples at 1 kHz, where the low-pass's tau of 16 and the threshold crossing
+             * take ~30 at a gentle start; block and low-pass are both bounded in time): after
+             * the snapshot if that is old enough (then its drift goes), else somewhere near it
+             * (the drift since the last re-anchoring, a block of bias, stays for the ZUPT) */
+            uint8_t lag = f->att.block_n >> 1;
+            if (zupt && f->n - f->snap_n >= lag) {
                 reanchor(f);
                 f->move_start = f->snap_n;
             } else {
-                f->move_start = f->n - STILL_LAG;
+                f->move_start = f->n - lag;
             }
         } else if (zupt && f->att.count == 0) {
             /* on the attitude's block boundary: the heavy samples coincide (p99) */
@@ -401,7 +439,6 @@ void ins_integrate(ins_t *s)
         }
     } else if (quiet) {
         if (f->quiet_count == 0) {
-            f->quiet_start = f->n;
             for (uint8_t i = 0; i < 3; i++) {
                 f->ax[i].move_vsum = f->ax[i].vsum;
                 f->ax[i].move_psum = f->ax[i].psum;
@@ -410,11 +447,12 @@ void ins_integrate(ins_t *s)
         if (++f->quiet_count >= f->still_n) {
             s->still = 1;
             if (zupt) {
-                /* ZUPT: still since quiet_start, so the velocity there is drift; taken as
-                 * growing linearly over the move, its trapezoid integral over the N samples
-                 * of the move is sum((2k-1)/N) * v = N * v (once per move: 64-bit is fine).
-                 * The samples since quiet_start are drift too: back to that position. */
-                int32_t nmove = (int32_t)(f->quiet_start - f->move_start);
+                /* ZUPT: still since the quiet run began (sample n - quiet_count + 1), so the
+                 * velocity there is drift; taken as growing linearly over the move, its
+                 * trapezoid integral over the N samples of the move is sum((2k-1)/N) * v =
+                 * N * v (once per move: 64-bit is fine). The samples since the quiet run
+                 * began are drift too: back to that position. */
+                int32_t nmove = (int32_t)(f->n - f->quiet_count + 1 - f->move_start);
                 uint8_t sh = f->psum_shift16 ? 16 : 8;
                 for (uint8_t i = 0; i < 3; i++) {
                     ins_axis_t *a = &f->ax[i];
@@ -442,7 +480,7 @@ void ins_zero_position(ins_t *s)
             a->vsum = a->vsum_prev = a->free_prev = 0;
             a->psum = a->move_vsum = a->move_psum = a->hold_p = 0;
         }
-        f->move_start = f->quiet_start = f->n;
+        f->move_start = f->n;
         snapshot(f);
     }
     for (uint8_t i = 0; i < 3; i++) {
@@ -484,7 +522,7 @@ void ins_output(ins_t *s, ins_output_t *out)
     int32_t g[3];
     for (uint8_t i = 0; i < 3; i++) {
         int32_t per_sample = (c[i] >> 8) << f->att.pshift;   /* as in ins_att_step */
-        g[i] = ge[i] + ins_mul16x32((int16_t)f->lead_q8, per_sample >> 8);
+        g[i] = ge[i] + ins_mul16x32(f->lead_q8, per_sample >> 8);
         out->acc[i] = f->acc[i];
         out->acc_f[i] = sat16(ins_shr32(f->acc[i], f->acc_f_shift));
         out->grav[i] = g[i];

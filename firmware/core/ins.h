@@ -9,7 +9,7 @@
  *    corrects only with blocks of samples that were still), stillness detection, zero-velocity
  *    update and linear removal of the velocity drift over the move. ATmega328P, avr-gcc -Os:
  *    ~2,900 cycles per sample at p99 (filter ~1,000, fuse ~940, integrate ~920), 5,600 on the
- *    sample that ends an attitude block (every 128th); ins_output() ~2,000.
+ *    sample that ends an attitude block (every 128th at 1 kHz); ins_output() ~2,000.
  *  - INS_PIPELINE_SEED: the thesis in float: its filters, TKJ Kalman on roll and pitch from
  *    its eq. 3.12-3.13 (both elevation angles), g*sin/cos gravity removal, trapezoid with its
  *    slow-pass drift removal, no ZUPT. ~41,000 cycles per sample: under 390 Hz on the Uno.
@@ -69,8 +69,10 @@ typedef struct {
     uint16_t still_ms;       /* for this long (ms; samples at the rate: ins_fix_t.still_n) */
     float slowpass_alpha;    /* thesis eq. 3.10 alpha */
     uint16_t lead_us;        /* the sensor's DLPF group delay: the attitude output is
-                              * extrapolated by it (3700: DLPF_CFG 3 as docs/interfaces.md
-                              * models it; the datasheet gives 4.9 ms for the real chip) */
+                              * extrapolated by it, less the half sample the gyro
+                              * integration already leads (3700: DLPF_CFG 3 as
+                              * docs/interfaces.md models it; the datasheet gives 4.9 ms for
+                              * the real chip) */
     ins_cal_result_t cal;    /* from calibration (EEPROM) */
 } ins_config_t;
 
@@ -121,10 +123,10 @@ typedef struct {
     ins_axis_t ax[3];
     uint32_t n;              /* samples integrated */
     uint32_t move_start;     /* sample where the current move started */
-    uint32_t quiet_start;    /* first sample of the current quiet run */
     uint32_t snap_n;         /* sample of the snapshot */
     uint16_t quiet_count;
     uint16_t rate_quiet;     /* samples not still but without rotation (recovery) */
+    uint16_t recover_n;      /* RECOVER_MS in samples */
     int16_t still_acc;       /* stillness thresholds, units of lp_free and lp_rate */
     int16_t still_rate;
     uint16_t still_n;        /* cfg.still_ms in samples: the same time at every rate */
@@ -137,7 +139,8 @@ typedef struct {
     uint8_t acc_q;           /* fraction bits of mat_a */
     uint8_t x_shift;         /* filter output >> x_shift fits int16 */
     uint8_t row;             /* row whose cross-axis terms this sample updates */
-    uint16_t lead_q8;        /* lead_us in samples, Q8 */
+    int16_t lead_q8;         /* lead_us less half a sample, in samples, Q8 */
+    uint8_t lp_shift;        /* the stillness low-passes: tau = 2^lp_shift samples */
     uint8_t started;
 } ins_fix_t;
 

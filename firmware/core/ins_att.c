@@ -52,13 +52,24 @@ void ins_att_gains(float q_angle, float q_bias, float r, float dt, float *k0, fl
     *k1 = g1;
 }
 
+/* log2 of the block length (once per block) */
+static uint8_t block_shift(const ins_att_t *a)
+{
+    uint8_t s = 0;
+    for (uint8_t n = a->block_n; n > 1; n >>= 1)
+        s++;
+    return s;
+}
+
 void ins_att_init(ins_att_t *a, float q_angle, float q_bias, float r, uint16_t rate_hz,
-                  uint8_t rate_k)
+                  uint8_t rate_k, uint8_t block_shift)
 {
     float k0, k1;
     float dt = 1.0f / (float)rate_hz;
+    a->block_n = (uint8_t)(1u << block_shift);
+    float nb = (float)a->block_n;
     /* one measurement per block: the mean of N samples (variance R/N) every N dt */
-    ins_att_gains(q_angle, q_bias, r / INS_ATT_BLOCK, dt * INS_ATT_BLOCK, &k0, &k1);
+    ins_att_gains(q_angle, q_bias, r / nb, dt * nb, &k0, &k1);
     a->k0 = (int16_t)(k0 * 32768.0f + 0.5f);   /* per block it is large: Q15 */
     /* bias units 2^-(k+16) rad/sample; innovation e in Q20 rad: b += (e * k1q) >> s,
      * k1q = -k1 * dt * 2^(k+16) / 2^20 * 2^s, the byte shift s (0, 8, 16) that keeps k1q
@@ -85,7 +96,7 @@ void ins_att_init(ins_att_t *a, float q_angle, float q_bias, float r, uint16_t r
     a->blk_still = 1;
     a->prev_ok = 0;
     a->phase = 0;
-    a->aligned = 0;
+    a->blocks = 0;
 }
 
 void ins_att_align(ins_att_t *a, const int32_t acc[3])
@@ -121,16 +132,16 @@ static int16_t clamp16(int32_t v)
 /* The correction from one still block (sums of accel in Q12 g and of rate). Once per block:
  * kept out of line and with plain products, for flash rather than cycles. */
 __attribute__((noinline)) static void correct(ins_att_t *a, const int32_t *sm,
-                                               const int32_t *sw)
+                                               const int32_t *sw, uint8_t bs)
 {
-    int16_t gx = hi16(a->g[0]), gy = hi16(a->g[1]), gz = hi16(a->g[2]);
-    /* block mean, Q12 sums -> Q14 */
-    int16_t mx = clamp16(sm[0] >> (INS_ATT_BLOCK_SHIFT - 2));
-    int16_t my = clamp16(sm[1] >> (INS_ATT_BLOCK_SHIFT - 2));
-    int16_t mz = clamp16(sm[2] >> (INS_ATT_BLOCK_SHIFT - 2));
+    /* block mean, Q12 sums of 2^bs samples -> Q14 */
+    int16_t g[3], m[3];
+    for (uint8_t i = 0; i < 3; i++) {
+        g[i] = hi16(a->g[i]);
+        m[i] = clamp16(sm[i] >> (bs - 2));
+    }
     /* e = g x m (Q28), kept as Q20 (clamped at +-0.03 rad: larger disagreements move the
      * bias no faster); e_i = g_j m_k - g_k m_j with (i, j, k) cyclic */
-    int16_t g[3] = {gx, gy, gz}, m[3] = {mx, my, mz};
     for (uint8_t i = 0; i < 3; i++) {
         uint8_t j = i == 2 ? 0 : i + 1, k = i == 0 ? 2 : i - 1;
         int16_t e = clamp16((ins_mul16_call(g[j], m[k]) - ins_mul16_call(g[k], m[j]) + 128) >> 8);
@@ -141,7 +152,7 @@ __attribute__((noinline)) static void correct(ins_att_t *a, const int32_t *sm,
         db = a->k1_shift == 16 ? db >> 16 : a->k1_shift == 8 ? db >> 8 : db;
         /* zero-rate update: b moves 1/4 of the way to the block's mean rate; the mean in
          * units of 2^-16 rate is sum << (16 - block shift) */
-        int32_t mean = sw[i] << (16 - INS_ATT_BLOCK_SHIFT);
+        int32_t mean = (sw[i] << 8) << (8 - bs);   /* a byte shift first: AVR shifts loop */
         a->bias[i] += db + ((mean - a->bias[i]) >> 2);
     }
 }
@@ -191,18 +202,22 @@ void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uin
     a->sum_w[1] += rate[1];
     a->sum_w[2] += rate[2];
     a->blk_still &= still;
-    if (++a->count < INS_ATT_BLOCK)
+    if (++a->count < a->block_n)
         return;
-    if (!a->aligned) {
+    uint8_t bs = block_shift(a);
+    if (a->blocks == 0) {
         /* the first block (the unit is at rest when the estimation starts, right after
          * calibration): its mean is a far better start than the first sample */
-        int32_t mean[3] = {a->sum_m[0] << 1, a->sum_m[1] << 1, a->sum_m[2] << 1};
-        ins_att_align(a, mean);   /* Q12 sums of 128 = 2^20 per g after << 1 */
-        a->aligned = 1;
+        int32_t mean[3];
+        for (uint8_t i = 0; i < 3; i++)
+            mean[i] = a->sum_m[i] << (8 - bs);   /* Q12 sums of 2^bs samples: 2^20 per g */
+        ins_att_align(a, mean);
     }
+    if (a->blocks != 255)
+        a->blocks++;
     if (a->blk_still) {
         if (a->prev_ok)
-            correct(a, a->prev_m, a->prev_w);
+            correct(a, a->prev_m, a->prev_w, bs);
         for (uint8_t i = 0; i < 3; i++) {
             a->prev_m[i] = a->sum_m[i];
             a->prev_w[i] = a->sum_w[i];

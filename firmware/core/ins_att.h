@@ -4,11 +4,12 @@
  * the gravity vector instead of to Euler angles: no singularity anywhere on the sphere. With
  * constant Q, R and dt the gains do not depend on the data: the steady-state gains are solved
  * once (ins_att_gains).
- * The gyro propagates g every sample. The accelerometer corrects it in blocks of
- * INS_ATT_BLOCK samples: the block's mean accel is one measurement (variance R / N, at dt N),
- * applied only once the block and the block after it were still throughout. So samples at
- * the start of a move, before the stillness detector notices, never pull the tilt, and the
- * per-sample cost is two sums instead of a correction.
+ * The gyro propagates g every sample. The accelerometer corrects it in blocks of N samples:
+ * the block's mean accel is one measurement (variance R / N, at dt N), applied only once the
+ * block and the block after it were still throughout. So samples at the start of a move,
+ * before the stillness detector notices, never pull the tilt, and the per-sample cost is two
+ * sums instead of a correction. N = 2^block_shift, at most 2^INS_ATT_BLOCK_SHIFT; the caller
+ * bounds the block in time (ins.c: 128 samples at 1 kHz and 500 Hz, 16 at 100 Hz).
  * Units: g in Q30 (unit vector); rate in 2^-rate_k rad per sample (int16; rate_k <= 22 is
  * chosen for the range and rate so that full scale fits); acc 1 g = 2^20. */
 #ifndef INS_ATT_H
@@ -17,8 +18,7 @@
 #include <stdint.h>
 
 #define INS_ACC_ONE_SHIFT 20   /* internal accel unit: 1 g = 2^20 */
-#define INS_ATT_BLOCK_SHIFT 7
-#define INS_ATT_BLOCK (1 << INS_ATT_BLOCK_SHIFT)  /* < 1 % of samples carry a correction */
+#define INS_ATT_BLOCK_SHIFT 7  /* at most 128: < 1 % of samples carry a correction */
 
 typedef struct {
     int32_t g[3];      /* estimated unit gravity (specific force at rest), Q30 */
@@ -36,16 +36,18 @@ typedef struct {
     uint8_t blk_still; /* every sample of this block was still */
     uint8_t prev_ok;   /* prev_* hold a still block */
     uint8_t phase;
-    uint8_t aligned;   /* the first block's mean has set g */
+    uint8_t blocks;    /* blocks completed (saturates at 255): the first one's mean sets g */
+    uint8_t block_n;   /* samples per block, a power of two */
 } ins_att_t;
 
 /* Steady-state gains of the per-axis Kalman of the thesis (TKJ form, Q scaled by dt):
  * k0 for the angle, k1 for the bias (rad/s per rad of innovation). */
 void ins_att_gains(float q_angle, float q_bias, float r, float dt, float *k0, float *k1);
 
-/* Gains for rate_hz; gravity straight up until ins_att_align(). */
+/* Gains for rate_hz and blocks of 2^block_shift samples (2..7); gravity straight up until
+ * ins_att_align(). */
 void ins_att_init(ins_att_t *a, float q_angle, float q_bias, float r, uint16_t rate_hz,
-                  uint8_t rate_k);
+                  uint8_t rate_k, uint8_t block_shift);
 /* Gravity to the direction of acc (1 g = 2^20); the bias is kept. */
 void ins_att_align(ins_att_t *a, const int32_t acc[3]);
 /* rate: calibrated gyro (bias not removed); w: the bias-free rate it used; still: this
