@@ -18,7 +18,8 @@
 #include <stdint.h>
 
 #define INS_ACC_ONE_SHIFT 20   /* internal accel unit: 1 g = 2^20 */
-#define INS_ATT_BLOCK_SHIFT 7  /* at most 128: < 1 % of samples carry a correction */
+#define INS_ATT_BLOCK_SHIFT 7  /* at most 128: at 500 Hz and up < 1 % of samples carry a
+                                * correction (at 100 Hz 1 in 16: ten times the time for one) */
 
 typedef struct {
     int32_t g[3];      /* estimated unit gravity (specific force at rest), Q30 */
