@@ -522,7 +522,7 @@ void ins_output(ins_t *s, ins_output_t *out)
     int32_t g[3];
     for (uint8_t i = 0; i < 3; i++) {
         int32_t per_sample = (c[i] >> 8) << f->att.pshift;   /* as in ins_att_step */
-        g[i] = ge[i] + ins_mul16x32(f->lead_q8, per_sample >> 8);
+        g[i] = ge[i] + ins_mul16x32((int16_t)f->lead_q8, per_sample >> 8);
         out->acc[i] = f->acc[i];
         out->acc_f[i] = sat16(ins_shr32(f->acc[i], f->acc_f_shift));
         out->grav[i] = g[i];
