@@ -90,8 +90,37 @@ class Run:
                  if m.get_type() == "COMMAND_ACK" and m.command == cmd)
         return [m for m in self.msgs[i + 1:] if m.get_type() == kind]
 
+    def at_rate(self, kind, rate=None):
+        """Messages of kind sent after the firmware answered at_rate()'s RATE_HZ: from then on
+        it runs at that rate (its answer follows the core's restart)."""
+        rate = RATE if rate is None else rate
+        i = next(i for i, m in enumerate(self.msgs) if m.get_type() == "PARAM_VALUE")
+        assert (self.msgs[i].param_id, self.msgs[i].param_value) == ("RATE_HZ", rate)
+        return [m for m in self.msgs[i + 1:] if m.get_type() == kind]
+
 
 _rng = np.random.default_rng(7)
+
+
+# The rate of the platform tests that are not about 1 kHz: at 1 kHz with a record per sample
+# the firmware drops about a third of the records (SLOW_AT_1KHZ); at 500 Hz it estimates every
+# sample and sends every record. The harness's stimulus stays 1 kHz internal samples (1 ms
+# each): the chip decimates, so n ms of stimulus are samples(n) data-readies.
+RATE = 500
+SETTLE = 500  # ms of still: bring-up (~0.29 s), then the RATE_HZ restart
+ANSWERED = 470  # ms: the firmware has answered RATE_HZ by then (~0.46 s)
+
+
+def samples(ms, rate=RATE):
+    """Data-readies at rate in ms of stimulus."""
+    return ms * rate // 1000
+
+
+def at_rate(host, rate=RATE) -> list:
+    """A session's start at rate: RATE_HZ the moment the firmware listens (its core restarts on
+    it, the loop stalls ~0.2 s and frames that come meanwhile are lost), then still samples until
+    it has answered; check the answer with Run.at_rate()."""
+    return [host.param_set("RATE_HZ", rate), SETTLE]
 
 
 def still(n):
@@ -134,8 +163,16 @@ def params_of(r: Run) -> dict:
 # --- bring-up ------------------------------------------------------------------------------
 
 
-@SLOW_AT_1KHZ
-def test_boot_genuine_chip_streams_at_1khz():
+def dropped_reported(r: Run) -> int:
+    """Frames the firmware said it dropped ("telemetry behind: N frames dropped")."""
+    return sum(int(t.split()[2]) for t in (m.text for m in r.of("STATUSTEXT"))
+               if t.startswith("telemetry behind: "))
+
+
+def test_boot_genuine_chip_at_1khz():
+    """Bring-up at the default 1 kHz: every data-ready processed, and the records the CPU
+    could not fit are dropped and counted, never silent (a record per sample at 1 kHz is
+    test_a_record_per_sample_at_1khz, not met yet)."""
     r = run([2000])
     (boot,) = r.of("RIG_BOOT_INFO")
     assert boot.who_am_i == 0x68
@@ -150,57 +187,83 @@ def test_boot_genuine_chip_streams_at_1khz():
     hb = r.of("HEARTBEAT")
     assert len(hb) >= 2 and all(m.system_status == mod.MAV_STATE_ACTIVE for m in hb)
     assert not [t for t in r.texts() if "fault" in t or "WHO_AM_I" in t]
+    # data-ready at 1 kHz, so the chip was configured (SMPLRT_DIV, DLPF, INT_ENABLE)
+    ints = r.events.int_cycles
+    assert np.median(np.diff(ints)) == CYCLES_PER_SAMPLE
+    # every data-ready from the first the firmware took is processed: a PB0 pulse each
+    rises = r.events.pin_cycles[r.events.pin_levels == 1]
+    assert len(rises) == np.count_nonzero(ints >= rises[0] - 200)
     samples = r.of("RIG_SAMPLE")
-    # one record per data-ready (a few at the end are still in the TX ring)
-    assert len(samples) >= len(r.events.int_cycles) - 5
     idx = np.array([m.sample for m in samples])
-    assert (np.diff(idx) == 1).all()
+    assert idx[0] == 0 and (np.diff(idx) >= 1).all() and idx[-1] >= len(rises) - 5
+    # the records missing from the stream are the frames reported dropped (once a RIG_TIMING
+    # window, ~1 s: the last window's are not reported yet)
+    (timing, *_) = r.of("RIG_TIMING")[-1:]
+    sent = idx[idx < timing.samples]
+    missing = timing.samples - len(sent)
+    assert missing <= dropped_reported(r) <= missing + 3
     # level at rest: 1 g on z plus the chip's factory offsets (harness default, x8 at ±2 g)
     acc = np.array([m.acc for m in samples[-200:]], float).mean(axis=0)
     assert np.abs(acc - (-2408 * 8, 1046 * 8, 16384 + 1241 * 8)).max() < 20
-    # Known shortfall: the RIG_TIMING message (once a second) still costs one overrun.
-    assert sum(1 for m in samples if m.flags & mod.RIG_SAMPLE_OVERRUN) <= len(samples) // 1000 + 1
-    # data-ready at 1 kHz, so the chip was configured (SMPLRT_DIV, DLPF, INT_ENABLE)
-    assert np.median(np.diff(r.events.int_cycles)) == CYCLES_PER_SAMPLE
     for kind in ("ATTITUDE", "LOCAL_POSITION_NED", "RAW_IMU"):
         assert 80 <= len(r.of(kind)) <= 110, kind  # ~50 Hz over 2 s
-    (timing, *_) = r.of("RIG_TIMING")[-1:]
     assert timing.stack_free >= 256
 
 
 @SLOW_AT_1KHZ
+def test_a_record_per_sample_at_1khz():
+    """The 1 kHz target: a record per data-ready, consecutive, with next to no overruns."""
+    r = run([2000])
+    samples = r.of("RIG_SAMPLE")
+    # one record per data-ready from the first the firmware took (before, it was still
+    # booting; a few at the end are still in the TX ring)
+    ints = r.events.int_cycles
+    start = r.events.pin_cycles[r.events.pin_levels == 1][0]
+    assert len(samples) >= np.count_nonzero(ints >= start - 200) - 5
+    idx = np.array([m.sample for m in samples])
+    assert (np.diff(idx) == 1).all()
+    # Known shortfall: the RIG_TIMING message (once a second) still costs one overrun.
+    assert sum(1 for m in samples if m.flags & mod.RIG_SAMPLE_OVERRUN) <= len(samples) // 1000 + 1
+    assert not any("telemetry behind" in t for t in r.texts())
+
+
 def test_boot_clone_who_am_i_is_named_and_tolerated():
-    r = run([1200], who_am_i=0x98)
+    host = Host()
+    r = run([*at_rate(host), 1200], who_am_i=0x98)
     (boot,) = r.of("RIG_BOOT_INFO")
     assert boot.who_am_i == 0x98
     assert any("WHO_AM_I 0x98" in t for t in r.texts())
     assert all(m.system_status == mod.MAV_STATE_ACTIVE for m in r.of("HEARTBEAT"))
-    assert len(r.of("RIG_SAMPLE")) > 1000
+    # it streams like the genuine chip: a record per sample
+    idx = [m.sample for m in r.at_rate("RIG_SAMPLE")]
+    assert (np.diff(idx) == 1).all() and len(idx) >= samples(SETTLE - ANSWERED + 1200)
 
 
-@SLOW_AT_1KHZ
 def test_boot_at_alternate_address():
-    r = run([500], mpu_addr=0x69)
+    host = Host()
+    r = run([*at_rate(host), 500], mpu_addr=0x69)
     assert r.of("RIG_BOOT_INFO")[0].who_am_i == 0x68
-    assert len(r.of("RIG_SAMPLE")) > 350  # 100 ms of bring-up (reset) included
+    idx = [m.sample for m in r.at_rate("RIG_SAMPLE")]
+    assert (np.diff(idx) == 1).all() and len(idx) >= samples(SETTLE - ANSWERED + 500)
 
 
-@SLOW_AT_1KHZ
 def test_stuck_data_is_a_fault_until_the_data_move_again():
+    host = Host()
     frozen = np.tile(STILL, (1500, 1))
-    r = run([500, frozen, 1500])
+    r = run([*at_rate(host), frozen, 1500])
     texts = r.texts()
     assert "MPU6050 fault: stuck data" in texts and "MPU6050 recovered" in texts
     assert texts.index("MPU6050 fault: stuck data") < texts.index("MPU6050 recovered")
     states = [m.system_status for m in r.of("HEARTBEAT")]
     assert mod.MAV_STATE_CRITICAL in states and states[-1] == mod.MAV_STATE_ACTIVE
-    s = r.of("RIG_SAMPLE")
+    s = r.at_rate("RIG_SAMPLE")
+    assert (np.diff([m.sample for m in s]) == 1).all()  # every record sent
     stale = [m.sample for m in s if m.flags & mod.RIG_SAMPLE_STALE]
     faulty = [m.sample for m in s if m.flags & mod.RIG_SAMPLE_SENSOR_FAULT]
     # the DLPF settles within a few samples, then every sample repeats until the noise is back
     runs = np.split(np.array(stale), np.where(np.diff(stale) != 1)[0] + 1)
     stale = list(max(runs, key=len))
-    assert 1480 <= len(stale) <= 1500
+    assert samples(1500) - 10 <= len(stale) <= samples(1500)
     # the fault stands at the 4th repeat (STUCK_N = 4 data-readies), ends 100 good samples after
     assert faulty[0] - stale[0] == 3
     assert 99 <= faulty[-1] - stale[-1] <= 101
@@ -270,34 +333,38 @@ def test_stream_zero_source_and_unknown_commands():
     assert 250 <= gap <= 320  # the stream stopped for ~300 samples, counting went on
 
 
-@SLOW_AT_1KHZ
 def test_reboot_through_the_watchdog():
     host = Host()
-    r = run([300, host.command(mod.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1), 600])
+    # the reset comes ~0.5 s after the ACK, then the bring-up (~0.3 s) before the boot info
+    r = run([*at_rate(host), 300, host.command(mod.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1), 1000])
     assert r.acks(mod.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN) == [mod.MAV_RESULT_ACCEPTED]
     assert [c for _, c in r.events.resets] == ["power-on", "watchdog"]
     first, second = r.of("RIG_BOOT_INFO")
     assert second.reset_cause & 8 and second.boot_count == first.boot_count + 1
+    assert second.rate_hz == 1000  # a reboot goes back to the defaults (nothing was stored)
 
 
-@SLOW_AT_1KHZ
+CAL_SAMPLES = 4000  # the calibration counts samples: it converges after ~2900 of a still unit
+
+
 def test_calibration_converges_and_writes_the_offset_registers():
     host = Host()
-    r = run([500, host.command(mod.MAV_CMD_PREFLIGHT_CALIBRATION, 0, 0, 0, 0, 1), 6000,
-             host.command(mod.MAV_CMD_PREFLIGHT_CALIBRATION, 0, 0, 0, 0, 1), 20],
-            accel_factory=(-2408, 1046, 1241))
+    r = run([*at_rate(host), host.command(mod.MAV_CMD_PREFLIGHT_CALIBRATION, 0, 0, 0, 0, 1),
+             CAL_SAMPLES * 1000 // RATE], accel_factory=(-2408, 1046, 1241))
     acks = r.acks(mod.MAV_CMD_PREFLIGHT_CALIBRATION)
-    assert acks[0] == mod.MAV_RESULT_IN_PROGRESS
-    assert acks[1] == mod.MAV_RESULT_ACCEPTED
+    assert acks == [mod.MAV_RESULT_IN_PROGRESS, mod.MAV_RESULT_ACCEPTED]
     status = r.of("RIG_CAL_STATUS")
     assert status and [m.iteration for m in status] == list(range(1, len(status) + 1))
     assert status[-1].state == mod.RIG_CAL_CONVERGED
     # the registers now cancel the chip's bias: level and still reads (0, 0, 1 g)
-    tail = r.of("RIG_SAMPLE")[-200:]
+    recs = r.at_rate("RIG_SAMPLE")
+    # the core restarts with the result (~0.2 s without samples), then every record is sent
+    tail = r.after_ack(mod.MAV_CMD_PREFLIGHT_CALIBRATION, "RIG_SAMPLE")[-200:]
+    assert len(tail) == 200 and (np.diff([m.sample for m in tail]) == 1).all()
     acc = np.array([m.acc for m in tail], float).mean(axis=0)
     assert abs(acc[0]) < 16 and abs(acc[1]) < 16 and abs(acc[2] - 16384) < 16
     assert not any(m.flags & mod.RIG_SAMPLE_CALIBRATING for m in tail)
-    assert any(m.flags & mod.RIG_SAMPLE_CALIBRATING for m in r.of("RIG_SAMPLE"))
+    assert any(m.flags & mod.RIG_SAMPLE_CALIBRATING for m in recs)
 
 
 # --- injection ------------------------------------------------------------------------------
@@ -316,24 +383,31 @@ def motion(n, seed=0):
     return np.column_stack([a, w, np.full(n, 25.0)])
 
 
-@SLOW_AT_1KHZ
+SWITCH = 300  # ms: a source switch restarts the core and is answered after it (~0.23 s)
+
+
 def test_injection_gives_the_same_estimates_as_i2c():
-    stim = motion(1500)
+    n = 1000
+    period = 1000 // RATE  # ms: one injection per sample period
+    stim = motion(SWITCH + n * period + 100)
     host = Host()
     # Switching the source restarts the core: both runs start from its initial state, and
     # every record after the switch's COMMAND_ACK comes from the restarted core.
-    i2c = run([200, host.command(mod.MAV_CMD_RIG_SET_SOURCE, 0), stim, 50])
-    rec = i2c.after_ack(mod.MAV_CMD_RIG_SET_SOURCE, "RIG_SAMPLE")[:1000]
-    assert len(rec) == 1000
-    # the same counts, injected every 2 ms: parsing plus a record per message does not fit
-    # in 1 ms (the firmware counts the messages it loses as overruns)
-    script = [200, host.command(mod.MAV_CMD_RIG_SET_SOURCE, 1), 5]
+    i2c = run([*at_rate(host), host.command(mod.MAV_CMD_RIG_SET_SOURCE, 0), stim, 50])
+    assert i2c.at_rate("COMMAND_ACK")  # the switch came after the rate
+    rec = i2c.after_ack(mod.MAV_CMD_RIG_SET_SOURCE, "RIG_SAMPLE")[:n]
+    assert len(rec) == n and (np.diff([m.sample for m in rec]) == 1).all()
+    # the same counts, injected once a sample period (at 1 kHz, parsing plus a record per
+    # message does not fit in 1 ms: the firmware counts the messages it loses as overruns)
+    host = Host()
+    script = [*at_rate(host), host.command(mod.MAV_CMD_RIG_SET_SOURCE, 1), SWITCH]
     for k, m in enumerate(rec):
-        script += [host.inject(k, m.acc, m.gyro, temp_out(25.0)), 2]
+        script += [host.inject(k, m.acc, m.gyro, temp_out(25.0)), period]
     inj = run(script + [50])
     assert inj.acks(mod.MAV_CMD_RIG_SET_SOURCE) == [mod.MAV_RESULT_ACCEPTED]
+    assert inj.at_rate("COMMAND_ACK")
     got = inj.after_ack(mod.MAV_CMD_RIG_SET_SOURCE, "RIG_SAMPLE")
-    assert [m.sample for m in got] == list(range(1000))
+    assert [m.sample for m in got] == list(range(n))
     assert all(m.flags & mod.RIG_SAMPLE_INJECTED for m in got)
     assert not any(m.flags & mod.RIG_SAMPLE_OVERRUN for m in got)
     for g, m in zip(got, rec, strict=True):
@@ -342,21 +416,29 @@ def test_injection_gives_the_same_estimates_as_i2c():
         assert g.up == m.up, g.sample
 
 
-@SLOW_AT_1KHZ
 def test_injection_applies_the_offset_registers_like_the_chip():
     """Calibration on injected counts: the firmware plays the chip's offset registers."""
     host = Host()
     bias = (-300, 200, 16384 + 150)   # accel counts at ±2 g, a level still unit
     gyro = (40, -24, 12)
-    script = [100, host.command(mod.MAV_CMD_RIG_SET_SOURCE, 1), 5,
-              host.command(mod.MAV_CMD_PREFLIGHT_CALIBRATION, 0, 0, 0, 0, 1), 2]
+    period = 1000 // RATE
+    script = [*at_rate(host), host.command(mod.MAV_CMD_RIG_SET_SOURCE, 1), SWITCH,
+              host.command(mod.MAV_CMD_PREFLIGHT_CALIBRATION, 0, 0, 0, 0, 1), period]
     rng = np.random.default_rng(1)
-    for k in range(6000):
+    for k in range(CAL_SAMPLES + 500):  # converged after ~2900
         acc = [int(b + rng.integers(-3, 4)) for b in bias]
-        script += [host.inject(k, acc, gyro, temp_out(25.0)), 2]
+        script += [host.inject(k, acc, gyro, temp_out(25.0)), period]
     r = run(script + [20])
-    assert r.acks(mod.MAV_CMD_PREFLIGHT_CALIBRATION)[-1] == mod.MAV_RESULT_ACCEPTED
-    tail = r.of("RIG_SAMPLE")[-200:]
+    assert r.at_rate("COMMAND_ACK")
+    assert r.acks(mod.MAV_CMD_PREFLIGHT_CALIBRATION) == [mod.MAV_RESULT_IN_PROGRESS,
+                                                         mod.MAV_RESULT_ACCEPTED]
+    # the core restarts with the result (the injections meanwhile are lost), then every
+    # injection has its record up to the last
+    n = CAL_SAMPLES + 500
+    tail = r.after_ack(mod.MAV_CMD_PREFLIGHT_CALIBRATION, "RIG_SAMPLE")[-200:]
+    assert [m.sample for m in tail] == list(range(n - 200, n))
+    assert all(m.flags & mod.RIG_SAMPLE_INJECTED for m in tail)
+    assert not any(m.flags & mod.RIG_SAMPLE_CALIBRATING for m in tail)
     acc = np.array([m.acc for m in tail], float).mean(axis=0)
     gyr = np.array([m.gyro for m in tail], float).mean(axis=0)
     assert abs(acc[0]) < 16 and abs(acc[1]) < 16 and abs(acc[2] - 16384) < 16
@@ -366,13 +448,12 @@ def test_injection_applies_the_offset_registers_like_the_chip():
 # --- overruns ------------------------------------------------------------------------------
 
 
-@SLOW_AT_1KHZ
 def test_lost_injections_are_counted_and_flagged():
     """Three RIG_INJECT a millisecond is beyond the loop (parse, estimate, a record each): the
     messages the RX ring cannot hold are lost, and each gap in the indices is flagged on the
     next record and counted in RIG_TIMING.overruns, never silent."""
     host = Host()
-    script = [100, host.command(mod.MAV_CMD_RIG_SET_SOURCE, 1), 5]
+    script = [*at_rate(host), host.command(mod.MAV_CMD_RIG_SET_SOURCE, 1), SWITCH]
     n = 1500
     for k in range(0, n, 3):
         script += [b"".join(host.inject(k + j, (k + j, 2, 16384), (4, 5, 6), 0)
@@ -382,6 +463,7 @@ def test_lost_injections_are_counted_and_flagged():
     script += [20, host.command(mod.MAV_CMD_RIG_SET_SOURCE, 0), 20,
                host.command(mod.MAV_CMD_RIG_SET_SOURCE, 0), 1300]
     r = run(script)
+    assert r.at_rate("COMMAND_ACK")
     got = [m for m in r.of("RIG_SAMPLE") if m.flags & mod.RIG_SAMPLE_INJECTED]
     idx = [m.sample for m in got]
     assert idx == sorted(idx) and len(idx) < n * 0.8  # the loop did fall behind
@@ -393,25 +475,30 @@ def test_lost_injections_are_counted_and_flagged():
     assert r.of("RIG_TIMING")[-1].overruns >= lost
 
 
-@SLOW_AT_1KHZ
 def test_every_data_ready_is_processed_or_counted():
-    """At 1 kHz with the thesis's float pipeline: every data-ready of the emulated chip that
-    found a sample in process is counted; its sample is then either read late (the record is
-    flagged) or superseded by the next data-ready (lost). So overruns = lost + flagged."""
+    """At the default 1 kHz, where the loop is CPU-bound with a record per sample: every
+    data-ready of the emulated chip is processed (none lost; the thesis's float pipeline that
+    once overloaded it is not in the Uno's image). A data-ready that comes while a sample is in
+    process is counted as an overrun; that sample's record is dropped so the next sample comes
+    first (counted: "telemetry behind"), and the next sample, read late, is flagged."""
     host = Host()
-    r = run([300, host.param_set("PIPELINE", 1), 2500,
-             host.command(REQUEST_MESSAGE, mod.MAVLINK_MSG_ID_RIG_TIMING), 30])
-    assert params_of(r)["PIPELINE"] == 1
+    r = run([300, 2500, host.command(REQUEST_MESSAGE, mod.MAVLINK_MSG_ID_RIG_TIMING), 30])
     timing = r.after_ack(REQUEST_MESSAGE, "RIG_TIMING")[0]
     # the data-ready events from the first the firmware took (its debug pin's first rise:
     # before, it was still booting and not listening) to the request, at the start of ms 2800
     ints = r.events.int_cycles
     start = r.events.pin_cycles[r.events.pin_levels == 1][0]
     asked = np.count_nonzero((ints >= start - 200) & (ints < 2800 * CYCLES_PER_SAMPLE))
-    lost = asked - timing.samples
-    flagged = sum(1 for m in r.of("RIG_SAMPLE")
-                  if m.flags & mod.RIG_SAMPLE_OVERRUN and m.sample < timing.samples)
-    assert abs(timing.overruns - (lost + flagged)) <= 2
+    assert timing.samples == asked  # none lost
+    recs = [m for m in r.of("RIG_SAMPLE") if m.sample < timing.samples]
+    idx = np.array([m.sample for m in recs])
+    flagged = np.array([bool(m.flags & mod.RIG_SAMPLE_OVERRUN) for m in recs])
+    after_gap = np.concatenate([[False], np.diff(idx) != 1])
+    missing = timing.samples - len(recs)
+    assert missing > 0 and flagged.any()  # at 1 kHz the loop does fall behind
+    assert not (flagged & ~after_gap).any()  # a late sample's predecessor has no record
+    assert flagged.sum() <= timing.overruns <= missing  # an overrun costs a record
+    assert missing <= dropped_reported(r) <= missing + 3
 
 
 # --- EEPROM ----------------------------------------------------------------------------------
@@ -420,12 +507,14 @@ def test_every_data_ready_is_processed_or_counted():
 REC = 16  # record address in the EEPROM image (firmware/store.c)
 
 
-@SLOW_AT_1KHZ
 def test_eeprom_round_trip_and_corrupt_or_old_records_are_ignored(tmp_path):
     host = Host()
     ee = tmp_path / "eeprom.bin"
-    first = run([300, host.param_set("KF_Q", 100), 20, host.param_set("TLM_DIV", 3), 20,
-                 host.command(mod.MAV_CMD_PREFLIGHT_STORAGE, 1), 1500], eeprom=ee)
+    # KF_Q restarts the core: the next frame waits for its answer (~0.16 s)
+    first = run([*at_rate(host), host.param_set("KF_Q", 100), 300, host.param_set("TLM_DIV", 3),
+                 20, host.command(mod.MAV_CMD_PREFLIGHT_STORAGE, 1), 1500], eeprom=ee)
+    assert [(m.param_id, m.param_value) for m in first.at_rate("PARAM_VALUE")] == [
+        ("KF_Q", 100.0), ("TLM_DIV", 3.0)]
     assert first.acks(mod.MAV_CMD_PREFLIGHT_STORAGE) == [mod.MAV_RESULT_IN_PROGRESS,
                                                          mod.MAV_RESULT_ACCEPTED]
     image = bytearray(ee.read_bytes())
@@ -434,6 +523,7 @@ def test_eeprom_round_trip_and_corrupt_or_old_records_are_ignored(tmp_path):
     second = run([300, host.param_read("KF_Q"), host.param_read("TLM_DIV"), 20], eeprom=ee)
     boot = second.of("RIG_BOOT_INFO")[0]
     assert boot.eeprom_state == 0 and boot.boot_count == 2
+    assert boot.rate_hz == RATE  # stored with the rest
     assert params_of(second) == {"KF_Q": 100.0, "TLM_DIV": 3.0}
 
     # a flipped bit in the body: corrupt, ignored (defaults), reported
@@ -456,11 +546,12 @@ def test_eeprom_round_trip_and_corrupt_or_old_records_are_ignored(tmp_path):
 
     # erase: the record is gone and the parameters are back to defaults
     ee.write_bytes(image)
-    fifth = run([300, host.command(mod.MAV_CMD_PREFLIGHT_STORAGE, 2), 50,
+    # (back to the defaults restarts the core: answered after it, ~0.2 s)
+    fifth = run([300, host.command(mod.MAV_CMD_PREFLIGHT_STORAGE, 2), 300,
                  host.param_read("KF_Q"), 20], eeprom=ee)
     assert fifth.acks(mod.MAV_CMD_PREFLIGHT_STORAGE)[-1] == mod.MAV_RESULT_ACCEPTED
     assert params_of(fifth)["KF_Q"] != 100.0
-    assert run([100], eeprom=ee).of("RIG_BOOT_INFO")[0].eeprom_state == 1
+    assert run([300], eeprom=ee).of("RIG_BOOT_INFO")[0].eeprom_state == 1  # boot: ~0.3 s
 
 
 def crc16_arc(data: bytes) -> int:
