@@ -1,5 +1,6 @@
 #include "boot.h"
 
+#include "clock.h"
 #include "config.h"
 #include "mav.h"
 #include "sensor.h"
@@ -43,7 +44,10 @@ void boot_send_info(void)
 
 void boot_reboot(void)
 {
-	while (!uart_tx_idle())
+	/* the last frames out first (the ACK): 160 bytes take 14 ms at 115200 baud; bounded at
+	 * 16-20 ms, so a TXC that never comes (simavr 1.6 does not raise it, measured) costs no
+	 * more */
+	for (uint8_t t = clock_tick; !uart_tx_idle() && (uint8_t)(clock_tick - t) < 5;)
 		;
 	cli();
 	wdt_enable(WDTO_15MS);

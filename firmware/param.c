@@ -1,6 +1,7 @@
 #include "param.h"
 
 #include "config.h"
+#include "ins_seed.h"
 #include "mav.h"
 #include "cal.h"
 #include "sample.h"
@@ -92,7 +93,8 @@ static const float param_limits[] PROGMEM = {
 	X("ACC_FS", config_ins.acc_fs_g, UINT8, L_2, L_16, PC_ACC_FS, PA_CHIP | PA_CORE) \
 	X("GYR_FS", config_ins.gyro_fs_dps, UINT16, L_250, L_2000, PC_GYR_FS, PA_CHIP | PA_CORE) \
 	X("DLPF_CFG", config_fw.dlpf_cfg, UINT8, L_0, L_6, PC_RANGE, PA_CHIP) \
-	X("PIPELINE", config_ins.pipeline, UINT8, L_0, L_1, PC_RANGE, PA_CORE) \
+	/* the seed pipeline only where it is built (INS_NO_SEED leaves it out of the Uno's) */ \
+	X("PIPELINE", config_ins.pipeline, UINT8, L_0, INS_SEED_BUILT ? L_1 : L_0, PC_RANGE, PA_CORE) \
 	X("FILTER", config_ins.filter, UINT8, L_0, L_3, PC_RANGE, PA_CORE) \
 	X("SMA_N", config_ins.sma_n, UINT8, L_1, L_SMA, PC_RANGE, PA_CORE) \
 	X("KF_Q", config_ins.kalman_q, REAL32, L_1em6, L_1e6, PC_RANGE, PA_CORE) \
