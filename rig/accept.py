@@ -107,6 +107,13 @@ class AcceptUnit:
 @contextmanager
 def open_unit(args):
     """The unit `rig accept` names: an emulated one (fresh EEPROM) or the board on a port."""
+    if args.rig != "sim":
+        # a bench target injects the emulated chip's counts: a pass would say nothing of the
+        # board's MPU6050, and a production line must not read one
+        raise RigError(f"rig accept --rig {args.rig}: accepting a board needs its own sensor "
+                       "calibrated on the fixture, which is not built yet (a bench injects "
+                       "counts); calibrate it with MAV_CMD_PREFLIGHT_CALIBRATION from a ground "
+                       "station, or accept on the emulator with --rig sim")
     fixture = motion.load(getattr(args, "fixture", None) or "still")
     with tempfile.TemporaryDirectory(prefix="rig-accept-") as tmp:
         target = open_target(args.rig, baud=args.baud, firmware=args.firmware)
