@@ -9,12 +9,15 @@ by having its connection closed, and while nobody listens the output is dropped.
 import selectors
 import socket
 import threading
+import time
 from contextlib import contextmanager
 
 from rig import RigError, imu, motion, runner
+from rig.link import Parser
 from rig.target import CHUNK, SimTarget
 
 CLIENT_STALL_S = 2.0  # a ground station that takes no bytes this long is dropped
+RECONNECT_GRACE_S = 0.3  # a station's close may reach us just after its reconnect
 LOOP_HOURS = 24  # the profile repeats for this long: a day of a ground station's attention
 
 
@@ -54,6 +57,11 @@ class Relay:
     def __init__(self, upstream: socket.socket, server: socket.socket, log=print):
         self.upstream, self.server, self.log = upstream, server, log
         self.client: socket.socket | None = None
+        # The upstream's frames, so that a station joins at a frame's start: one that joins
+        # mid-frame may never find its way in (pymavlink skips a bad frame's whole claimed
+        # length, and the 1 kHz stream has little but frames back to back).
+        self.frames = Parser()
+        self.joining = False
         self.sel = selectors.DefaultSelector()
         self.sel.register(upstream, selectors.EVENT_READ, "up")
         self.sel.register(server, selectors.EVENT_READ, "accept")
@@ -68,8 +76,8 @@ class Relay:
                     if not data:
                         self.log("the emulator closed its UART")
                         return
-                    self._to_client(data)
-                else:
+                    self._to_client(self._from_frame_start(data))
+                elif key.fileobj is self.client:  # not one dropped earlier in this round
                     self._from_client()
 
     def _accept(self) -> None:
@@ -77,7 +85,7 @@ class Relay:
             conn, addr = self.server.accept()
         except OSError:
             return  # it gave up before we took it
-        if self.client is not None and self._client_gone():
+        if self.client is not None and self._client_gone(wait=RECONNECT_GRACE_S):
             self._drop_client()  # it hung up, and the new one is its reconnect
         if self.client is not None:
             self.log(f"refused {addr[0]}:{addr[1]}: one ground station at a time")
@@ -90,17 +98,23 @@ class Relay:
             return
         conn.settimeout(CLIENT_STALL_S)  # one that stops reading must not stall the emulator
         self.client = conn
+        self.joining = True
         self.sel.register(conn, selectors.EVENT_READ, "client")
         self.log(f"client {addr[0]}:{addr[1]} connected")
 
-    def _client_gone(self) -> bool:
-        """Has the current station hung up? What it sent before that still goes upstream."""
-        self.client.setblocking(False)
+    def _client_gone(self, wait: float) -> bool:
+        """Has the current station hung up, within `wait` s (its close may still be on the
+        way when its reconnect arrives)? What it sent before that still goes upstream."""
+        deadline = time.monotonic() + wait
         try:
-            while data := self.client.recv(65536):
+            while (left := deadline - time.monotonic()) > 0:
+                self.client.settimeout(left)
+                data = self.client.recv(65536)
+                if not data:
+                    return True
                 self.upstream.sendall(data)
-            return True
-        except BlockingIOError:
+            return False
+        except TimeoutError:
             return False
         except OSError:
             return True
@@ -112,6 +126,20 @@ class Relay:
         self.client.close()
         self.client = None
         self.log("client disconnected; waiting for the next one")
+
+    def _from_frame_start(self, data: bytes) -> bytes:
+        """The upstream chunk, from the first frame that starts in it if a station is joining
+        (nothing if none does)."""
+        base = self.frames.stats.bytes_received
+        msgs = self.frames.feed(data)
+        if not self.joining:
+            return data
+        for m in msgs:
+            start = m._stream_end - len(m.get_msgbuf()) - base
+            if start >= 0:
+                self.joining = False
+                return data[start:]
+        return b""
 
     def _to_client(self, data: bytes) -> None:
         """A station that reads paces the emulator; one that takes nothing for CLIENT_STALL_S
