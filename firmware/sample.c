@@ -57,12 +57,13 @@ void sample_restart(void)
 	struct mpu_config chip;
 	config_chip(&chip);
 	sample_rad_per_count = (float)(M_PI / 18) / mpu_gyro_lsb_per_dps_x10(chip.fs_sel);
-	/* The power of two nearest the rate (1024 at 1 kHz): means are then shifts, not six
-	 * 32-bit divisions in the loop. */
+	/* The GCS messages' slots, divided once here rather than in the loop. */
 	uint8_t n = (uint8_t)(config_ins.rate_hz / SAMPLE_GCS_HZ);
 	sample_gcs_n = n;
 	sample_gcs_at1 = (uint8_t)(n / 3u);   /* unsigned: no signed division routine */
 	sample_gcs_at2 = (uint8_t)(2u * n / 3u);
+	/* The power of two nearest the rate (1024 at 1 kHz): means are then shifts, not six
+	 * 32-bit divisions in the loop. */
 	uint8_t l = 0;
 	while ((1u << (l + 1)) <= config_ins.rate_hz + config_ins.rate_hz / 2)
 		l++;
@@ -133,7 +134,6 @@ static void sample_stat(uint8_t stage, uint16_t d)
 	if (d > sample_st.max[stage])
 		sample_st.max[stage] = d;
 }
-
 
 /* noinline, like sample_send(): inlined, the message's struct would hold its stack slot
  * under the caller's, in 2 KB of SRAM. The record of the last sample. */
