@@ -5,7 +5,6 @@
 #include <util/atomic.h>
 
 volatile uint8_t clock_tick;
-volatile uint8_t clock_asleep;
 volatile uint8_t clock_events;
 volatile uint8_t clock_alarm_rang;
 volatile uint16_t clock_woke;

@@ -27,7 +27,7 @@ extern volatile uint8_t clock_alarm_rang;
 
 /* Idle accounting for the duty figure. The main loop sleeps through clock_sleep(); every ISR
  * starts with CLOCK_WAKE() so that the time of the interrupt that woke the CPU counts as busy. */
-extern volatile uint8_t clock_asleep;
+#define clock_asleep GPIOR0   /* 0 or 1; an I/O register: the asm ISRs test it with sbis */
 extern volatile uint16_t clock_woke;
 #define CLOCK_WAKE() do { if (clock_asleep) { clock_woke = TCNT1; clock_asleep = 0; } } while (0)
 /* Sleep (SLEEP_MODE_IDLE) once: call with interrupts disabled, returns with them enabled after

@@ -87,8 +87,10 @@ void sample_set_source(uint8_t src)
 		;   /* the old source's last frames go out first */
 	sample_src = src;
 	sample_inj_next = 0;
-	sensor_listen(src == RIG_SOURCE_SENSOR);
+	/* The core's set-up first: a sample read meanwhile would be stale and find the CPU behind
+	 * (its record dropped); sensor_listen() drops it, the new core starts on a fresh one. */
 	sample_restart();
+	sensor_listen(src == RIG_SOURCE_SENSOR);
 }
 
 void sample_stream(bool on)

@@ -79,15 +79,13 @@ ISR(TWI_vect, ISR_NAKED)
 		"	push r30\n"
 		"	push r31\n"
 		/* CLOCK_WAKE() */
-		"	lds r24, clock_asleep\n"
-		"	tst r24\n"
-		"	breq 2f\n"
+		"	sbis %[asleep], 0\n"
+		"	rjmp 2f\n"
 		"	lds r24, %[tcntl]\n"
 		"	lds r25, %[tcnth]\n"
 		"	sts clock_woke+1, r25\n"
 		"	sts clock_woke, r24\n"
-		"	clr r24\n"
-		"	sts clock_asleep, r24\n"
+		"	cbi %[asleep], 0\n"
 		"2:	lds r25, twi_idx\n"
 		"	lds r30, twi_buf\n"
 		"	lds r31, twi_buf+1\n"
@@ -117,7 +115,8 @@ ISR(TWI_vect, ISR_NAKED)
 		: [twsr] "i"(_SFR_MEM_ADDR(TWSR)), [twdr] "i"(_SFR_MEM_ADDR(TWDR)),
 		  [twcr] "i"(_SFR_MEM_ADDR(TWCR)), [data_ack] "i"(TW_MR_DATA_ACK),
 		  [go_ack] "i"(TWI_GO | _BV(TWEA)), [go] "i"(TWI_GO),
-		  [tcntl] "i"(_SFR_MEM_ADDR(TCNT1L)), [tcnth] "i"(_SFR_MEM_ADDR(TCNT1H)));
+		  [tcntl] "i"(_SFR_MEM_ADDR(TCNT1L)), [tcnth] "i"(_SFR_MEM_ADDR(TCNT1H)),
+		  [asleep] "I"(_SFR_IO_ADDR(clock_asleep)));
 }
 
 /* The TWI interrupt's other states: the fast path above jumps here with every register as

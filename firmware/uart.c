@@ -10,7 +10,10 @@
  * bytes/ms against ~100 bytes/ms of line, in bursts of up to ~110 bytes; 160 bytes (not 256:
  * SRAM) hold that. */
 uint8_t uart_tx_buf[UART_TX_SIZE] __attribute__((used));
-volatile uint8_t uart_tx_head __attribute__((used)), uart_tx_tail __attribute__((used));
+volatile uint8_t uart_tx_head __attribute__((used));
+/* The ring's read index, in an I/O register: the UDRE interrupt reads and writes it with
+ * in/out (a cycle each, against two for lds/sts), at ~70 bytes a millisecond. */
+#define uart_tx_tail GPIOR1
 
 /* RX holds two RIG_INJECT frames: the loop parses one message per turn between samples. */
 #define UART_RX_SIZE 64
@@ -133,27 +136,25 @@ ISR(USART_UDRE_vect, ISR_NAKED)
 		"	push r30\n"
 		"	push r31\n"
 		/* CLOCK_WAKE(): stamp the wake-up if this interrupt ended a sleep */
-		"	lds r24, clock_asleep\n"
-		"	tst r24\n"
-		"	breq 1f\n"
+		"	sbis %[asleep], 0\n"
+		"	rjmp 1f\n"
 		"	lds r24, %[tcntl]\n"
 		"	lds r30, %[tcnth]\n"
 		"	sts clock_woke+1, r30\n"
 		"	sts clock_woke, r24\n"
-		"	clr r24\n"   /* not __zero_reg__: r1 is only zero between instructions of C */
-		"	sts clock_asleep, r24\n"
-		"1:	lds r30, uart_tx_tail\n"
+		"	cbi %[asleep], 0\n"
+		"1:	in r30, %[tail]\n"
 		"	ldi r31, 0\n"
 		"	subi r30, lo8(-(uart_tx_buf))\n"
 		"	sbci r31, hi8(-(uart_tx_buf))\n"
 		"	ld r24, Z\n"
 		"	sts %[udr], r24\n"
-		"	lds r24, uart_tx_tail\n"
+		"	in r24, %[tail]\n"
 		"	inc r24\n"
 		"	cpi r24, %[size]\n"
 		"	brne 3f\n"
 		"	clr r24\n"
-		"3:	sts uart_tx_tail, r24\n"
+		"3:	out %[tail], r24\n"
 		"	lds r30, uart_tx_head\n"
 		"	cpse r24, r30\n"
 		"	rjmp 2f\n"
@@ -169,7 +170,8 @@ ISR(USART_UDRE_vect, ISR_NAKED)
 		:
 		: [tcntl] "i"(_SFR_MEM_ADDR(TCNT1L)), [tcnth] "i"(_SFR_MEM_ADDR(TCNT1H)),
 		  [udr] "i"(_SFR_MEM_ADDR(UDR0)), [ucsrb] "i"(_SFR_MEM_ADDR(UCSR0B)),
-		  [noudrie] "i"(0xFF & ~_BV(UDRIE0)), [size] "i"(UART_TX_SIZE));
+		  [noudrie] "i"(0xFF & ~_BV(UDRIE0)), [size] "i"(UART_TX_SIZE),
+		  [asleep] "I"(_SFR_IO_ADDR(clock_asleep)), [tail] "I"(_SFR_IO_ADDR(uart_tx_tail)));
 }
 
 ISR(USART_RX_vect)

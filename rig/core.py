@@ -93,11 +93,10 @@ class Noise(C.Structure):
 
 class Att(C.Structure):
     _fields_ = [("g", i32x3), ("bias", i32x3), ("sum_m", i32x3), ("sum_w", i32x3),
-                ("prev_m", i32x3), ("prev_w", i32x3), ("n2", C.c_int32), ("k0", C.c_int16),
+                ("prev_m", i32x3), ("prev_w", i32x3), ("k0", C.c_int16),
                 ("k1", C.c_int16), ("k1_shift", C.c_uint8), ("pshift", C.c_uint8),
                 ("count", C.c_uint8), ("blk_still", C.c_uint8), ("prev_ok", C.c_uint8),
-                ("phase", C.c_uint8), ("blocks", C.c_uint8),
-                ("block_n", C.c_uint8)]
+                ("blocks", C.c_uint8), ("block_n", C.c_uint8)]
 
 
 class Axis(C.Structure):

@@ -110,12 +110,12 @@ static float residual_scale_gyro(const ins_config_t *cfg)
     return ins_gyro_lsb_per_dps(cfg->gyro_fs_dps) / ins_gyro_lsb_per_dps(cfg->cal.gyro_fs_dps);
 }
 
-/* An output multiplier in [2^14, 2^15) for c units per sum unit: 15 bits of precision, and
- * signed 16x16 products; returns its shift (out = ((sum * mul) >> 16) >> shift). */
+/* An output multiplier in [2^15, 2^16) for c units per sum unit (16 bits of precision, for
+ * ins_mulhi16x32); returns its shift (out = ((sum * mul) >> 16) >> shift). */
 static uint8_t out_scale(float c, uint16_t *mul)
 {
     uint8_t sh = 0;
-    while (sh < 30 && c * 65536.0f * (float)(1UL << (sh + 1)) < 32767.0f)
+    while (sh < 30 && c * 65536.0f * (float)(1UL << (sh + 1)) < 65535.0f)
         sh++;
     *mul = (uint16_t)(c * 65536.0f * (float)(1UL << sh) + 0.5f);
     return sh;
@@ -230,15 +230,6 @@ void ins_init(ins_t *s, const ins_config_t *cfg)
         fix_init(s);
 }
 
-/* (a * m) >> 16 for a 32-bit a and 0 <= m < 2^15 without a 64-bit product: two signed
- * 16x16 multiplies (the low half loses its last bit: 2^-16 of one unit) */
-static int32_t mul_q16(int32_t a, uint16_t m)
-{
-    int16_t hi = (int16_t)(a >> 16);
-    int16_t lo = (int16_t)((uint16_t)a >> 1);
-    return ins_mul16_call(hi, (int16_t)m) + (ins_mul16_call(lo, (int16_t)m) >> 15);
-}
-
 void ins_filter(ins_t *s, const ins_raw_t *raw)
 {
     if (INS_SEED_BUILT && s->cfg.pipeline == INS_PIPELINE_SEED) {
@@ -337,13 +328,12 @@ static int16_t sat16(int32_t v)
 
 /* One axis: free acceleration, low-passes, trapezoid sums. Returns bit 0: quiet (rate and
  * acceleration), bit 1: rate quiet. */
-INS_INLINE uint8_t axis_step(ins_fix_t *f, ins_axis_t *a, int32_t acc, int32_t grav,
-                             int16_t rate)
+static __attribute__((noinline)) uint8_t axis_step(ins_fix_t *f, ins_axis_t *a, int32_t acc,
+                                                   int32_t grav, int16_t rate)
 {
-    /* free acceleration: gravity Q30 -> 2^20 through its Q14 part times 64 (a hardware
-     * multiply instead of a 10-bit shift loop; 61 ug steps, constant while the attitude
-     * is, so the ZUPT's linear drift removal takes them with the rest of the bias) */
-    int32_t fr = acc - ins_mul16((int16_t)((grav + 32768L) >> 16), 64);
+    /* free acceleration: gravity Q30 -> 2^20, rounded (a byte shift, then two bit shifts:
+     * avr-gcc loops for the other shift counts) */
+    int32_t fr = acc - (((grav >> 8) + 2) >> 2);
     /* low-passes (tau 2^lp_shift samples, 16 at 1 kHz) keep the noise under the thresholds;
      * one shift loop for both (a variable shift is a loop on AVR anyway), lp_shift >= 1 */
     int16_t fr16 = sat16((fr + 128) >> 8);
@@ -494,8 +484,8 @@ void ins_output(ins_t *s, ins_output_t *out)
     if (!INS_SEED_BUILT || s->cfg.pipeline != INS_PIPELINE_SEED) {
         const ins_fix_t *f = &s->u.fx;
         for (uint8_t i = 0; i < 3; i++) {
-            s->vel[i] = sat16(ins_shr32(mul_q16(f->ax[i].vsum, f->vel_mul), f->vel_shift));
-            s->pos[i] = ins_shr32(mul_q16(f->ax[i].psum, f->pos_mul), f->pos_shift);
+            s->vel[i] = sat16(ins_shr32(ins_mulhi16x32(f->vel_mul, f->ax[i].vsum), f->vel_shift));
+            s->pos[i] = ins_shr32(ins_mulhi16x32(f->pos_mul, f->ax[i].psum), f->pos_shift);
         }
     }
     for (uint8_t i = 0; i < 3; i++) {
@@ -526,9 +516,9 @@ void ins_gravity(const ins_t *s, int32_t g[3])
     int16_t q[3];
     for (uint8_t i = 0; i < 3; i++)
         q[i] = (int16_t)((ge[i] + 32768L) >> 16);
-    int32_t c[3] = {(int32_t)q[1] * w[2] - (int32_t)q[2] * w[1],
-                    (int32_t)q[2] * w[0] - (int32_t)q[0] * w[2],
-                    (int32_t)q[0] * w[1] - (int32_t)q[1] * w[0]};
+    int32_t c[3] = {ins_mul16(q[1], w[2]) - ins_mul16(q[2], w[1]),
+                    ins_mul16(q[2], w[0]) - ins_mul16(q[0], w[2]),
+                    ins_mul16(q[0], w[1]) - ins_mul16(q[1], w[0])};
     for (uint8_t i = 0; i < 3; i++) {
         int32_t per_sample = (c[i] >> 8) << f->att.pshift;   /* as in ins_att_step */
         g[i] = ge[i] + ins_mul16x32((int16_t)f->lead_q8, per_sample >> 8);
@@ -541,7 +531,7 @@ void ins_roll_pitch(const int32_t grav[3], float *roll, float *pitch)
      * Q14 (a byte shift) so the hypot fits a 32-bit isqrt */
     int16_t gx = (int16_t)((grav[0] + 32768L) >> 16), gy = (int16_t)((grav[1] + 32768L) >> 16);
     int16_t gz = (int16_t)((grav[2] + 32768L) >> 16);
-    uint16_t h = ins_isqrt32((uint32_t)(ins_mul16_call(gx, gx) + ins_mul16_call(gz, gz)));
+    uint16_t h = ins_isqrt32((uint32_t)(ins_mul16(gx, gx) + ins_mul16(gz, gz)));
     *pitch = (float)ins_atan2(-(int32_t)gx, gz) * (PI_F / 32768.0f);
     *roll = (float)ins_atan2(gy, h) * (PI_F / 32768.0f);
 }

@@ -3,7 +3,7 @@
  * Per sample, with g the estimated gravity and w the bias-free rate (rad per sample):
  *   predict  g += g x w                      (gravity seen from the body turns by -w)
  *   sums     of the accel direction and the rate, for the block
- *   |g| -> 1 one Newton step, split over two samples (no sqrt, no division)
+ *   |g| -> 1 one Newton step a block (no sqrt, no division)
  * Per block that is confirmed still (mean accel m, mean rate):
  *   e = g x m: the small rotation from g to m. TKJ innovation y = -e (a body-angle error):
  *   the angle update moves g toward m by k0 (a blend, the radial part goes in the
@@ -91,11 +91,9 @@ void ins_att_init(ins_att_t *a, float q_angle, float q_bias, float r, uint16_t r
         a->sum_m[i] = a->sum_w[i] = 0;
     }
     a->g[2] = 1L << 30;
-    a->n2 = 1L << 28;
     a->count = 0;
     a->blk_still = 1;
     a->prev_ok = 0;
-    a->phase = 0;
     a->blocks = 0;
 }
 
@@ -144,11 +142,11 @@ __attribute__((noinline)) static void correct(ins_att_t *a, const int32_t *sm,
      * bias no faster); e_i = g_j m_k - g_k m_j with (i, j, k) cyclic */
     for (uint8_t i = 0; i < 3; i++) {
         uint8_t j = i == 2 ? 0 : i + 1, k = i == 0 ? 2 : i - 1;
-        int16_t e = clamp16((ins_mul16_call(g[j], m[k]) - ins_mul16_call(g[k], m[j]) + 128) >> 8);
+        int16_t e = clamp16((ins_mul16(g[j], m[k]) - ins_mul16(g[k], m[j]) + 128) >> 8);
         /* angle: g += k0 (m - g): Q14 * Q15 = Q29 */
-        a->g[i] += ins_mul16_call(clamp16((int32_t)m[i] - g[i]), a->k0) << 1;
+        a->g[i] += ins_mul16(clamp16((int32_t)m[i] - g[i]), a->k0) << 1;
         /* bias: TKJ b += k1 y, y = -e, k1 < 0: b += |k1| e */
-        int32_t db = ins_mul16_call(e, a->k1);
+        int32_t db = ins_mul16(e, a->k1);
         db = a->k1_shift == 16 ? db >> 16 : a->k1_shift == 8 ? db >> 8 : db;
         /* zero-rate update: b moves 1/4 of the way to the block's mean rate; the mean in
          * units of 2^-16 rate is sum << (16 - block shift) */
@@ -182,17 +180,6 @@ void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uin
         a->g[1] += cy << ps;
         a->g[2] += cz << ps;
     }
-    /* |g| -> 1: g += g (1 - |g|^2) / 2; |g|^2 from the Q14 parts on one sample, applied on
-     * the next with (1 - |g|^2) in Q15: Q14 * Q15 = Q29, which is the half in Q30 */
-    a->phase ^= 1;
-    if (a->phase) {
-        a->n2 = ins_mul16(gx, gx) + ins_mul16(gy, gy) + ins_mul16(gz, gz);
-    } else {
-        int16_t err = clamp16((((1L << 28) - a->n2) << 2) >> 16);
-        a->g[0] += ins_mul16(gx, err);
-        a->g[1] += ins_mul16(gy, err);
-        a->g[2] += ins_mul16(gz, err);
-    }
     /* block sums: accel direction in Q12 g (a byte down from 2^20; the noise dithers the
      * cut bits, the block mean keeps them) */
     a->sum_m[0] += (acc[0] + 128) >> 8;
@@ -204,6 +191,18 @@ void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uin
     a->blk_still &= still;
     if (++a->count < a->block_n)
         return;
+    /* |g| -> 1 once a block: g += g (1 - |g|^2) / 2, |g|^2 from the Q14 parts, (1 - |g|^2)
+     * in Q15: Q14 * Q15 = Q29, which is the half in Q30. The first-order turn above lengthens
+     * g by |w|^2 a sample (2.4e-3 over 128 samples at 250 deg/s), one Newton step takes
+     * that to ~1e-6; the direction, which is the tilt, is not affected. */
+    gx = hi16(a->g[0]);
+    gy = hi16(a->g[1]);
+    gz = hi16(a->g[2]);
+    int32_t n2 = ins_mul16(gx, gx) + ins_mul16(gy, gy) + ins_mul16(gz, gz);
+    int16_t err = clamp16((((1L << 28) - n2) << 2) >> 16);
+    a->g[0] += ins_mul16(gx, err);
+    a->g[1] += ins_mul16(gy, err);
+    a->g[2] += ins_mul16(gz, err);
     uint8_t bs = block_shift(a);
     if (a->blocks == 0) {
         /* the first block (the unit is at rest when the estimation starts, right after

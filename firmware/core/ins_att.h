@@ -28,7 +28,6 @@ typedef struct {
     int32_t sum_w[3];
     int32_t prev_m[3]; /* the previous, still block: applied if this one is still too */
     int32_t prev_w[3];
-    int32_t n2;        /* |g|^2 (Q28), computed and applied on alternate samples */
     int16_t k0;        /* angle gain per block, Q15 */
     int16_t k1;        /* bias gain per block, see ins_att.c */
     uint8_t k1_shift;  /* k1 applies with >> k1_shift (0, 8 or 16) */
@@ -36,7 +35,6 @@ typedef struct {
     uint8_t count;     /* samples in this block */
     uint8_t blk_still; /* every sample of this block was still */
     uint8_t prev_ok;   /* prev_* hold a still block */
-    uint8_t phase;
     uint8_t blocks;    /* blocks completed (saturates at 255): the first one's mean sets g */
     uint8_t block_n;   /* samples per block, a power of two */
 } ins_att_t;

@@ -3,11 +3,6 @@
 #include "ins_math.h"
 #include "ins_mul.h"
 
-int32_t ins_mul16_call(int16_t a, int16_t b)
-{
-    return ins_mul16(a, b);
-}
-
 uint16_t ins_isqrt32(uint32_t x)
 {
     uint32_t res = 0;
@@ -63,14 +58,14 @@ uint16_t ins_div_q15(uint16_t num, uint16_t den)
 static int16_t atan_q15(uint16_t t)
 {
     int16_t t16 = (int16_t)(t > 32767 ? 32767 : t);
-    int32_t s32 = (ins_mul16_call(t16, t16) + (1L << 14)) >> 15;   /* t^2, Q15 */
+    int32_t s32 = (ins_mul16(t16, t16) + (1L << 14)) >> 15;   /* t^2, Q15 */
     int16_t s = (int16_t)(s32 > 32767 ? 32767 : s32);
     int16_t p = 435;                                                  /* 217.42 * 2 */
-    p = (int16_t)(-1776 + ((ins_mul16_call(p, s) + (1L << 14)) >> 15));    /* -888.21 * 2 */
-    p = (int16_t)(3758 + ((ins_mul16_call(p, s) + (1L << 14)) >> 15));     /* 1879.13 * 2 */
-    p = (int16_t)(-6890 + ((ins_mul16_call(p, s) + (1L << 14)) >> 15));    /* -3445.20 * 2 */
-    p = (int16_t)(20858 + ((ins_mul16_call(p, s) + (1L << 14)) >> 15));    /* 10428.98 * 2 */
-    return (int16_t)((ins_mul16_call(p, t16) + (1L << 15)) >> 16);
+    p = (int16_t)(-1776 + ((ins_mul16(p, s) + (1L << 14)) >> 15));    /* -888.21 * 2 */
+    p = (int16_t)(3758 + ((ins_mul16(p, s) + (1L << 14)) >> 15));     /* 1879.13 * 2 */
+    p = (int16_t)(-6890 + ((ins_mul16(p, s) + (1L << 14)) >> 15));    /* -3445.20 * 2 */
+    p = (int16_t)(20858 + ((ins_mul16(p, s) + (1L << 14)) >> 15));    /* 10428.98 * 2 */
+    return (int16_t)((ins_mul16(p, t16) + (1L << 15)) >> 16);
 }
 
 int16_t ins_atan2(int32_t y, int32_t x)
