@@ -77,7 +77,7 @@ int main(void)
 		if (sensor_poll(&s, &in)) {
 			in.index = sample_count();
 			got = true;
-		} else if (sample_injected(&s, &in)) {
+		} else if (sample_injection_due() && sample_injected(&s, &in)) {
 			got = true;
 		}
 		if (got) {   /* the samples first */
@@ -88,7 +88,8 @@ int main(void)
 		 * a handler that needs the bus waits for a read in flight (sensor.c), and a loop
 		 * short of CPU still serves the link. */
 		bool sent = sample_telemetry();
-		mav_poll();
+		if (uart_rx_ready())   /* the test here: mav_poll() saves its registers on entry */
+			mav_poll();
 		cal_poll();
 		cmd_poll();
 		param_poll();

@@ -211,18 +211,25 @@ static void sample_send(uint8_t what)
 	mav_try_send(id, &p, lc);
 }
 
+/* Out of line: its registers and ins_output_t are saved and set up only when a record goes
+ * out, not on each of the loop's turns (avr-gcc saves them all on entry). */
 __attribute__((noinline))
+static void sample_telemetry_record(void)
+{
+	sample_rec.due = false;
+	uint16_t t0 = clock_stamp();
+	ins_output_t out;
+	ins_output(&sample_ins, &out);
+	sample_send_record(&out);
+	uint16_t d = clock_stamp() - t0;
+	sample_stat(SAMPLE_ST_TLM, d);
+	sample_stat(SAMPLE_ST_TOTAL, sample_rec.compute + d);
+}
+
 bool sample_telemetry(void)
 {
 	if (sample_rec.due) {
-		sample_rec.due = false;
-		uint16_t t0 = clock_stamp();
-		ins_output_t out;
-		ins_output(&sample_ins, &out);
-		sample_send_record(&out);
-		uint16_t d = clock_stamp() - t0;
-		sample_stat(SAMPLE_ST_TLM, d);
-		sample_stat(SAMPLE_ST_TOTAL, sample_rec.compute + d);
+		sample_telemetry_record();
 		return true;
 	}
 	uint8_t due = sample_gcs_due;
@@ -354,11 +361,11 @@ void sample_request_timing(void)
 	sample_stat_full = true;
 }
 
+/* Out of line, like sample_send(), and behind sample_poll_timing()'s test: entered once a
+ * second, not on every turn of the loop. */
 __attribute__((noinline))
-bool sample_poll_timing(void)
+static void sample_send_timing(void)
 {
-	if (!sample_stat_full)
-		return false;
 	mavlink_rig_timing_t p;
 	uint32_t now = clock_cycles();
 	uint32_t elapsed = now - sample_stat_t0;
@@ -380,5 +387,12 @@ bool sample_poll_timing(void)
 	p.duty_permille = idle < elapsed ? (uint16_t)((elapsed - idle) / (elapsed / 1000)) : 0;
 	p.stack_free = stack_free_last();
 	MAV_SEND(RIG_TIMING, &p);   /* once a second: waits for room rather than lose it to the stream */
+}
+
+bool sample_poll_timing(void)
+{
+	if (!sample_stat_full)
+		return false;
+	sample_send_timing();
 	return true;
 }
