@@ -147,6 +147,7 @@ void cal_on_set(const mavlink_rig_cal_set_t *m)
 	for (uint8_t i = 0; i < 9; i++)
 		mat[i] = m->matrix[i] * (1.0f / CAL_Q14_ONE);
 	memcpy(config_ins.cal.acc_residual + 3 * sensor, m->residual, sizeof m->residual);
+	config_ins.cal.clock_ppm = m->clock_ppm;
 	sample_restart();
 	MAV_SEND(RIG_CAL_SET, m);
 }

@@ -32,8 +32,8 @@ static const struct mav_rx_msg mav_rx_table[] PROGMEM = {
 	MAV_RX(RIG_INJECT, 0xFF),
 	MAV_RX_T(RIG_CAL_SET, rig_cal_set),
 };
-#define MAV_RX_MAX MAVLINK_MSG_ID_COMMAND_LONG_LEN
-_Static_assert(MAVLINK_MSG_ID_RIG_CAL_SET_LEN <= MAV_RX_MAX, "RIG_CAL_SET does not fit mav_rx");
+#define MAV_RX_MAX MAVLINK_MSG_ID_RIG_CAL_SET_LEN
+_Static_assert(MAVLINK_MSG_ID_COMMAND_LONG_LEN <= MAV_RX_MAX, "COMMAND_LONG does not fit mav_rx");
 /* Bytes parsed per mav_poll() at most: a frame of the longest message we accept. */
 #define MAV_RX_TURN (MAVLINK_NUM_NON_PAYLOAD_BYTES + MAV_RX_MAX)
 

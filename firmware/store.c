@@ -11,7 +11,7 @@
 #define STORE_REC_ADDR     16
 #define STORE_MAGIC0       'R'
 #define STORE_MAGIC1       'G'
-#define STORE_LAYOUT       1     /* bump when the body's format changes */
+#define STORE_LAYOUT       2     /* bump when the body's format changes (2: clock_ppm) */
 
 /* Record: magic[2], layout, table crc[2], body length[2], body, crc16[2] over all before it.
  * Body: every parameter as a float in table order, then the calibration result. */

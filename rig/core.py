@@ -38,7 +38,7 @@ class CalResult(C.Structure):
     _fields_ = [("acc_offset", i16x3), ("gyro_offset", i16x3),
                 ("acc_residual", f3), ("gyro_residual", f3),
                 ("acc_matrix", C.c_float * 9), ("gyro_matrix", C.c_float * 9),
-                ("acc_fs_g", C.c_uint8), ("gyro_fs_dps", C.c_uint16)]
+                ("acc_fs_g", C.c_uint8), ("gyro_fs_dps", C.c_uint16), ("clock_ppm", C.c_float)]
 
 
 class CalStatus(C.Structure):
@@ -129,7 +129,7 @@ class Flt(C.Structure):
                 ("bias", C.c_float * 2), ("p", ((C.c_float * 2) * 2) * 2),
                 ("free_prev", f3), ("vel", f3), ("vel_prev", f3), ("pos", f3),
                 ("slow_a", f3), ("slow_v", f3), ("in_prev_a", f3), ("in_prev_v", f3),
-                ("grav", f3)]
+                ("grav", f3), ("dt", C.c_float)]
 
 
 class PipelineState(C.Union):
@@ -163,6 +163,7 @@ class Core:
         _sig(lib, "ins_output", None, P(State), P(Output))
         _sig(lib, "ins_roll_pitch", None, P(C.c_int32), P(C.c_float), P(C.c_float))
         _sig(lib, "ins_cal_result_default", None, P(CalResult))
+        _sig(lib, "ins_cal_sample_rate", C.c_float, P(CalResult), C.c_uint16)
         _sig(lib, "ins_cal_start", None, P(Cal), C.c_int, P(C.c_int16), P(C.c_int16),
              C.c_uint8, C.c_uint16)
         _sig(lib, "ins_cal_feed", C.c_int, P(Cal), P(Raw))

@@ -5,10 +5,14 @@ errors need known orientations and turns, which only the fixture knows: the host
 raw counts of a profile such as `six-position`, and fits with the core's own C (rig.core):
 - accel: the mean counts of every static orientation against the true gravity direction
   (ins_cal_six_*): a 3x3 correction and the bias that goes with it;
+- sample clock: how many samples the chip took over the fixture's known duration
+  (sample_clock_ppm). The chip's clock is off by up to +-1 % and the firmware cannot see it
+  (its samples pace its work): a clock fast by e makes every position (1 + e)^2 too long;
 - gyro: the bias-corrected counts integrated over every turn against the turn's true angle
-  (ins_cal_turn_*): one column of the gain per sensor axis that was turned about.
-The result goes to the firmware in two RIG_CAL_SET messages (Q14 matrices) and is kept in
-its EEPROM with MAV_CMD_PREFLIGHT_STORAGE.
+  (ins_cal_turn_*), at the measured sample period: one column of the gain per sensor axis
+  that was turned about, the gyro's own scale (the core integrates with the same period).
+The result goes to the firmware in two RIG_CAL_SET messages (Q14 matrices, the clock in
+both) and is kept in its EEPROM with MAV_CMD_PREFLIGHT_STORAGE.
 """
 
 import ctypes as C
@@ -28,6 +32,7 @@ SETTLE_S = 0.5  # of every hold, skipped: the DLPF and the table settle
 HOLD_MIN_S = 1.0  # a hold shorter than this (after settling) gives no orientation
 TURN_MARGIN_S = 0.2  # integrated on both sides of a turn: the DLPF delays the signal
 AXIS_PURITY = 0.999  # a turn counts for a sensor axis when it is about that axis alone
+CLOCK_PPM_MAX = 50_000  # a clock measured 5 % off is a broken measurement, not a unit
 SET_AT_S = (0.35, 0.6)  # RIG_CAL_SET accel, gyro: a core restart each, one frame at a time
 STORE_AT_S = 0.85
 APPLY_S = 2.0  # the EEPROM save takes ~0.7 s
@@ -59,20 +64,46 @@ class Turn:
 @dataclass
 class ScaleFit:
     """What the fit gives: matrices (row-major 3x3) as the firmware will hold them (Q14),
-    the accel residual in counts, and how well the static means fit."""
+    the accel residual in counts, how well the static means fit, and the sample clock the
+    gyro fit used (ppm: the chip samples at nominal * (1 + clock_ppm 1e-6))."""
 
     acc_matrix: np.ndarray
     acc_residual: np.ndarray
     gyro_matrix: np.ndarray
     gyro_axes: list
     fit_residual_mg: list
+    clock_ppm: float
 
     def as_dict(self) -> dict:
         return {"acc_matrix": self.acc_matrix.ravel().tolist(),
                 "acc_residual": self.acc_residual.tolist(),
                 "gyro_matrix": self.gyro_matrix.ravel().tolist(),
                 "gyro_axes": list(self.gyro_axes),
-                "fit_residual_mg": list(self.fit_residual_mg)}
+                "fit_residual_mg": list(self.fit_residual_mg),
+                "clock_ppm": self.clock_ppm}
+
+
+def clock_ppm_from(samples: float, span_s: float,
+                   rate_hz: float = INTERNAL_RATE_HZ) -> float:
+    """A sample clock's error, ppm: `samples` taken at a nominal `rate_hz` over `span_s`
+    seconds of the reference time base. The arithmetic of every measurement of it: the
+    emulator's (sample_clock_ppm) and a bench's, which would count the firmware's sample
+    numbers over the host clock's span of a long hold."""
+    if span_s <= 0:
+        raise RigError(f"sample clock: a span of {span_s:g} s measures nothing")
+    ppm = (samples / (span_s * rate_hz) - 1.0) * 1e6
+    if not abs(ppm) <= CLOCK_PPM_MAX:
+        raise RigError(f"sample clock: {samples:g} samples in {span_s:g} s is {ppm:+.0f} ppm "
+                       f"of {rate_hz:g} Hz, beyond +-{CLOCK_PPM_MAX} ppm: not a plausible unit")
+    return ppm
+
+
+def sample_clock_ppm(capture, profile: motion.Profile) -> float:
+    """The unit's sample clock over a session of the fixture's profile, against the fixture's
+    time base. On the emulator the stimulus is physical time: the chip took len(truth) samples
+    over the profile's duration (its clock sets how many, rig.imu "Sample clock"). Resolution:
+    one sample over the span (50 s of the tilt table: 20 ppm)."""
+    return clock_ppm_from(len(capture.truth), profile.duration)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -126,22 +157,26 @@ def _window(stim: np.ndarray, start: int, stop: int) -> np.ndarray:
     return (stim >= start) & (stim < stop)
 
 
-def fit_capture(capture, rate_hz: int = CAPTURE_RATE_HZ) -> ScaleFit:
+def fit_capture(capture, plan: Plan, rate_hz: int = CAPTURE_RATE_HZ) -> ScaleFit:
     """The fit from a session that ran the fixture's profile (capture_plan)."""
     s = runner.samples_of(capture)
-    return fit(capture.truth, capture.sample_stim, s["acc"], s["gyro"], rate_hz)
+    return fit(capture.truth, capture.sample_stim, s["acc"], s["gyro"], rate_hz,
+               clock_ppm=sample_clock_ppm(capture, plan.profile))
 
 
 def fit(truth: motion.Truth, stim: np.ndarray, acc: np.ndarray, gyro: np.ndarray,
-        rate_hz: int = CAPTURE_RATE_HZ, acc_fs_g: int = 2, gyro_fs_dps: int = 250) -> ScaleFit:
+        rate_hz: int = CAPTURE_RATE_HZ, acc_fs_g: int = 2, gyro_fs_dps: int = 250,
+        clock_ppm: float = 0.0) -> ScaleFit:
     """Fit accel and gyro corrections from the raw counts of the fixture's profile (after the
     offset registers; at the ranges of the offset calibration), one row per record, each
-    computed from stimulus sample stim[i] of the truth."""
+    computed from stimulus sample stim[i] of the truth; the gyro at the sample period of the
+    measured clock_ppm."""
     lib = core.shared().lib
     holds, turns = poses(truth)
     result = core.CalResult()
     lib.ins_cal_result_default(C.byref(result))
     result.acc_fs_g, result.gyro_fs_dps = acc_fs_g, gyro_fs_dps
+    result.clock_ppm = clock_ppm
     six = core.CalSix()
     lib.ins_cal_six_init(C.byref(six))
     means = []
@@ -160,7 +195,7 @@ def fit(truth: motion.Truth, stim: np.ndarray, acc: np.ndarray, gyro: np.ndarray
     fitted = (acc_matrix @ (np.array(means) + acc_residual).T).T / lsb
     fit_mg = (np.linalg.norm(fitted - [h.g_true for h in holds], axis=1) * 1000).tolist()
     gyro_matrix, axes = _gyro_fit(lib, stim, gyro, turns, result, rate_hz)
-    return ScaleFit(acc_matrix, acc_residual, gyro_matrix, axes, fit_mg)
+    return ScaleFit(acc_matrix, acc_residual, gyro_matrix, axes, fit_mg, result.clock_ppm)
 
 
 def _gyro_fit(lib, stim: np.ndarray, gyro: np.ndarray, turns: list[Turn], result,
@@ -209,16 +244,16 @@ def capture_plan(fixture: motion.Profile) -> Plan:
                   runner.param_set("RATE_HZ", CAPTURE_RATE_HZ))])
 
 
-def cal_set_message(sensor: int, matrix: np.ndarray, residual):
+def cal_set_message(sensor: int, matrix: np.ndarray, residual, clock_ppm: float):
     return dialect.module().MAVLink_rig_cal_set_message(
         runner.FIRMWARE_SYSTEM, runner.FIRMWARE_COMPONENT, sensor,
-        quantise(matrix).tolist(), [float(v) for v in residual])
+        quantise(matrix).tolist(), [float(v) for v in residual], float(clock_ppm))
 
 
 def apply_plan(result: ScaleFit, gyro_residual, template: motion.Profile) -> Plan:
     """Send both corrections, then store them, on the fixture at its starting pose."""
-    messages = [cal_set_message(0, result.acc_matrix, result.acc_residual),
-                cal_set_message(1, result.gyro_matrix, gyro_residual)]
+    messages = [cal_set_message(0, result.acc_matrix, result.acc_residual, result.clock_ppm),
+                cal_set_message(1, result.gyro_matrix, gyro_residual, result.clock_ppm)]
     plan = [(int(at * INTERNAL_RATE_HZ), m) for at, m in zip(SET_AT_S, messages, strict=True)]
     plan.append((int(STORE_AT_S * INTERNAL_RATE_HZ), runner.store_command()))
     return Plan(runner.still_profile(APPLY_S, template), plan)
@@ -232,7 +267,8 @@ def check_applied(capture, plan: Plan) -> None:
     for m in sent:
         e = echoes.get(m.sensor)
         if e is None or list(e.matrix) != list(m.matrix) or \
-                not np.array_equal(np.float32(e.residual), np.float32(m.residual)):
+                not np.array_equal(np.float32(e.residual), np.float32(m.residual)) or \
+                np.float32(e.clock_ppm) != np.float32(m.clock_ppm):
             raise RigError(f"the firmware did not confirm RIG_CAL_SET for sensor {m.sensor} "
                            "(refused: calibrating, or a matrix entry out of range)")
     mav = dialect.module()
@@ -248,7 +284,7 @@ def calibrate(target, unit, gyro_residual, fixture: str | motion.Profile = FIXTU
     plan = capture_plan(profile)
     capture = target.execute(plan, unit, rate_hz=CAPTURE_RATE_HZ)
     runner.check_boot(capture)
-    result = fit_capture(capture)
+    result = fit_capture(capture, plan)
     apply = apply_plan(result, gyro_residual, profile)
     check_applied(target.execute(apply, unit), apply)
     return result
@@ -280,9 +316,10 @@ def verify(target, unit, fixture: str | motion.Profile = FIXTURE) -> dict:
 
 def bounds(result: ScaleFit) -> dict:
     """How far each correction is from identity: |diagonal - 1| (scale) and the off-diagonal
-    terms (cross-axis), for the plausibility limits."""
+    terms (cross-axis), and the sample clock from nominal, for the plausibility limits."""
     off = ~np.eye(3, dtype=bool)
     return {"acc_scale_dev": np.abs(np.diag(result.acc_matrix) - 1).tolist(),
             "acc_cross": np.abs(result.acc_matrix[off]).tolist(),
             "gyro_scale_dev": np.abs(np.diag(result.gyro_matrix) - 1).tolist(),
-            "gyro_cross": np.abs(result.gyro_matrix[off]).tolist()}
+            "gyro_cross": np.abs(result.gyro_matrix[off]).tolist(),
+            "clock_dev_ppm": abs(result.clock_ppm)}

@@ -127,7 +127,9 @@ static void fix_init(ins_t *s)
     ins_fix_t *f = &s->u.fx;
     float lsb_g = (float)ins_acc_lsb_per_g(cfg->acc_fs_g);
     float one = (float)(1UL << INS_ACC_ONE_SHIFT);
-    float rate = (float)cfg->rate_hz;
+    /* per second means of true time: a chip clock 0.5 % fast would otherwise make every
+     * velocity 0.5 % and every position 1 % too long */
+    float rate = ins_cal_sample_rate(&cfg->cal, cfg->rate_hz);
 
     /* accel: acc = M (counts + r) * one/lsb. The filter's output (counts * scale) is cut
      * to int16 by x_shift; the coefficients are int16 with the most fraction bits (acc_q,

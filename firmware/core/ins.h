@@ -161,6 +161,7 @@ typedef struct {
     float in_prev_a[3];
     float in_prev_v[3];
     float grav[3];           /* gravity from the angles, for the output */
+    float dt;                /* the true sample period, s (ins_cal_sample_rate) */
 } ins_flt_t;
 
 typedef struct {

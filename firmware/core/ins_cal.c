@@ -52,6 +52,12 @@ void ins_cal_result_default(ins_cal_result_t *r)
     r->gyro_fs_dps = 250;
 }
 
+float ins_cal_sample_rate(const ins_cal_result_t *r, uint16_t rate_hz)
+{
+    float rate = (float)rate_hz;
+    return rate + rate * (r->clock_ppm * 1e-6f);
+}
+
 /* counts per accel / gyro offset register LSB at the calibration's ranges */
 static float acc_cpl(const ins_cal_t *c)
 {
@@ -382,7 +388,8 @@ int ins_cal_turn_end(ins_cal_turn_t *t, uint8_t axis, float angle_rad, uint16_t 
     if (axis > 2 || angle_rad == 0.0f || rate_hz == 0)
         return -1;
     /* integrated counts -> rad at the nominal sensitivity; column = measured / true */
-    float k = 3.14159265f / 180.0f / ins_gyro_lsb_per_dps(r->gyro_fs_dps) / (float)rate_hz;
+    float k = 3.14159265f / 180.0f / ins_gyro_lsb_per_dps(r->gyro_fs_dps) /
+              ins_cal_sample_rate(r, rate_hz);
     for (uint8_t i = 0; i < 3; i++)
         t->gain[i * 3 + axis] = t->sum[i] * k / angle_rad;
     return inv3(t->gain, r->gyro_matrix);

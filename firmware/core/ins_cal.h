@@ -28,9 +28,16 @@ typedef struct {
     float gyro_matrix[9];
     uint8_t acc_fs_g;        /* range the residuals were measured at: 2, 4, 8, 16 */
     uint16_t gyro_fs_dps;    /* 250, 500, 1000, 2000 */
+    float clock_ppm;         /* the chip's sample clock against the fixture's time base: it
+                              * samples at nominal * (1 + clock_ppm 1e-6); 0 by default */
 } ins_cal_result_t;
 
 void ins_cal_result_default(ins_cal_result_t *r);
+
+/* Samples per second of true time at a nominal rate_hz: what every per-second constant of
+ * the core is computed from (the chip's clock is off by up to +-1 %, and the AVR cannot
+ * measure it: its samples pace its work). */
+float ins_cal_sample_rate(const ins_cal_result_t *r, uint16_t rate_hz);
 
 /* Sensitivities: counts per g for 2/4/8/16 g, counts per deg/s for 250..2000 deg/s. */
 uint16_t ins_acc_lsb_per_g(uint8_t fs_g);
@@ -127,8 +134,10 @@ typedef struct {
 void ins_cal_turn_init(ins_cal_turn_t *t);
 void ins_cal_turn_begin(ins_cal_turn_t *t);
 void ins_cal_turn_feed(ins_cal_turn_t *t, const ins_raw_t *raw, const ins_cal_result_t *r);
-/* axis 0..2, angle in rad of the true rotation; samples at rate_hz. Updates column `axis` of
- * the gain and writes inv(gain) into r->gyro_matrix. 0 on success, -1 if singular. */
+/* axis 0..2, angle in rad of the true rotation; samples at nominal rate_hz, of the clock in
+ * r->clock_ppm (set it first: the matrix is then the gyro's own scale, as the core applies it
+ * with the same clock). Updates column `axis` of the gain and writes inv(gain) into
+ * r->gyro_matrix. 0 on success, -1 if singular. */
 int ins_cal_turn_end(ins_cal_turn_t *t, uint8_t axis, float angle_rad, uint16_t rate_hz,
                      ins_cal_result_t *r);
 

@@ -16,6 +16,7 @@ void ins_seed_init(ins_t *s)
     ins_flt_t *f = &s->u.fl;
     for (uint8_t i = 0; i < 3; i++)
         f->kp[i] = 1.0f;    /* P = 1, x = 0 as the thesis initialises */
+    f->dt = 1.0f / ins_cal_sample_rate(&s->cfg.cal, s->cfg.rate_hz);
 }
 
 void ins_seed_filter(ins_t *s, const ins_raw_t *raw)
@@ -67,9 +68,8 @@ void ins_seed_fuse(ins_t *s, const ins_raw_t *raw)
     float roll_m = atan2f(ay, sqrtf(ax * ax + az * az));     /* eq. 3.12 */
     float pitch_m = atan2f(-ax, sqrtf(ay * ay + az * az));   /* eq. 3.13 */
     float k = PI_F / 180.0f / ins_gyro_lsb_per_dps(s->cfg.gyro_fs_dps);  /* eq. 3.15 */
-    float dt = 1.0f / (float)s->cfg.rate_hz;
-    tkj(f, 0, &s->cfg, roll_m, (float)raw->gyro[0] * k, dt);
-    tkj(f, 1, &s->cfg, pitch_m, (float)raw->gyro[1] * k, dt);
+    tkj(f, 0, &s->cfg, roll_m, (float)raw->gyro[0] * k, f->dt);
+    tkj(f, 1, &s->cfg, pitch_m, (float)raw->gyro[1] * k, f->dt);
 }
 
 /* eq. 3.10-3.11: u_n = (1 - a) u_{n-1} + a x_{n-1}, y_n = x_n - u_n */
@@ -96,7 +96,7 @@ void ins_seed_integrate(ins_t *s)
     grav[0] = -sp;
     grav[1] = sr;
     grav[2] = cr * cp;
-    float dt2 = 0.5f / (float)s->cfg.rate_hz;
+    float dt2 = 0.5f * f->dt;
     uint8_t slow = s->cfg.drift == INS_DRIFT_SLOWPASS;
     float alpha = s->cfg.slowpass_alpha;
     for (uint8_t i = 0; i < 3; i++) {

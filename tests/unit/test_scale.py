@@ -47,13 +47,31 @@ def test_q14_refuses_what_the_firmware_would(bad, at):
 
 
 def test_cal_set_fits_the_firmwares_receive_buffer():
-    """firmware/mav.c receives payloads up to COMMAND_LONG's length, no longer."""
+    """firmware/mav.c receives payloads up to RIG_CAL_SET's length (with the clock), no
+    longer: the longest message it accepts."""
     mav = dialect.module()
     size = mav.MAVLink_rig_cal_set_message.unpacker.size
-    assert size <= mav.MAVLink_command_long_message.unpacker.size
-    msg = scale.cal_set_message(1, np.full((3, 3), -1.25), [1e9, -1e9, 3.5])
+    assert size == 37 >= mav.MAVLink_command_long_message.unpacker.size
+    msg = scale.cal_set_message(1, np.full((3, 3), -1.25), [1e9, -1e9, 3.5], -4613.9)
     decoded = mav.MAVLink(None).decode(bytearray(msg.pack(mav.MAVLink(None))))
     assert list(decoded.matrix) == [-scale.Q14_MAX] * 9 and decoded.sensor == 1
+    assert decoded.clock_ppm == pytest.approx(-4613.9, abs=1e-3)
+
+
+@pytest.mark.parametrize("chip", [6, 7])
+def test_the_sample_clock_is_measured_within_one_sample_over_the_fixture(chip):
+    """Seeds 6 and 7 draw the slowest and the fastest clocks of seeds 1-10."""
+    sensor = imu.Sensor("typical", chip)
+    fixture = motion.load("six-position")
+    truth = sensor.run(fixture)[0]
+    measured = scale.clock_ppm_from(len(truth), fixture.duration)
+    assert 0 <= measured - sensor.chip.clock_ppm <= 1e6 / (fixture.duration * 1000)
+
+
+@pytest.mark.parametrize("samples, span_s", [(1000, 0.0), (1060, 1.0), (940, 1.0)])
+def test_an_implausible_clock_is_refused(samples, span_s):
+    with pytest.raises(RigError, match="sample clock"):
+        scale.clock_ppm_from(samples, span_s)
 
 
 def synthetic(seed: int, profile: str = "six-position", rate_hz: int = 250):
@@ -67,22 +85,25 @@ def synthetic(seed: int, profile: str = "six-position", rate_hz: int = 250):
     return sensor, truth, raw.index, raw.accel, raw.gyro
 
 
-@pytest.mark.parametrize("chip", [1, 2, 3])
+@pytest.mark.parametrize("chip", [1, 2, 3, 7])
 def test_fit_recovers_the_chips_scale_and_cross_axis(chip):
     sensor, truth, stim, acc, gyro = synthetic(chip)
-    result = scale.fit(truth, stim, acc, gyro)
+    clock_ppm = scale.clock_ppm_from(len(truth), motion.load("six-position").duration)
+    result = scale.fit(truth, stim, acc, gyro, clock_ppm=clock_ppm)
     accel, rate = sensor.chip.accel, sensor.chip.gyro
     # the nonlinearity (x|x|, up to 0.5 % of 2 g) reads as up to 0.25 % of scale at 1 g
     np.testing.assert_allclose(result.acc_matrix,
                                np.linalg.inv(np.eye(3) + np.diag(accel.scale) + accel.cross),
                                atol=3e-3)
-    # the firmware integrates at the nominal rate: the chip's clock error is part of the gain
-    clock = 1 + sensor.chip.clock_ppm * 1e-6
-    np.testing.assert_allclose(result.gyro_matrix,
-                               np.linalg.inv(np.eye(3) + np.diag(rate.scale) + rate.cross)
-                               / clock, atol=1.5e-3)
-    assert result.gyro_axes == [0, 1, 2]
+    # integrated at the measured sample period: the gyro's own scale, whatever the clock
+    true_gyro = np.linalg.inv(np.eye(3) + np.diag(rate.scale) + rate.cross)
+    np.testing.assert_allclose(result.gyro_matrix, true_gyro, atol=1.5e-3)
+    assert result.gyro_axes == [0, 1, 2] and result.clock_ppm == pytest.approx(clock_ppm)
     assert max(result.fit_residual_mg) < 1.0
+    # at the nominal period the clock's error would be part of the gain
+    nominal = scale.fit(truth, stim, acc, gyro)
+    np.testing.assert_allclose(nominal.gyro_matrix,
+                               true_gyro / (1 + sensor.chip.clock_ppm * 1e-6), atol=1.5e-3)
 
 
 def test_fit_needs_orientations_that_span_three_dimensions():
