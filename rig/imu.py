@@ -30,7 +30,8 @@ Per-chip constants are drawn from their tolerances by the preset's `draw`: "zero
 Sample clock: the chip's sample k is taken at physical time k / (1000 (1 + ppm 1e-6)) + j_k,
 with j_k white jitter. In emulation sample k is also the AVR's millisecond k (lockstep), so a
 fast chip clock (ppm > 0) packs more samples into the same motion, exactly what firmware that
-trusts a nominal 1 kHz sees on a real unit. Sensor.stream() evaluates truth at those instants.
+trusts a nominal 1 kHz sees on a real unit (the tilt table's calibration measures the clock:
+rig.scale). Sensor.stream() evaluates truth at those instants.
 """
 
 import math

@@ -260,7 +260,7 @@ def calibration_metrics(capture: Capture, verify_from_s: float) -> dict:
 
 def _unit_key(preset: str, seed: int) -> str:
     """What a cached unit depends on: the firmware build, the preset and seed, and the scale
-    procedure (its fixture profile and the host code that fits it)."""
+    procedure (its fixture profile and the host code that fits it and measures the clock)."""
     from rig import scale
     fw = paths.FIRMWARE_HASH.read_text().strip() if paths.FIRMWARE_HASH.exists() else "dev"
     procedure = zlib.crc32(Path(scale.__file__).read_bytes()

@@ -68,8 +68,10 @@ def test_accept_on_the_tilt_table_adds_the_scale_items(tmp_path):
     record = json.loads((tmp_path / "a.json").read_text())
     names = {i["item"] for i in record["items"]}
     assert {"scale.fit_residual_mg", "scale.acc_scale_dev", "scale.gyro_cross",
-            "scale.verify_accel_mg", "scale.verify_tilt_deg"} <= names
+            "scale.clock_dev_ppm", "scale.verify_accel_mg", "scale.verify_tilt_deg"} <= names
     assert len(record["scale"]["acc_matrix"]) == 9 and record["scale"]["gyro_axes"] == [0, 1, 2]
+    # seed 6 draws a chip clock 4,614 ppm slow: measured over the table to one sample (20 ppm)
+    assert record["scale"]["clock_ppm"] == pytest.approx(-4613.9, abs=25)
 
 
 def test_accept_on_a_tilt_without_six_orientations_cannot_test():

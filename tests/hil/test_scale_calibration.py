@@ -3,15 +3,18 @@
 errors that offsets alone leave."""
 
 import shutil
+import struct
 
 import numpy as np
 import pytest
 
 from rig import dialect, runner, scale
+from rig.imu import Sensor
 from rig.target import INTERNAL_RATE_HZ, Plan, Unit
 
 pytestmark = pytest.mark.sim_only
 CHIP = 4  # one unit: the rail and tilt tests run seeds 1-3 through the same procedure
+REC = 16  # record address in the EEPROM image (firmware/store.c)
 
 
 @pytest.fixture(scope="module")
@@ -34,6 +37,14 @@ def test_scale_calibration_reaches_the_firmware_survives_a_power_cycle_and_helps
     after = scale.verify(rig, unit)  # a new session: a power cycle, from the EEPROM
     assert after["loaded"]
     assert fit.gyro_axes == [0, 1, 2]
+    # the sample clock, measured over the tilt table's run, is kept in the record (layout 2:
+    # the calibration result ends the body, its clock last)
+    assert fit.clock_ppm == pytest.approx(Sensor("typical", CHIP).chip.clock_ppm, abs=25)
+    image = unit.eeprom.read_bytes()
+    length = struct.unpack_from("<H", image, REC + 5)[0]
+    assert image[REC + 2] == 2
+    assert struct.unpack_from("<f", image, REC + 7 + length - 4)[0] == \
+        np.float32(fit.clock_ppm)
     assert max(after["verify_accel_mg"]) < 1.0 < max(before["verify_accel_mg"]) / 5
     assert max(after["verify_tilt_deg"]) < 0.1 < max(before["verify_tilt_deg"]) / 5
 
@@ -58,3 +69,4 @@ def test_cal_set_is_refused_out_of_range_or_while_calibrating(rig, offset_calibr
     echoes = capture.of_type("RIG_CAL_SET")
     assert [e.matrix[0] for e in echoes] == [scale.Q14 - 7]  # only the one after calibration
     assert np.float32(echoes[0].residual).tolist() == [1.0, 2.0, 3.0]
+    assert echoes[0].clock_ppm == 0.0  # a sender without the field: the nominal clock
