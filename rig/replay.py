@@ -27,8 +27,9 @@ def pipeline_outputs(run, calibration: dict | None, *, seed: bool, filter: str |
         cfg.cal.acc_residual[:] = offsets["acc_residual"]
         cfg.cal.gyro_residual[:] = offsets["gyro_residual"]
     scale = (calibration or {}).get("scale")
-    if scale:  # the tilt table's fit (rig.scale), with the accel residual and the sample
-        # clock that go with it
+    # the tilt table's fit (rig.scale), with the accel residual and the sample clock that go
+    # with it
+    if scale:
         cfg.cal.acc_matrix[:] = scale["acc_matrix"]
         cfg.cal.gyro_matrix[:] = scale["gyro_matrix"]
         cfg.cal.acc_residual[:] = scale["acc_residual"]

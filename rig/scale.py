@@ -6,8 +6,9 @@ raw counts of a profile such as `six-position`, and fits with the core's own C (
 - accel: the mean counts of every static orientation against the true gravity direction
   (ins_cal_six_*): a 3x3 correction and the bias that goes with it;
 - sample clock: how many samples the chip took over the fixture's known duration
-  (sample_clock_ppm). The chip's clock is off by up to +-1 % and the firmware cannot see it
-  (its samples pace its work): a clock fast by e makes every position (1 + e)^2 too long;
+  (sample_clock_ppm). The chip's clock is off by up to +-1 % and the firmware has no
+  reference to see it against (in emulation its samples pace its time): a clock fast by e
+  makes every position (1 + e)^2 too long;
 - gyro: the bias-corrected counts integrated over every turn against the turn's true angle
   (ins_cal_turn_*), at the measured sample period: one column of the gain per sensor axis
   that was turned about, the gyro's own scale (the core integrates with the same period).

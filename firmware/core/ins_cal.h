@@ -35,8 +35,8 @@ typedef struct {
 void ins_cal_result_default(ins_cal_result_t *r);
 
 /* Samples per second of true time at a nominal rate_hz: what every per-second constant of
- * the core is computed from (the chip's clock is off by up to +-1 %, and the AVR cannot
- * measure it: its samples pace its work). */
+ * the core is computed from. The chip's clock is off by up to +-1 % and the firmware has no
+ * reference to measure it against: the host measures it on the fixture (rig/scale.py). */
 float ins_cal_sample_rate(const ins_cal_result_t *r, uint16_t rate_hz);
 
 /* Sensitivities: counts per g for 2/4/8/16 g, counts per deg/s for 250..2000 deg/s. */
