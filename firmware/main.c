@@ -32,6 +32,7 @@ static void main_periodic(void)
 		mav_heartbeat(bad ? MAV_STATE_CRITICAL : MAV_STATE_ACTIVE);
 	}
 	stack_poll();
+	mav_tick();
 }
 
 /* The slow messages go out one per wake-up, so that none of them delays a sample by much. */
@@ -46,6 +47,10 @@ static void main_slow(void)
 		if (drops)
 			mav_statustext_P(MAV_SEVERITY_WARNING,
 					 PSTR("telemetry behind: %u frames dropped"), drops);
+		uint16_t pauses = mav_take_rx_pauses();
+		if (pauses)
+			mav_statustext_P(MAV_SEVERITY_WARNING,
+					 PSTR("link noise: receiver paused %u times"), pauses);
 	}
 }
 

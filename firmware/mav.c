@@ -42,6 +42,14 @@ _Static_assert(MAVLINK_MSG_ID_COMMAND_LONG_LEN <= MAV_RX_MAX, "COMMAND_LONG does
 static uint8_t mav_rx[MAVLINK_NUM_HEADER_BYTES + MAV_RX_MAX + 2];
 static uint8_t mav_rx_n;
 static uint16_t mav_drops;
+/* Noise on the receive line (bytes that start no frame) costs the RX interrupt and the parser
+ * ~90 cycles a byte: a flood at line rate would take over half of the CPU. Past
+ * MAV_RX_NOISE_MAX such bytes within a 4 ms tick the receiver pauses until the tick after
+ * next (4-8 ms): at most ~4 % of the CPU then. A ground station's chatter (whole frames of
+ * messages we do not take, ~100 bytes a second) stays far below. */
+#define MAV_RX_NOISE_MAX 64
+static uint8_t mav_rx_noise, mav_rx_paused;
+static uint16_t mav_rx_pauses;
 
 static uint16_t mav_crc(uint16_t crc, const uint8_t *p, uint8_t n);
 
@@ -112,10 +120,17 @@ void mav_poll(void)
 		uint8_t n = mav_rx_n;
 		/* Resynchronise on the start byte; drop frames too long for us, and signed or
 		 * otherwise flagged ones (incompat_flags), at once. */
-		if ((n == 0 && c != MAVLINK_STX) || (n == 1 && c > MAV_RX_MAX) || (n == 2 && c))
-			n = 0;
-		else
-			mav_rx[n++] = (uint8_t)c;
+		if ((n == 0 && c != MAVLINK_STX) || (n == 1 && c > MAV_RX_MAX) || (n == 2 && c)) {
+			mav_rx_n = 0;
+			if (++mav_rx_noise >= MAV_RX_NOISE_MAX) {
+				uart_rx_pause();
+				mav_rx_paused = 2;
+				mav_rx_pauses++;
+				return;
+			}
+			continue;
+		}
+		mav_rx[n++] = (uint8_t)c;
 		mav_rx_n = n;
 		if (n >= MAVLINK_NUM_HEADER_BYTES && n == MAVLINK_NUM_NON_PAYLOAD_BYTES + mav_rx[1]) {
 			mav_rx_n = 0;
@@ -174,6 +189,22 @@ void mav_try_send(uint16_t msgid, const void *payload, uint16_t len_crc)
 void mav_count_drop(void)
 {
 	mav_drops++;
+}
+
+void mav_tick(void)
+{
+	mav_rx_noise = 0;
+	if (mav_rx_paused && !--mav_rx_paused) {
+		mav_rx_n = 0;
+		uart_rx_resume();
+	}
+}
+
+uint16_t mav_take_rx_pauses(void)
+{
+	uint16_t n = mav_rx_pauses;
+	mav_rx_pauses = 0;
+	return n;
 }
 
 uint16_t mav_take_drops(void)

@@ -19,6 +19,10 @@
 
 /* Parse what has arrived (in the main loop, never in an ISR) and dispatch a complete message. */
 void mav_poll(void);
+/* Every 4 ms tick: the receive noise guard's window (mav.c). */
+void mav_tick(void);
+/* Times the noise guard paused the receiver since the last call. */
+uint16_t mav_take_rx_pauses(void);
 
 /* Send a generated message struct (its layout is the wire layout: little-endian, aligned
  * fields). One finalize routine for every message keeps flash small; length and CRC extra

@@ -193,6 +193,19 @@ bool uart_rx_ready(void)
 	return uart_rx_tail != uart_rx_head;
 }
 
+void uart_rx_pause(void)
+{
+	UCSR0B &= ~_BV(RXCIE0);
+	uart_rx_tail = uart_rx_head;
+}
+
+void uart_rx_resume(void)
+{
+	while (UCSR0A & _BV(RXC0))
+		(void)UDR0;   /* what the USART holds is from the pause: a byte cut short */
+	UCSR0B |= _BV(RXCIE0);
+}
+
 int16_t uart_read(void)
 {
 	uint8_t t = uart_rx_tail;

@@ -28,5 +28,9 @@ void uart_frame_end(void);
 bool uart_rx_ready(void);
 /* Next received byte, or -1 if none. */
 int16_t uart_read(void);
+/* The receiver's interrupt off, the ring emptied: bytes that arrive meanwhile are lost in the
+ * USART (data overrun) at no CPU cost. uart_rx_resume() turns it back on. */
+void uart_rx_pause(void);
+void uart_rx_resume(void);
 
 #endif

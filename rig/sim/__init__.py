@@ -85,6 +85,9 @@ class Events:
     tx: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
     """(cycle, bytes): UART bytes handed to the client by that cycle (after link faults), one
     row per chip tick at which the count changed: places received frames in simulated time."""
+    rx_lost: int = 0
+    """Bytes sent to the firmware that it did not read in time (lost as in the USART's data
+    overrun)."""
     crash: tuple[int, int] | None = None
     """(cycle, program counter) if the firmware crashed."""
     exit_cycle: int | None = None
@@ -106,6 +109,8 @@ class Events:
                 tx.append((int(f[0]), int(f[1])))
             elif kind == "fault":
                 ev.faults.append((int(f[0]), int(f[1]), float(f[2])))
+            elif kind == "rxlost":
+                ev.rx_lost = int(f[0])
             elif kind == "crash":
                 ev.crash = (int(f[0]), int(f[1], 16))
             elif kind == "exit":

@@ -408,6 +408,7 @@ def test_injection_gives_the_same_estimates_as_i2c():
     assert inj.at_rate("COMMAND_ACK")
     got = inj.after_ack(mod.MAV_CMD_RIG_SET_SOURCE, "RIG_SAMPLE")
     assert [m.sample for m in got] == list(range(n))
+    assert inj.events.rx_lost == 0   # the firmware read every byte in time
     assert all(m.flags & mod.RIG_SAMPLE_INJECTED for m in got)
     assert not any(m.flags & mod.RIG_SAMPLE_OVERRUN for m in got)
     for g, m in zip(got, rec, strict=True):

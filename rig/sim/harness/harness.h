@@ -54,8 +54,8 @@ int stim_wants_input(void); /* stdin open and room to read it */
 void uart_open(const char *spec, FILE *announce); /* prints the `uart ...` line there */
 void uart_wait_client(void);       /* TCP: blocks until the first client connects */
 void uart_attach(avr_t *avr);      /* hooks UART0's IRQs */
-void uart_queue_rx(const uint8_t *data, size_t n); /* host -> firmware, fed as FIFO room allows */
-void uart_feed(void);              /* feeds queued bytes while simavr's FIFO has room */
+void uart_queue_rx(const uint8_t *data, size_t n); /* host -> firmware, at line rate */
+uint64_t uart_rx_overruns(void);   /* queued bytes lost: the firmware did not read them in time */
 int uart_fd(void);                 /* fd to poll for client input, -1 if none */
 int uart_want_write(void);         /* output pending */
 void uart_service(int readable, int writable); /* after poll() */

@@ -124,6 +124,7 @@ void harness_exit(int status)
 	uart_close();
 	eeprom_save();
 	profile_save();
+	event("rxlost %llu", (unsigned long long)uart_rx_overruns());
 	event("exit %llu %d", (unsigned long long)(finished ? finished : g_avr->cycle), status);
 	events_close();
 	exit(status);

@@ -1,7 +1,7 @@
 #define _GNU_SOURCE /* accept4 */
 /* UART0 bridge: firmware output is buffered and written in chunks; host input (TCP/pty client
- * and stimulus `U` records) is queued and fed only while simavr's 64-byte RX FIFO has room, so
- * nothing is dropped. Everything runs on the simulation thread. */
+ * and stimulus `U` records) is queued and arrives at line rate, as on a wire (see feed_timer).
+ * Everything runs on the simulation thread. */
 #include <arpa/inet.h>
 #include <errno.h>
 #include <fcntl.h>
@@ -216,29 +216,31 @@ void uart_log_tx(avr_cycle_count_t at)
 	event("tx %llu %llu", (unsigned long long)at, (unsigned long long)tx_total);
 }
 
-#define FEED_CYCLES 4000 /* 250 us: refill the FIFO faster than 1 Mbaud drains it */
+#define FEED_CYCLES 4000 /* until the firmware has set the baud rate */
 
+static uint64_t rx_overruns; /* bytes the firmware did not read in time: lost as on the chip */
+
+/* One byte per byte time while bytes are queued. The USART holds three (its two-level receive
+ * FIFO and the shift register; simavr counts a byte from its arrival, and shows it in UDR a
+ * byte time later): a fourth is lost, as in the data overrun (DOR) of the hardware. A firmware
+ * that stops reading loses what comes meanwhile; it is not held for it. Bytes queued while the
+ * receiver is off wait for it (a host sends once the board is up). */
 static avr_cycle_count_t feed_timer(avr_t *avr, avr_cycle_count_t when, void *p)
 {
-	(void)avr; (void)p;
-	uart_feed();
-	return buf_size(&rx) ? when + FEED_CYCLES : 0;
+	(void)p;
+	if (!buf_size(&rx))
+		return 0;
+	if (avr_regbit_get(avr, uart->rxen)) {
+		uint8_t b = rx.d[rx.off++];
+		if (uart_fifo_get_read_size(&uart->input) < 3)
+			avr_raise_irq(rx_irq, b);
+		else
+			rx_overruns++;
+	}
+	return when + (uart->cycles_per_byte ? uart->cycles_per_byte : FEED_CYCLES);
 }
 
-void uart_feed(void)
-{
-	while (uart && buf_size(&rx) && avr_regbit_get(g_avr, uart->rxen) &&
-			!uart_fifo_isfull(&uart->input))
-		avr_raise_irq(rx_irq, rx.d[rx.off++]);
-}
-
-/* simavr 1.6 signals XON once, when the receiver is enabled: after that, a timer keeps
- * feeding while bytes are queued, checking the FIFO's room before each byte. */
-static void xon_hook(avr_irq_t *irq, uint32_t value, void *param)
-{
-	(void)irq; (void)value; (void)param;
-	uart_feed();
-}
+uint64_t uart_rx_overruns(void) { return rx_overruns; }
 
 void uart_avr_reset(void)
 {
@@ -250,9 +252,8 @@ void uart_queue_rx(const uint8_t *data, size_t n)
 {
 	int idle = !buf_size(&rx);
 	buf_push(&rx, data, n);
-	uart_feed();
-	if (idle && buf_size(&rx))
-		avr_cycle_timer_register(g_avr, FEED_CYCLES, feed_timer, NULL);
+	if (idle)
+		avr_cycle_timer_register(g_avr, 1, feed_timer, NULL);
 }
 
 /* UART0 byte time, as the hardware has it: simavr 1.6 computes it only when UBRR is written
@@ -290,8 +291,6 @@ void uart_attach(avr_t *avr)
 	rx_irq = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
 	avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
 			out_hook, NULL);
-	avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON),
-			xon_hook, NULL);
 }
 
 int uart_fd(void) { return client_fd; }
