@@ -5,6 +5,7 @@
 #include "config.h"
 #include "ins.h"
 #include "sensor.h"
+#include "uart.h"
 #include "stack.h"
 
 #include <math.h>
@@ -249,25 +250,12 @@ void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 	uint16_t t0, t_f, t_u, t_i;
 	ins_raw_t raw;
 
-	/* Compute starts here: the read may have ended while the CPU was busy with telemetry. */
+	/* Compute starts here: the read may have ended while the CPU was busy with telemetry.
+	 * Telemetry waits until the estimate is ready: its interrupts do not land in between. */
+	uart_tx_hold();
 	t0 = clock_stamp();
 	if (sample_rec.due)
 		mav_count_drop();   /* the last record never found the CPU: this sample goes first */
-	/* Stuck data: real sensors never repeat all 14 bytes for long (noise, temperature).
-	 * sample_prev is this sample afterwards, for the record. */
-	bool same = !memcmp(s, &sample_prev, sizeof *s);
-	if (same)
-		flags |= RIG_SAMPLE_STALE;
-	else
-		sample_prev = *s;
-	if (sample_src == RIG_SOURCE_SENSOR) {
-		sensor_check(same, s->temp);
-		if (sensor_fault() != SENSOR_FAULT_NONE)
-			flags |= RIG_SAMPLE_SENSOR_FAULT;
-	}
-	if (sample_saturated(s))
-		flags |= RIG_SAMPLE_SATURATED;
-
 	memcpy(raw.acc, s->acc, sizeof raw.acc);
 	memcpy(raw.gyro, s->gyro, sizeof raw.gyro);
 	raw.temp = s->temp;
@@ -282,9 +270,26 @@ void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 	t_u = clock_stamp();
 	ins_integrate(&sample_ins);
 	t_i = clock_stamp();
+	uart_tx_release();
+	/* The estimate is ready. Then the checks, which only flag (the record, the sensor's
+	 * health), before the bus may read the next sample into s. Stuck data: real sensors never
+	 * repeat all 14 bytes for long (noise, temperature). sample_prev is this sample
+	 * afterwards, for the record. */
 	if (sample_ins.still)
 		flags |= RIG_SAMPLE_STILL;
-	/* The estimate is ready: the sample is done, its record goes out next. */
+	bool same = !memcmp(s, &sample_prev, sizeof *s);
+	if (same)
+		flags |= RIG_SAMPLE_STALE;
+	else
+		sample_prev = *s;
+	if (sample_src == RIG_SOURCE_SENSOR) {
+		sensor_check(same, s->temp);
+		if (sensor_fault() != SENSOR_FAULT_NONE)
+			flags |= RIG_SAMPLE_SENSOR_FAULT;
+	}
+	if (sample_saturated(s))
+		flags |= RIG_SAMPLE_SATURATED;
+	/* The sample is done, its record goes out next. */
 	sensor_sample_end();
 
 	sample_stat(SAMPLE_ST_READ, t_read - t_drdy);

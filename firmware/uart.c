@@ -117,6 +117,17 @@ uint16_t uart_frame_put(const uint8_t *p, uint8_t n, uint16_t crc)
 	return crc;
 }
 
+void uart_tx_hold(void)
+{
+	UCSR0B &= ~_BV(UDRIE0);   /* an interrupt clearing it meanwhile clears it too */
+}
+
+void uart_tx_release(void)
+{
+	if (uart_tx_head != uart_tx_tail)
+		UCSR0B |= _BV(UDRIE0);
+}
+
 void uart_frame_end(void)
 {
 	uart_tx_head = uart_frame_head;

@@ -24,6 +24,12 @@ void uart_frame_begin(uint8_t n);
 uint16_t uart_frame_put(const uint8_t *p, uint8_t n, uint16_t crc);
 void uart_frame_end(void);
 
+/* The TX interrupt held off (bytes wait in the ring) and let go again: for the sample's
+ * computation, which telemetry must not delay. The line idles meanwhile (~3k cycles, ~18 byte
+ * times at 1 Mbaud, of the 16k of a sample at 1 kHz). */
+void uart_tx_hold(void);
+void uart_tx_release(void);
+
 /* A received byte is waiting. */
 bool uart_rx_ready(void);
 /* Next received byte, or -1 if none. */

@@ -64,7 +64,7 @@ static void usage_error(const char *what)
 {
 	die_usage("%s; usage: rig-harness --elf FILE [--uart tcp:127.0.0.1:PORT | --uart pty] "
 			"[--eeprom FILE] [--events FILE] [--mpu-addr 0x68|0x69] [--who-am-i 0x68] "
-			"[--accel-factory X,Y,Z] [--realtime] [--drain-ms N]", what);
+			"[--accel-factory X,Y,Z] [--realtime] [--drain-ms N] [--uart-flow]", what);
 }
 
 /* --- EEPROM file -------------------------------------------------------------------------- */
@@ -237,6 +237,7 @@ int main(int argc, char **argv)
 		{ "drain-ms", required_argument, 0, 'd' }, { "profile", required_argument, 0, 'P' },
 		{ "profile-from", required_argument, 0, 'F' },
 		{ "profile-until", required_argument, 0, 'U' },
+		{ "uart-flow", no_argument, 0, 'l' },
 		{ 0, 0, 0, 0 } };
 	opterr = 0;
 	int c;
@@ -248,6 +249,7 @@ int main(int argc, char **argv)
 		case 'p': eeprom_path = optarg; break;
 		case 'v': events_path = optarg; break;
 		case 'r': g_realtime = 1; break;
+		case 'l': g_uart_flow = 1; break;
 		case 'F':
 			profile_from = strtoull(optarg, &end, 10);
 			if (*end)

@@ -219,20 +219,24 @@ void uart_log_tx(avr_cycle_count_t at)
 #define FEED_CYCLES 4000 /* until the firmware has set the baud rate */
 
 static uint64_t rx_overruns; /* bytes the firmware did not read in time: lost as on the chip */
+int g_uart_flow;
 
 /* One byte per byte time while bytes are queued. The USART holds three (its two-level receive
  * FIFO and the shift register; simavr counts a byte from its arrival, and shows it in UDR a
  * byte time later): a fourth is lost, as in the data overrun (DOR) of the hardware. A firmware
- * that stops reading loses what comes meanwhile; it is not held for it. Bytes queued while the
- * receiver is off wait for it (a host sends once the board is up). */
+ * that stops reading loses what comes meanwhile; it is not held for it (with --uart-flow it is,
+ * as if the line had flow control: for test programs that read by polling between long
+ * computations). Bytes queued while the receiver is off wait for it (a host sends once the
+ * board is up). */
 static avr_cycle_count_t feed_timer(avr_t *avr, avr_cycle_count_t when, void *p)
 {
 	(void)p;
 	if (!buf_size(&rx))
 		return 0;
-	if (avr_regbit_get(avr, uart->rxen)) {
+	int room = uart_fifo_get_read_size(&uart->input) < 3;
+	if (avr_regbit_get(avr, uart->rxen) && (room || !g_uart_flow)) {
 		uint8_t b = rx.d[rx.off++];
-		if (uart_fifo_get_read_size(&uart->input) < 3)
+		if (room)
 			avr_raise_irq(rx_irq, b);
 		else
 			rx_overruns++;
