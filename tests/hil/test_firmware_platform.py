@@ -103,7 +103,7 @@ _rng = np.random.default_rng(7)
 
 
 # The rate of the platform tests that are not about 1 kHz: at 1 kHz with a record per sample
-# the firmware drops about one record in six (SLOW_AT_1KHZ); at 500 Hz it estimates every
+# the firmware drops about one record in eleven (SLOW_AT_1KHZ); at 500 Hz it estimates every
 # sample and sends every record. The harness's stimulus stays 1 kHz internal samples (1 ms
 # each): the chip decimates, so n ms of stimulus are samples(n) data-readies.
 RATE = 500

@@ -3,6 +3,14 @@
 from shortfalls import SLOW_AT_1KHZ
 
 
+def test_compute_per_sample_within_its_budget_at_1khz(run_profile, limits):
+    """The estimation's cycles per sample (RIG_SAMPLE.compute_cycles), at the firmware's rate."""
+    metrics = run_profile("rail", seed=1, rate_hz=1000).metrics
+    assert metrics["samples"]["lost"] == 0
+    p99 = metrics["latency"]["compute_cycles_p99"]
+    assert p99 <= limits["latency"]["compute_cycles_p99_max"], p99
+
+
 @SLOW_AT_1KHZ
 def test_latency_cpu_and_link_at_1khz(run_profile, within_limits):
     metrics = run_profile("rail", seed=1, rate_hz=1000).metrics
