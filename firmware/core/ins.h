@@ -7,9 +7,10 @@
  *  - INS_PIPELINE_DEFAULT: fixed point, calibrated (int16 matrix + residual), gravity-vector
  *    attitude (the 2-state Kalman per tangent axis, steady-state gains; the accelerometer
  *    corrects only with blocks of samples that were still), stillness detection, zero-velocity
- *    update and linear removal of the velocity drift over the move. ATmega328P, avr-gcc -Os:
- *    ~2,900 cycles per sample at p99 (filter ~1,000, fuse ~940, integrate ~920), 5,600 on the
- *    sample that ends an attitude block (every 128th at 1 kHz); ins_output() ~2,000.
+ *    update and linear removal of the velocity drift over the move. ATmega328P, the firmware's
+ *    build: ~2,930 cycles per sample at p99 (filter ~1,110, fuse ~840, integrate ~960:
+ *    bench.core_avr), ~6,000 on the sample that ends an attitude block (every 128th at
+ *    1 kHz); ins_output() ~1,900.
  *  - INS_PIPELINE_SEED: the thesis in float: its filters, TKJ Kalman on roll and pitch from
  *    its eq. 3.12-3.13 (both elevation angles), g*sin/cos gravity removal, trapezoid with its
  *    slow-pass drift removal, no ZUPT. ~41,000 cycles per sample: under 390 Hz on the Uno.
@@ -173,7 +174,7 @@ typedef struct {
         ins_flt_t fl;
     } u;
     /* still: updated by ins_integrate(). vel, pos: as of the last ins_output() call (the
-     * unit conversion is left out of the per-sample path; it costs ~1,600 cycles) */
+     * unit conversion is left out of the per-sample path; it costs ~1,000 cycles) */
     int16_t vel[3];
     int32_t pos[3];
     uint8_t still;
