@@ -11,6 +11,12 @@ table's starting pose, then the table's static orientations and known turns give
 calibration (rig.scale), and the fixture is run once more to verify it: accel and tilt error
 per orientation. Every session is a power cycle, so a tilt-table check keeps the calibration
 in EEPROM from the offsets on.
+
+The procedure is the same on the emulator and on a board; only the target differs. A board
+(rig.bench.SerialTarget in physical mode) is accepted with its own sensor: the operator puts it
+on the still fixture when prompted, the commands go out at the plan's sample counts of the
+firmware's own clock, and `store` reboots it (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN) where the
+emulator is power-cycled.
 """
 
 import math
@@ -23,7 +29,7 @@ import numpy as np
 
 from rig import RigError, analysis, dialect, motion, paths, runner, scale
 from rig.mpu6050 import dlpf_coefficient
-from rig.target import INTERNAL_RATE_HZ, Plan, Unit, open_target
+from rig.target import INTERNAL_RATE_HZ, Capture, Plan, Unit, open_target
 
 ACCEPT_SECTIONS = ("calibration", "noise", "temperature")
 
@@ -94,36 +100,48 @@ def _request_params():
 
 
 def verify_window(capture, from_s: float) -> np.ndarray:
-    return capture.sample_stim >= int(from_s * INTERNAL_RATE_HZ)
+    stim = capture.sample_stim
+    return (stim >= int(from_s * INTERNAL_RATE_HZ)) & (stim < len(capture.truth))
 
 
 class AcceptUnit:
-    """The unit under acceptance: a target plus the unit's identity and EEPROM."""
+    """The unit under acceptance: a target plus the unit's identity and, for an emulated unit,
+    its chip and EEPROM (unit; None for a board, which has its own)."""
 
-    def __init__(self, target, unit: Unit, fixture: motion.Profile, unit_id: str):
+    def __init__(self, target, unit: Unit | None, fixture: motion.Profile, unit_id: str):
         self.target, self.unit, self.fixture, self.unit_id = target, unit, fixture, unit_id
 
 
 @contextmanager
 def open_unit(args):
-    """The unit `rig accept` names: an emulated one (fresh EEPROM) or the board on a port."""
-    if args.rig != "sim":
-        # a bench target injects the emulated chip's counts: a pass would say nothing of the
-        # board's MPU6050, and a production line must not read one
-        raise RigError(f"rig accept --rig {args.rig}: accepting a board needs its own sensor "
-                       "calibrated on the fixture, which is not built yet (a bench injects "
-                       "counts); calibrate it with MAV_CMD_PREFLIGHT_CALIBRATION from a ground "
-                       "station, or accept on the emulator with --rig sim")
+    """The unit `rig accept` names: an emulated one (fresh EEPROM) or the board on a port,
+    whose own sensor the operator puts on the still fixture (rig.bench physical mode)."""
     fixture = motion.load(getattr(args, "fixture", None) or "still")
+    if args.rig != "sim":
+        _check_board_fixture(fixture)
+        # physical mode: the firmware reads its own MPU6050; injected counts would say
+        # nothing of it
+        with open_target(args.rig, baud=args.baud, firmware=args.firmware,
+                         mode="physical") as target:
+            yield AcceptUnit(target, None, fixture, args.unit_id or args.rig.split(":", 1)[1])
+        return
     with tempfile.TemporaryDirectory(prefix="rig-accept-") as tmp:
-        target = open_target(args.rig, baud=args.baud, firmware=args.firmware)
-        try:
+        with open_target(args.rig, baud=args.baud, firmware=args.firmware) as target:
             unit = Unit(preset=args.imu, seed=args.seed, eeprom=Path(tmp) / "eeprom.bin")
-            unit_id = args.unit_id or (f"sim-{Path(args.imu).stem}-{args.seed}"
-                                       if target.emulated else args.rig.split(":", 1)[1])
-            yield AcceptUnit(target, unit, fixture, unit_id)
-        finally:
-            target.close()
+            yield AcceptUnit(target, unit, fixture,
+                             args.unit_id or f"sim-{Path(args.imu).stem}-{args.seed}")
+
+
+def _check_board_fixture(fixture: motion.Profile) -> None:
+    """A board is accepted at rest on the still fixture; refused before anyone is prompted."""
+    if turns(fixture):
+        raise RigError(f"rig accept --fixture {fixture.name} on a board: the tilt table's scale "
+                       "calibration needs the operator to turn the unit through its orientations, "
+                       "which is not built yet; accept the board's offsets on the still fixture "
+                       "(the default) and its scale on the emulator")
+    if any(seg.kind != "still" for seg in fixture.segments):
+        raise RigError(f"rig accept --fixture {fixture.name} on a board: the fixture moves the "
+                       "unit, and a board is accepted at rest on the still fixture (the default)")
 
 
 def turns(fixture: motion.Profile) -> bool:
@@ -140,6 +158,7 @@ def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
         else au.fixture
     capture = au.target.execute(acceptance_plan(still, store or tilt_table), au.unit)
     runner.check_boot(capture)
+    _check_calibration_answered(capture)
     params = runner.params_of(capture)
     verify_from = runner.BOOT_S + runner.CAL_S
     cal = runner.calibration_metrics(capture, verify_from)
@@ -151,22 +170,21 @@ def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
                "noise": noise_metrics(s, sel, params) if sel.sum() >= 100 else {},
                "temperature": {"die_c": _die_temperature(capture)}}
     judged = analysis.judge(metrics, {k: limits[k] for k in ACCEPT_SECTIONS if k in limits})
-    judged.insert(0, {"item": "calibration.converged", "value": bool(cal["converged"]),
-                      "limit": True, "bound": "eq", "passed": bool(cal["converged"]),
-                      "margin": None})
+    judged.insert(0, _item("calibration.converged", cal["converged"]))
     fit = None
     if tilt_table and cal["converged"]:
         fit, metrics["scale"] = _scale(au, offsets)
         judged += analysis.judge(metrics, {"scale": limits.get("scale", {})})
     if store:
-        judged += _prove_store(au, params, offsets, limits)
+        judged += _prove_store(au, capture, params, offsets, limits)
     boot = capture.of_type("RIG_BOOT_INFO")[0]
     failed = [i["item"] for i in judged if not i["passed"]]
     verdict = (f"Unit {unit_id or au.unit_id} passes all {len(judged)} acceptance items."
                if not failed else
                f"Unit {unit_id or au.unit_id} FAILS acceptance: {', '.join(failed)}.")
-    return {"unit_id": unit_id or au.unit_id, "rig": au.target.name, "seed": au.unit.seed,
-            "imu": au.unit.preset, "fw_hash": f"{boot.fw_hash:#010x}",
+    return {"unit_id": unit_id or au.unit_id, "rig": au.target.name,
+            "seed": au.unit.seed if au.unit else None,
+            "imu": au.unit.preset if au.unit else None, "fw_hash": f"{boot.fw_hash:#010x}",
             "dialect_hash": f"{boot.dialect_hash:#010x}", "limits": limits,
             "measured": metrics, "offsets": offsets,
             "scale": fit.as_dict() if fit else None, "items": judged,
@@ -183,22 +201,49 @@ def _scale(au: AcceptUnit, offsets: dict) -> tuple:
                  "verify_tilt_deg": check["verify_tilt_deg"]}
 
 
+def _check_calibration_answered(capture) -> None:
+    """A unit that neither acknowledged the calibration command nor reported a calibration
+    could not be tested (a calibration that did not end in its still window fails instead)."""
+    m = dialect.module()
+    acks = [a for a in capture.of_type("COMMAND_ACK")
+            if a.command == m.MAV_CMD_PREFLIGHT_CALIBRATION]
+    if not acks and not capture.of_type("RIG_CAL_STATUS"):
+        raise RigError("the unit did not answer MAV_CMD_PREFLIGHT_CALIBRATION (no COMMAND_ACK, "
+                       "no RIG_CAL_STATUS); is it running this build's firmware?")
+
+
+def _item(name: str, passed: bool) -> dict:
+    """A yes/no acceptance item."""
+    return {"item": name, "value": bool(passed), "limit": True, "bound": "eq",
+            "passed": bool(passed), "margin": None}
+
+
 def _die_temperature(capture) -> float | None:
     raw = capture.of_type("RAW_IMU")
     temps = [m.temperature for m in raw if getattr(m, "temperature", 0)]
     return float(np.mean(temps)) / 100.0 if temps else None
 
 
-def _prove_store(au: AcceptUnit, params: dict, offsets: dict | None, limits: dict) -> list:
-    """Power-cycle the unit with the EEPROM it saved; it must load the record and hold."""
+def _prove_store(au: AcceptUnit, stored: Capture, params: dict, offsets: dict | None,
+                 limits: dict) -> list:
+    """The unit saved its record (the storage command's final COMMAND_ACK came in the session
+    that sent it); restarted with its EEPROM it must load the record and hold. The emulator's
+    every session is a power cycle; a board is rebooted, and only once the save is done."""
+    m = dialect.module()
+    saved = any(a.command == m.MAV_CMD_PREFLIGHT_STORAGE and a.result == m.MAV_RESULT_ACCEPTED
+                for a in stored.of_type("COMMAND_ACK"))
+    items = [_item("store.saved", saved)]
+    if not saved:
+        return items
+    if not au.target.emulated:
+        au.target.reboot()
     plan = Plan(runner.still_profile(runner.BOOT_S + runner.VERIFY_S, au.fixture),
                 [(int(runner.BOOT_S * INTERNAL_RATE_HZ) // 3, _request_params())])
     capture = au.target.execute(plan, au.unit)
     runner.check_boot(capture)
     boot = capture.of_type("RIG_BOOT_INFO")[0]
     loaded = boot.eeprom_state == 0
-    items = [{"item": "store.loaded", "value": bool(loaded), "limit": True, "bound": "eq",
-              "passed": bool(loaded), "margin": None}]
+    items.append(_item("store.loaded", loaded))
     sel = verify_window(capture, runner.BOOT_S)
     if loaded and offsets is not None and sel.sum() >= 100:
         res = runner.residuals(capture, sel, runner.params_of(capture) or params,

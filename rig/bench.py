@@ -1,6 +1,7 @@
 """A real Uno on the bench: finding it and flashing it."""
 
 import bisect
+import itertools
 import os
 import select
 import shutil
@@ -170,11 +171,35 @@ class SerialTarget:
         time.sleep(SOURCE_SWITCH_S)
         return ack
 
+    def reboot(self) -> None:
+        """Restart the firmware (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: a watchdog reset, which
+        Optiboot passes straight to it) and wait until it announces itself again: the next
+        session starts from what its EEPROM holds, as after a power cycle."""
+        from rig import dialect
+        m = dialect.module()
+        before = self.boot.boot_count
+        self.link.send(_command(m.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1))
+        try:
+            # its acknowledgement may be lost in a full transmit ring; the new boot is not
+            answer = self.link.wait_for(
+                ("RIG_BOOT_INFO", "COMMAND_ACK"), timeout=REBOOT_TIMEOUT_S,
+                condition=lambda x: x.boot_count != before if x.get_type() == "RIG_BOOT_INFO"
+                else (x.command == m.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN
+                      and x.result != m.MAV_RESULT_ACCEPTED))
+        except RigError:
+            raise RigError(f"the Uno on {self.port} did not boot again within "
+                           f"{REBOOT_TIMEOUT_S:g} s of MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN") from None
+        if answer.get_type() == "COMMAND_ACK":
+            raise RigError(f"the Uno on {self.port} refused MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN "
+                           f"(MAV_RESULT {answer.result}); flash this build with `rig flash`")
+        self.boot = answer
+
     @contextmanager
-    def _receiving(self, messages: list, tlog):
+    def _receiving(self, messages: list, tlog, due: "_Due | None" = None):
         """Append everything the board sends to `messages` (and the .tlog, which holds the
-        whole session, the messages so far included) from a thread while the block runs.
-        Yields a list that receives the error if the port goes away (unplugged)."""
+        whole session, the messages so far included) from a thread while the block runs, and
+        send each of `due`'s messages once the records reach its sample count. Yields a list
+        that receives the error if the port goes away (unplugged)."""
         log = TlogWriter(tlog) if tlog else None
         if log is not None:
             log.write(messages)
@@ -187,6 +212,8 @@ class SerialTarget:
                     messages.extend(got)
                     if log is not None and got:
                         log.write(got)
+                    if due is not None:
+                        due.send_through(got)
             except LinkClosed as e:
                 closed.append(str(e))
 
@@ -260,9 +287,7 @@ class SerialTarget:
         is exact at rest (the start pose, the fixtures' stops) and only a model in between:
         the Capture says so (truth_at_rest_only), and the motion's own metrics are null."""
         steps = fixture_steps(plan.profile)  # a profile the fixtures cannot perform fails here
-        if any(msg.get_type() != "PARAM_SET" for _, msg in plan.messages):
-            raise RigError("physical mode sends the firmware parameters only; commands at "
-                           "sample indices need the emulator or inject mode")
+        commands = _step_commands(plan, steps, rate_hz)
         from rig import dialect
         m = dialect.module()
         self.prompt(steps[0])  # the unit at its start pose before the core restarts there
@@ -273,10 +298,11 @@ class SerialTarget:
         messages = [self.boot, *setup]
         started = time.monotonic()
         records = _Records(messages, len(messages), rate_hz)
+        due = _Due(self.link)
         starts, error = None, None
-        with self._receiving(messages, tlog) as closed:
+        with self._receiving(messages, tlog, due) as closed:
             try:
-                starts = self._prompt_through(steps[1:], records, progress)
+                starts = self._prompt_through(steps[1:], records, progress, due, commands[1:])
                 time.sleep(0.2)  # the last records on their way
             except RigError as e:
                 error = str(e)
@@ -289,20 +315,26 @@ class SerialTarget:
             # the firmware counts its samples since boot: the run starts at the first step
             stim = np.where(counts >= starts[0], np.round(
                 (counts - starts[0]) * INTERNAL_RATE_HZ / rate_hz), -1).astype(np.int64)
+            stim[stim >= len(truth)] = -1  # the records that came after the plan's end
         else:  # nothing is aligned: the run's error is what it reports
             truth, stim = plan.profile.truth(INTERNAL_RATE_HZ), np.full(counts.shape, -1)
         return Capture(messages=messages, truth=truth, sample_stim=stim,
                        link=self.link.stats.as_dict(), events=None, sim_s=len(truth) / 1000,
                        wall_s=time.monotonic() - started, error=error, truth_at_rest_only=True)
 
-    def _prompt_through(self, steps: list, records: "_Records", progress) -> np.ndarray:
-        """Prompt each step and follow it in the record stream. Returns the firmware's sample
-        count at the start of every plan segment, and at the end of the last."""
+    def _prompt_through(self, steps: list, records: "_Records", progress, due: "_Due",
+                        commands: list) -> np.ndarray:
+        """Prompt each step and follow it in the record stream; a rest's commands (commands[i]
+        for steps[i]: sample offsets from its start, messages) go out as its records reach
+        them. Returns the firmware's sample count at the start of every plan segment, and at
+        the end of the last."""
         first = records.first(0, None, RECORD_TIMEOUT_S,
                               "the Uno sent no RIG_SAMPLE after the switch to its sensor")
         starts, move_from = [first], first
-        for step in steps:
+        for step, step_commands in zip(steps, commands, strict=True):
             begin = starts[-1]
+            for offset, msg in step_commands:
+                due.add(begin + offset, msg)
             self.prompt(step)
             if step.kind == "still":
                 nominal = begin + np.cumsum([round(d * records.rate_hz) for d in step.durations])
@@ -310,6 +342,13 @@ class SerialTarget:
                 took = step.seconds * 1.5 + 5.0
                 records.first(end, None, took, f"{step.seconds:g} s of samples took the Uno "
                               f"more than {took:g} s during '{step.text}'", progress)
+                if records.calibration_failed_since(begin):
+                    # the firmware's calibration judged this rest and failed (it moved, or
+                    # never converged): its verdict is the run's, and the stillness detector
+                    # of an uncalibrated sensor has nothing to add
+                    starts += nominal.tolist()
+                    move_from = end
+                    continue
                 settled = records.first(
                     begin, True, STILL_TIMEOUT_S,
                     f"the firmware never saw the unit still during '{step.text}' (its "
@@ -341,6 +380,7 @@ class SerialTarget:
 
 REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE of common.xml, which the firmware answers
 SOURCE_SWITCH_S = 0.3  # the firmware restarts its core on a source switch (~0.2 s today)
+REBOOT_TIMEOUT_S = 5.0  # from MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN to the new RIG_BOOT_INFO
 
 
 def _command(cmd: int, p1: float = 0.0):
@@ -359,6 +399,55 @@ def _build_hash(firmware) -> int | None:
 
 
 # ---- physical mode: a person moves the unit on the fixtures ---------------------------------
+
+def _step_commands(plan, steps: list, rate_hz: int) -> list[list]:
+    """The plan's messages other than PARAM_SET (those go first) by the step they fall in:
+    for each step, (firmware samples from the step's start, message), the plan's 1 kHz sample
+    indices taken on the nominal step durations. A person's move has no sample clock, so a
+    message in one, or after the profile's end, is refused in one sentence."""
+    ends = np.cumsum([s.seconds for s in steps])
+    commands = [[] for _ in steps]
+    for index, msg in sorted(plan.messages, key=lambda x: x[0]):
+        if msg.get_type() == "PARAM_SET":
+            continue
+        t = index / INTERNAL_RATE_HZ
+        i = int(np.searchsorted(ends, t, side="right"))
+        if i == len(steps):
+            raise RigError(f"the plan's {msg.get_type()} at {t:g} s comes after the end of "
+                           f"profile '{plan.profile.name}' ({ends[-1]:g} s)")
+        if steps[i].kind != "still":
+            raise RigError(f"physical mode sends commands while the unit rests, and the plan's "
+                           f"{msg.get_type()} at {t:g} s falls in the move '{steps[i].text}'")
+        offset = t - (ends[i] - steps[i].seconds)
+        commands[i].append((int(round(offset * rate_hz)), msg))
+    return commands
+
+
+class _Due:
+    """Messages for the board at firmware sample counts: the reader thread sends each once a
+    record of that count or later has come (within one read of the port)."""
+
+    def __init__(self, link: Link):
+        self.link = link
+        self._lock = threading.Lock()
+        self._items: list = []  # (sample count, order added, message), sorted
+        self._order = itertools.count()
+
+    def add(self, count: int, msg) -> None:
+        with self._lock:
+            bisect.insort(self._items, (count, next(self._order), msg))
+
+    def send_through(self, got: list) -> None:
+        """Send what the newest record among `got` makes due."""
+        newest = max((m.sample for m in got if m.get_type() == "RIG_SAMPLE"), default=None)
+        if newest is None:
+            return
+        with self._lock:
+            k = bisect.bisect_right(self._items, (newest, float("inf")))
+            ready, self._items = self._items[:k], self._items[k:]
+        for _, _, msg in ready:
+            self.link.send(msg)
+
 
 RAIL_END_STOP_M = 1.2
 """The rail's end stop, from its start stop along +x (the push of fixtures/profiles/rail.toml)."""
@@ -438,8 +527,10 @@ def fixture_steps(profile: motion.Profile) -> list[Step]:
              "only there")
     if np.degrees(np.arccos(np.clip(flat, -1, 1))) > STOP_TOLERANCE_DEG:
         raise RigError(f"profile '{profile.name}' starts tilted, not at a fixture stop: {stops}")
-    steps = [Step("ready", "put the unit on the fixture at its start pose (the carriage at the "
-                  "rail's start stop, the table flat) and let go")]
+    still_only = all(seg.kind == "still" for seg in segments)
+    steps = [Step("ready", "put the unit on the still fixture and let go" if still_only else
+                  "put the unit on the fixture at its start pose (the carriage at the rail's "
+                  "start stop, the table flat) and let go")]
     moves = 0
     for i, seg in enumerate(segments):
         if seg.kind == "still":
@@ -519,14 +610,20 @@ def terminal_prompt(step: Step) -> None:
 
 class _Records:
     """The RIG_SAMPLE records of a physical run as the reader thread appends them to
-    `messages` (from index `skip` on): the firmware's sample count and STILL flag of each."""
+    `messages` (from index `skip` on): the firmware's sample count and STILL and CALIBRATING
+    flags of each, and where calibrations failed."""
 
     def __init__(self, messages: list, skip: int, rate_hz: int):
         from rig import dialect
+        m = dialect.module()
         self.messages, self.seen, self.rate_hz = messages, skip, rate_hz
         self.samples: list[int] = []
         self.still: list[bool] = []
-        self._still_flag = dialect.module().RIG_SAMPLE_STILL
+        self.calibrating: list[bool] = []
+        self.calibration_failures: list[int] = []
+        """The sample count of the newest record when each failed RIG_CAL_STATUS came."""
+        self._still_flag, self._calibrating_flag = m.RIG_SAMPLE_STILL, m.RIG_SAMPLE_CALIBRATING
+        self._failed = (m.RIG_CAL_FAILED_MOVED, m.RIG_CAL_FAILED_NO_CONVERGENCE)
 
     def _update(self) -> None:
         n = len(self.messages)
@@ -534,7 +631,14 @@ class _Records:
             if msg.get_type() == "RIG_SAMPLE":
                 self.samples.append(msg.sample)
                 self.still.append(bool(msg.flags & self._still_flag))
+                self.calibrating.append(bool(msg.flags & self._calibrating_flag))
+            elif msg.get_type() == "RIG_CAL_STATUS" and msg.state in self._failed:
+                self.calibration_failures.append(self.samples[-1] if self.samples else -1)
         self.seen = n
+
+    def calibration_failed_since(self, begin: int) -> bool:
+        self._update()
+        return any(at >= begin for at in self.calibration_failures)
 
     def newest(self) -> int:
         self._update()
@@ -569,14 +673,19 @@ class _Records:
 
     def moved_after_still(self, begin: int, end: int) -> int | None:
         """The sample count of the first record in [begin, end) that is not still although an
-        earlier one in that span was (the unit moved during a rest), or None."""
+        earlier one in that span was (the unit moved during a rest), or None. A calibration
+        judges the stillness of its own records, and restarts the core when it ends (the
+        detector starts over): the span is judged again from its last calibrating record."""
         self._update()
         settled = False
-        for sample, still in zip(self.samples[bisect.bisect_left(self.samples, begin):],
-                                 self.still[bisect.bisect_left(self.samples, begin):],
-                                 strict=True):
+        i = bisect.bisect_left(self.samples, begin)
+        for sample, still, calibrating in zip(self.samples[i:], self.still[i:],
+                                              self.calibrating[i:], strict=True):
             if sample >= end:
                 break
+            if calibrating:
+                settled = False
+                continue
             if settled and not still:
                 return sample
             settled = settled or still
