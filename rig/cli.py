@@ -47,15 +47,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("accept", help="calibration acceptance check of one unit",
                        description="Calibrate one unit on the still fixture (and, on the tilt "
-                       "table, its scale) and verify it against fixtures/limits.toml. Exit 0 "
-                       "pass, 1 fail, 2 could not test.")
+                       "table, its scale) and verify it against fixtures/limits.toml. A board "
+                       "(--rig serial:PORT) is checked with its own sensor: you are asked on the "
+                       "terminal to put it on the still fixture. Exit 0 pass, 1 fail, 2 could "
+                       "not test.")
     _add_target_options(p)
     p.add_argument("--unit-id", default=None, help="unit identifier written into the record")
     p.add_argument("--fixture", default="still",
                    help="profile the fixture performs during the check (default still); "
-                   "six-position, the tilt table, adds the scale calibration")
+                   "six-position, the tilt table, adds the scale calibration (emulator only)")
     p.add_argument("--store", action="store_true",
-                   help="save the calibration to EEPROM, reboot, and re-measure")
+                   help="save the calibration to EEPROM, reboot (emulator: power-cycle), and "
+                   "re-measure")
     p.add_argument("--json", type=Path, help="write the acceptance record as JSON")
     p.add_argument("--report", type=Path, help="write an HTML report with plots into DIR")
 
@@ -170,8 +173,12 @@ def _run(args) -> int:
 def _accept(args) -> int:
     from rig import accept, report
     _check_outputs(args)
-    with accept.open_unit(args) as unit:
-        record = accept.accept(unit, unit_id=args.unit_id, store=args.store)
+    try:
+        with accept.open_unit(args) as unit:
+            record = accept.accept(unit, unit_id=args.unit_id, store=args.store)
+    except KeyboardInterrupt:  # the operator's Ctrl-C, at a prompt or during a rest
+        raise RigError("the check was interrupted: the unit is not judged and no record was "
+                       "written") from None
     if args.json:
         args.json.write_text(json.dumps(record, indent=2) + "\n")
     if args.report:

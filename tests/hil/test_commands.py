@@ -78,17 +78,6 @@ def test_accept_on_a_tilt_without_six_orientations_cannot_test():
     assert "do not span 3-D" in proc.stderr
 
 
-def test_accept_on_a_board_refuses_rather_than_accept_injected_counts(tmp_path):
-    # a bench target would inject the emulated chip's counts: no verdict on the board's sensor,
-    # and no record either
-    out = tmp_path / "record.json"
-    proc = rig("accept", "--rig", f"serial:{tmp_path / 'ttyACM0'}", "--json", str(out))
-    assert proc.returncode == 2, proc.stdout + proc.stderr
-    assert "needs its own sensor calibrated on the fixture" in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
-    assert not out.exists()
-
-
 def test_run_writes_every_metric_of_the_contract(tmp_path):
     out = tmp_path / "tilt.json"
     tlog = tmp_path / "tilt.tlog"

@@ -1,0 +1,180 @@
+"""`rig accept --rig serial:PORT` for real, against the emulated Uno on a pty: the firmware
+calibrates its own (emulated) MPU6050 streaming the still fixture, and a person at a terminal
+answers the prompts (played by the test through a pty, as in test_bench_physical.py). The
+check's procedure is the emulator's; here the board's side of it is proven: the prompt, the
+commands at the firmware's sample counts, the reboot of --store, and the exit statuses."""
+
+import json
+import os
+import pty
+import re
+import select
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from test_bench_physical import ScriptedOperator, uno_on_a_fixture
+
+from rig import accept, motion, paths
+from rig.bench import SerialTarget
+
+pytestmark = pytest.mark.sim_only
+DATA = Path(__file__).parent / "data"
+READY = "rig: put the unit on the still fixture and let go; then press Enter"
+
+
+def _accept_at_a_terminal(url: str, *args: str, answer: bytes = b"\n", after_ready=None,
+                          timeout: float = 60.0) -> tuple[str, int]:
+    """`rig accept --rig serial:URL ARGS` with a new pty as its terminal and a person at it:
+    whenever it says "press Enter" they type `answer`; after_ready() is called once the
+    first prompt is answered. Returns everything the terminal showed (without colours) and the
+    exit status."""
+    argv = [sys.executable, "-m", "rig", "accept", "--rig", f"serial:{url}", *args]
+    pid, fd = pty.fork()
+    if pid == 0:  # the child: its /dev/tty is the pty
+        os.chdir(paths.ROOT)
+        os.execve(argv[0], argv, os.environ)
+    shown, answered, deadline = "", 0, time.monotonic() + timeout
+    try:
+        while time.monotonic() < deadline:
+            if shown.count("press Enter") > answered:
+                os.write(fd, answer)
+                answered += 1
+                if answered == 1 and after_ready is not None:
+                    after_ready()
+            ready, _, _ = select.select([fd], [], [], 0.1)
+            if ready:
+                try:
+                    chunk = os.read(fd, 4096)
+                except OSError:  # the child has gone
+                    break
+                if not chunk:
+                    break
+                shown += chunk.decode(errors="replace")
+    finally:
+        os.close(fd)
+        if time.monotonic() >= deadline:
+            os.kill(pid, signal.SIGKILL)
+        _, status = os.waitpid(pid, 0)
+    return re.sub(r"\x1b\[[0-9;]*m", "", shown), os.waitstatus_to_exitcode(status)
+
+
+def test_a_board_on_the_still_fixture_passes_and_writes_its_record(tmp_path):
+    out = tmp_path / "record.json"
+    with uno_on_a_fixture("still", tmp_path, calibrated=False) as (url, _):
+        shown, status = _accept_at_a_terminal(url, "--unit-id", "uno-7", "--json", str(out))
+    assert status == 0, shown
+    assert READY in shown and "rig: keep the unit still: done" in shown
+    assert "Unit uno-7 passes all" in shown
+    record = json.loads(out.read_text())
+    assert record["rig"] == f"serial:{url}" and record["passed"]
+    assert record["seed"] is None and record["imu"] is None  # a board, not an emulated unit
+    names = [i["item"] for i in record["items"]]
+    assert {"calibration.converged", "calibration.iterations", "calibration.still_s",
+            "calibration.residual_accel_mg", "calibration.residual_gyro_dps",
+            "noise.accel_density_ug_rthz", "noise.gyro_density_mdps_rthz",
+            "temperature.die_c"} <= set(names)
+    assert all(i["passed"] for i in record["items"])
+    cal = record["measured"]["calibration"]
+    # the firmware calibrated its own sensor: a fresh unit's offsets moved off zero
+    assert cal["converged"] and cal["still_s"] <= 3.0
+    assert any(record["offsets"]["gyro_offset"]) and len(record["offsets"]["acc_offset"]) == 3
+    assert max(abs(v) for v in cal["residual_accel_mg"]) < 0.5
+    assert max(abs(v) for v in cal["residual_gyro_dps"]) < 0.02
+
+
+def test_store_saves_reboots_the_board_and_remeasures(tmp_path):
+    with uno_on_a_fixture("still", tmp_path, calibrated=False) as (url, fixture):
+        operator = ScriptedOperator(fixture)
+        with SerialTarget(url, mode="physical", prompt=operator) as board:
+            first_boot = board.boot
+            record = accept.accept(accept.AcceptUnit(board, None, motion.load("still"), "uno"),
+                                   store=True)
+            rebooted = board.boot
+    assert record["passed"], record["verdict"]
+    items = {i["item"]: i for i in record["items"]}
+    assert items["store.saved"]["passed"] and items["store.loaded"]["passed"]
+    assert items["store.residual_accel_mg"]["passed"] and items["store.residual_gyro_dps"]["passed"]
+    # a real reboot of the firmware (the watchdog), not a new emulator: one boot more, and
+    # the record it now loads from its EEPROM, which it had none of before
+    assert first_boot.eeprom_state == 1 and rebooted.eeprom_state == 0
+    assert rebooted.boot_count == first_boot.boot_count + 1 and rebooted.reset_cause & 8
+    # the operator was asked for the still fixture again before the re-measurement
+    assert [s.kind for s in operator.steps] == ["ready", "still", "ready", "still"]
+
+
+def test_a_board_moved_during_calibration_fails_naming_the_item(tmp_path, monkeypatch):
+    # the emulated fixture is bumped 5 cm along x 1.5 s after the operator let go: while the
+    # firmware calibrates (from 0.3 s, about 3 s of still data)
+    with uno_on_a_fixture(str(DATA / "bumped.toml"), tmp_path, calibrated=False) as (url, fix):
+        shown, status = _accept_at_a_terminal(
+            url, after_ready=lambda: threading.Timer(1.5, fix.perform_next_move).start())
+    assert status == 1, shown
+    assert fix.started == [2.0]  # the bump happened
+    assert "FAILS acceptance: calibration.converged" in " ".join(shown.split())
+
+
+def test_ctrl_c_at_the_prompt_is_could_not_test_in_one_sentence(tmp_path):
+    out = tmp_path / "record.json"
+    with uno_on_a_fixture("still", tmp_path, calibrated=False) as (url, _):
+        shown, status = _accept_at_a_terminal(url, "--json", str(out), answer=b"\x03")
+    assert status == 2, shown
+    assert ("rig: the check was interrupted: the unit is not judged and no record was written"
+            in shown), shown
+    assert "Traceback" not in shown and not out.exists()
+
+
+def test_a_board_running_another_build_cannot_be_tested(tmp_path):
+    elf = tmp_path / "ins.elf"  # this build's image, said to be another build
+    elf.write_bytes(paths.FIRMWARE_ELF.read_bytes())
+    elf.with_suffix(".hash").write_text("0x12345678\n")
+    with uno_on_a_fixture("still", tmp_path, calibrated=False) as (url, _):
+        shown, status = _accept_at_a_terminal(url, "--firmware", str(elf))
+    assert status == 2, shown
+    assert "this build is 0x12345678; flash it with --rig-flash or `rig flash`" in shown
+    assert READY not in shown  # nobody was asked to do anything
+
+
+def _rig(*args: str):
+    return subprocess.run([sys.executable, "-m", "rig", *args], capture_output=True, text=True,
+                          timeout=60, cwd=paths.ROOT)
+
+
+def _one_sentence(stderr: str) -> str:
+    assert len(stderr.strip().splitlines()) == 1 and "Traceback" not in stderr, stderr
+    return stderr.strip()
+
+
+def test_a_board_that_is_not_there_cannot_be_tested_in_one_sentence(tmp_path):
+    out = tmp_path / "record.json"
+    port = tmp_path / "ttyACM0"
+    proc = _rig("accept", "--rig", f"serial:{port}", "--json", str(out))
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert _one_sentence(proc.stderr) == (f"rig: serial port {port} does not exist: is the board "
+                                          "plugged in? `rig ports` lists the serial ports")
+    assert not out.exists()
+
+
+def test_a_port_where_nothing_answers_cannot_be_tested_in_one_sentence():
+    master, slave = os.openpty()  # a serial line with nobody on it
+    try:
+        proc = _rig("accept", "--rig", f"serial:{os.ttyname(slave)}")
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "waiting for RIG_BOOT_INFO" in _one_sentence(proc.stderr)
+
+
+def test_the_tilt_table_on_a_board_is_refused_before_the_port_is_opened(tmp_path):
+    proc = _rig("accept", "--rig", f"serial:{tmp_path / 'ttyACM0'}", "--fixture", "six-position")
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert _one_sentence(proc.stderr) == (
+        "rig: rig accept --fixture six-position on a board: the tilt table's scale calibration "
+        "needs the operator to turn the unit through its orientations, which is not built yet; "
+        "accept the board's offsets on the still fixture (the default) and its scale on the "
+        "emulator")
