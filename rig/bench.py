@@ -413,7 +413,7 @@ def _step_commands(plan, steps: list, rate_hz: int) -> list[list]:
         t = index / INTERNAL_RATE_HZ
         i = int(np.searchsorted(ends, t, side="right"))
         if i == len(steps):
-            raise RigError(f"the plan's {msg.get_type()} at {t:g} s comes after the end of "
+            raise RigError(f"the plan's {msg.get_type()} at {t:g} s comes at or after the end of "
                            f"profile '{plan.profile.name}' ({ends[-1]:g} s)")
         if steps[i].kind != "still":
             raise RigError(f"physical mode sends commands while the unit rests, and the plan's "

@@ -143,3 +143,34 @@ def test_the_terminal_prompt_counts_a_rest_down():
     assert time.monotonic() - started >= 0.5
     assert "rig: keep the unit still:  0.5 s" in shown and "keep the unit still: done" in shown
     assert shown.rstrip().endswith("answered")
+
+
+def _plan(profile, *at_s):
+    from rig.target import Plan
+    return Plan(profile, [(int(t * 1000), runner.calibrate_command()) for t in at_s])
+
+
+def test_a_plans_commands_go_to_the_rest_they_fall_in_counted_from_its_start():
+    rail = runner.prefixed(motion.load("rail"), 0.5)  # rests 0.5 + 3 s, push 2.5 s, rest 5 s
+    steps = bench.fixture_steps(rail)
+    commands = bench._step_commands(_plan(rail, 0.3, 6.5), steps, rate_hz=500)
+    assert [[offset for offset, _ in c] for c in commands] == [[], [150], [], [250]]
+    assert commands[1][0][1].get_type() == "COMMAND_LONG"
+
+
+def test_the_still_fixture_is_asked_for_as_such():
+    assert bench.fixture_steps(motion.load("still"))[0].text == (
+        "put the unit on the still fixture and let go")
+
+
+@pytest.mark.parametrize("at_s, message", [
+    (4.0, "physical mode sends commands while the unit rests, and the plan's COMMAND_LONG at "
+          "4 s falls in the move 'push the carriage along the rail to its end stop (1.2 m along "
+          "+x) in about 2.5 s'"),
+    (12.0, "the plan's COMMAND_LONG at 12 s comes at or after the end of profile 'rail' (11 s)"),
+])
+def test_a_command_a_person_cannot_be_timed_for_is_one_sentence(at_s, message):
+    rail = runner.prefixed(motion.load("rail"), 0.5)
+    with pytest.raises(RigError) as refused:
+        bench._step_commands(_plan(rail, at_s), bench.fixture_steps(rail), rate_hz=1000)
+    assert str(refused.value) == message
