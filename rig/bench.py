@@ -120,7 +120,7 @@ class SerialTarget:
         for _, msg in sorted(plan.messages, key=lambda x: x[0]):
             if msg.get_type() == "PARAM_SET":
                 self.link.send(msg)
-                name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
+                name = _param_name(msg)
                 replies.append(self.link.wait_for("PARAM_VALUE", timeout=2.0,
                                                   condition=lambda v, n=name: v.param_id == n))
         return replies
@@ -153,11 +153,16 @@ class SerialTarget:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def execute(self, plan, unit, *, rate_hz: int = 1000, tlog=None, progress=None):
+    def execute(self, plan, unit, *, rate_hz: int | None = None, tlog=None, progress=None):
         """Run the plan: stream it as injected raw counts (`inject`), or have a person perform
-        it on the fixtures (`physical`); either way collect what comes back as a Capture."""
+        it on the fixtures (`physical`); either way collect what comes back as a Capture.
+        rate_hz: the firmware's sample rate during a physical run, by default the RATE_HZ the
+        plan sets or else the rate the board booted with (its EEPROM may hold another)."""
         if self.mode == "physical":
-            return self._perform(plan, rate_hz, tlog, progress)
+            planned = [msg.param_value for _, msg in plan.messages
+                       if msg.get_type() == "PARAM_SET" and _param_name(msg) == "RATE_HZ"]
+            rate = rate_hz or int(planned[-1] if planned else self.boot.rate_hz)
+            return self._perform(plan, rate, tlog, progress)
         return self._inject(plan, unit, tlog, progress)
 
     def _switch_source(self, source: int):
@@ -387,6 +392,11 @@ def _command(cmd: int, p1: float = 0.0):
     from rig import dialect
     m = dialect.module()
     return m.MAVLink_command_long_message(1, 1, cmd, 0, p1, 0, 0, 0, 0, 0, 0)
+
+
+def _param_name(msg) -> str:
+    """A PARAM_SET's parameter name (the generated code gives bytes or str)."""
+    return msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
 
 
 def _build_hash(firmware) -> int | None:
