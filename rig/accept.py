@@ -32,6 +32,9 @@ from rig.mpu6050 import dlpf_coefficient
 from rig.target import INTERNAL_RATE_HZ, Capture, Plan, Unit, open_target
 
 ACCEPT_SECTIONS = ("calibration", "noise", "temperature")
+ACCEPT_RATE_HZ = 1000
+"""The firmware's default sample rate, which the plan's windows (the calibration's runner.CAL_S
+counted in samples) and the limits are made for."""
 
 
 def load_limits(path: Path = paths.LIMITS) -> dict:
@@ -123,6 +126,12 @@ def open_unit(args):
         # nothing of it
         with open_target(args.rig, baud=args.baud, firmware=args.firmware,
                          mode="physical") as target:
+            if target.boot.rate_hz != ACCEPT_RATE_HZ:
+                raise RigError(f"the board on {target.port} samples at {target.boot.rate_hz} Hz "
+                               f"(RATE_HZ in its EEPROM) and rig accept checks at "
+                               f"{ACCEPT_RATE_HZ} Hz: set RATE_HZ to {ACCEPT_RATE_HZ} and store "
+                               "it, or reset its parameters (MAV_CMD_PREFLIGHT_STORAGE, "
+                               "param1 = 2)")
             yield AcceptUnit(target, None, fixture, args.unit_id or args.rig.split(":", 1)[1])
         return
     with tempfile.TemporaryDirectory(prefix="rig-accept-") as tmp:

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 from test_bench_physical import ScriptedOperator, uno_on_a_fixture
 
-from rig import accept, motion, paths
+from rig import accept, dialect, motion, paths, runner
 from rig.bench import SerialTarget
 
 pytestmark = pytest.mark.sim_only
@@ -178,3 +178,22 @@ def test_the_tilt_table_on_a_board_is_refused_before_the_port_is_opened(tmp_path
         "needs the operator to turn the unit through its orientations, which is not built yet; "
         "accept the board's offsets on the still fixture (the default) and its scale on the "
         "emulator")
+
+
+def test_a_board_storing_another_rate_cannot_be_tested_in_one_sentence(tmp_path):
+    # the calibration's window is counted in samples and the limits are made for 1 kHz
+    with uno_on_a_fixture("still", tmp_path, calibrated=False) as (url, _):
+        with SerialTarget(url, mode="physical") as board:  # a ground station's earlier visit
+            board.link.send(runner.param_set("RATE_HZ", 500))
+            board.link.wait_for("PARAM_VALUE", condition=lambda v: v.param_id == "RATE_HZ")
+            board.link.send(runner.store_command())
+            board.link.wait_for("COMMAND_ACK", condition=lambda a: a.result == 0 and a.command
+                                == dialect.module().MAV_CMD_PREFLIGHT_STORAGE)
+            board.reboot()
+            assert board.boot.rate_hz == 500
+        shown, status = _accept_at_a_terminal(url)
+    assert status == 2, shown
+    assert (f"rig: the board on {url} samples at 500 Hz (RATE_HZ in its EEPROM) and rig accept "
+            "checks at 1000 Hz: set RATE_HZ to 1000 and store it, or reset its parameters "
+            "(MAV_CMD_PREFLIGHT_STORAGE, param1 = 2)") in " ".join(shown.split()), shown
+    assert READY not in shown
