@@ -87,6 +87,15 @@ def test_a_board_on_the_still_fixture_passes_and_writes_its_record(tmp_path):
     assert max(abs(v) for v in cal["residual_gyro_dps"]) < 0.02
 
 
+def test_a_board_calibrated_before_passes_again(tmp_path):
+    # its stillness detector sees the rest during the calibration, and the core restarts when
+    # the calibration ends: no move, although the detector starts over
+    with uno_on_a_fixture("still", tmp_path, calibrated=True) as (url, _):
+        shown, status = _accept_at_a_terminal(url)
+    assert status == 0, shown
+    assert "passes all" in shown
+
+
 def test_store_saves_reboots_the_board_and_remeasures(tmp_path):
     with uno_on_a_fixture("still", tmp_path, calibrated=False) as (url, fixture):
         operator = ScriptedOperator(fixture)
@@ -116,6 +125,18 @@ def test_a_board_moved_during_calibration_fails_naming_the_item(tmp_path, monkey
     assert status == 1, shown
     assert fix.started == [2.0]  # the bump happened
     assert "FAILS acceptance: calibration.converged" in " ".join(shown.split())
+
+
+def test_a_board_moved_after_calibration_cannot_be_tested(tmp_path):
+    # bumped in the verification window (from 5.3 s): the residuals and noise would be the
+    # operator's, not the unit's
+    with uno_on_a_fixture(str(DATA / "bumped.toml"), tmp_path, calibrated=False) as (url, fix):
+        shown, status = _accept_at_a_terminal(
+            url, after_ready=lambda: threading.Timer(7.0, fix.perform_next_move).start())
+    assert status == 2, shown
+    assert re.search(r"rig: the unit moved during 'keep the unit still', [0-9.]+ s into it; "
+                     r"run it again with hands off the fixture", shown), shown
+    assert "Traceback" not in shown
 
 
 def test_ctrl_c_at_the_prompt_is_could_not_test_in_one_sentence(tmp_path):
