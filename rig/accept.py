@@ -217,8 +217,8 @@ def _check_calibration_answered(capture) -> None:
     acks = [a for a in capture.of_type("COMMAND_ACK")
             if a.command == m.MAV_CMD_PREFLIGHT_CALIBRATION]
     if not acks and not capture.of_type("RIG_CAL_STATUS"):
-        raise RigError("the unit did not answer MAV_CMD_PREFLIGHT_CALIBRATION (no COMMAND_ACK, "
-                       "no RIG_CAL_STATUS); is it running this build's firmware?")
+        raise RigError("the unit did not answer MAV_CMD_PREFLIGHT_CALIBRATION: no COMMAND_ACK "
+                       "and no RIG_CAL_STATUS came in the session")
 
 
 def _item(name: str, passed: bool) -> dict:

@@ -1,4 +1,5 @@
-"""A real Uno on the bench: finding it and flashing it."""
+"""A real Uno on the bench: finding it, flashing it, and running plans on it (injected counts,
+or a person on the fixtures while the firmware reads its own sensor)."""
 
 import bisect
 import itertools
@@ -410,6 +411,11 @@ def _build_hash(firmware) -> int | None:
 
 # ---- physical mode: a person moves the unit on the fixtures ---------------------------------
 
+IN_REST_MESSAGES = ("COMMAND_LONG", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ")
+"""What physical mode sends during a rest. Others that restart the core (RIG_CAL_SET) would
+restart its stillness detector too, which the rest check follows only for a calibration."""
+
+
 def _step_commands(plan, steps: list, rate_hz: int) -> list[list]:
     """The plan's messages other than PARAM_SET (those go first) by the step they fall in:
     for each step, (firmware samples from the step's start, message), the plan's 1 kHz sample
@@ -421,6 +427,10 @@ def _step_commands(plan, steps: list, rate_hz: int) -> list[list]:
         if msg.get_type() == "PARAM_SET":
             continue
         t = index / INTERNAL_RATE_HZ
+        if msg.get_type() not in IN_REST_MESSAGES:
+            raise RigError(f"physical mode sends PARAM_SET first and {', '.join(IN_REST_MESSAGES)} "
+                           f"during rests, and the plan's {msg.get_type()} at {t:g} s is none of "
+                           "them")
         i = int(np.searchsorted(ends, t, side="right"))
         if i == len(steps):
             raise RigError(f"the plan's {msg.get_type()} at {t:g} s comes at or after the end of "

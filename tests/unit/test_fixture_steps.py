@@ -174,3 +174,15 @@ def test_a_command_a_person_cannot_be_timed_for_is_one_sentence(at_s, message):
     with pytest.raises(RigError) as refused:
         bench._step_commands(_plan(rail, at_s), bench.fixture_steps(rail), rate_hz=1000)
     assert str(refused.value) == message
+
+
+def test_a_message_that_restarts_the_core_in_a_rest_is_refused():
+    from rig import scale
+    from rig.target import Plan
+    still = motion.load("still")
+    plan = Plan(still, [(350, scale.cal_set_message(0, np.eye(3), [0.0, 0.0, 0.0]))])
+    with pytest.raises(RigError) as refused:
+        bench._step_commands(plan, bench.fixture_steps(still), rate_hz=1000)
+    assert str(refused.value) == (
+        "physical mode sends PARAM_SET first and COMMAND_LONG, PARAM_REQUEST_LIST, "
+        "PARAM_REQUEST_READ during rests, and the plan's RIG_CAL_SET at 0.35 s is none of them")
