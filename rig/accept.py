@@ -172,7 +172,7 @@ def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
     verify_from = runner.BOOT_S + runner.CAL_S
     cal = runner.calibration_metrics(capture, verify_from)
     offsets = cal.pop("offsets", None)
-    cal.pop("state", None)
+    why_not = _not_converged_because(cal.pop("state", None))
     sel = verify_window(capture, verify_from)
     s = runner.samples_of(capture)
     metrics = {"calibration": cal,
@@ -187,7 +187,8 @@ def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
     if store:
         judged += _prove_store(au, capture, params, offsets, limits)
     boot = capture.of_type("RIG_BOOT_INFO")[0]
-    failed = [i["item"] for i in judged if not i["passed"]]
+    failed = [i["item"] + (f" ({why_not})" if i["item"] == "calibration.converged" else "")
+              for i in judged if not i["passed"]]
     verdict = (f"Unit {unit_id or au.unit_id} passes all {len(judged)} acceptance items."
                if not failed else
                f"Unit {unit_id or au.unit_id} FAILS acceptance: {', '.join(failed)}.")
@@ -208,6 +209,15 @@ def _scale(au: AcceptUnit, offsets: dict) -> tuple:
     return fit, {"fit_residual_mg": fit.fit_residual_mg, **scale.bounds(fit),
                  "verify_accel_mg": check["verify_accel_mg"],
                  "verify_tilt_deg": check["verify_tilt_deg"]}
+
+
+def _not_converged_because(state: int | None) -> str | None:
+    """Why the calibration did not converge, from its last RIG_CAL_STATUS state."""
+    m = dialect.module()
+    return {m.RIG_CAL_CONVERGED: None,
+            m.RIG_CAL_FAILED_MOVED: "the unit moved while it calibrated",
+            m.RIG_CAL_FAILED_NO_CONVERGENCE: "it reached its iteration limit"}.get(
+        state, f"it had not ended {runner.CAL_S:g} s after it started")
 
 
 def _check_calibration_answered(capture) -> None:

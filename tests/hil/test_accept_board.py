@@ -124,7 +124,8 @@ def test_a_board_moved_during_calibration_fails_naming_the_item(tmp_path, monkey
             url, after_ready=lambda: threading.Timer(1.5, fix.perform_next_move).start())
     assert status == 1, shown
     assert fix.started == [2.0]  # the bump happened
-    assert "FAILS acceptance: calibration.converged" in " ".join(shown.split())
+    assert ("FAILS acceptance: calibration.converged (the unit moved while it calibrated)."
+            in " ".join(shown.split())), shown
 
 
 def test_a_board_moved_after_calibration_cannot_be_tested(tmp_path):
