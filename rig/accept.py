@@ -185,7 +185,8 @@ def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
         fit, metrics["scale"] = _scale(au, offsets)
         judged += analysis.judge(metrics, {"scale": limits.get("scale", {})})
     if store:
-        judged += _prove_store(au, capture, params, offsets, limits)
+        judged += _prove_store(au, capture, params, offsets, limits,
+                               window_s=still.duration - runner.CAL_S)
     boot = capture.of_type("RIG_BOOT_INFO")[0]
     failed = [i["item"] + (f" ({why_not})" if i["item"] == "calibration.converged" else "")
               for i in judged if not i["passed"]]
@@ -244,10 +245,13 @@ def _die_temperature(capture) -> float | None:
 
 
 def _prove_store(au: AcceptUnit, stored: Capture, params: dict, offsets: dict | None,
-                 limits: dict) -> list:
+                 limits: dict, window_s: float) -> list:
     """The unit saved its record (the storage command's final COMMAND_ACK came in the session
-    that sent it); restarted with its EEPROM it must load the record and hold. The emulator's
-    every session is a power cycle; a board is rebooted, and only once the save is done."""
+    that sent it); restarted with its EEPROM it must load the record and hold, re-measured
+    over a still window as long as the first verification's (window_s): the mean of 1.5 s
+    still has ~0.23 mg of noise at the datasheet's density, which failed about one good unit
+    in ten against the 0.5 mg limit. The emulator's every session is a power cycle; a board
+    is rebooted, and only once the save is done."""
     m = dialect.module()
     saved = any(a.command == m.MAV_CMD_PREFLIGHT_STORAGE and a.result == m.MAV_RESULT_ACCEPTED
                 for a in stored.of_type("COMMAND_ACK"))
@@ -256,7 +260,7 @@ def _prove_store(au: AcceptUnit, stored: Capture, params: dict, offsets: dict | 
         return items
     if not au.target.emulated:
         au.target.reboot()
-    plan = Plan(runner.still_profile(runner.BOOT_S + runner.VERIFY_S, au.fixture),
+    plan = Plan(runner.still_profile(runner.BOOT_S + window_s, au.fixture),
                 [(int(runner.BOOT_S * INTERNAL_RATE_HZ) // 3, _request_params())])
     capture = au.target.execute(plan, au.unit)
     runner.check_boot(capture)
