@@ -9,7 +9,6 @@ import os
 import pty
 import re
 import select
-import signal
 import subprocess
 import sys
 import threading
@@ -32,35 +31,37 @@ def _accept_at_a_terminal(url: str, *args: str, answer: bytes = b"\n", after_rea
     """`rig accept --rig serial:URL ARGS` with a new pty as its terminal and a person at it:
     whenever it says "press Enter" they type `answer`; after_ready() is called once the
     first prompt is answered. Returns everything the terminal showed (without colours) and the
-    exit status."""
-    argv = [sys.executable, "-m", "rig", "accept", "--rig", f"serial:{url}", *args]
-    pid, fd = pty.fork()
-    if pid == 0:  # the child: its /dev/tty is the pty
-        os.chdir(paths.ROOT)
-        os.execve(argv[0], argv, os.environ)
+    exit status (-9: killed after `timeout` s)."""
+    master, slave = pty.openpty()
+    # setsid makes the pty the child's controlling terminal (its /dev/tty); subprocess starts it
+    # without running Python in a fork of this process, whose fixture feeder thread is busy
+    child = subprocess.Popen(["setsid", "--wait", "--ctty", sys.executable, "-m", "rig",
+                              "accept", "--rig", f"serial:{url}", *args],
+                             stdin=slave, stdout=slave, stderr=slave, cwd=paths.ROOT)
+    os.close(slave)
     shown, answered, deadline = "", 0, time.monotonic() + timeout
     try:
         while time.monotonic() < deadline:
             if shown.count("press Enter") > answered:
-                os.write(fd, answer)
+                os.write(master, answer)
                 answered += 1
                 if answered == 1 and after_ready is not None:
                     after_ready()
-            ready, _, _ = select.select([fd], [], [], 0.1)
+            ready, _, _ = select.select([master], [], [], 0.1)
             if ready:
                 try:
-                    chunk = os.read(fd, 4096)
+                    chunk = os.read(master, 4096)
                 except OSError:  # the child has gone
                     break
                 if not chunk:
                     break
                 shown += chunk.decode(errors="replace")
     finally:
-        os.close(fd)
-        if time.monotonic() >= deadline:
-            os.kill(pid, signal.SIGKILL)
-        _, status = os.waitpid(pid, 0)
-    return re.sub(r"\x1b\[[0-9;]*m", "", shown), os.waitstatus_to_exitcode(status)
+        os.close(master)
+        if child.poll() is None and time.monotonic() >= deadline:
+            child.kill()
+        status = child.wait(timeout=10)
+    return re.sub(r"\x1b\[[0-9;]*m", "", shown), status
 
 
 def test_a_board_on_the_still_fixture_passes_and_writes_its_record(tmp_path):
