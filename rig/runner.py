@@ -245,8 +245,9 @@ def calibration_metrics(capture: Capture, verify_from_s: float) -> dict:
     if not status:
         return block
     last = status[-1]
+    rate_hz = params_of(capture).get("RATE_HZ", INTERNAL_RATE_HZ)   # the samples are its
     block.update(converged=bool(last.state == _mav().RIG_CAL_CONVERGED),
-                 iterations=int(last.iteration), still_s=last.samples / INTERNAL_RATE_HZ,
+                 iterations=int(last.iteration), still_s=last.samples / rate_hz,
                  state=int(last.state),
                  offsets={"acc_offset": list(last.acc_offset),
                           "gyro_offset": list(last.gyro_offset),

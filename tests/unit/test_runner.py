@@ -48,3 +48,18 @@ def test_host_messages_are_addressed_to_the_firmware_and_pack():
         frame = msg.pack(mav)
         assert mav.decode(bytearray(frame)).get_type() == msg.get_type()
     assert runner.calibrate_command().command == m.MAV_CMD_PREFLIGHT_CALIBRATION
+
+
+def test_calibration_still_time_is_in_the_firmwares_samples():
+    """RIG_CAL_STATUS.samples count the firmware's samples: at 500 Hz, 2900 are 5.8 s."""
+    from rig import dialect
+    from rig.target import Capture
+
+    mod = dialect.module()
+    status = mod.MAVLink_rig_cal_status_message(
+        mod.RIG_CAL_CONVERGED, 0, 2, 2900, [0.0] * 3, [0.0] * 3, [0] * 3, [0] * 3, [0.0] * 3,
+        [0.0] * 3, 63)
+    rate = mod.MAVLink_param_value_message(b"RATE_HZ", 500.0, mod.MAV_PARAM_TYPE_REAL32, 1, 0)
+    for msgs, want in (([rate, status], 5.8), ([status], 2.9)):
+        cap = Capture(msgs, None, np.zeros(0, np.int64), {}, None, 0.0, 0.0)
+        assert runner.calibration_metrics(cap, 1e9)["still_s"] == pytest.approx(want)
