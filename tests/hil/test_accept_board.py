@@ -6,16 +6,14 @@ commands at the firmware's sample counts, the reboot of --store, and the exit st
 
 import json
 import os
-import pty
 import re
-import select
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import pytest
+from terminal import at_a_terminal
 from test_bench_physical import ScriptedOperator, uno_on_a_fixture
 
 from rig import accept, dialect, motion, paths, runner
@@ -28,40 +26,13 @@ READY = "rig: put the unit on the still fixture and let go; then press Enter"
 
 def _accept_at_a_terminal(url: str, *args: str, answer: bytes = b"\n", after_ready=None,
                           timeout: float = 60.0) -> tuple[str, int]:
-    """`rig accept --rig serial:URL ARGS` with a new pty as its terminal and a person at it:
-    whenever it says "press Enter" they type `answer`; after_ready() is called once the
-    first prompt is answered. Returns everything the terminal showed (without colours) and the
-    exit status (-9: killed after `timeout` s)."""
-    master, slave = pty.openpty()
-    # setsid makes the pty the child's controlling terminal (its /dev/tty); subprocess starts it
-    # without running Python in a fork of this process, whose fixture feeder thread is busy
-    child = subprocess.Popen(["setsid", "--wait", "--ctty", sys.executable, "-m", "rig",
-                              "accept", "--rig", f"serial:{url}", *args],
-                             stdin=slave, stdout=slave, stderr=slave, cwd=paths.ROOT)
-    os.close(slave)
-    shown, answered, deadline = "", 0, time.monotonic() + timeout
-    try:
-        while time.monotonic() < deadline:
-            if shown.count("press Enter") > answered:
-                os.write(master, answer)
-                answered += 1
-                if answered == 1 and after_ready is not None:
-                    after_ready()
-            ready, _, _ = select.select([master], [], [], 0.1)
-            if ready:
-                try:
-                    chunk = os.read(master, 4096)
-                except OSError:  # the child has gone
-                    break
-                if not chunk:
-                    break
-                shown += chunk.decode(errors="replace")
-    finally:
-        os.close(master)
-        if child.poll() is None and time.monotonic() >= deadline:
-            child.kill()
-        status = child.wait(timeout=10)
-    return re.sub(r"\x1b\[[0-9;]*m", "", shown), status
+    """`rig accept --rig serial:URL ARGS` at a terminal: whenever it says "press Enter" the
+    person types `answer`; after_ready() is called once the first prompt is answered."""
+    def answered(k):
+        if k == 0 and after_ready is not None:
+            after_ready()
+    return at_a_terminal([sys.executable, "-m", "rig", "accept", "--rig", f"serial:{url}", *args],
+                         lambda k, asked: answer, answered, timeout)
 
 
 def test_a_board_on_the_still_fixture_passes_and_writes_its_record(tmp_path):

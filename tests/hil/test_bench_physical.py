@@ -5,13 +5,9 @@ operator is asked for it. No person needed: these run in CI. The tests a person 
 the bench are in test_physical.py; the last test here runs one of them through the plugin with
 a person played at a terminal."""
 
-import os
-import pty
 import queue
 import re
-import select
 import shutil
-import signal
 import sys
 import threading
 import time
@@ -19,6 +15,7 @@ from contextlib import contextmanager
 
 import numpy as np
 import pytest
+from terminal import at_a_terminal
 
 from rig import RigError, bench, imu, motion, paths, runner
 from rig.bench import SerialTarget
@@ -200,37 +197,13 @@ def test_an_uncalibrated_unit_is_told_so(tmp_path, monkeypatch):
 
 
 def _at_a_terminal(argv: list[str], fixture: EmulatedFixture, timeout: float = 120.0):
-    """Run argv with a new pty as its terminal, a person at it: whenever it says "press
-    Enter" they do, performing the move on the emulated fixture first if it asks for one.
-    Returns everything the terminal showed and the exit status."""
-    pid, fd = pty.fork()
-    if pid == 0:  # the child: its /dev/tty is the pty
-        os.chdir(paths.ROOT)
-        os.execve(argv[0], argv, os.environ)
-    shown, answered, deadline = "", 0, time.monotonic() + timeout
-    try:
-        while time.monotonic() < deadline:
-            asked = shown.split("press Enter")
-            if len(asked) - 1 > answered:
-                if any(verb in asked[answered] for verb in ("push the", "tilt the")):
-                    fixture.perform_next_move()
-                os.write(fd, b"\n")
-                answered += 1
-            ready, _, _ = select.select([fd], [], [], 0.1)
-            if ready:
-                try:
-                    chunk = os.read(fd, 4096)
-                except OSError:  # the child has gone
-                    break
-                if not chunk:
-                    break
-                shown += chunk.decode(errors="replace")
-    finally:
-        os.close(fd)
-        if time.monotonic() >= deadline:
-            os.kill(pid, signal.SIGKILL)
-        _, status = os.waitpid(pid, 0)
-    return shown, os.waitstatus_to_exitcode(status)
+    """Run argv at a terminal, a person at it: whenever it says "press Enter" they do,
+    performing the move on the emulated fixture first if it asks for one."""
+    def answer(k, asked):
+        if any(verb in asked for verb in ("push the", "tilt the")):
+            fixture.perform_next_move()
+        return b"\n"
+    return at_a_terminal(argv, answer, timeout=timeout)
 
 
 def test_the_physical_tests_run_through_the_plugin_with_a_person_at_the_terminal(tmp_path):
