@@ -204,9 +204,13 @@ bool uart_rx_ready(void)
 	return uart_rx_tail != uart_rx_head;
 }
 
+/* With interrupts off: the UDRE interrupt may clear UDRIE0 in the same register between our
+ * read and write, and the write would set it again on an empty ring. */
 void uart_rx_pause(void)
 {
+	cli();
 	UCSR0B &= ~_BV(RXCIE0);
+	sei();
 	uart_rx_tail = uart_rx_head;
 }
 
@@ -214,7 +218,9 @@ void uart_rx_resume(void)
 {
 	while (UCSR0A & _BV(RXC0))
 		(void)UDR0;   /* what the USART holds is from the pause: a byte cut short */
+	cli();
 	UCSR0B |= _BV(RXCIE0);
+	sei();
 }
 
 int16_t uart_read(void)
