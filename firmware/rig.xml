@@ -399,7 +399,7 @@
       <field type="uint8_t" name="eeprom_state">0: calibration loaded, 1: no record, 2: corrupt record ignored, 3: old layout ignored.</field>
     </message>
     <message id="48005" name="RIG_CAL_SET">
-      <description>Scale and cross-axis correction of one sensor, with the residual it goes with, as the host fitted them (six static orientations, known turns of the tilt table: rig/scale.py). The firmware applies it at once (the core restarts), keeps it with MAV_CMD_PREFLIGHT_STORAGE, and answers with a RIG_CAL_SET holding the values it now uses; MAV_CMD_REQUEST_MESSAGE with this id sends one per sensor. Refused without an answer while a calibration runs, for a sensor other than 0 or 1, or with a matrix entry beyond +-1.25. An offset calibration (MAV_CMD_PREFLIGHT_CALIBRATION) sets both matrices back to identity and the clock to nominal.</description>
+      <description>Scale and cross-axis correction of one sensor, with the residual it goes with, as the host fitted them (six static orientations, known turns of the tilt table: rig/scale.py). The firmware applies it at once (the core restarts), keeps it with MAV_CMD_PREFLIGHT_STORAGE, and answers with a RIG_CAL_SET holding the values it now uses (its echo). Refused without an answer while a calibration runs, for a sensor other than 0 or 1, or with a matrix entry beyond +-1.25. An offset calibration (MAV_CMD_PREFLIGHT_CALIBRATION) sets both matrices back to identity and the clock to nominal.</description>
       <field type="uint8_t" name="target_system">System ID</field>
       <field type="uint8_t" name="target_component">Component ID</field>
       <field type="uint8_t" name="sensor">0: accelerometer, 1: gyroscope.</field>
