@@ -14,7 +14,7 @@ from rig import RigError, paths
 from rig.sim import Harness
 
 SOURCE = common.HERE / "avr" / "core_cycles.c"
-STAGES = ("filter", "fusion", "integration", "output")
+STAGES = ("filter", "fusion", "integration", "update", "output")
 PIPELINES = ("default", "seed")
 MAX_SAMPLE_MS = 20  # simulated time allowed per sample before the run is called hung
 # The firmware image's code generation flags (Makefile, $(BUILD)/firmware/ins.elf); the default

@@ -26,7 +26,9 @@ static uint8_t main_tick;   /* clock_tick at the last periodic check */
 
 static void main_periodic(void)
 {
-	if ((uint8_t)(clock_tick - main_hb_tick) >= MAIN_HB_TICKS) {
+	/* once the TX ring has room for it and a record (else a tick later): waiting in the
+	 * send, the loop would leave the next sample unread */
+	if ((uint8_t)(clock_tick - main_hb_tick) >= MAIN_HB_TICKS && MAV_ROOM_BESIDE_RECORD(HEARTBEAT)) {
 		main_hb_tick += MAIN_HB_TICKS;
 		bool bad = sample_source() == RIG_SOURCE_SENSOR && sensor_fault() != SENSOR_FAULT_NONE;
 		mav_heartbeat(bad ? MAV_STATE_CRITICAL : MAV_STATE_ACTIVE);
@@ -35,22 +37,34 @@ static void main_periodic(void)
 	mav_tick();
 }
 
-/* The slow messages go out one per wake-up, so that none of them delays a sample by much. */
+/* The slow messages: at most one a sample (or a 4 ms tick, when none come), so that with the
+ * record and a GCS message they leave the TX ring room for the next record, and none of them
+ * delays a sample by much. */
+static uint8_t main_slow_sample, main_slow_tick;   /* when the last one went */
+
+static void main_slow_sent(void)
+{
+	main_slow_sample = (uint8_t)sample_count();
+	main_slow_tick = clock_tick;
+}
+
 static void main_slow(void)
 {
-	static bool drops_due;   /* reported once per RIG_TIMING window */
+	static uint8_t report;   /* after a RIG_TIMING: 1 the drops, then 2 the receiver's pauses */
+	if ((uint8_t)sample_count() == main_slow_sample && clock_tick == main_slow_tick)
+		return;
 	if (sample_poll_timing()) {
-		drops_due = true;
-	} else if (drops_due) {
-		drops_due = false;
-		uint16_t drops = mav_take_drops();
-		if (drops)
+		report = 1;
+		main_slow_sent();
+	} else if (report && mav_room(MAVLINK_MSG_ID_STATUSTEXT_LEN)) {
+		uint16_t n = report == 1 ? mav_take_drops() : mav_take_rx_pauses();
+		if (n) {
 			mav_statustext_P(MAV_SEVERITY_WARNING,
-					 PSTR("telemetry behind: %u frames dropped"), drops);
-		uint16_t pauses = mav_take_rx_pauses();
-		if (pauses)
-			mav_statustext_P(MAV_SEVERITY_WARNING,
-					 PSTR("link noise: receiver paused %u times"), pauses);
+					 report == 1 ? PSTR("telemetry behind: %u frames dropped") :
+						       PSTR("link noise: receiver paused %u times"), n);
+			main_slow_sent();
+		}
+		report = report == 1 ? 2 : 0;
 	}
 }
 
@@ -103,7 +117,7 @@ int main(void)
 		if (main_tick != clock_tick) {
 			main_tick = clock_tick;
 			main_periodic();
-		} else {
+		} else if (!sent && !sensor_read_ending()) {   /* a turn of its own, not into a sample */
 			main_slow();
 		}
 		if (sent || sensor_pending_work() || sample_injection_due() || uart_rx_ready())

@@ -262,15 +262,17 @@ void mav_text_P(uint8_t severity, const char *fmt_P, uintptr_t a, uintptr_t b)
 	memset(&p, 0, sizeof p);
 	p.severity = severity;
 	for (char c; (c = (char)pgm_read_byte(fmt_P++));) {
-		/* Every piece is a string appended by the one loop below. */
+		if (c != '%') {   /* most of the text: straight in (~10 cycles a character) */
+			if (n < sizeof p.text)
+				p.text[n++] = c;
+			continue;
+		}
+		/* A conversion is a string appended by the one loop below. */
 		char num[7];
 		const char *t = num;
 		bool flash = false;
 		uint8_t max = sizeof p.text;
-		if (c != '%') {
-			num[0] = c;
-			num[1] = 0;
-		} else if ((c = (char)pgm_read_byte(fmt_P++)) == 'S') {
+		if ((c = (char)pgm_read_byte(fmt_P++)) == 'S') {
 			t = (const char *)*ap++;
 			flash = true;
 		} else if (c == 's') {

@@ -36,6 +36,10 @@ void mav_send(uint16_t msgid, const void *payload, uint16_t len_crc);
 /* Streams drop a frame rather than wait for room, so telemetry never blocks the sample loop;
  * drops are counted and reported. */
 bool mav_room(uint8_t payload_len);
+/* Room for a message and a RIG_SAMPLE after it: the slow messages leave the next record its
+ * room, so that they never cost one. */
+#define MAV_ROOM_BESIDE_RECORD(NAME) \
+	mav_room(MAVLINK_MSG_ID_##NAME##_LEN + MAVLINK_NUM_NON_PAYLOAD_BYTES + MAVLINK_MSG_ID_RIG_SAMPLE_LEN)
 void mav_try_send(uint16_t msgid, const void *payload, uint16_t len_crc);
 #define MAV_TRY_SEND(NAME, p) mav_try_send(MAVLINK_MSG_ID_##NAME, (p), MAV_LEN_CRC(NAME))
 /* Stream frames dropped since the last call: no room in the TX ring, or (counted by the

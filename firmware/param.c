@@ -315,10 +315,7 @@ void param_on_request_list(void)
 
 void param_poll(void)
 {
-	/* Leave room for a RIG_SAMPLE so the list never starves the stream. */
-	if (param_list_next < 0 ||
-	    !mav_room(MAVLINK_MSG_ID_PARAM_VALUE_LEN + MAVLINK_NUM_NON_PAYLOAD_BYTES +
-		      MAVLINK_MSG_ID_RIG_SAMPLE_LEN))
+	if (param_list_next < 0 || !MAV_ROOM_BESIDE_RECORD(PARAM_VALUE))
 		return;
 	param_send((uint8_t)param_list_next);
 	if (++param_list_next == PARAM_N)

@@ -4,6 +4,7 @@
 #include "clock.h"
 #include "config.h"
 #include "ins.h"
+#include "ins_math.h"
 #include "sensor.h"
 #include "uart.h"
 #include "stack.h"
@@ -35,6 +36,7 @@ static bool sample_stat_full;
 static uint32_t sample_stat_t0;
 
 #define SAMPLE_GCS_HZ 50
+#define SAMPLE_HEAVY_CYCLES 4000   /* the estimate's cycles of a sample past the usual ~3k */
 
 /* The record of the last sample, due until sent by sample_telemetry(); a record still due
  * when the next sample is processed is dropped (counted with the link's drops): the samples
@@ -106,16 +108,19 @@ uint32_t sample_count(void)
 
 /* ATTITUDE, LOCAL_POSITION_NED and RAW_IMU at ~50 Hz each, due on different samples so that
  * no sample brings more than one of them (at rates of 150 Hz and up); sent from the state of
- * the moment, after the record. */
-enum { SAMPLE_TX_ATTITUDE, SAMPLE_TX_POSITION, SAMPLE_TX_RAW };
+ * the moment, after the record. ATTITUDE takes two turns of the loop: its angles (~2.5k
+ * cycles) in one (SAMPLE_TX_TILT), the message in the next, so that a sample read meanwhile
+ * waits for half of it only (at 1 kHz the whole one made the next sample late, every time). */
+enum { SAMPLE_TX_TILT, SAMPLE_TX_ATTITUDE, SAMPLE_TX_POSITION, SAMPLE_TX_RAW };
 static uint8_t sample_gcs_due;   /* bit per SAMPLE_TX_ */
+static float sample_roll, sample_pitch;   /* from SAMPLE_TX_TILT for SAMPLE_TX_ATTITUDE */
 
 static void sample_schedule_gcs(void)
 {
 	uint8_t k = sample_gcs_k;
 	sample_gcs_k = k + 1 >= sample_gcs_n ? 0 : k + 1;
 	if (k == 0)
-		sample_gcs_due |= 1 << SAMPLE_TX_ATTITUDE;
+		sample_gcs_due |= 1 << SAMPLE_TX_TILT;
 	if (k == sample_gcs_at1)
 		sample_gcs_due |= 1 << SAMPLE_TX_POSITION;
 	if (k == sample_gcs_at2)
@@ -131,8 +136,12 @@ static bool sample_saturated(const struct mpu_sample *s)
 	return false;
 }
 
+/* A full window keeps still until sent: the means stay shifts of 2^l samples however late the
+ * busy loop sends them (a division per stage took ~4k cycles, and made records late). */
 static void sample_stat(uint8_t stage, uint16_t d)
 {
+	if (sample_stat_full)
+		return;
 	sample_st.sum[stage] += d;
 	if (d > sample_st.max[stage])
 		sample_st.max[stage] = d;
@@ -177,9 +186,8 @@ static void sample_send(uint8_t what)
 	uint32_t ms = clock_ms();
 	if (what == SAMPLE_TX_ATTITUDE) {
 		p.att.time_boot_ms = ms;
-		int32_t g[3];
-		ins_gravity(&sample_ins, g);
-		ins_roll_pitch(g, &p.att.roll, &p.att.pitch);
+		p.att.roll = sample_roll;
+		p.att.pitch = sample_pitch;
 		p.att.yaw = 0;
 		uint8_t n = 3;
 		__asm__("" : "+r"(n));   /* opaque count: a loop, not three unrolled float calls */
@@ -212,6 +220,14 @@ static void sample_send(uint8_t what)
 	mav_try_send(id, &p, lc);
 }
 
+__attribute__((noinline))   /* as sample_send() */
+static void sample_tilt(void)
+{
+	int32_t g[3];
+	ins_gravity(&sample_ins, g);
+	ins_roll_pitch(g, &sample_roll, &sample_pitch);
+}
+
 /* Out of line: its registers and ins_output_t are saved and set up only when a record goes
  * out, not on each of the loop's turns (avr-gcc saves them all on entry). */
 __attribute__((noinline))
@@ -234,8 +250,13 @@ bool sample_telemetry(void)
 		return true;
 	}
 	uint8_t due = sample_gcs_due;
-	if (!due)
+	if (!due || sensor_read_ending())
 		return false;
+	if (due & (1 << SAMPLE_TX_TILT)) {
+		sample_gcs_due = (due & ~(1 << SAMPLE_TX_TILT)) | 1 << SAMPLE_TX_ATTITUDE;
+		sample_tilt();
+		return true;
+	}
 	uint8_t what = due & (1 << SAMPLE_TX_ATTITUDE) ? SAMPLE_TX_ATTITUDE :
 		       due & (1 << SAMPLE_TX_POSITION) ? SAMPLE_TX_POSITION : SAMPLE_TX_RAW;
 	sample_gcs_due = due & ~(1 << what);
@@ -289,8 +310,11 @@ void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 	}
 	if (sample_saturated(s))
 		flags |= RIG_SAMPLE_SATURATED;
-	/* The sample is done, its record goes out next. */
+	/* The sample is done, its record goes out next. The work of a block's end (its state
+	 * for the next sample) comes after: not in this sample's latency, nor in its compute. */
+	bool behind = sample_src == RIG_SOURCE_SENSOR && sensor_behind();
 	sensor_sample_end();
+	ins_update(&sample_ins);
 
 	sample_stat(SAMPLE_ST_READ, t_read - t_drdy);
 	sample_stat(SAMPLE_ST_FILTER, t_f - t0);
@@ -298,7 +322,7 @@ void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 	sample_stat(SAMPLE_ST_INTEGRATE, t_i - t_u);
 	if (sample_streaming && ++sample_tlm_k >= config_fw.tlm_div) {
 		sample_tlm_k = 0;
-		if (sample_src == RIG_SOURCE_SENSOR && sensor_behind()) {
+		if (behind) {
 			/* The next data-ready came while this sample was in process: its record would
 			 * delay the next samples, which come first. Counted; the host sees the gap. */
 			mav_count_drop();
@@ -310,9 +334,12 @@ void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 			sample_rec.due = true;
 		}
 	}
-	sample_schedule_gcs();
+	/* A sample whose estimate took long (the core's block ends: ~6.4k cycles, one in 128)
+	 * brings no GCS message: the loop has no time to spare before the next one. */
+	if ((uint16_t)(t_i - t0) < SAMPLE_HEAVY_CYCLES)
+		sample_schedule_gcs();
 	sample_n++;
-	if (++sample_stat_n >> sample_stat_log2)
+	if (!sample_stat_full && ++sample_stat_n >> sample_stat_log2)
 		sample_stat_full = true;
 }
 
@@ -379,8 +406,7 @@ static void sample_send_timing(void)
 	sample_stat_t0 = now;
 	p.samples = sample_n;
 	p.overruns = sensor_overruns() + sample_inj_lost;
-	/* A window of exactly 2^l shifts; one that ran long (the loop was too busy to report) or
-	 * was cut short by a request divides. */
+	/* A window of exactly 2^l shifts; one cut short by a request divides. */
 	bool whole = sample_stat_n == 1u << l;
 	for (uint8_t i = 0; i < SAMPLE_N_ST; i++)
 		p.stage_mean[i] = whole ? (uint16_t)(sample_st.sum[i] >> l) :
@@ -389,14 +415,24 @@ static void sample_send_timing(void)
 	memset(&sample_st, 0, sizeof sample_st);
 	sample_stat_n = 0;
 	sample_stat_full = false;
-	p.duty_permille = idle < elapsed ? (uint16_t)((elapsed - idle) / (elapsed / 1000)) : 0;
+	/* busy / elapsed from their top 15 bits, one 16-bit division (two 32-bit ones took ~1.3k
+	 * cycles) */
+	uint32_t busy = idle < elapsed ? elapsed - idle : 0;
+	while (elapsed >= 32768u) {
+		elapsed >>= 1;
+		busy >>= 1;
+	}
+	p.duty_permille = (uint16_t)(((uint32_t)ins_div_q15((uint16_t)busy, (uint16_t)elapsed) * 1000u +
+				      16384u) >> 15);
 	p.stack_free = stack_free_last();
-	MAV_SEND(RIG_TIMING, &p);   /* once a second: waits for room rather than lose it to the stream */
+	MAV_SEND(RIG_TIMING, &p);   /* there is room: sample_poll_timing() */
 }
 
 bool sample_poll_timing(void)
 {
-	if (!sample_stat_full)
+	/* Sent once the TX ring has room for it: waiting in the send, the loop would leave the
+	 * next sample unread. */
+	if (!sample_stat_full || !mav_room(MAVLINK_MSG_ID_RIG_TIMING_LEN))
 		return false;
 	sample_send_timing();
 	return true;

@@ -368,6 +368,17 @@ bool sensor_behind(void)
 	return sensor_pending;
 }
 
+/* A burst read ends ~7.7k cycles after its data-ready at 400 kHz (RIG_TIMING's read stage);
+ * the loop's longer pieces of work take up to ~3.5k with the interrupts. One begun later than
+ * this would still run when the read ends, and delay the sample. */
+#define SENSOR_LATE_START_AGE 4000
+
+bool sensor_read_ending(void)
+{
+	return sensor_st == SENSOR_READING &&
+	       (uint16_t)(clock_stamp() - sensor_cur_stamp) > SENSOR_LATE_START_AGE;
+}
+
 bool sensor_pending_work(void)
 {
 	return sensor_pending || sensor_st == SENSOR_READ_DONE ||

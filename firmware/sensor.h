@@ -48,6 +48,9 @@ struct sample_in {
 bool sensor_poll(struct mpu_sample *s, struct sample_in *in);
 /* A data-ready is waiting for its read: the loop is behind the sensor. */
 bool sensor_behind(void);
+/* A read is in flight and ends too soon for a longer piece of work (a GCS message, a slow
+ * one): the loop keeps those for after the sample. */
+bool sensor_read_ending(void);
 /* Something for sensor_poll(): a data-ready to serve or a read that has ended. */
 bool sensor_pending_work(void);
 

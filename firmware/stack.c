@@ -35,12 +35,15 @@ uint16_t stack_free(void)
 	return (uint16_t)(p - &_end);
 }
 
+/* 16 bytes a 4 ms tick: ~300 free bytes in ~80 ms, for the once-a-second RIG_TIMING, at
+ * ~60 cycles a sample (64 bytes a tick cost the 1 kHz loop ~250) */
+#define STACK_POLL_BYTES 16
 static const uint8_t *stack_scan = &_end;
 static uint16_t stack_last = 0xFFFF;   /* until the first scan completes */
 
 void stack_poll(void)
 {
-	for (uint8_t i = 0; i < 64; i++) {
+	for (uint8_t i = 0; i < STACK_POLL_BYTES; i++) {
 		if (stack_scan > &__stack || *stack_scan != STACK_PAINT) {
 			stack_last = (uint16_t)(stack_scan - &_end);
 			stack_scan = &_end;

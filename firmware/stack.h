@@ -9,8 +9,9 @@
  * (boot info). */
 uint16_t stack_free(void);
 
-/* The same, from a scan done 64 bytes per stack_poll() call, once per 4 ms tick (a full scan
- * of ~300 bytes would cost the 1 kHz loop a sample); 0xFFFF until the first scan completes. */
+/* The same, from a scan done a few bytes per stack_poll() call, once per 4 ms tick (a full
+ * scan of ~300 bytes would cost the 1 kHz loop a sample); 0xFFFF until the first scan
+ * completes. */
 uint16_t stack_free_last(void);
 void stack_poll(void);
 

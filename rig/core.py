@@ -93,7 +93,8 @@ class Noise(C.Structure):
 
 class Att(C.Structure):
     _fields_ = [("g", i32x3), ("bias", i32x3), ("sum_m", i32x3), ("sum_w", i32x3),
-                ("prev_m", i32x3), ("prev_w", i32x3), ("k0", C.c_int16),
+                ("prev_m", i32x3), ("prev_w", i32x3), ("turn", i32x3),
+                ("k0", C.c_int16),
                 ("k1", C.c_int16), ("k1_shift", C.c_uint8), ("pshift", C.c_uint8),
                 ("count", C.c_uint8), ("blk_still", C.c_uint8), ("prev_ok", C.c_uint8),
                 ("blocks", C.c_uint8), ("block_n", C.c_uint8)]
@@ -158,6 +159,7 @@ class Core:
         for name in ("ins_filter", "ins_fuse"):
             _sig(lib, name, None, P(State), P(Raw))
         _sig(lib, "ins_integrate", None, P(State))
+        _sig(lib, "ins_update", None, P(State))
         _sig(lib, "ins_zero_position", None, P(State))
         _sig(lib, "ins_output", None, P(State), P(Output))
         _sig(lib, "ins_roll_pitch", None, P(C.c_int32), P(C.c_float), P(C.c_float))
@@ -270,6 +272,7 @@ class Pipeline:
         lib.ins_filter(C.byref(self.state), C.byref(raw))
         lib.ins_fuse(C.byref(self.state), C.byref(raw))
         lib.ins_integrate(C.byref(self.state))
+        lib.ins_update(C.byref(self.state))
 
     def output(self):
         out = Output()
@@ -297,6 +300,7 @@ class Pipeline:
             lib.ins_filter(st, C.byref(raw))
             lib.ins_fuse(st, C.byref(raw))
             lib.ins_integrate(st)
+            lib.ins_update(st)
             if i % every == 0:
                 lib.ins_output(st, C.byref(out))
                 for k in fields:

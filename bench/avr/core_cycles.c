@@ -6,9 +6,9 @@
  * default pipeline's. Protocol on the UART (1 Mbaud, polled):
  *   in:  float acc_residual[3], float gyro_residual[3] (the unit's calibration), uint16 n,
  *        then n samples of int16 acc[3], int16 gyro[3] (RIG_SAMPLE order), little-endian;
- *   out: per sample uint16 cycles of ins_filter,
- *        ins_fuse, ins_integrate, ins_output, stamped with Timer1 at the CPU clock as the
- *        firmware's sample loop stamps its stages.
+ *   out: per sample uint16 cycles of ins_filter, ins_fuse, ins_integrate, ins_update,
+ *        ins_output, stamped with Timer1 at the CPU clock as the firmware's sample loop stamps
+ *        its stages.
  * After n samples it sleeps, which the emulator skips through, until the host ends the run. */
 #include <avr/interrupt.h>
 #include <avr/io.h>
@@ -77,12 +77,15 @@ int main(void)
 		uint16_t t2 = TCNT1;
 		ins_integrate(&st);
 		uint16_t t3 = TCNT1;
-		ins_output(&st, &out);
+		ins_update(&st);
 		uint16_t t4 = TCNT1;
+		ins_output(&st, &out);
+		uint16_t t5 = TCNT1;
 		tx16(t1 - t0);
 		tx16(t2 - t1);
 		tx16(t3 - t2);
 		tx16(t4 - t3);
+		tx16(t5 - t4);
 	}
 	set_sleep_mode(SLEEP_MODE_IDLE);
 	sei(); /* sleeping with interrupts off would halt the emulated CPU */

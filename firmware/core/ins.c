@@ -424,10 +424,6 @@ void ins_integrate(ins_t *s)
             } else {
                 f->move_start = f->n - lag;
             }
-        } else if (zupt && f->att.count == 0) {
-            /* on the attitude's block boundary: the heavy samples coincide (p99) */
-            reanchor(f);
-            snapshot(f);
         }
     } else if (quiet) {
         if (f->quiet_count == 0) {
@@ -459,6 +455,22 @@ void ins_integrate(ins_t *s)
     } else {
         f->quiet_count = 0;
     }
+}
+
+void ins_update(ins_t *s)
+{
+    if (INS_SEED_BUILT && s->cfg.pipeline == INS_PIPELINE_SEED)
+        return;
+    ins_fix_t *f = &s->u.fx;
+    if (f->att.count < f->att.block_n)
+        return;
+    /* on the attitude's block boundary, while still, the drift gathered since the last
+     * snapshot goes (a ZUPT this very sample has just taken one: then it changes nothing) */
+    if (s->still && s->cfg.drift == INS_DRIFT_ZUPT) {
+        reanchor(f);
+        snapshot(f);
+    }
+    ins_att_block(&f->att);
 }
 
 void ins_zero_position(ins_t *s)
@@ -511,20 +523,10 @@ void ins_gravity(const ins_t *s, int32_t g[3])
 {
     const ins_fix_t *f = &s->u.fx;
     /* the estimate lags the motion by the sensor's filter delay: extrapolate the gravity
-     * vector along the current rate by that delay (the integration keeps the delayed one,
-     * consistent with the delayed accelerometer) */
-    const int32_t *ge = f->att.g;
-    const int16_t *w = f->rate_free;
-    int16_t q[3];
+     * vector along the current rate by that delay, lead_q8 times this sample's step (the
+     * integration keeps the delayed one, consistent with the delayed accelerometer) */
     for (uint8_t i = 0; i < 3; i++)
-        q[i] = (int16_t)((ge[i] + 32768L) >> 16);
-    int32_t c[3] = {ins_mul16(q[1], w[2]) - ins_mul16(q[2], w[1]),
-                    ins_mul16(q[2], w[0]) - ins_mul16(q[0], w[2]),
-                    ins_mul16(q[0], w[1]) - ins_mul16(q[1], w[0])};
-    for (uint8_t i = 0; i < 3; i++) {
-        int32_t per_sample = (c[i] >> 8) << f->att.pshift;   /* as in ins_att_step */
-        g[i] = ge[i] + ins_mul16x32((int16_t)f->lead_q8, per_sample >> 8);
-    }
+        g[i] = f->att.g[i] + ins_mul16x32((int16_t)f->lead_q8, f->att.turn[i] >> 8);
 }
 
 void ins_roll_pitch(const int32_t grav[3], float *roll, float *pitch)

@@ -1,16 +1,19 @@
 /* ins.h - the portable estimation core: noise filter, attitude, gravity removal, integration.
  *
  * One sample flows through three stages, kept separate so the firmware can stamp Timer1
- * between them:  ins_filter() -> ins_fuse() -> ins_integrate(); ins_output() converts the
- * estimate to the RIG_SAMPLE units on demand (telemetry).
+ * between them:  ins_filter() -> ins_fuse() -> ins_integrate(), and the estimate is ready;
+ * then ins_update(), the work of the sample that ends an attitude block (its measurement
+ * update and the re-anchoring while still), which changes the state for the next sample
+ * only: the firmware runs it after the sample is done. ins_output() converts the estimate to
+ * the RIG_SAMPLE units on demand (telemetry).
  * Two pipelines, selectable at run time in the config:
  *  - INS_PIPELINE_DEFAULT: fixed point, calibrated (int16 matrix + residual), gravity-vector
  *    attitude (the 2-state Kalman per tangent axis, steady-state gains; the accelerometer
  *    corrects only with blocks of samples that were still), stillness detection, zero-velocity
  *    update and linear removal of the velocity drift over the move. ATmega328P, the firmware's
- *    build: ~2,930 cycles per sample at p99 (filter ~1,110, fuse ~840, integrate ~960:
- *    bench.core_avr), ~6,000 on the sample that ends an attitude block (every 128th at
- *    1 kHz); ins_output() ~1,900.
+ *    build: ~2,930 cycles per sample at p99 (filter ~1,110, fuse ~850, integrate ~960:
+ *    bench.core_avr); ins_update() ~3,300 on the sample that ends an attitude block while
+ *    still (every 128th at 1 kHz), else ~20; ins_output() ~1,500.
  *  - INS_PIPELINE_SEED: the thesis in float: its filters, TKJ Kalman on roll and pitch from
  *    its eq. 3.12-3.13 (both elevation angles), g*sin/cos gravity removal, trapezoid with its
  *    slow-pass drift removal, no ZUPT. ~41,000 cycles per sample: under 390 Hz on the Uno.
@@ -184,6 +187,7 @@ void ins_init(ins_t *s, const ins_config_t *cfg);
 void ins_filter(ins_t *s, const ins_raw_t *raw);   /* calibration residual/scale + noise filter */
 void ins_fuse(ins_t *s, const ins_raw_t *raw);     /* attitude */
 void ins_integrate(ins_t *s);                      /* gravity removal, trapezoid, ZUPT / drift */
+void ins_update(ins_t *s);                         /* after the estimate: a block's end */
 void ins_zero_position(ins_t *s);                  /* velocity and position to zero */
 /* Fills all outputs (converting units) and refreshes s->vel, s->pos. */
 void ins_output(ins_t *s, ins_output_t *out);

@@ -87,7 +87,7 @@ void ins_att_init(ins_att_t *a, float q_angle, float q_bias, float r, uint16_t r
     a->pshift = (uint8_t)(24 - rate_k);
     for (uint8_t i = 0; i < 3; i++) {
         a->bias[i] = 0;
-        a->g[i] = 0;
+        a->g[i] = a->turn[i] = 0;
         a->sum_m[i] = a->sum_w[i] = 0;
     }
     a->g[2] = 1L << 30;
@@ -95,25 +95,6 @@ void ins_att_init(ins_att_t *a, float q_angle, float q_bias, float r, uint16_t r
     a->blk_still = 1;
     a->prev_ok = 0;
     a->blocks = 0;
-}
-
-void ins_att_align(ins_att_t *a, const int32_t acc[3])
-{
-    /* normalise in float once: start at the measured gravity direction */
-    float v[3], n = 0;
-    for (uint8_t i = 0; i < 3; i++) {
-        v[i] = (float)acc[i] * (1.0f / (float)(1UL << INS_ACC_ONE_SHIFT));
-        n += v[i] * v[i];
-    }
-    if (n < 0.25f || n > 2.25f)   /* not gravity alone: keep the previous estimate */
-        return;
-    /* Newton 1/sqrt(n) from 1 (n is within a factor 2.25 of 1): quadratic, 6 steps reach
-     * float precision; no libm sqrt in the image */
-    float y = 1.0f;
-    for (uint8_t i = 0; i < 6; i++)
-        y = y * (1.5f - 0.5f * n * y * y);
-    for (uint8_t i = 0; i < 3; i++)
-        a->g[i] = (int32_t)(v[i] * y * 1073741824.0f);
 }
 
 /* Q30 -> Q14, rounded: a byte shift (AVR shifts by other amounts loop bit by bit) */
@@ -126,6 +107,43 @@ static int16_t clamp16(int32_t v)
 {
     return (int16_t)(v > 32767 ? 32767 : v < -32767 ? -32767 : v);
 }
+
+/* One Newton step of |g| -> 1: g += g (1 - |g|^2) / 2, |g|^2 from the Q14 parts, (1 - |g|^2)
+ * in Q15 (clamped at +-1): Q14 * Q15 = Q29, which is the half in Q30. The direction, which is
+ * the tilt, is not affected. Returns the step's (1 - |g|^2) in Q15. */
+__attribute__((noinline)) static int16_t unit_step(int32_t g[3])
+{
+    int16_t gx = hi16(g[0]), gy = hi16(g[1]), gz = hi16(g[2]);
+    int32_t n2 = ins_mul16(gx, gx) + ins_mul16(gy, gy) + ins_mul16(gz, gz);
+    int16_t err = clamp16(((1L << 28) - n2) >> 13);
+    g[0] += ins_mul16(gx, err);
+    g[1] += ins_mul16(gy, err);
+    g[2] += ins_mul16(gz, err);
+    return err;
+}
+
+void ins_att_align(ins_att_t *a, const int32_t acc[3])
+{
+    /* start at the measured gravity direction: acc (2^20 per g) read as Q30, then taken to
+     * unit length by the steps the blocks use (from 0.5 or 1.5 g in 7, from 1 g +-10 % in 3;
+     * ~200 cycles each, where float took ~5k: at the end of the first block that made the
+     * sample late at 1 kHz) */
+    uint32_t n2 = 0;
+    for (uint8_t i = 0; i < 3; i++) {
+        int16_t q = clamp16((acc[i] + 32) >> 6);   /* Q14, a component past 2 g is rejected */
+        n2 += (uint32_t)ins_mul16(q, q);
+    }
+    if (n2 < 1UL << 26 || n2 > 9UL << 26)   /* |acc| outside 0.5 .. 1.5 g: not gravity alone */
+        return;                            /* keep the previous estimate */
+    for (uint8_t i = 0; i < 3; i++)
+        a->g[i] = acc[i] << 10;
+    for (uint8_t k = 0; k < 10; k++) {
+        int16_t err = unit_step(a->g);
+        if (err >= -4 && err <= 4)   /* the Q14 parts' resolution: |g|^2 within 1.2e-4 */
+            break;
+    }
+}
+
 
 /* The correction from one still block (sums of accel in Q12 g and of rate). Once per block:
  * kept out of line and with plain products, for flash rather than cycles. */
@@ -171,15 +189,19 @@ void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uin
     int32_t cy = (ins_mul16(gz, w[0]) - ins_mul16(gx, w[2]) + 128) >> 8;
     int32_t cz = (ins_mul16(gx, w[1]) - ins_mul16(gy, w[0]) + 128) >> 8;
     uint8_t ps = a->pshift;
+    int32_t *t = a->turn;
     if (ps == 2) {   /* 250 deg/s at 1 kHz: a constant shift */
-        a->g[0] += cx << 2;
-        a->g[1] += cy << 2;
-        a->g[2] += cz << 2;
+        t[0] = cx << 2;
+        t[1] = cy << 2;
+        t[2] = cz << 2;
     } else {
-        a->g[0] += cx << ps;
-        a->g[1] += cy << ps;
-        a->g[2] += cz << ps;
+        t[0] = cx << ps;
+        t[1] = cy << ps;
+        t[2] = cz << ps;
     }
+    a->g[0] += t[0];
+    a->g[1] += t[1];
+    a->g[2] += t[2];
     /* block sums: accel direction in Q12 g (a byte down from 2^20; the noise dithers the
      * cut bits, the block mean keeps them) */
     a->sum_m[0] += (acc[0] + 128) >> 8;
@@ -189,20 +211,16 @@ void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uin
     a->sum_w[1] += rate[1];
     a->sum_w[2] += rate[2];
     a->blk_still &= still;
-    if (++a->count < a->block_n)
+    a->count++;
+}
+
+void ins_att_block(ins_att_t *a)
+{
+    if (a->count < a->block_n)
         return;
-    /* |g| -> 1 once a block: g += g (1 - |g|^2) / 2, |g|^2 from the Q14 parts, (1 - |g|^2)
-     * in Q15: Q14 * Q15 = Q29, which is the half in Q30. The first-order turn above lengthens
-     * g by |w|^2 a sample (2.4e-3 over 128 samples at 250 deg/s), one Newton step takes
-     * that to ~1e-6; the direction, which is the tilt, is not affected. */
-    gx = hi16(a->g[0]);
-    gy = hi16(a->g[1]);
-    gz = hi16(a->g[2]);
-    int32_t n2 = ins_mul16(gx, gx) + ins_mul16(gy, gy) + ins_mul16(gz, gz);
-    int16_t err = clamp16((((1L << 28) - n2) << 2) >> 16);
-    a->g[0] += ins_mul16(gx, err);
-    a->g[1] += ins_mul16(gy, err);
-    a->g[2] += ins_mul16(gz, err);
+    /* |g| -> 1 once a block: the first-order turn above lengthens g by |w|^2 a sample
+     * (2.4e-3 over 128 samples at 250 deg/s), one Newton step takes that to ~1e-6 */
+    unit_step(a->g);
     uint8_t bs = block_shift(a);
     if (a->blocks == 0) {
         /* the first block (the unit is at rest when the estimation starts, right after

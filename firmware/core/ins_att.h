@@ -28,6 +28,7 @@ typedef struct {
     int32_t sum_w[3];
     int32_t prev_m[3]; /* the previous, still block: applied if this one is still too */
     int32_t prev_w[3];
+    int32_t turn[3];   /* this sample's prediction step (g += turn), Q30: the output's lead */
     int16_t k0;        /* angle gain per block, Q15 */
     int16_t k1;        /* bias gain per block, see ins_att.c */
     uint8_t k1_shift;  /* k1 applies with >> k1_shift (0, 8 or 16) */
@@ -53,5 +54,9 @@ void ins_att_align(ins_att_t *a, const int32_t acc[3]);
  * sample may serve as a measurement of gravity. */
 void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uint8_t still,
                   int16_t w[3]);
+/* After the step of a sample that completes a block (count == block_n), before the next
+ * step: |g| renormalised, the correction from the still blocks, the sums restarted. Other
+ * samples: nothing. */
+void ins_att_block(ins_att_t *a);
 
 #endif

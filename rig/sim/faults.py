@@ -55,6 +55,8 @@ KINDS = {k.name: k for k in (
     Kind(14, "brownout", "board", ONESHOT, 1, 1, 1, "none (a brown-out reset)"),
     Kind(15, "eeprom-corrupt", "board", PREBOOT, 4, 1, 1024, "bytes with one bit flipped",
          integer=True),
+    Kind(16, "bus-slow", "sensor", LASTING, 4, 1, 100, "times as long an SCL period",
+         integer=True),
 )}
 BY_ID = {k.id: k for k in KINDS.values()}
 

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from shortfalls import SLOW_AT_1KHZ
 
 from rig import dialect, paths
 from rig.link import HOST_COMPONENT, HOST_SYSTEM, Parser
 from rig.sim import CYCLES_PER_SAMPLE, Events, Harness
+from rig.sim import faults as F
 
 pytestmark = [pytest.mark.hil, pytest.mark.sim_only]
 
@@ -102,10 +102,10 @@ class Run:
 _rng = np.random.default_rng(7)
 
 
-# The rate of the platform tests that are not about 1 kHz: at 1 kHz with a record per sample
-# the firmware drops about one record in eleven (SLOW_AT_1KHZ); at 500 Hz it estimates every
-# sample and sends every record. The harness's stimulus stays 1 kHz internal samples (1 ms
-# each): the chip decimates, so n ms of stimulus are samples(n) data-readies.
+# The rate of the platform tests that are not about 1 kHz (those say so in their names): 500 Hz,
+# so that each session also starts with a change of RATE_HZ and the core's restart on it. The
+# harness's stimulus stays 1 kHz internal samples (1 ms each): the chip decimates, so n ms of
+# stimulus are samples(n) data-readies.
 RATE = 500
 SETTLE = 500  # ms of still: bring-up (~0.29 s), then the RATE_HZ restart
 ANSWERED = 470  # ms: the firmware has answered RATE_HZ by then (~0.46 s)
@@ -130,7 +130,8 @@ def still(n):
 
 def run(script, **harness_args) -> Run:
     """Boot the firmware and play script: ints are that many still samples (1 ms each),
-    bytes go to the firmware's UART at that point of the stream, arrays are samples."""
+    bytes go to the firmware's UART at that point of the stream, (fault id, value) tuples are
+    fault records (rig.sim.faults), arrays are samples."""
     with Harness(ELF, **harness_args) as h:
         h.capture_uart()
         for item in script:
@@ -138,6 +139,8 @@ def run(script, **harness_args) -> Run:
                 h.send_samples(still(item))
             elif isinstance(item, bytes | bytearray):
                 h.send_uart(item)
+            elif isinstance(item, tuple):
+                h.send_fault(*item)
             else:
                 h.send_samples(item)
         h.end()
@@ -170,9 +173,9 @@ def dropped_reported(r: Run) -> int:
 
 
 def test_boot_genuine_chip_at_1khz():
-    """Bring-up at the default 1 kHz: every data-ready processed, and the records the CPU
-    could not fit are dropped and counted, never silent (a record per sample at 1 kHz is
-    test_a_record_per_sample_at_1khz, not met yet)."""
+    """Bring-up at the default 1 kHz: every data-ready processed, and a record the CPU could
+    not fit would be dropped and counted, never silent (that there are none is
+    test_a_record_per_sample_at_1khz)."""
     r = run([2000])
     (boot,) = r.of("RIG_BOOT_INFO")
     assert boot.who_am_i == 0x68
@@ -210,9 +213,9 @@ def test_boot_genuine_chip_at_1khz():
     assert timing.stack_free >= 256
 
 
-@SLOW_AT_1KHZ
 def test_a_record_per_sample_at_1khz():
-    """The 1 kHz target: a record per data-ready, consecutive, with next to no overruns."""
+    """The 1 kHz target: a record per data-ready, consecutive, with next to no overruns (the
+    core's heavier samples, one in 128, leave ~1k cycles of the period to spare)."""
     r = run([2000])
     samples = r.of("RIG_SAMPLE")
     # one record per data-ready from the first the firmware took (before, it was still
@@ -222,7 +225,6 @@ def test_a_record_per_sample_at_1khz():
     assert len(samples) >= np.count_nonzero(ints >= start - 200) - 5
     idx = np.array([m.sample for m in samples])
     assert (np.diff(idx) == 1).all()
-    # Known shortfall: the RIG_TIMING message (once a second) still costs one overrun.
     assert sum(1 for m in samples if m.flags & mod.RIG_SAMPLE_OVERRUN) <= len(samples) // 1000 + 1
     assert not any("telemetry behind" in t for t in r.texts())
 
@@ -476,30 +478,43 @@ def test_lost_injections_are_counted_and_flagged():
     assert r.of("RIG_TIMING")[-1].overruns >= lost
 
 
-def test_every_data_ready_is_processed_or_counted():
-    """At the default 1 kHz, where the loop is CPU-bound with a record per sample: every
-    data-ready of the emulated chip is processed (none lost; the thesis's float pipeline that
-    once overloaded it is not in the Uno's image). A data-ready that comes while a sample is in
-    process is counted as an overrun; that sample's record is dropped so the next sample comes
-    first (counted: "telemetry behind"), and the next sample, read late, is flagged."""
+def test_a_loop_that_cannot_keep_up_counts_and_flags_its_overruns():
+    """At 1 kHz the loop keeps up (above); on a bus twice as slow (a slave stretching SCL: the
+    read alone takes ~0.85 ms of the 1 ms period) it cannot. Every data-ready is then processed
+    or counted as an overrun (one that came while a sample was in process), the records the
+    loop has no time for are dropped and counted, each sample read late is flagged, and once
+    the bus is fast again every sample has its record again."""
     host = Host()
-    r = run([300, 2500, host.command(REQUEST_MESSAGE, mod.MAVLINK_MSG_ID_RIG_TIMING), 30])
+    slow = F.KINDS["bus-slow"].id
+    r = run([300, (slow, 2), 600, (slow, 0), 600,
+             host.command(REQUEST_MESSAGE, mod.MAVLINK_MSG_ID_RIG_TIMING), 30])
     timing = r.after_ack(REQUEST_MESSAGE, "RIG_TIMING")[0]
     # the data-ready events from the first the firmware took (its debug pin's first rise:
-    # before, it was still booting and not listening) to the request, at the start of ms 2800
+    # before, it was still booting and not listening) to the request, at the start of ms 1500
     ints = r.events.int_cycles
-    start = r.events.pin_cycles[r.events.pin_levels == 1][0]
-    asked = np.count_nonzero((ints >= start - 200) & (ints < 2800 * CYCLES_PER_SAMPLE))
-    assert timing.samples == asked  # none lost
-    recs = [m for m in r.of("RIG_SAMPLE") if m.sample < timing.samples]
-    idx = np.array([m.sample for m in recs])
-    flagged = np.array([bool(m.flags & mod.RIG_SAMPLE_OVERRUN) for m in recs])
+    ints = ints[ints >= r.events.pin_cycles[r.events.pin_levels == 1][0] - 200]
+    asked = np.count_nonzero(ints < 1500 * CYCLES_PER_SAMPLE)
+    # it fell behind, and each data-ready that got no sample of its own is an overrun (those
+    # that did, read late, are overruns too: the one data-ready waiting is read when it can be)
+    assert 0 < asked - timing.samples <= timing.overruns
+    assert timing.samples <= len(ints)
+    # the samples come first: a late sample's record is dropped, and counted ("telemetry
+    # behind"), so that a sample read late is flagged only after a gap
+    recs = r.of("RIG_SAMPLE")
+    idx = np.array([m.sample for m in recs if m.sample < timing.samples])
+    flagged = np.array([bool(m.flags & mod.RIG_SAMPLE_OVERRUN) for m in recs
+                        if m.sample < timing.samples])
     after_gap = np.concatenate([[False], np.diff(idx) != 1])
-    missing = timing.samples - len(recs)
-    assert missing > 0 and flagged.any()  # at 1 kHz the loop does fall behind
-    assert not (flagged & ~after_gap).any()  # a late sample's predecessor has no record
-    assert flagged.sum() <= timing.overruns <= missing  # an overrun costs a record
-    assert missing <= dropped_reported(r) <= missing + 3
+    assert not (flagged & ~after_gap).any()
+    assert flagged.sum() <= timing.overruns
+    missing = timing.samples - len(idx)
+    assert missing > 100 and missing <= dropped_reported(r) <= missing + 3
+    # from 100 ms after the bus is fast again to the request (whose answer, a RIG_TIMING cut
+    # short, divides): a record per sample, none late
+    later = [m for m in recs if timing.samples - 500 < m.sample < timing.samples - 20]
+    assert (np.diff([m.sample for m in later]) == 1).all()
+    assert not any(m.flags & mod.RIG_SAMPLE_OVERRUN for m in later)
+    assert not [t for t in r.texts() if "fault" in t]  # slow is not broken: every read ends
 
 
 # --- EEPROM ----------------------------------------------------------------------------------

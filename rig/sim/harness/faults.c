@@ -94,6 +94,11 @@ int faults_apply(uint8_t id, double value, avr_cycle_count_t at)
 		g_fault.bus_low = on;
 		twi_fix_bus_low(on);
 		break;
+	case FAULT_BUS_SLOW:
+		if (value != 0 && (value < 1 || value > 100 || value != floor(value)))
+			return 0;
+		twi_fix_bus_slow((unsigned)value);
+		break;
 	case FAULT_INT_STOP: g_fault.int_stop = on; break;
 	case FAULT_WHO_AM_I:
 		if (value < 0 || value > 255 || value != floor(value))

@@ -83,7 +83,7 @@ void mpu_avr_reset(void);
 enum {
 	FAULT_NACK = 1, FAULT_STUCK, FAULT_BUS_LOW, FAULT_INT_STOP, FAULT_WHO_AM_I, FAULT_SATURATE,
 	FAULT_TEMP_STEP, FAULT_BIT_ERRORS, FAULT_DROP_BYTES, FAULT_GARBAGE, FAULT_FLOOD,
-	FAULT_WDT_RESET, FAULT_EXT_RESET, FAULT_BROWNOUT, FAULT_EEPROM_CORRUPT,
+	FAULT_WDT_RESET, FAULT_EXT_RESET, FAULT_BROWNOUT, FAULT_EEPROM_CORRUPT, FAULT_BUS_SLOW,
 };
 typedef struct fault_state_t {
 	int nack;         /* the chip answers no address: gone from the bus */
@@ -103,6 +103,7 @@ void faults_poll(void);
 
 /* Hooks for faults in the parts. */
 void twi_fix_bus_low(int on);                  /* twi_fix.c: stall (or free) the TWI */
+void twi_fix_bus_slow(unsigned factor);        /* twi_fix.c: every SCL period x factor (1: none) */
 void mpu_set_who_am_i(uint8_t v);              /* mpu6050.c: a clone's identity */
 void uart_inject_tx(const uint8_t *p, size_t n); /* uart.c: bytes to the host, not from the AVR */
 void uart_log_tx(avr_cycle_count_t at);        /* uart.c: `tx` event of the bytes so far */

@@ -17,6 +17,7 @@
 
 static int sla_w_pending;
 static int bus_low;
+static unsigned bus_slow = 1; /* a slave stretching SCL: every period this many times as long */
 static avr_io_t *twi; /* simavr's TWI module: the param of its state timer */
 
 /* 1.6 completes a data byte in 9 us and START or SLA+W at once, whatever TWBR says (a 400 kHz
@@ -33,6 +34,7 @@ static void bus_timing(avr_t *avr, uint8_t twcr)
 			return; /* not armed by this write */
 		unsigned bits = (twcr & TWSTA_BIT) ? 1 : 9;
 		unsigned scl = 16 + 2 * avr->data[TWBR_ADDR] * (1u << 2 * (avr->data[TWSR_ADDR] & 3));
+		scl *= bus_slow;
 		avr_cycle_timer_t fn = t->timer;
 		avr_cycle_timer_cancel(avr, fn, twi);
 		avr_cycle_timer_register(avr, (avr_cycle_count_t)bits * scl, fn, twi);
@@ -49,6 +51,11 @@ static void stall(avr_t *avr)
 			avr_cycle_timer_cancel(avr, t->timer, twi);
 			return;
 		}
+}
+
+void twi_fix_bus_slow(unsigned factor)
+{
+	bus_slow = factor ? factor : 1;
 }
 
 void twi_fix_bus_low(int on)
