@@ -5,3 +5,10 @@ __version__ = "0.1.0"
 
 class RigError(Exception):
     """An error a user can act on: its message names the thing and the fix."""
+
+
+class FixtureNotPerformed(RigError):
+    """The fixture was not performed as prompted: a move the firmware never saw begin or end, or
+    a pose its sensor does not read. On the tilt table's scale calibration this fails the unit's
+    scale items (rig accept) rather than ending the check: a unit whose sensor does not see the
+    turns cannot be told from one that was not turned."""

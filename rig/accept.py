@@ -16,7 +16,13 @@ The procedure is the same on the emulator and on a board; only the target differ
 (rig.bench.SerialTarget in physical mode) is accepted with its own sensor: the operator puts it
 on the still fixture when prompted, the commands go out at the plan's sample counts of the
 firmware's own clock, and `store` reboots it (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN) where the
-emulator is power-cycled.
+emulator is power-cycled. On the tilt table the operator is walked through every orientation
+and turn (rig.bench.fixture_steps: "turn the table about its x hinge by 90° ..., until the
+board's +y axis points up", the base's 90° turn about the vertical), every session starts from
+a reboot, the RIG_CAL_SETs go out at a rest, each awaited by its echo, and the sample clock is
+measured against the host's clock instead of the table's duration (rig.scale.measure_clock),
+which a person sets. A table not turned as prompted (no turn seen, a rest in another pose)
+fails `scale.calibrated` (or `scale.verified`, in the verification's run) with the reason.
 """
 
 import math
@@ -27,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rig import RigError, analysis, dialect, motion, paths, runner, scale
+from rig import FixtureNotPerformed, RigError, analysis, dialect, motion, paths, runner, scale
 from rig.mpu6050 import dlpf_coefficient
 from rig.target import INTERNAL_RATE_HZ, Capture, Plan, Unit, open_target
 
@@ -142,15 +148,22 @@ def open_unit(args):
 
 
 def _check_board_fixture(fixture: motion.Profile) -> None:
-    """A board is accepted at rest on the still fixture; refused before anyone is prompted."""
+    """A board is accepted at rest on the still fixture, or turned by the operator through the
+    tilt table's orientations; anything else is refused before anyone is prompted."""
     if turns(fixture):
-        raise RigError(f"rig accept --fixture {fixture.name} on a board: the tilt table's scale "
-                       "calibration needs the operator to turn the unit through its orientations, "
-                       "which is not built yet; accept the board's offsets on the still fixture "
-                       "(the default) and its scale on the emulator")
+        from rig import bench
+        try:
+            bench.fixture_steps(fixture)
+        except RigError as e:
+            raise RigError(f"rig accept --fixture {fixture.name} on a board: {e}") from None
+        if any(seg.kind == "translate" for seg in fixture.segments):
+            raise RigError(f"rig accept --fixture {fixture.name} on a board: the fixture also "
+                           "moves the unit along the rail, and the tilt table only turns it")
+        return
     if any(seg.kind != "still" for seg in fixture.segments):
         raise RigError(f"rig accept --fixture {fixture.name} on a board: the fixture moves the "
-                       "unit, and a board is accepted at rest on the still fixture (the default)")
+                       "unit, and a board is accepted at rest on the still fixture (the default) "
+                       "or turned on the tilt table (six-position)")
 
 
 def turns(fixture: motion.Profile) -> bool:
@@ -180,15 +193,17 @@ def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
                "temperature": {"die_c": _die_temperature(capture)}}
     judged = analysis.judge(metrics, {k: limits[k] for k in ACCEPT_SECTIONS if k in limits})
     judged.insert(0, _item("calibration.converged", cal["converged"]))
-    fit = None
+    fit, why_not_scaled = None, {}
     if tilt_table and cal["converged"]:
-        fit, metrics["scale"] = _scale(au, offsets)
+        fit, metrics["scale"], scale_items, why_not_scaled = _scale(au, offsets)
+        judged += scale_items
         judged += analysis.judge(metrics, {"scale": limits.get("scale", {})})
     if store:
         judged += _prove_store(au, capture, params, offsets, limits,
                                window_s=still.duration - runner.CAL_S)
     boot = capture.of_type("RIG_BOOT_INFO")[0]
-    failed = [i["item"] + (f" ({why_not})" if i["item"] == "calibration.converged" else "")
+    reasons = {"calibration.converged": why_not, **why_not_scaled}
+    failed = [i["item"] + (f" ({reasons[i['item']]})" if reasons.get(i["item"]) else "")
               for i in judged if not i["passed"]]
     verdict = (f"Unit {unit_id or au.unit_id} passes all {len(judged)} acceptance items."
                if not failed else
@@ -203,13 +218,28 @@ def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
 
 
 def _scale(au: AcceptUnit, offsets: dict) -> tuple:
-    """Scale-calibrate on the tilt table, then verify on a second run of it: the fit, and the
-    `scale` metrics (fit residual, distance of the matrices from identity, verified errors)."""
-    fit = scale.calibrate(au.target, au.unit, offsets["gyro_residual"], au.fixture)
-    check = scale.verify(au.target, au.unit, au.fixture)
-    return fit, {"fit_residual_mg": fit.fit_residual_mg, **scale.bounds(fit),
-                 "verify_accel_mg": check["verify_accel_mg"],
-                 "verify_tilt_deg": check["verify_tilt_deg"]}
+    """Scale-calibrate on the tilt table, then verify on a second run of it: the fit, the
+    `scale` metrics (fit residual, distance of the matrices from identity, the clock's from
+    nominal, verified errors), the yes/no items `scale.calibrated` and `scale.verified`, and why
+    each that failed did. A table not turned as prompted (a board's operator: no turn seen, a
+    rest in another pose) fails the item of its run, not the check: a unit whose sensor does not
+    see the turns cannot be told from one that was not turned."""
+    metrics = dict.fromkeys(("fit_residual_mg", "acc_scale_dev", "acc_cross", "gyro_scale_dev",
+                             "gyro_cross", "clock_dev_ppm", "verify_accel_mg",
+                             "verify_tilt_deg"))
+    try:
+        fit = scale.calibrate(au.target, au.unit, offsets["gyro_residual"], au.fixture)
+    except FixtureNotPerformed as e:  # nothing to verify
+        return None, metrics, [_item("scale.calibrated", False)], {"scale.calibrated": str(e)}
+    metrics.update(fit_residual_mg=fit.fit_residual_mg, **scale.bounds(fit))
+    items = [_item("scale.calibrated", True)]
+    try:
+        check = scale.verify(au.target, au.unit, au.fixture)
+    except FixtureNotPerformed as e:
+        return fit, metrics, items + [_item("scale.verified", False)], {"scale.verified": str(e)}
+    metrics.update(verify_accel_mg=check["verify_accel_mg"],
+                   verify_tilt_deg=check["verify_tilt_deg"])
+    return fit, metrics, items + [_item("scale.verified", True)], {}
 
 
 def _not_converged_because(state: int | None) -> str | None:

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from serial.tools import list_ports
 
-from rig import RigError, motion, mpu6050, paths
+from rig import FixtureNotPerformed, RigError, motion, mpu6050, paths
 from rig.link import Link, LinkClosed
 from rig.target import INTERNAL_RATE_HZ, Capture, concat_truth
 from rig.tlog import TlogWriter
@@ -201,11 +201,13 @@ class SerialTarget:
         self.boot = answer
 
     @contextmanager
-    def _receiving(self, messages: list, tlog, due: "_Due | None" = None):
+    def _receiving(self, messages: list, tlog, due: "_Due | None" = None,
+                   stamps: list | None = None):
         """Append everything the board sends to `messages` (and the .tlog, which holds the
         whole session, the messages so far included) from a thread while the block runs, and
-        send each of `due`'s messages once the records reach its sample count. Yields a list
-        that receives the error if the port goes away (unplugged)."""
+        send each of `due`'s messages once the records reach its sample count; `stamps` gets
+        the host's monotonic time each message was read at. Yields a list that receives the
+        error if the port goes away (unplugged)."""
         log = TlogWriter(tlog) if tlog else None
         if log is not None:
             log.write(messages)
@@ -215,6 +217,8 @@ class SerialTarget:
             try:
                 while not stop.is_set():
                     got = self.link.recv(0.05)
+                    if stamps is not None and got:
+                        stamps.extend([time.monotonic()] * len(got))
                     messages.extend(got)
                     if log is not None and got:
                         log.write(got)
@@ -302,31 +306,40 @@ class SerialTarget:
         while got := self.link.recv(0):  # records from before the restart: not the run's
             setup.extend(got)
         messages = [self.boot, *setup]
+        stamps = [float("nan")] * len(messages)  # read before the session: not timed
         started = time.monotonic()
         records = _Records(messages, len(messages), rate_hz)
         due = _Due(self.link)
-        starts, error = None, None
-        with self._receiving(messages, tlog, due) as closed:
+        starts, error, not_performed = None, None, False
+        with self._receiving(messages, tlog, due, stamps) as closed:
             try:
                 starts = self._prompt_through(steps[1:], records, progress, due, commands[1:])
+                due.wait_for_echoes()
                 time.sleep(0.2)  # the last records on their way
             except RigError as e:
-                error = str(e)
+                error, not_performed = str(e), isinstance(e, FixtureNotPerformed)
         if closed:
-            error = closed[0]
-        counts = np.array([r.sample for r in messages if r.get_type() == "RIG_SAMPLE"],
+            error, not_performed = closed[0], False
+        is_record = [r.get_type() == "RIG_SAMPLE" for r in messages]
+        counts = np.array([r.sample for r, y in zip(messages, is_record, strict=True) if y],
                           dtype=np.int64)
+        received = np.array([t for t, y in zip(stamps, is_record, strict=True) if y])
+        # the records read before the switch (setup) are not the run's: they may even come
+        # from before a reboot, whose sample count was higher
+        in_session = np.array([i >= records.skip for i, y in enumerate(is_record) if y],
+                              dtype=bool)
         if error is None:
             truth = performed(plan.profile, np.diff(starts) / rate_hz).truth(INTERNAL_RATE_HZ)
             # the firmware counts its samples since boot: the run starts at the first step
-            stim = np.where(counts >= starts[0], np.round(
+            stim = np.where(in_session & (counts >= starts[0]), np.round(
                 (counts - starts[0]) * INTERNAL_RATE_HZ / rate_hz), -1).astype(np.int64)
             stim[stim >= len(truth)] = -1  # the records that came after the plan's end
         else:  # nothing is aligned: the run's error is what it reports
             truth, stim = plan.profile.truth(INTERNAL_RATE_HZ), np.full(counts.shape, -1)
         return Capture(messages=messages, truth=truth, sample_stim=stim,
                        link=self.link.stats.as_dict(), events=None, sim_s=len(truth) / 1000,
-                       wall_s=time.monotonic() - started, error=error, truth_at_rest_only=True)
+                       wall_s=time.monotonic() - started, error=error, truth_at_rest_only=True,
+                       not_performed=not_performed, received_s=received)
 
     def _prompt_through(self, steps: list, records: "_Records", progress, due: "_Due",
                         commands: list) -> np.ndarray:
@@ -372,14 +385,16 @@ class SerialTarget:
                 answered = records.newest()
                 moving = records.first(
                     move_from, False, MOVE_TIMEOUT_S,
-                    f"the firmware saw no move within {MOVE_TIMEOUT_S:g} s of '{step.text}'")
+                    f"the firmware saw no move within {MOVE_TIMEOUT_S:g} s of '{step.text}'",
+                    error=FixtureNotPerformed)
                 # the rest before it lasted until the move began, which the detector noticed
                 # up to STILL_LAG samples late
                 starts[-1] = max(moving - STILL_LAG, starts[-2] + 1)
                 stopped = records.first(
                     max(moving, answered), True, MOVE_TIMEOUT_S + step.seconds,
                     f"the firmware saw no stop within {MOVE_TIMEOUT_S + step.seconds:g} s of "
-                    f"'{step.text}'; let the fixture rest at its stop", progress)
+                    f"'{step.text}'; let the fixture rest at its stop", progress,
+                    error=FixtureNotPerformed)
                 starts.append(stopped)
         return np.array(starts, dtype=np.int64)
 
@@ -411,9 +426,12 @@ def _build_hash(firmware) -> int | None:
 
 # ---- physical mode: a person moves the unit on the fixtures ---------------------------------
 
-IN_REST_MESSAGES = ("COMMAND_LONG", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ")
-"""What physical mode sends during a rest. Others that restart the core (RIG_CAL_SET) would
-restart its stillness detector too, which the rest check follows only for a calibration."""
+IN_REST_MESSAGES = ("COMMAND_LONG", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "RIG_CAL_SET")
+"""What physical mode sends during a rest. A RIG_CAL_SET restarts the core, its stillness
+detector with it: the rest check starts over at its echo (as after a calibration), and nothing
+more is sent until the echo came (the firmware's receive ring holds one frame meanwhile)."""
+ECHOED = ("RIG_CAL_SET",)  # answered by their echo, each awaited before the next message
+ECHO_TIMEOUT_S = 1.0  # for an echo; without one the session's judge finds it missing
 
 
 def _step_commands(plan, steps: list, rate_hz: int) -> list[list]:
@@ -445,13 +463,18 @@ def _step_commands(plan, steps: list, rate_hz: int) -> list[list]:
 
 class _Due:
     """Messages for the board at firmware sample counts: the reader thread sends each once a
-    record of that count or later has come (within one read of the port)."""
+    record of that count or later has come (within one read of the port). After a message the
+    firmware answers with its echo (ECHOED: it restarts the core meanwhile), the next waits for
+    that echo, or ECHO_TIMEOUT_S."""
 
     def __init__(self, link: Link):
         self.link = link
         self._lock = threading.Lock()
         self._items: list = []  # (sample count, order added, message), sorted
         self._order = itertools.count()
+        self._awaiting = None  # (message type, sensor, host deadline) of an echo due
+        self._echoed = threading.Event()
+        self._echoed.set()
 
     def add(self, count: int, msg) -> None:
         with self._lock:
@@ -459,14 +482,33 @@ class _Due:
 
     def send_through(self, got: list) -> None:
         """Send what the newest record among `got` makes due."""
+        if self._awaiting is not None:
+            kind, sensor, deadline = self._awaiting
+            if any(m.get_type() == kind and m.sensor == sensor for m in got) \
+                    or time.monotonic() > deadline:
+                self._awaiting = None
+                self._echoed.set()
+            else:
+                return
         newest = max((m.sample for m in got if m.get_type() == "RIG_SAMPLE"), default=None)
         if newest is None:
             return
         with self._lock:
             k = bisect.bisect_right(self._items, (newest, float("inf")))
             ready, self._items = self._items[:k], self._items[k:]
-        for _, _, msg in ready:
+        for i, (_, _, msg) in enumerate(ready):
             self.link.send(msg)
+            if msg.get_type() in ECHOED:
+                self._echoed.clear()
+                self._awaiting = (msg.get_type(), msg.sensor, time.monotonic() + ECHO_TIMEOUT_S)
+                with self._lock:  # the rest go out after the echo
+                    for item in ready[i + 1:]:
+                        bisect.insort(self._items, item)
+                return
+
+    def wait_for_echoes(self) -> None:
+        """Until the echo of the last echoed message came (or ECHO_TIMEOUT_S passed)."""
+        self._echoed.wait(ECHO_TIMEOUT_S + 0.5)
 
 
 RAIL_END_STOP_M = 1.2
@@ -516,15 +558,38 @@ def _axis_name(axis) -> str | None:
     return None if name is None else ("-" if sum(rounded) < 0 else "") + name
 
 
-def _move_text(seg, pos_end, up_end, tilt_deg: float) -> str:
+def _face(up) -> str | None:
+    """The board's axis that points up (+x, -z, ...) when one does, within STOP_TOLERANCE_DEG:
+    the unit rests on one of the tilt table's faces."""
+    i = int(np.argmax(np.abs(up)))
+    if abs(up[i]) < np.cos(np.radians(STOP_TOLERANCE_DEG)):
+        return None
+    return ("+" if up[i] > 0 else "-") + "xyz"[i]
+
+
+def _move_text(seg, pos_end, up_end, tilt_deg: float, faces: bool, up_mid) -> str:
     """What the person does for one move, from where it ends: the position, the up direction
-    (sensor axes) and the tilt from the start pose at its end."""
+    (sensor axes) and the tilt from the start pose at its end. faces: the profile turns the
+    table through its faces (the six-position calibration), and every turn is told by the
+    board axis it ends with up; up_mid: the up direction halfway through the move."""
     if seg.kind == "translate":
         if pos_end[0] > RAIL_END_STOP_M / 2:
             return (f"push the carriage along the rail to its end stop ({RAIL_END_STOP_M:g} m "
                     f"along +x) in about {seg.duration:g} s")
         return f"push the carriage back to the rail's start stop in about {seg.duration:g} s"
     hinge = _axis_name(seg.axis).lstrip("-")
+    degrees = abs(np.degrees(seg.amount))
+    if hinge == "z":  # the base turned on the bench, about the vertical
+        sense = "counterclockwise" if np.sign(seg.amount) * np.sum(seg.axis) > 0 \
+            else "clockwise"
+        return (f"turn the table's base on the bench {degrees:g}° {sense} (seen from above) to "
+                f"its square stop in about {seg.duration:g} s, the board's {_face(up_end)} axis "
+                "still up")
+    if faces:
+        halfway = f" (the board's {_face(up_mid)} axis up halfway)" \
+            if degrees > 90 + STOP_TOLERANCE_DEG and _face(up_mid) else ""
+        return (f"turn the table about its {hinge} hinge by {degrees:g}° in about "
+                f"{seg.duration:g} s{halfway}, until the board's {_face(up_end)} axis points up")
     if tilt_deg < STOP_TOLERANCE_DEG:
         return f"tilt the table about its {hinge} hinge back flat in about {seg.duration:g} s"
     down = int(np.argmax(np.abs(up_end)))
@@ -536,19 +601,32 @@ def _move_text(seg, pos_end, up_end, tilt_deg: float) -> str:
 def fixture_steps(profile: motion.Profile) -> list[Step]:
     """The instructions that perform `profile` on the bench's fixtures, ready first; RigError
     in one sentence if a move does not end at rest at a fixture stop (the rail's start or end
-    stop, the tilt table flat or at its stop): only there is the truth known."""
+    stop; the tilt table flat, at its stop, or on any face, turned about a hinge in steps of
+    90°; its base turned on the bench about the vertical against its square stop in steps of
+    90°): only there is the truth known."""
     segments = profile.segments
     ends = np.cumsum([s.duration for s in segments])
     at_ends = profile.evaluate(ends)
     ups, up_start = at_ends.up(), profile.evaluate([0.0]).up()[0]
+    ups_mid = profile.evaluate(ends - np.array([s.duration for s in segments]) / 2).up()
     flat = motion.quat_rotate(profile.attitude, np.array([0.0, 0.0, 1.0]))[2]
-    stops = (f"the rail stops at 0 and {RAIL_END_STOP_M:g} m along x and the tilt table flat "
-             f"and at {TABLE_STOP_DEG:g}° about x or y, and physical mode compares the estimate "
-             "only there")
+    stops = (f"the rail stops at 0 and {RAIL_END_STOP_M:g} m along x; the tilt table turns "
+             f"about its x and y hinges in steps of {TABLE_STOP_DEG:g}° (flat, at its stops, "
+             f"or on any face) and its base about the vertical in steps of {TABLE_STOP_DEG:g}°; "
+             "physical mode compares the estimate only there")
     if np.degrees(np.arccos(np.clip(flat, -1, 1))) > STOP_TOLERANCE_DEG:
         raise RigError(f"profile '{profile.name}' starts tilted, not at a fixture stop: {stops}")
+    tilts = np.degrees(np.arccos(np.clip(ups @ up_start, -1, 1)))
+    before = np.concatenate([[0.0], tilts[:-1]])
+    # the six-position calibration: beyond flat and the 90° stops (over, or from stop to stop)
+    faces = any(seg.kind == "rotate" and ((_axis_name(seg.axis) or "").lstrip("-") == "z"
+                                          or tilts[i] > TABLE_STOP_DEG + STOP_TOLERANCE_DEG
+                                          or min(tilts[i], before[i]) > STOP_TOLERANCE_DEG)
+                for i, seg in enumerate(segments))
     still_only = all(seg.kind == "still" for seg in segments)
     steps = [Step("ready", "put the unit on the still fixture and let go" if still_only else
+                  "put the unit on the tilt table flat, the board's +z axis up, and let go"
+                  if faces else
                   "put the unit on the fixture at its start pose (the carriage at the rail's "
                   "start stop, the table flat) and let go")]
     moves = 0
@@ -566,13 +644,21 @@ def fixture_steps(profile: motion.Profile) -> list[Step]:
                 f"{'along' if seg.kind == 'translate' else 'about'} "
                 f"{_axis_name(seg.axis) or list(seg.axis)})")
         pos = at_ends.pos[i]
-        tilt = float(np.degrees(np.arccos(np.clip(np.dot(ups[i], up_start), -1, 1))))
-        at_stop = (np.all(np.abs(pos[1:]) < STOP_TOLERANCE_M)
-                   and min(abs(pos[0]), abs(pos[0] - RAIL_END_STOP_M)) < STOP_TOLERANCE_M
-                   and min(tilt, abs(tilt - TABLE_STOP_DEG)) < STOP_TOLERANCE_DEG)
-        # the rail runs along x, the table's hinges along x and y
+        tilt = float(tilts[i])
+        at_rail_stop = (np.all(np.abs(pos[1:]) < STOP_TOLERANCE_M)
+                        and min(abs(pos[0]), abs(pos[0] - RAIL_END_STOP_M)) < STOP_TOLERANCE_M)
+        # the rail runs along x, the table's hinges along x and y; its base turns about z
         hinge = (_axis_name(seg.axis) or "?").lstrip("-")
-        along_fixture = hinge == "x" if seg.kind == "translate" else hinge in ("x", "y")
+        if seg.kind == "translate":
+            at_stop = at_rail_stop and min(tilt, abs(tilt - TABLE_STOP_DEG)) < STOP_TOLERANCE_DEG
+            along_fixture = hinge == "x"
+        else:
+            steps_of_90 = np.degrees(abs(seg.amount)) / TABLE_STOP_DEG
+            at_stop = (at_rail_stop and _face(ups[i]) is not None
+                       and abs(steps_of_90 - round(steps_of_90)) * TABLE_STOP_DEG
+                       < STOP_TOLERANCE_DEG and round(steps_of_90) >= 1)
+            # about the vertical only while a board axis points up (the base on the bench)
+            along_fixture = hinge in ("x", "y") or (hinge == "z" and _face(ups_mid[i]) is not None)
         if not (at_stop and along_fixture):
             raise RigError(f"{what} does not end at a fixture stop: {stops}")
         rest = 0.0
@@ -584,7 +670,8 @@ def fixture_steps(profile: motion.Profile) -> list[Step]:
             raise RigError(f"{what} is not followed by a rest of at least {STOP_REST_S:g} s at "
                            "its stop (a still or hold segment), where physical mode reads the "
                            "estimate")
-        steps.append(Step("move", _move_text(seg, pos, ups[i], tilt), (seg.duration,)))
+        steps.append(Step("move", _move_text(seg, pos, ups[i], tilt, faces, ups_mid[i]),
+                          (seg.duration,)))
         steps.append(Step("still", "keep the unit still at the stop"))  # its rest fills it
     return steps
 
@@ -631,17 +718,21 @@ def terminal_prompt(step: Step) -> None:
 class _Records:
     """The RIG_SAMPLE records of a physical run as the reader thread appends them to
     `messages` (from index `skip` on): the firmware's sample count and STILL and CALIBRATING
-    flags of each, and where calibrations failed."""
+    flags of each, where calibrations failed, and where the core restarted (a RIG_CAL_SET's
+    echo)."""
 
     def __init__(self, messages: list, skip: int, rate_hz: int):
         from rig import dialect
         m = dialect.module()
         self.messages, self.seen, self.rate_hz = messages, skip, rate_hz
+        self.skip = skip
         self.samples: list[int] = []
         self.still: list[bool] = []
         self.calibrating: list[bool] = []
         self.calibration_failures: list[int] = []
         """The sample count of the newest record when each failed RIG_CAL_STATUS came."""
+        self.restarts: set[int] = set()
+        """Indices into samples of the first record after each RIG_CAL_SET echo."""
         self._still_flag, self._calibrating_flag = m.RIG_SAMPLE_STILL, m.RIG_SAMPLE_CALIBRATING
         self._failed = (m.RIG_CAL_FAILED_MOVED, m.RIG_CAL_FAILED_NO_CONVERGENCE)
 
@@ -654,6 +745,8 @@ class _Records:
                 self.calibrating.append(bool(msg.flags & self._calibrating_flag))
             elif msg.get_type() == "RIG_CAL_STATUS" and msg.state in self._failed:
                 self.calibration_failures.append(self.samples[-1] if self.samples else -1)
+            elif msg.get_type() == "RIG_CAL_SET":  # the echo: sent once the core restarted
+                self.restarts.add(len(self.samples))
         self.seen = n
 
     def calibration_failed_since(self, begin: int) -> bool:
@@ -665,10 +758,10 @@ class _Records:
         return self.samples[-1] if self.samples else -1
 
     def first(self, since: int, still: bool | None, timeout: float, what: str,
-              progress=None) -> int:
+              progress=None, error: type = RigError) -> int:
         """The sample count of the first record at or after `since` whose STILL flag is
-        `still` (any record: None), waiting for it up to `timeout` s; RigError(what) then, or
-        if the records stop coming."""
+        `still` (any record: None), waiting for it up to `timeout` s; error(what) then, or
+        RigError if the records stop coming."""
         deadline = time.monotonic() + timeout
         i = bisect.bisect_left(self.samples, since)
         heard = time.monotonic()
@@ -683,7 +776,7 @@ class _Records:
             i = max(i, len(self.samples))
             now = time.monotonic()
             if now > deadline:
-                raise RigError(what)
+                raise error(what)
             if now - heard > RECORD_TIMEOUT_S:
                 raise RigError(f"the Uno sent no RIG_SAMPLE for {RECORD_TIMEOUT_S:g} s while "
                                f"waiting: {what}")
@@ -695,17 +788,19 @@ class _Records:
         """The sample count of the first record in [begin, end) that is not still although an
         earlier one in that span was (the unit moved during a rest), or None. A calibration
         judges the stillness of its own records, and restarts the core when it ends (the
-        detector starts over): the span is judged again from its last calibrating record."""
+        detector starts over): the span is judged again from its last calibrating record, and
+        from a RIG_CAL_SET's echo (another restart)."""
         self._update()
         settled = False
         i = bisect.bisect_left(self.samples, begin)
-        for sample, still, calibrating in zip(self.samples[i:], self.still[i:],
-                                              self.calibrating[i:], strict=True):
+        for j, (sample, still, calibrating) in enumerate(
+                zip(self.samples[i:], self.still[i:], self.calibrating[i:], strict=True), i):
             if sample >= end:
                 break
-            if calibrating:
+            if calibrating or j in self.restarts:
                 settled = False
-                continue
+                if calibrating:
+                    continue
             if settled and not still:
                 return sample
             settled = settled or still

@@ -47,15 +47,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("accept", help="calibration acceptance check of one unit",
                        description="Calibrate one unit on the still fixture (and, on the tilt "
-                       "table, its scale) and verify it against fixtures/limits.toml. A board "
-                       "(--rig serial:PORT) is checked with its own sensor: you are asked on the "
-                       "terminal to put it on the still fixture. Exit 0 pass, 1 fail, 2 could "
-                       "not test.")
+                       "table, its scale and sample clock) and verify it against "
+                       "fixtures/limits.toml. A board (--rig serial:PORT) is checked with its own "
+                       "sensor: you are asked on the terminal to put it on the still fixture (and "
+                       "to turn the tilt table through its orientations). Exit 0 pass, 1 fail, 2 "
+                       "could not test.")
     _add_target_options(p)
     p.add_argument("--unit-id", default=None, help="unit identifier written into the record")
     p.add_argument("--fixture", default="still",
                    help="profile the fixture performs during the check (default still); "
-                   "six-position, the tilt table, adds the scale calibration (emulator only)")
+                   "six-position, the tilt table, adds the scale calibration (on a board you "
+                   "turn the table when asked)")
     p.add_argument("--store", action="store_true",
                    help="save the calibration to EEPROM, reboot (emulator: power-cycle), and "
                    "re-measure")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rig import RigError, analysis, dialect, motion, paths
+from rig import FixtureNotPerformed, RigError, analysis, dialect, motion, paths
 from rig.mpu6050 import ACCEL_LSB_PER_G, ACCEL_RANGE_G, GYRO_LSB_PER_DPS, GYRO_RANGE_DPS
 from rig.target import CYCLES_PER_SAMPLE, INTERNAL_RATE_HZ, Capture, Plan, Unit
 
@@ -170,7 +170,7 @@ def check_boot(capture: Capture, faulted: bool = False) -> None:
     """Fail with the reason when the firmware did not come up. faulted: a fault run, whose
     session errors and fault reports become the run's error (rig.sim.faults.judge) instead."""
     if capture.error and not faulted:
-        raise RigError(capture.error)
+        raise (FixtureNotPerformed if capture.not_performed else RigError)(capture.error)
     boots = capture.of_type("RIG_BOOT_INFO")
     if not boots:
         raise RigError("the firmware sent no RIG_BOOT_INFO: it did not boot, or it is not the "

@@ -8,12 +8,19 @@ raw counts of a profile such as `six-position`, and fits with the core's own C (
 - sample clock: how many samples the chip took over the fixture's known duration
   (sample_clock_ppm). The chip's clock is off by up to +-1 % and the firmware has no
   reference to see it against (in emulation its samples pace its time): a clock fast by e
-  makes every position (1 + e)^2 too long;
+  makes every position (1 + e)^2 too long. On a board a person sets the durations, so the
+  firmware's sample count is measured against the host's clock instead, over the session
+  (host_clock_ppm: the receive times of the records, their least-delayed ones);
 - gyro: the bias-corrected counts integrated over every turn against the turn's true angle
   (ins_cal_turn_*), at the measured sample period: one column of the gain per sensor axis
   that was turned about, the gyro's own scale (the core integrates with the same period).
 The result goes to the firmware in two RIG_CAL_SET messages (Q14 matrices, the clock in
 both) and is kept in its EEPROM with MAV_CMD_PREFLIGHT_STORAGE.
+
+Every session starts from the unit's EEPROM: the emulator's is a power cycle, a board is
+rebooted first (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN), which also puts back the capture's rate and
+stillness threshold, which are not stored. A person who does not turn the table as prompted
+(no turn seen, or a hold in another orientation than the fixture's) is FixtureNotPerformed.
 """
 
 import ctypes as C
@@ -21,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rig import RigError, core, dialect, motion, runner
+from rig import FixtureNotPerformed, RigError, core, dialect, motion, runner
 from rig.mpu6050 import ACCEL_LSB_PER_G, ACCEL_RANGE_G
 from rig.target import INTERNAL_RATE_HZ, Plan
 
@@ -34,6 +41,14 @@ HOLD_MIN_S = 1.0  # a hold shorter than this (after settling) gives no orientati
 TURN_MARGIN_S = 0.2  # integrated on both sides of a turn: the DLPF delays the signal
 AXIS_PURITY = 0.999  # a turn counts for a sensor axis when it is about that axis alone
 CLOCK_PPM_MAX = 50_000  # a clock measured 5 % off is a broken measurement, not a unit
+CLOCK_BIN_S = 1.0  # host clock: the least-delayed record of every second of the session
+CLOCK_UNCERTAINTY_MAX_PPM = 100.0  # beyond this the host's measurement is not used (0 ppm)
+CLOCK_SPAN_MIN_S = 20.0  # nor over a shorter session
+CAPTURE_STILL_ACC_MG = 100.0  # the stillness threshold of the capture (ZUPT_ACC_MG, default 10):
+# before the scale fit a face reads up to 2 x 3 % scale + 2 % cross-axis off 1 g, which the
+# firmware's stillness detector (free acceleration under the threshold) would take for a move;
+# the gyro's threshold still sees every turn
+POSE_TOLERANCE_DEG = 15.0  # a hold's accel direction this far from the fixture's: not that pose
 SET_AT_S = (0.35, 0.6)  # RIG_CAL_SET accel, gyro: a core restart each, one frame at a time
 STORE_AT_S = 0.85
 APPLY_S = 2.0  # the EEPROM save takes ~0.7 s
@@ -74,6 +89,8 @@ class ScaleFit:
     gyro_axes: list
     fit_residual_mg: list
     clock_ppm: float
+    clock: dict | None = None
+    """How the clock was measured (ClockMeasurement.as_dict)."""
 
     def as_dict(self) -> dict:
         return {"acc_matrix": self.acc_matrix.ravel().tolist(),
@@ -81,7 +98,25 @@ class ScaleFit:
                 "gyro_matrix": self.gyro_matrix.ravel().tolist(),
                 "gyro_axes": list(self.gyro_axes),
                 "fit_residual_mg": list(self.fit_residual_mg),
-                "clock_ppm": self.clock_ppm}
+                "clock_ppm": self.clock_ppm, "clock": self.clock}
+
+
+@dataclass
+class ClockMeasurement:
+    """The sample clock as measured: ppm (0 when not measured), against what (`source`: the
+    fixture's duration on the emulator, the host's clock on a board), its standard uncertainty
+    (ppm, None where it is the count's resolution), the span measured over (s), and
+    `uncalibrated`: why the clock was left at nominal, or None."""
+
+    ppm: float
+    source: str
+    uncertainty_ppm: float | None
+    span_s: float
+    uncalibrated: str | None = None
+
+    def as_dict(self) -> dict:
+        return {"ppm": self.ppm, "source": self.source, "uncertainty_ppm": self.uncertainty_ppm,
+                "span_s": self.span_s, "uncalibrated": self.uncalibrated}
 
 
 def clock_ppm_from(samples: float, span_s: float,
@@ -105,6 +140,65 @@ def sample_clock_ppm(capture, profile: motion.Profile) -> float:
     over the profile's duration (its clock sets how many, rig.imu "Sample clock"). Resolution:
     one sample over the span (50 s of the tilt table: 20 ppm)."""
     return clock_ppm_from(len(capture.truth), profile.duration)
+
+
+def host_clock_ppm(counts: np.ndarray, received_s: np.ndarray,
+                   rate_hz: float) -> tuple[float, float, float]:
+    """A board's sample clock against the host's monotonic clock: (ppm, standard uncertainty
+    in ppm, span in s) from the firmware's sample count of each record and the host time it
+    was read at. A record reaches the host some latency after its sample (the UART, the USB
+    bridge's packets, the host's scheduling: milliseconds, varying), never before: in every
+    CLOCK_BIN_S of the session the least-delayed record (smallest receive time less nominal
+    sample time) lies closest to the sample instants; a line through those gives the ratio of
+    the clocks."""
+    ok = np.isfinite(received_s)
+    x = np.asarray(counts, dtype=float)[ok] / rate_hz  # nominal firmware seconds
+    y = np.asarray(received_s, dtype=float)[ok]
+    if x.size < 2 or x[-1] - x[0] <= 0:
+        raise RigError("sample clock: the session has no span of records to measure over")
+    x, y = x - x[0], y - y[0]
+    bins = np.floor(x / CLOCK_BIN_S).astype(np.int64)
+    late = y - x
+    order = np.lexsort((late, bins))
+    first = order[np.concatenate([[True], np.diff(bins[order]) != 0])]
+    bx, by = x[first], y[first]
+    span = float(bx[-1] - bx[0]) if bx.size else 0.0
+    if bx.size < 3 or span <= 0:
+        raise RigError("sample clock: the session is too short to measure over")
+    slope, offset = np.polyfit(bx, by, 1)
+    resid = by - (offset + slope * bx)
+    sigma = float(np.std(resid, ddof=2)) if bx.size > 2 else 0.0
+    slope_se = sigma / float(np.sqrt(np.sum((bx - bx.mean()) ** 2)))
+    # firmware seconds per host second is 1 + ppm: the host's seconds per firmware second is
+    # the slope
+    ppm = clock_ppm_from(1.0, float(slope), 1.0)
+    return ppm, slope_se * 1e6, span
+
+
+def measure_clock(capture, profile: motion.Profile, rate_hz: int) -> ClockMeasurement:
+    """The sample clock of a session of the fixture's profile: against the fixture's duration
+    (the emulator), or against the host's clock where the records have receive times (a
+    board: a person sets the durations). A host measurement less certain than
+    CLOCK_UNCERTAINTY_MAX_PPM, or over less than CLOCK_SPAN_MIN_S, leaves the clock nominal
+    and says why."""
+    if capture.received_s is None:
+        return ClockMeasurement(sample_clock_ppm(capture, profile), "fixture duration", None,
+                                profile.duration)
+    counts = np.array([r.sample for r in capture.of_type("RIG_SAMPLE")], dtype=np.int64)
+    try:
+        ppm, uncertainty, span = host_clock_ppm(counts, capture.received_s, rate_hz)
+    except RigError as e:
+        return ClockMeasurement(0.0, "host clock", None, 0.0, f"not measured: {e}")
+    why = None
+    if span < CLOCK_SPAN_MIN_S:
+        why = f"the session's {span:.1f} s is shorter than the {CLOCK_SPAN_MIN_S:g} s it needs"
+    elif not uncertainty <= CLOCK_UNCERTAINTY_MAX_PPM:
+        why = (f"the host's receive times give +-{uncertainty:.0f} ppm, more than "
+               f"+-{CLOCK_UNCERTAINTY_MAX_PPM:g} (a link of varying latency)")
+    if why is not None:
+        return ClockMeasurement(0.0, "host clock", uncertainty, span,
+                                f"left at nominal ({ppm:+.0f} ppm measured): {why}")
+    return ClockMeasurement(ppm, "host clock", uncertainty, span)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -161,8 +255,11 @@ def _window(stim: np.ndarray, start: int, stop: int) -> np.ndarray:
 def fit_capture(capture, plan: Plan, rate_hz: int = CAPTURE_RATE_HZ) -> ScaleFit:
     """The fit from a session that ran the fixture's profile (capture_plan)."""
     s = runner.samples_of(capture)
-    return fit(capture.truth, capture.sample_stim, s["acc"], s["gyro"], rate_hz,
-               clock_ppm=sample_clock_ppm(capture, plan.profile))
+    clock = measure_clock(capture, plan.profile, rate_hz)
+    result = fit(capture.truth, capture.sample_stim, s["acc"], s["gyro"], rate_hz,
+                 clock_ppm=clock.ppm)
+    result.clock = clock.as_dict()
+    return result
 
 
 def fit(truth: motion.Truth, stim: np.ndarray, acc: np.ndarray, gyro: np.ndarray,
@@ -181,11 +278,12 @@ def fit(truth: motion.Truth, stim: np.ndarray, acc: np.ndarray, gyro: np.ndarray
     six = core.CalSix()
     lib.ins_cal_six_init(C.byref(six))
     means = []
-    for h in holds:
+    for n, h in enumerate(holds, 1):
         sel = _window(stim, h.start, h.stop)
         if not sel.any():
             raise RigError(f"scale fit: no samples in the hold at {h.start / 1000:.1f} s")
         means.append(acc[sel].mean(axis=0))
+        _check_pose(n, means[-1], h.g_true)
         lib.ins_cal_six_add(C.byref(six), core.f3(*means[-1]), core.f3(*h.g_true))
     if lib.ins_cal_six_solve(C.byref(six), C.byref(result)) != 0:
         raise RigError(f"scale fit: the fixture's {len(holds)} static orientations do not span "
@@ -197,6 +295,25 @@ def fit(truth: motion.Truth, stim: np.ndarray, acc: np.ndarray, gyro: np.ndarray
     fit_mg = (np.linalg.norm(fitted - [h.g_true for h in holds], axis=1) * 1000).tolist()
     gyro_matrix, axes = _gyro_fit(lib, stim, gyro, turns, result, rate_hz)
     return ScaleFit(acc_matrix, acc_residual, gyro_matrix, axes, fit_mg, result.clock_ppm)
+
+
+def _check_pose(n: int, mean: np.ndarray, g_true: np.ndarray) -> None:
+    """The n-th hold's accel reads the fixture's orientation (within POSE_TOLERANCE_DEG, far
+    beyond any unit's scale and cross-axis errors): else the table was not turned as told."""
+    cos = np.dot(mean, g_true) / (np.linalg.norm(mean) * np.linalg.norm(g_true) or 1.0)
+    off = float(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    if not off <= POSE_TOLERANCE_DEG:
+        def face(v):
+            i = int(np.argmax(np.abs(v)))
+            return ("+" if v[i] > 0 else "-") + "xyz"[i]
+        raise FixtureNotPerformed(
+            f"the unit was not turned as prompted: at its {_ordinal(n)} rest its accelerometer "
+            f"read the board's {face(mean)} axis up, {off:.0f}° from the fixture's pose (the "
+            f"board's {face(g_true)} axis up)")
+
+
+def _ordinal(n: int) -> str:
+    return f"{n}{'th' if 10 <= n % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(n % 10, 'th')}"
 
 
 def _gyro_fit(lib, stim: np.ndarray, gyro: np.ndarray, turns: list[Turn], result,
@@ -237,12 +354,25 @@ def _check_contiguous(stim: np.ndarray, rate_hz: int, t: Turn) -> None:
 
 # ---- sessions ----------------------------------------------------------------------------
 
-def capture_plan(fixture: motion.Profile) -> Plan:
-    """The fixture's profile at the capture rate; nothing is stored (the rate is not kept)."""
-    setup_s = runner.BOOT_S + runner.PARAM_AT_S + runner.PARAM_SPACING_S
+def capture_plan(fixture: motion.Profile, still_acc_mg: float | None = None) -> Plan:
+    """The fixture's profile at the capture rate (and the stillness threshold still_acc_mg, by
+    default the firmware's); nothing is stored (neither is kept)."""
+    params = {"RATE_HZ": CAPTURE_RATE_HZ}
+    if still_acc_mg is not None:
+        params["ZUPT_ACC_MG"] = still_acc_mg
+    setup_s = runner.BOOT_S + runner.PARAM_AT_S + runner.PARAM_SPACING_S * len(params)
     return Plan(runner.prefixed(fixture, setup_s),
-                [(int(runner.PARAM_AT_S * INTERNAL_RATE_HZ),
-                  runner.param_set("RATE_HZ", CAPTURE_RATE_HZ))])
+                [(int((runner.PARAM_AT_S + runner.PARAM_SPACING_S * i) * INTERNAL_RATE_HZ),
+                  runner.param_set(name, value))
+                 for i, (name, value) in enumerate(params.items())])
+
+
+def _session(target, plan: Plan, unit, **kwargs):
+    """One session from the unit's EEPROM: the emulator's is a power cycle; a board is
+    rebooted first (the capture's parameters are not stored and must not stay)."""
+    if not target.emulated:
+        target.reboot()
+    return target.execute(plan, unit, **kwargs)
 
 
 def cal_set_message(sensor: int, matrix: np.ndarray, residual, clock_ppm: float):
@@ -282,12 +412,12 @@ def calibrate(target, unit, gyro_residual, fixture: str | motion.Profile = FIXTU
     """Scale-calibrate an offset-calibrated unit on the fixture: capture, fit, apply, store.
     gyro_residual: the offset calibration's (the gyro fit does not move it)."""
     profile = fixture if isinstance(fixture, motion.Profile) else motion.load(fixture)
-    plan = capture_plan(profile)
-    capture = target.execute(plan, unit, rate_hz=CAPTURE_RATE_HZ)
+    plan = capture_plan(profile, CAPTURE_STILL_ACC_MG)
+    capture = _session(target, plan, unit, rate_hz=CAPTURE_RATE_HZ)
     runner.check_boot(capture)
     result = fit_capture(capture, plan)
     apply = apply_plan(result, gyro_residual, profile)
-    check_applied(target.execute(apply, unit), apply)
+    check_applied(_session(target, apply, unit), apply)
     return result
 
 
@@ -297,7 +427,7 @@ def verify(target, unit, fixture: str | motion.Profile = FIXTURE) -> dict:
     from rig import analysis
     profile = fixture if isinstance(fixture, motion.Profile) else motion.load(fixture)
     plan = capture_plan(profile)
-    capture = target.execute(plan, unit, rate_hz=CAPTURE_RATE_HZ)
+    capture = _session(target, plan, unit, rate_hz=CAPTURE_RATE_HZ)
     runner.check_boot(capture)
     s = runner.samples_of(capture)
     lsb, _ = runner.sensitivities(runner.params_of(capture))
@@ -323,4 +453,6 @@ def bounds(result: ScaleFit) -> dict:
             "acc_cross": np.abs(result.acc_matrix[off]).tolist(),
             "gyro_scale_dev": np.abs(np.diag(result.gyro_matrix) - 1).tolist(),
             "gyro_cross": np.abs(result.gyro_matrix[off]).tolist(),
-            "clock_dev_ppm": abs(result.clock_ppm)}
+            # null (not judged) where the clock was left at nominal unmeasured
+            "clock_dev_ppm": None if (result.clock or {}).get("uncalibrated")
+            else abs(result.clock_ppm)}

@@ -67,6 +67,11 @@ class Capture:
     truth_at_rest_only: bool = False
     """The truth is known only where the fixture rests (a person moved it, rig.bench physical
     mode) and merely modelled in motion: metrics of the motion itself are null."""
+    not_performed: bool = False
+    """The error is that the fixture was not performed as prompted (rig.FixtureNotPerformed)."""
+    received_s: np.ndarray | None = None
+    """A board's: the host's monotonic clock (s) when each RIG_SAMPLE arrived, in messages
+    order (the firmware's sample clock is measured against it: rig.scale.host_clock_ppm)."""
 
     def of_type(self, name: str) -> list:
         return [m for m in self.messages if m.get_type() == name]

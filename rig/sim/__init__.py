@@ -175,7 +175,9 @@ class Harness:
     uart: "tcp" (127.0.0.1, a free port), "tcp:HOST:PORT" or "pty". eeprom: file the EEPROM is
     loaded from and saved to at exit (a power cycle keeps it). mpu_addr, who_am_i,
     accel_factory: the emulated chip (address 0x68/0x69, WHO_AM_I, XA/YA/ZA_OFFS reset values).
-    realtime: pace simulated time to the wall clock. drain_ms: simulated time run after end().
+    realtime: pace simulated time to the wall clock; clock_ppm: the emulated chip's sample clock
+    error, which in real time makes simulated time (the chip's samples pace the AVR) run that
+    much faster than the wall clock. drain_ms: simulated time run after end().
     """
 
     QUEUE_CHUNKS = 64
@@ -184,13 +186,15 @@ class Harness:
 
     def __init__(self, elf, *, uart: str = "tcp", eeprom=None, mpu_addr: int = 0x68,
                  who_am_i: int = 0x68, accel_factory=None, realtime: bool = False,
-                 drain_ms: int = 20, extra_args=(), start_timeout: float = 10.0):
+                 clock_ppm: float = 0.0, drain_ms: int = 20, extra_args=(),
+                 start_timeout: float = 10.0):
         self.elf = Path(elf)
         self.uart = uart
         self.eeprom = Path(eeprom) if eeprom else None
         self.mpu_addr, self.who_am_i = mpu_addr, who_am_i
         self.accel_factory = accel_factory
         self.realtime, self.drain_ms = realtime, drain_ms
+        self.clock_ppm = float(clock_ppm)
         self.extra_args = list(extra_args)
         self.start_timeout = start_timeout
         self.url: str | None = None
@@ -227,6 +231,8 @@ class Harness:
             cmd += ["--accel-factory", ",".join(str(int(v)) for v in self.accel_factory)]
         if self.realtime:
             cmd.append("--realtime")
+            if self.clock_ppm:
+                cmd += ["--clock-ppm", repr(self.clock_ppm)]
         return cmd + self.extra_args
 
     @property

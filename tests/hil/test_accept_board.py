@@ -1,8 +1,9 @@
 """`rig accept --rig serial:PORT` for real, against the emulated Uno on a pty: the firmware
-calibrates its own (emulated) MPU6050 streaming the still fixture, and a person at a terminal
-answers the prompts (played by the test through a pty, as in test_bench_physical.py). The
-check's procedure is the emulator's; here the board's side of it is proven: the prompt, the
-commands at the firmware's sample counts, the reboot of --store, and the exit statuses."""
+calibrates its own (emulated) MPU6050 streaming the still fixture (or the tilt table), and a
+person at a terminal answers the prompts (played by the test through a pty, as in
+test_bench_physical.py). The check's procedure is the emulator's; here the board's side of it
+is proven: the prompts, the commands at the firmware's sample counts, the reboots, the sample
+clock against the host's, and the exit statuses."""
 
 import json
 import os
@@ -16,7 +17,7 @@ import pytest
 from terminal import at_a_terminal
 from test_bench_physical import ScriptedOperator, uno_on_a_fixture
 
-from rig import accept, dialect, motion, paths, runner
+from rig import accept, dialect, imu, motion, paths, runner
 from rig.bench import SerialTarget
 
 pytestmark = pytest.mark.sim_only
@@ -164,14 +165,108 @@ def test_a_port_where_nothing_answers_cannot_be_tested_in_one_sentence():
     assert "waiting for RIG_BOOT_INFO" in _one_sentence(proc.stderr)
 
 
-def test_the_tilt_table_on_a_board_is_refused_before_the_port_is_opened(tmp_path):
-    proc = _rig("accept", "--rig", f"serial:{tmp_path / 'ttyACM0'}", "--fixture", "six-position")
+def test_a_fixture_a_board_cannot_be_accepted_on_is_refused_before_the_port_is_opened(
+        tmp_path):
+    proc = _rig("accept", "--rig", f"serial:{tmp_path / 'ttyACM0'}", "--fixture", "rail")
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert _one_sentence(proc.stderr) == (
-        "rig: rig accept --fixture six-position on a board: the tilt table's scale calibration "
-        "needs the operator to turn the unit through its orientations, which is not built yet; "
-        "accept the board's offsets on the still fixture (the default) and its scale on the "
-        "emulator")
+        "rig: rig accept --fixture rail on a board: the fixture moves the unit, and a board is "
+        "accepted at rest on the still fixture (the default) or turned on the tilt table "
+        "(six-position)")
+
+
+TABLE_READY = "put the unit on the tilt table flat, the board's +z axis up, and let go"
+FIRST_TURN = ("turn the table about its x hinge by 90° in about 1.5 s, until the board's +y axis "
+              "points up")
+
+
+def _on_the_tilt_table(url: str, fixture, *args: str, turn: bool = True,
+                       timeout: float = 300.0) -> tuple[str, int]:
+    """`rig accept --rig serial:URL --fixture six-position ARGS` at a terminal, the person
+    putting the unit back on the table flat when asked (the emulated fixture starts its
+    profile over) and turning the table when asked (unless not `turn`: Enter alone)."""
+    def answer(k, asked):
+        if TABLE_READY in asked:
+            fixture.back_to_start()
+        elif "turn the table" in asked and turn:
+            fixture.perform_next_move()
+        return b"\n"
+    return at_a_terminal([sys.executable, "-m", "rig", "accept", "--rig", f"serial:{url}",
+                          "--fixture", "six-position", *args], answer, timeout=timeout)
+
+
+TABLE_UNIT = 3  # a chip whose clock is 2,152 ppm fast
+
+
+def test_a_board_turned_through_the_tilt_table_passes_with_its_scale_and_clock_stored(
+        tmp_path, record_property):
+    # the whole procedure, as on the emulator: offsets on the still fixture, the table's run
+    # (a reboot before every session), the fit, RIG_CAL_SET at a rest, the table again to
+    # verify, then --store's reboot and re-measurement: about 135 s in real time
+    out = tmp_path / "record.json"
+    with uno_on_a_fixture("six-position", tmp_path, seed=TABLE_UNIT,
+                          calibrated=False) as (url, fix):
+        shown, status = _on_the_tilt_table(url, fix, "--unit-id", "uno-6", "--store",
+                                           "--json", str(out))
+    assert status == 0, shown
+    assert "Unit uno-6 passes all" in shown
+    told = " ".join(shown.split())
+    for prompt in (TABLE_READY, FIRST_TURN,
+                   "until the board's -z axis points up", "until the board's -y axis points up",
+                   "until the board's +x axis points up",
+                   "turn the table about its y hinge by 180° in about 3 s (the board's -z axis "
+                   "up halfway), until the board's -x axis points up",
+                   "turn the table's base on the bench 90° counterclockwise (seen from above) to "
+                   "its square stop in about 1.5 s, the board's +z axis still up"):
+        assert prompt in told, prompt
+    assert told.count(FIRST_TURN) == 2  # the calibration's run and the verification's
+    assert len(fix.started) == 16
+    record = json.loads(out.read_text())
+    assert record["passed"] and record["seed"] is None
+    items = {i["item"]: i for i in record["items"]}
+    assert {"calibration.converged", "scale.calibrated", "scale.verified",
+            "scale.fit_residual_mg", "scale.acc_scale_dev", "scale.acc_cross",
+            "scale.gyro_scale_dev", "scale.gyro_cross", "scale.clock_dev_ppm",
+            "scale.verify_accel_mg", "scale.verify_tilt_deg", "store.saved", "store.loaded",
+            "store.residual_accel_mg", "store.residual_gyro_dps"} <= set(items)
+    assert all(i["passed"] for i in record["items"])
+    assert any(record["offsets"]["gyro_offset"]) and len(record["offsets"]["acc_offset"]) == 3
+    fit = record["scale"]
+    assert len(fit["acc_matrix"]) == 9 and fit["gyro_axes"] == [0, 1, 2]
+    # the chip's clock (the harness runs that much faster than real time) against the host's:
+    # the least-delayed record of every second over the table's ~54 s
+    true_ppm = imu.Sensor("typical", TABLE_UNIT).chip.clock_ppm
+    for name, value in (("clock_ppm_true", true_ppm), ("clock_ppm", fit["clock_ppm"]),
+                        ("clock_uncertainty_ppm", fit["clock"]["uncertainty_ppm"]),
+                        ("fit_residual_mg_max", max(fit["fit_residual_mg"])),
+                        ("verify_accel_mg_max", max(record["measured"]["scale"]
+                                                    ["verify_accel_mg"])),
+                        ("verify_tilt_deg_max", max(record["measured"]["scale"]
+                                                    ["verify_tilt_deg"]))):
+        record_property(name, value)
+    assert fit["clock"]["source"] == "host clock" and fit["clock"]["uncalibrated"] is None
+    assert fit["clock_ppm"] == pytest.approx(true_ppm, abs=50), (fit["clock"], true_ppm)
+    assert fit["clock"]["uncertainty_ppm"] < 20 and fit["clock"]["span_s"] > 45
+    scale_m = record["measured"]["scale"]
+    assert max(scale_m["verify_accel_mg"]) < 1.0 and max(scale_m["verify_tilt_deg"]) < 0.1
+
+
+def test_a_board_not_turned_as_prompted_fails_the_scale_calibration_naming_it(tmp_path):
+    # the operator presses Enter at the first turn without turning: the firmware sees no turn
+    # (the physical mode's 15 s), and the unit cannot pass without its scale calibration
+    out = tmp_path / "record.json"
+    with uno_on_a_fixture("six-position", tmp_path, calibrated=False) as (url, fix):
+        shown, status = _on_the_tilt_table(url, fix, "--json", str(out), turn=False,
+                                           timeout=120)
+    assert status == 1, shown
+    assert fix.started == []
+    assert (f"FAILS acceptance: scale.calibrated (the firmware saw no move within 15 s of "
+            f"'{FIRST_TURN}')." in " ".join(shown.split())), shown
+    assert "Traceback" not in shown
+    record = json.loads(out.read_text())
+    failed = [i["item"] for i in record["items"] if not i["passed"]]
+    assert failed == ["scale.calibrated"] and record["scale"] is None
+    assert record["measured"]["calibration"]["converged"]  # the offsets were fine
 
 
 def test_a_board_storing_another_rate_cannot_be_tested_in_one_sentence(tmp_path):

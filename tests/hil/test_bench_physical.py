@@ -39,24 +39,36 @@ class EmulatedFixture:
         self.moves = [(ends[i] - s.duration, ends[i]) for i, s in enumerate(profile.segments)
                       if s.kind != "still"]
         self.started = []  # the profile time of each move asked for
+        self._next = 0  # the move the next request performs
         self._asked: queue.Queue = queue.Queue()
 
     def perform_next_move(self) -> None:
-        self._asked.put(None)
+        self._asked.put("move")
+
+    def back_to_start(self) -> None:
+        """The unit put back at the profile's start pose (once a move in progress ended), and
+        the next request performs its first move again: the tilt table's next run."""
+        self._asked.put("start")
 
     def feed(self, harness: Harness, stop: threading.Event) -> None:
-        """The stimulus, paced to the real-time emulator so that a move starts when asked."""
+        """The stimulus, paced to the real-time emulator so that a move starts when asked. The
+        chip's sample k is taken at physical (wall) time k / its sample rate: its clock error
+        (the harness runs that much faster than real time, Harness clock_ppm)."""
         began, k, at, until = time.monotonic(), 0, 0.0, 0.0  # profile time now and move end
+        period = 1 / self.sensor.sample_rate
         while not stop.is_set():
-            ahead = k / 1000 - (time.monotonic() - began)
+            ahead = k * period - (time.monotonic() - began)
             if ahead > LEAD_S:
                 time.sleep(ahead - LEAD_S)
                 continue
-            if at >= until and not self._asked.empty() and len(self.started) < len(self.moves):
-                self._asked.get()
-                at, until = self.moves[len(self.started)]
-                self.started.append(at)
-            t = np.minimum(at + np.arange(1, CHUNK + 1) / 1000, until) if at < until \
+            if at >= until and not self._asked.empty():
+                if self._asked.get() == "start":
+                    at, until, self._next = 0.0, 0.0, 0
+                elif self._next < len(self.moves):  # past the last: nothing to perform
+                    at, until = self.moves[self._next]
+                    self._next += 1
+                    self.started.append(at)
+            t = np.minimum(at + np.arange(1, CHUNK + 1) * period, until) if at < until \
                 else np.full(CHUNK, at)
             at = float(t[-1])
             truth = self.profile.evaluate(t, np.arange(k, k + CHUNK))
@@ -80,8 +92,9 @@ class ScriptedOperator:
 
 @contextmanager
 def uno_on_a_fixture(profile_name: str, tmp_path, seed: int = 1, calibrated: bool = True):
-    """An emulated Uno on a pty, in real time, on the emulated fixture of the profile;
-    calibrated: with its offsets and scale in its EEPROM, as a unit off the line."""
+    """An emulated Uno on a pty, in real time (its chip's sample clock off by the seed's error,
+    as a board's), on the emulated fixture of the profile; calibrated: with its offsets and
+    scale in its EEPROM, as a unit off the line."""
     eeprom = tmp_path / "eeprom.bin"
     if calibrated:
         unit, _ = runner.calibrated_unit(SimTarget(), "typical", seed)
@@ -89,7 +102,8 @@ def uno_on_a_fixture(profile_name: str, tmp_path, seed: int = 1, calibrated: boo
     sensor = imu.Sensor("typical", seed)
     fixture = EmulatedFixture(motion.load(profile_name), sensor)
     with Harness(paths.FIRMWARE_ELF, uart="pty", realtime=True, eeprom=eeprom,
-                 accel_factory=sensor.chip.accel_factory_offsets) as harness:
+                 accel_factory=sensor.chip.accel_factory_offsets,
+                 clock_ppm=sensor.chip.clock_ppm) as harness:
         stop = threading.Event()
         feeder = threading.Thread(target=fixture.feed, args=(harness, stop), daemon=True)
         feeder.start()
@@ -146,9 +160,10 @@ def test_a_profile_without_fixture_stops_is_refused_in_one_sentence(tmp_path):
             run_physically(url, operator, half_push)
     message = str(refused.value)
     assert message == ("the 1st move of profile 'half-push' (translate 0.5 m along x) does not "
-                       "end at a fixture stop: the rail stops at 0 and 1.2 m along x and the "
-                       "tilt table flat and at 90° about x or y, and physical mode compares the "
-                       "estimate only there")
+                       "end at a fixture stop: the rail stops at 0 and 1.2 m along x; the tilt "
+                       "table turns about its x and y hinges in steps of 90° (flat, at its stops, "
+                       "or on any face) and its base about the vertical in steps of 90°; "
+                       "physical mode compares the estimate only there")
     assert operator.steps == []  # refused before anyone was asked to do anything
 
 

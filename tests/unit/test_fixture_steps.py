@@ -46,8 +46,35 @@ def test_still_and_a_push_there_and_back_are_fixture_stops():
     assert steps[4].text == "push the carriage back to the rail's start stop in about 2.5 s"
 
 
-STOPS = ("the rail stops at 0 and 1.2 m along x and the tilt table flat and at 90° about x or "
-         "y, and physical mode compares the estimate only there")
+STOPS = ("the rail stops at 0 and 1.2 m along x; the tilt table turns about its x and y hinges "
+         "in steps of 90° (flat, at its stops, or on any face) and its base about the vertical "
+         "in steps of 90°; physical mode compares the estimate only there")
+
+
+def test_the_six_position_table_is_told_by_the_board_axis_up():
+    steps = bench.fixture_steps(runner.prefixed(motion.load("six-position"), 0.9))
+    assert steps[0].text == ("put the unit on the tilt table flat, the board's +z axis up, and "
+                             "let go")
+    moves = [s.text for s in steps if s.kind == "move"]
+    assert [s.kind for s in steps] == ["ready", "still"] + ["move", "still"] * 8
+    assert moves == [
+        "turn the table about its x hinge by 90° in about 1.5 s, until the board's +y axis "
+        "points up",
+        "turn the table about its x hinge by 90° in about 1.5 s, until the board's -z axis "
+        "points up",
+        "turn the table about its x hinge by 90° in about 1.5 s, until the board's -y axis "
+        "points up",
+        "turn the table about its x hinge by 90° in about 1.5 s, until the board's +z axis "
+        "points up",
+        "turn the table about its y hinge by 90° in about 1.5 s, until the board's +x axis "
+        "points up",
+        "turn the table about its y hinge by 180° in about 3 s (the board's -z axis up "
+        "halfway), until the board's -x axis points up",
+        "turn the table about its y hinge by 90° in about 1.5 s, until the board's +z axis "
+        "points up",
+        "turn the table's base on the bench 90° counterclockwise (seen from above) to its "
+        "square stop in about 1.5 s, the board's +z axis still up"]
+    assert steps[1].seconds == pytest.approx(4.9) and steps[3].seconds == 4.0
 
 
 @pytest.mark.parametrize("profile, message", [
@@ -59,12 +86,12 @@ STOPS = ("the rail stops at 0 and 1.2 m along x and the tilt table flat and at 9
               STILL),
      f"the 1st move of profile 'mine' (translate 1.2 m along y) does not end at a fixture "
      f"stop: {STOPS}"),
-    (_profile(STILL, {"type": "rotate", "axis": "z", "angle": 90, "duration": 1.0}, STILL),
-     f"the 1st move of profile 'mine' (rotate 90° about z) does not end at a fixture stop: "
+    (_profile(STILL, {"type": "rotate", "axis": "z", "angle": 45, "duration": 1.0}, STILL),
+     f"the 1st move of profile 'mine' (rotate 45° about z) does not end at a fixture stop: "
      f"{STOPS}"),
-    (motion.load("six-position"),
-     f"the 2nd move of profile 'six-position' (rotate 90° about x) does not end at a fixture "
-     f"stop: {STOPS}"),
+    (_profile(STILL, {"type": "rotate", "axis": "x", "angle": 120, "duration": 1.0}, STILL),
+     f"the 1st move of profile 'mine' (rotate 120° about x) does not end at a fixture stop: "
+     f"{STOPS}"),
     (_profile(STILL, {"type": "rotate", "axis": "y", "angle": 90, "duration": 1.0},
               {"type": "hold", "duration": 1.0}),
      "the 1st move of profile 'mine' (rotate 90° about y) is not followed by a rest of at "
@@ -176,13 +203,26 @@ def test_a_command_a_person_cannot_be_timed_for_is_one_sentence(at_s, message):
     assert str(refused.value) == message
 
 
-def test_a_message_that_restarts_the_core_in_a_rest_is_refused():
+def test_the_scale_calibrations_messages_go_to_the_rest_at_the_firmwares_counts():
+    # RIG_CAL_SET restarts the core: sent in a rest, each after the previous one's echo
     from rig import scale
+    fit = scale.ScaleFit(np.eye(3), np.zeros(3), np.eye(3), [0, 1, 2], [0.0] * 6, 120.0)
+    plan = scale.apply_plan(fit, [0.0, 0.0, 0.0], motion.load("six-position"))
+    steps = bench.fixture_steps(plan.profile)
+    commands = bench._step_commands(plan, steps, rate_hz=1000)
+    assert [(offset, m.get_type()) for offset, m in commands[1]] == [
+        (350, "RIG_CAL_SET"), (600, "RIG_CAL_SET"), (850, "COMMAND_LONG")]
+
+
+def test_a_message_physical_mode_cannot_send_in_a_rest_is_refused():
     from rig.target import Plan
     still = motion.load("still")
-    plan = Plan(still, [(350, scale.cal_set_message(0, np.eye(3), [0.0, 0.0, 0.0], 0.0))])
+    from rig import dialect
+    plan = Plan(still, [(350, dialect.module().MAVLink_rig_inject_message(
+        0, [0, 0, 0], [0, 0, 0], 0))])
     with pytest.raises(RigError) as refused:
         bench._step_commands(plan, bench.fixture_steps(still), rate_hz=1000)
     assert str(refused.value) == (
         "physical mode sends PARAM_SET first and COMMAND_LONG, PARAM_REQUEST_LIST, "
-        "PARAM_REQUEST_READ during rests, and the plan's RIG_CAL_SET at 0.35 s is none of them")
+        "PARAM_REQUEST_READ, RIG_CAL_SET during rests, and the plan's RIG_INJECT at 0.35 s is "
+        "none of them")

@@ -118,3 +118,51 @@ def test_fit_refuses_a_turn_with_samples_missing():
     keep = ~((stim > turn.start + 300) & (stim < turn.start + 320))
     with pytest.raises(RigError, match="samples missing during the turn"):
         scale.fit(truth, stim[keep], acc[keep], gyro[keep])
+
+
+def _received(ppm: float, seconds: float, rate_hz: int, seed: int = 0):
+    """Records of a board at rate_hz whose clock is ppm fast, as a USB serial host reads them:
+    each some milliseconds after its sample (at least 0.2 ms, mostly under 2, now and then
+    tens), in the bridge's 1 ms packets."""
+    rng = np.random.default_rng(seed)
+    counts = np.arange(int(seconds * rate_hz * (1 + ppm * 1e-6))) + 12345
+    sampled = (counts - counts[0]) / (rate_hz * (1 + ppm * 1e-6))
+    latency = 2e-4 + rng.exponential(1e-3, counts.size)
+    latency[rng.random(counts.size) < 0.01] += rng.uniform(0.01, 0.05)
+    return counts, 100.0 + np.ceil((sampled + latency) * 1000) / 1000
+
+
+@pytest.mark.parametrize("ppm", [-9000.0, -491.8, 0.0, 4722.6])
+def test_a_boards_clock_against_the_hosts_is_measured_through_the_link_latency(ppm):
+    counts, received = _received(ppm, 54.0, 250)
+    measured, uncertainty, span = scale.host_clock_ppm(counts, received, 250)
+    assert measured == pytest.approx(ppm, abs=10) and uncertainty < 10 and span > 52
+
+
+def test_a_clock_the_host_cannot_measure_is_left_nominal_saying_why():
+    counts, received = _received(3000.0, 10.0, 250)
+
+    class Capture:  # the records of a board's session: sample counts and receive times
+        received_s = received
+
+        def of_type(self, name):
+            return [type("RIG_SAMPLE", (), {"sample": int(c)}) for c in counts]
+    clock = scale.measure_clock(Capture(), motion.load("six-position"), 250)
+    assert clock.ppm == 0.0 and clock.source == "host clock"
+    assert clock.uncalibrated.startswith("left at nominal (+") and \
+        "shorter than the 20 s it needs" in clock.uncalibrated
+
+
+def test_a_rest_in_another_orientation_than_the_fixtures_is_not_performed():
+    # the table left flat where it should have been turned to +y up (the 2nd rest)
+    from rig import FixtureNotPerformed
+    _, truth, stim, acc, gyro = synthetic(1)
+    holds = scale.poses(truth)[0]
+    first, second = (scale._window(stim, h.start, h.stop) for h in holds[:2])
+    acc = acc.copy()
+    acc[second] = acc[first][:1].repeat(second.sum(), axis=0)
+    with pytest.raises(FixtureNotPerformed) as e:
+        scale.fit(truth, stim, acc, gyro)
+    assert str(e.value) == ("the unit was not turned as prompted: at its 2nd rest its "
+                            "accelerometer read the board's +z axis up, 91° from the fixture's "
+                            "pose (the board's +y axis up)")

@@ -25,6 +25,7 @@ typedef struct stim_sample_t {
 extern avr_t *g_avr;
 extern int g_exiting; /* harness_exit is running: errors no longer end the run */
 extern int g_realtime; /* --realtime */
+extern double g_realtime_rate; /* --clock-ppm: simulated seconds per wall second */
 /* Ends the run if SIGINT/SIGTERM arrived (checked wherever the harness blocks). */
 void harness_check_signal(void);
 /* Called on `E` (found at the sample boundary `at`): run --drain-ms more, then exit 0. */

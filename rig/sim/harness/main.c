@@ -45,6 +45,7 @@ static uint64_t *profile_cycles;
 static avr_cycle_count_t profile_from;   /* --profile-from: count from this cycle on */
 static avr_cycle_count_t profile_until = ~0ull;   /* --profile-until: and before this one */
 int g_realtime;
+double g_realtime_rate = 1.0; /* --clock-ppm: simulated seconds per wall second */
 static volatile sig_atomic_t signalled, reset_button;
 static avr_cycle_count_t finished; /* cycle at which the drain ended */
 static avr_cycle_count_t drain_end;
@@ -64,7 +65,8 @@ static void usage_error(const char *what)
 {
 	die_usage("%s; usage: rig-harness --elf FILE [--uart tcp:127.0.0.1:PORT | --uart pty] "
 			"[--eeprom FILE] [--events FILE] [--mpu-addr 0x68|0x69] [--who-am-i 0x68] "
-			"[--accel-factory X,Y,Z] [--realtime] [--drain-ms N] [--uart-flow]", what);
+			"[--accel-factory X,Y,Z] [--realtime] [--clock-ppm PPM] [--drain-ms N] "
+			"[--uart-flow]", what);
 }
 
 /* --- EEPROM file -------------------------------------------------------------------------- */
@@ -237,7 +239,7 @@ int main(int argc, char **argv)
 		{ "drain-ms", required_argument, 0, 'd' }, { "profile", required_argument, 0, 'P' },
 		{ "profile-from", required_argument, 0, 'F' },
 		{ "profile-until", required_argument, 0, 'U' },
-		{ "uart-flow", no_argument, 0, 'l' },
+		{ "uart-flow", no_argument, 0, 'l' }, { "clock-ppm", required_argument, 0, 'c' },
 		{ 0, 0, 0, 0 } };
 	opterr = 0;
 	int c;
@@ -250,6 +252,15 @@ int main(int argc, char **argv)
 		case 'v': events_path = optarg; break;
 		case 'r': g_realtime = 1; break;
 		case 'l': g_uart_flow = 1; break;
+		case 'c': {
+			/* the chip's sample clock, fast by ppm: its samples pace the AVR's milliseconds
+			 * (lockstep), so in real time the simulated clock runs that much faster */
+			double ppm = strtod(optarg, &end);
+			if (*end || !(ppm > -50000 && ppm < 50000))
+				usage_error("--clock-ppm must be a number within +-50000");
+			g_realtime_rate = 1.0 + ppm * 1e-6;
+			break;
+		}
 		case 'F':
 			profile_from = strtoull(optarg, &end, 10);
 			if (*end)

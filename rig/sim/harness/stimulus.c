@@ -163,9 +163,10 @@ void pace_realtime(void)
 {
 	static double start = -1;
 	if (start < 0)
-		start = wall_now(CLOCK_MONOTONIC) - (double)g_avr->cycle / CPU_HZ;
+		start = wall_now(CLOCK_MONOTONIC) - (double)g_avr->cycle / CPU_HZ / g_realtime_rate;
 	for (;;) {
-		double ahead = start + (double)g_avr->cycle / CPU_HZ - wall_now(CLOCK_MONOTONIC);
+		double ahead = start + (double)g_avr->cycle / CPU_HZ / g_realtime_rate -
+			       wall_now(CLOCK_MONOTONIC);
 		if (ahead <= 0)
 			return;
 		uart_service(0, 1);
