@@ -55,7 +55,7 @@ KINDS = {k.name: k for k in (
     Kind(14, "brownout", "board", ONESHOT, 1, 1, 1, "none (a brown-out reset)"),
     Kind(15, "eeprom-corrupt", "board", PREBOOT, 4, 1, 1024, "bytes with one bit flipped",
          integer=True),
-    Kind(16, "bus-slow", "sensor", LASTING, 4, 1, 100, "times as long an SCL period",
+    Kind(16, "bus-slow", "sensor", LASTING, 2, 1, 100, "times as long an SCL period",
          integer=True),
 )}
 BY_ID = {k.id: k for k in KINDS.values()}
@@ -169,7 +169,7 @@ def parse_all(specs, offset_s: float = 0.0, duration_s: float | None = None
 LINK_TOLERANCE = 0.05
 """Fraction of the firmware's frames a run may lose to link faults and still complete."""
 
-_FLAG_SENSOR_FAULT, _FLAG_SATURATED = 16, 32
+_FLAG_OVERRUN, _FLAG_SENSOR_FAULT, _FLAG_SATURATED = 1, 16, 32
 _CYCLES_PER_SAMPLE = 16_000
 _RESET_CAUSES = {1: "power-on", 2: "external", 4: "brown-out", 8: "watchdog"}
 
@@ -222,6 +222,8 @@ def _sensor_report(fault: Fault, after: list) -> str | None:
             flags |= m.flags
     if fault.name == "saturate":
         return "saturated samples (RIG_SAMPLE flag)" if flags & _FLAG_SATURATED else None
+    if fault.name == "bus-slow" and not texts:   # a loop behind, not a sensor fault
+        return "samples read late (RIG_SAMPLE OVERRUN flag)" if flags & _FLAG_OVERRUN else None
     if texts:
         return repr(texts[0])
     if flags & _FLAG_SENSOR_FAULT:

@@ -12,7 +12,7 @@ from rig.bench import SerialTarget
 from rig.sim import Harness
 
 pytestmark = pytest.mark.sim_only
-RATE_HZ = 250  # injection at 1 kHz overloads the loop (see shortfalls.SLOW_AT_1KHZ)
+RATE_HZ = 250  # at 1 kHz a RIG_INJECT a sample (~90 cycles a byte to receive and parse) overloads the loop
 
 
 @pytest.fixture

@@ -12,9 +12,8 @@ import pytest
 
 from rig import replay
 
-# A rate at which the firmware sends every record: the replay needs every sample's counts (at
-# 1 kHz the firmware drops records to keep up with the samples).
-RATE_HZ = 500
+# The firmware's rate: the replay needs every sample's counts, and it sends a record for each.
+RATE_HZ = 1000
 
 
 @pytest.fixture(scope="module")
