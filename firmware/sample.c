@@ -36,7 +36,6 @@ static bool sample_stat_full;
 static uint32_t sample_stat_t0;
 
 #define SAMPLE_GCS_HZ 50
-#define SAMPLE_HEAVY_CYCLES 4000   /* the estimate's cycles of a sample past the usual ~3k */
 
 /* The record of the last sample, due until sent by sample_telemetry(); a record still due
  * when the next sample is processed is dropped (counted with the link's drops): the samples
@@ -334,10 +333,7 @@ void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 			sample_rec.due = true;
 		}
 	}
-	/* A sample whose estimate took long (the core's block ends: ~6.4k cycles, one in 128)
-	 * brings no GCS message: the loop has no time to spare before the next one. */
-	if ((uint16_t)(t_i - t0) < SAMPLE_HEAVY_CYCLES)
-		sample_schedule_gcs();
+	sample_schedule_gcs();
 	sample_n++;
 	if (!sample_stat_full && ++sample_stat_n >> sample_stat_log2)
 		sample_stat_full = true;
