@@ -1,6 +1,7 @@
 """A person at a terminal, played by a test: the program under test gets a new pty as its
 controlling terminal and each of its "press Enter" prompts is answered."""
 
+import codecs
 import os
 import pty
 import re
@@ -27,8 +28,11 @@ def at_a_terminal(argv: list[str], answer: Callable[[int, str], bytes],
     # fixture's feeder) may hold locks
     child = subprocess.Popen(["setsid", "--wait", "--ctty", *argv], stdin=slave, stdout=slave,
                              stderr=slave, cwd=paths.ROOT)
-    os.close(slave)
+    # Our end of the slave stays open until the child is gone: a pty whose slave closes hangs
+    # up, and Linux may then drop what the child wrote last (the master reads EIO); its exit is
+    # told by poll() once nothing is left to read.
     shown, k, deadline = "", 0, time.monotonic() + timeout
+    text = codecs.getincrementaldecoder("utf-8")(errors="replace")   # "°" may span two reads
     try:
         while time.monotonic() < deadline:
             asked = shown.split(PROMPT)
@@ -39,16 +43,13 @@ def at_a_terminal(argv: list[str], answer: Callable[[int, str], bytes],
                 k += 1
             ready, _, _ = select.select([master], [], [], 0.1)
             if ready:
-                try:
-                    chunk = os.read(master, 4096)
-                except OSError:  # the child has gone
-                    break
-                if not chunk:
-                    break
-                shown += chunk.decode(errors="replace")
+                shown += text.decode(os.read(master, 4096))
+            elif child.poll() is not None:
+                break
     finally:
-        os.close(master)
-        if child.poll() is None and time.monotonic() >= deadline:
+        if child.poll() is None:
             child.kill()
         status = child.wait(timeout=10)
+        os.close(master)
+        os.close(slave)
     return re.sub(r"\x1b\[[0-9;]*m", "", shown), status
