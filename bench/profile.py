@@ -18,7 +18,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from rig import paths, runner
+from rig import RigError, paths, runner
 from rig.target import SimTarget
 
 CPU_HZ = 16_000_000
@@ -87,7 +87,7 @@ def main(argv: list[str]) -> int:
                                               str(int(args.from_s * CPU_HZ))])
         res = runner.run_profile(target, runner.RunOptions(
             args.profile, seed=1, rate_hz=args.rate, calibrate=not args.no_calibrate,
-            params={k: float(v) for k, v in (p.split("=", 1) for p in args.param)}))
+            params=dict(_param(ap, p) for p in args.param)))
         rows = [line.split() for line in prof.read_text().splitlines()]
     periods = (res.metrics["sim"]["sim_s"] - args.from_s) * args.rate
     starts, names = functions(elf)
@@ -113,5 +113,17 @@ def main(argv: list[str]) -> int:
     return 0
 
 
+def _param(ap: argparse.ArgumentParser, text: str) -> tuple[str, float]:
+    name, _, value = text.partition("=")
+    try:
+        return name, float(value)
+    except ValueError:
+        ap.error(f"--param {text}: give NAME=VALUE with a number, e.g. TLM_DIV=4")
+
+
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    try:
+        sys.exit(main(sys.argv[1:]))
+    except RigError as err:   # a refused parameter, an unknown profile, an unbuilt firmware
+        print(f"bench.profile: {err}", file=sys.stderr)
+        sys.exit(2)
