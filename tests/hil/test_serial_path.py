@@ -12,7 +12,8 @@ from rig.bench import SerialTarget
 from rig.sim import Harness
 
 pytestmark = pytest.mark.sim_only
-RATE_HZ = 250  # at 1 kHz a RIG_INJECT a sample (~90 cycles a byte to receive and parse) overloads the loop
+# at 1 kHz a RIG_INJECT a sample (~90 cycles a byte to receive and parse) overloads the loop
+RATE_HZ = 250
 
 
 @pytest.fixture
