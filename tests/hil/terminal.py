@@ -25,9 +25,10 @@ def at_a_terminal(argv: list[str], answer: Callable[[int, str], bytes],
     master, slave = pty.openpty()
     # setsid makes the pty the child's controlling terminal (its /dev/tty); subprocess starts it
     # without running Python in a fork of the test process, whose threads (the emulated
-    # fixture's feeder) may hold locks
-    child = subprocess.Popen(["setsid", "--wait", "--ctty", *argv], stdin=slave, stdout=slave,
-                             stderr=slave, cwd=paths.ROOT)
+    # fixture's feeder) may hold locks. A person's Ctrl-C interrupts: SIGINT back to its default,
+    # as a shell that runs the suite in the background (CI may) leaves it ignored for its jobs.
+    child = subprocess.Popen(["setsid", "--wait", "--ctty", "env", "--default-signal=INT", *argv],
+                             stdin=slave, stdout=slave, stderr=slave, cwd=paths.ROOT)
     # Our end of the slave stays open until the child is gone: a pty whose slave closes hangs
     # up, and Linux may then drop what the child wrote last (the master reads EIO); its exit is
     # told by poll() once nothing is left to read.
