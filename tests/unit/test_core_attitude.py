@@ -98,3 +98,22 @@ def test_the_push_does_not_tilt_the_estimate():
     assert err[1000:].max() < 0.1   # after the first second: aligned from noisy samples
     s = core().pipeline(core().config(seed=True)).run(a, d)
     assert np.degrees(np.abs(s["pitch"])).max() > 2
+
+
+def test_gravity_keeps_unit_length_while_turning():
+    """The prediction lengthens g by |w dt|^2 a sample, 7.8e-4 over a 128-sample block at
+    200 deg/s; each block's Newton step takes it back to 1 within the Q14 parts' resolution
+    (~6e-5). Half a step, as the core once took, leaves it ~7.7e-4 long."""
+    n = 4000
+    f = np.tile([0.0, 0.0, ref.G], (n, 1))
+    w = np.zeros((n, 3))
+    w[1000:, 0] = np.radians(200)  # a steady turn about x after a still second
+    a, d = ref.counts(f, w, np.random.default_rng(1), noise=False)
+    p = core().pipeline(core().config())
+    lengths = []
+    for i in range(n):
+        p.step(a[i], d[i])
+        if i > 1500 and p.state.u.fx.att.count == 0:  # a block has just ended
+            lengths.append(np.linalg.norm(np.array(p.state.u.fx.att.g[:]) / 2**30))
+    assert len(lengths) >= 15
+    assert np.abs(np.array(lengths) - 1).max() < 2e-4
