@@ -167,7 +167,7 @@ def host_clock_ppm(counts: np.ndarray, received_s: np.ndarray,
         raise RigError("sample clock: the session is too short to measure over")
     slope, offset = np.polyfit(bx, by, 1)
     resid = by - (offset + slope * bx)
-    sigma = float(np.std(resid, ddof=2)) if bx.size > 2 else 0.0
+    sigma = float(np.std(resid, ddof=2))  # bx.size >= 3
     slope_se = sigma / float(np.sqrt(np.sum((bx - bx.mean()) ** 2)))
     # firmware seconds per host second is 1 + ppm: the host's seconds per firmware second is
     # the slope

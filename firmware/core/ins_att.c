@@ -216,8 +216,6 @@ void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uin
 
 void ins_att_block(ins_att_t *a)
 {
-    if (a->count < a->block_n)
-        return;
     /* |g| -> 1 once a block: the first-order turn above lengthens g by |w|^2 a sample
      * (2.4e-3 over 128 samples at 250 deg/s), one Newton step takes that to ~1e-6 */
     unit_step(a->g);

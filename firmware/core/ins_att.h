@@ -54,9 +54,9 @@ void ins_att_align(ins_att_t *a, const int32_t acc[3]);
  * sample may serve as a measurement of gravity. */
 void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uint8_t still,
                   int16_t w[3]);
-/* After the step of a sample that completes a block (count == block_n), before the next
- * step: |g| renormalised, the correction from the still blocks, the sums restarted. Other
- * samples: nothing. */
+/* After the step of a sample that completes a block (count == block_n, which the caller
+ * checks), before the next step: |g| renormalised, the correction from the still blocks, the
+ * sums restarted. */
 void ins_att_block(ins_att_t *a);
 
 #endif
