@@ -32,8 +32,8 @@ def frames(data: bytes, cut_ok=False) -> list[tuple[str, bytes]]:
             break
         assert data[i] == 0x5A, f"lost frame sync at byte {i}"
         t, n = data[i + 1], data[i + 2]
-        body = data[i + 1 : i + 3 + n]
-        assert len(body) == n + 2 and data[i + 3 + n] == sum(body) & 0xFF, "bad frame checksum"
+        assert i + 4 + n <= len(data), f"truncated frame at the end (byte {i} of {len(data)})"
+        assert data[i + 3 + n] == sum(data[i + 1 : i + 3 + n]) & 0xFF, "bad frame checksum"
         out.append((chr(t), bytes(data[i + 3 : i + 3 + n])))
         i += 4 + n
     assert cut_ok or i == len(data), "truncated frame at the end"
@@ -312,9 +312,6 @@ def test_uart_bytes_are_not_lost_and_flow_at_line_rate():
     assert line_s < first_int_s < line_s + 0.005
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "intermittent, about 1 run in 20 under a loaded 2-core machine: a frame arrives with a bad "
-    "checksum after the harness held the simulation for the lagging reader; not yet found"))
 def test_a_lagging_uart_reader_loses_nothing():
     """1.2 MB of output to a client that does not read for a while: the harness buffers 64 kB,
     then holds the simulation (lockstep) until the client catches up; every frame arrives."""
@@ -344,6 +341,33 @@ def test_a_lagging_uart_reader_loses_nothing():
     seq, *_ = sample_frames(frames(bytes(data)))
     assert len(seq) == len(h.events.int_cycles) > 59_000
     assert (seq == np.arange(len(seq)) % 65536).all()
+
+
+def test_a_uart_reader_late_at_the_end_gets_everything():
+    """The client reads nothing for 2 s, by when the run is over: 140 kB of output, more than
+    the socket buffers hold, less than the harness holds the run for. The harness waits at its
+    exit for the client however long it takes; it used to give up after 1 s without room and
+    drop the rest, which a reader only slowed down by a loaded machine also lost (the lagging
+    reader test's intermittent "bad checksum": the last frame cut)."""
+    x = np.tile([0, 0, 9.80665, 0, 0, 0, 25.0], (7000, 1))
+    with Harness(fw_elf("mpu_raw")) as h:
+        host, port = h.url[len("socket://"):].rsplit(":", 1)
+        sock = socket.socket()
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        sock.connect((host, int(port)))
+        sock.settimeout(30)
+        h.send_samples(x[:1])
+        h.send_uart(config_cmd())
+        h.send_samples(x[1:])
+        h.end()
+        time.sleep(2.0)
+        data = bytearray()
+        while chunk := sock.recv(65536):
+            data += chunk
+        h.wait()
+    seq, *_ = sample_frames(frames(bytes(data)))
+    assert len(seq) == len(h.events.int_cycles) > 6_900
+    assert (seq == np.arange(len(seq))).all()
 
 
 def test_a_complete_short_stream_runs_without_a_uart_client():

@@ -61,7 +61,7 @@ extern int g_uart_flow;            /* --uart-flow: bytes wait for room instead (
 int uart_fd(void);                 /* fd to poll for client input, -1 if none */
 int uart_want_write(void);         /* output pending */
 void uart_service(int readable, int writable); /* after poll() */
-void uart_flush_all(void);         /* blocking flush, at exit */
+void uart_flush_all(int wait_client); /* at exit: 1 waits for a TCP client to read it all */
 void uart_close(void);
 void uart_avr_reset(void);         /* after an AVR reset: re-arm the RX feed timer */
 

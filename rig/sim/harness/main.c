@@ -122,7 +122,7 @@ void harness_exit(int status)
 	if (g_exiting)
 		exit(status);
 	g_exiting = 1;
-	uart_flush_all();
+	uart_flush_all(status < 128); /* a signal stops the run now, not when the client has read */
 	uart_close();
 	eeprom_save();
 	profile_save();

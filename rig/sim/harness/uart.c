@@ -314,11 +314,17 @@ void uart_service(int readable, int writable)
 		try_write();
 }
 
-void uart_flush_all(void)
+/* At exit. A TCP client is owed all the output, as while the run held for it: it is waited for
+ * however slowly it reads, until it has everything or disconnects. (Giving up after a second
+ * without room cut the output of a reader that was only slow: the socket shows room only once
+ * a third of its send buffer is free.) Not after a signal, nor for a pty nobody reads: a second
+ * without room drops the rest. */
+void uart_flush_all(int wait_client)
 {
+	int timeout_ms = mode == MODE_TCP && wait_client ? -1 : 1000;
 	while (client_fd >= 0 && buf_size(&out)) {
 		struct pollfd p = { client_fd, POLLOUT, 0 };
-		if (poll(&p, 1, 1000) <= 0) /* a client that stopped reading: give up */
+		if (poll(&p, 1, timeout_ms) <= 0) /* no room in time, or a signal: stop */
 			break;
 		try_write();
 	}
