@@ -1,22 +1,28 @@
-"""Accuracy beside reference filters on the same emulated stimulus and seeds.
+"""Accuracy beside reference filters on the same emulated stimulus and seeds, and the
+default configuration beside the thesis's (the seed configuration) against the limits.
 
 Per seed and profile, our firmware runs once on the emulator. Everything else gets the raw
 counts that run read (same chip, same stimulus, same seed), corrected with the unit's
 calibration residuals as the firmware corrects them: the thesis's float pipeline (the core's
 seed configuration, PIPELINE 1 with FILTER kalman) on the host build of the same C core via
 rig.replay, since the Uno image leaves it out, and the reference AHRS filters. All are scored
-by rig.analysis on the same truth. Figures are means over the seeds.
+by rig.analysis on the same truth; the filter table gives means over the seeds.
+
+Each unit is also calibrated twice on the still fixture, once by each procedure the firmware
+has (CAL_MODE 0, ours; 1, the thesis's), in the same session plan. Then every figure of both
+configurations is judged per seed against fixtures/limits.toml, as the HIL suite judges ours.
 """
+
+import sys
 
 import numpy as np
 
 from bench import common, reference
-from rig import analysis, replay, runner
-from rig.target import SimTarget
+from rig import accept, analysis, dialect, replay, runner
+from rig.target import INTERNAL_RATE_HZ, Plan, SimTarget, Unit
 
-# The rate the HIL suite judges accuracy at (its --rig-rate default): the firmware does not
-# keep up at 1 kHz yet, and a run that drops samples would measure the drops, not the filters.
-RATE_HZ = 250
+# The firmware's rate, the HIL suite's --rig-rate default: every sample estimated and recorded.
+RATE_HZ = 1000
 TILT_PROFILES = ("tilt", "tilt-roll")
 RAIL = "rail"
 OURS, THESIS = "ours (default pipeline)", "thesis float pipeline (seed config, replayed)"
@@ -60,11 +66,73 @@ def one(target, profile: str, seed: int) -> dict:
     return out
 
 
+# The thesis's procedure averages 1000 samples after discarding 100, for up to 30 iterations
+# (firmware/core/ins_cal.c): 33 s at 1 kHz. Both procedures get that still time.
+CAL_S = 34.0
+CAL_MODES = {OURS: 0, THESIS: 1}
+
+
+SETTLE_S = 0.1  # after the procedure, before its residuals are measured: the filter settles
+
+
+def calibration(target, seed: int, mode: int) -> dict:
+    """The metrics' calibration block of a fresh unit calibrated with CAL_MODE `mode` (set at
+    the first parameter slot, the command after it), with its residuals re-measured over
+    VERIFY_S from just after the procedure ended: the unit's biases drift as it warms up, and a
+    window at a fixed later time would judge that drift rather than the procedure."""
+    command_s = runner.PARAM_AT_S + runner.PARAM_SPACING_S
+    plan = Plan(runner.still_profile(command_s + CAL_S + SETTLE_S + runner.VERIFY_S),
+                [(int(runner.PARAM_AT_S * INTERNAL_RATE_HZ), runner.param_set("CAL_MODE", mode)),
+                 (int(command_s * INTERNAL_RATE_HZ), runner.calibrate_command())])
+    capture = target.execute(plan, Unit("typical", seed))
+    runner.check_boot(capture)
+    runner.check_params(capture, {"CAL_MODE": mode})
+    calibrating = runner.samples_of(capture)["flags"] & dialect.module().RIG_SAMPLE_CALIBRATING
+    last = np.flatnonzero(calibrating)
+    ended = last[-1] + 1 if last.size and last[-1] + 1 < len(calibrating) else len(calibrating) - 1
+    start_s = capture.sample_stim[ended] / INTERNAL_RATE_HZ + SETTLE_S
+    return runner.calibration_metrics(capture, start_s, start_s + runner.VERIFY_S)
+
+
+def _judged(blocks: dict, limits: dict, prefix: str = "") -> dict:
+    """{item: (the value judged, passed, limit)} for metrics blocks {section: block}."""
+    return {prefix + i["item"]: (i["limit"] - i["margin"] if i["bound"] == "max"
+                                 else i["limit"] + i["margin"], i["passed"], i["limit"])
+            for i in analysis.judge(blocks, limits)}
+
+
+def against_limits(per_seed: dict, cal: dict, limits: dict) -> dict:
+    """Per configuration and limit: the worst seed's value and how many seeds are within; and
+    how many units each calibration procedure brought to convergence."""
+    out = {}
+    for name in CAL_MODES:
+        items = {}
+        for seed in common.SEEDS:
+            judged = _judged({"calibration": cal[name][seed]}, limits)
+            judged |= _judged({"displacement": per_seed[RAIL][seed][name]}, limits)
+            for profile in TILT_PROFILES:
+                judged |= _judged({"angle": per_seed[profile][seed][name]}, limits, profile + ".")
+            for item, (value, passed, limit) in judged.items():
+                e = items.setdefault(item, {"limit": limit, "worst": value, "within": 0,
+                                            "of": 0})
+                e["worst"] = max(e["worst"], value)
+                e["within"] += passed
+                e["of"] += 1
+        out[name] = {"items": items,
+                     "converged": sum(bool(cal[name][s]["converged"]) for s in common.SEEDS)}
+    return out
+
+
 def run() -> dict:
     common.need_firmware()
     target = SimTarget()
     per_seed = {p: {} for p in (*TILT_PROFILES, RAIL)}
-    for seed in common.SEEDS:
+    cal = {name: {} for name in CAL_MODES}
+    for k, seed in enumerate(common.SEEDS):
+        print(f"bench: accuracy: unit {k + 1} of {len(common.SEEDS)} (seed {seed})",
+              file=sys.stderr, flush=True)
+        for name, mode in CAL_MODES.items():
+            cal[name][seed] = calibration(target, seed, mode)
         for profile in per_seed:
             per_seed[profile][seed] = one(target, profile, seed)
     filters = [*reference.FILTERS, THESIS, OURS]
@@ -86,4 +154,5 @@ def run() -> dict:
     return {"rate_hz": RATE_HZ, "samples_dropped": dropped,
             "seeds": list(common.SEEDS), "statistic": "mean over seeds", "filters": filters,
             "columns": [f"{p}.{k}" for p, k in COLUMNS], "table": table, "ours_leads": lead,
-            "per_seed": per_seed}
+            "per_seed": per_seed, "calibration": cal,
+            "against_limits": against_limits(per_seed, cal, accept.load_limits())}

@@ -12,7 +12,8 @@ from rig import paths
 
 ROOT = paths.ROOT
 HERE = ROOT / "bench"
-SEEDS = (1, 2, 3, 4, 5)
+SEEDS = tuple(range(1, 11))
+"""The ten units every accuracy figure is judged on (issue 5's 'each of 10 seeds')."""
 SEED_FILTER = "kalman"
 """The thesis's float pipeline is the core's seed configuration with this noise filter."""
 

@@ -134,6 +134,30 @@ def _accuracy(r: dict) -> list[str]:
             *_table(header, rows)]
 
 
+def _accuracy_section(r: dict) -> list[str]:
+    return _accuracy(r) + ([""] + _against_limits(r) if "against_limits" in r else [])
+
+
+def _against_limits(r: dict) -> list[str]:
+    v = r["against_limits"]
+    ours, thesis = v[accuracy.OURS], v[accuracy.THESIS]
+    rows = [["calibration converged", "", f"{ours['converged']} of {len(r['seeds'])}", "",
+             f"{thesis['converged']} of {len(r['seeds'])}", ""]]
+    for item, e in ours["items"].items():
+        t = thesis["items"].get(item)
+        rows.append([item, _f(e["limit"]), _f(e["worst"]), f"{e['within']} of {e['of']}",
+                     _f(t["worst"]) if t else "n/a", f"{t['within']} of {t['of']}" if t else ""])
+    return [f"Ours beside the thesis's configuration against fixtures/limits.toml, per unit, "
+            f"seeds {r['seeds'][0]}-{r['seeds'][-1]} at {r['rate_hz']} Hz: worst seed and seeds "
+            "within. Calibration: each procedure on a fresh unit (CAL_MODE 0 ours, 1 the "
+            "thesis's: 1000-sample means after 100 discarded, register steps until inside "
+            "its deadzones); residuals re-measured after it. Rail and tilt: the thesis's float "
+            "pipeline replayed on the counts our firmware read from the unit calibrated our "
+            "way:", "",
+            *_table(["figure", "limit", "ours, worst", "ours within", "thesis, worst",
+                     "thesis within"], rows)]
+
+
 def _scaling(r: dict) -> list[str]:
     rows = [[r[k]["workers"], _f(r[k]["wall_s"]), r[k]["summary"]] for k in ("n1", "n2")]
     return ["`pytest -m hil` wall time with pytest-xdist:", "",
@@ -144,7 +168,7 @@ def _scaling(r: dict) -> list[str]:
 RENDER = {"cycles": ("Firmware cycles per stage", _cycles),
           "speed": ("Emulator speed", _speed),
           "throughput": ("Host link throughput", _throughput),
-          "accuracy": ("Accuracy beside reference filters", _accuracy),
+          "accuracy": ("Accuracy beside reference filters and the thesis", _accuracy_section),
           "scaling": ("Scaling of the HIL suite", _scaling)}
 
 
@@ -223,7 +247,7 @@ def readme(results: dict) -> str:
            *_table(["measure", "ours", "beside"], _headline(sections)), ""]
     acc = sections.get("accuracy", {})
     if "result" in acc:
-        out += _accuracy(acc["result"]) + [""]
+        out += _accuracy_section(acc["result"]) + [""]
     failed = [n for n, e in sections.items() if "error" in e]
     if failed:
         out += [f"Not measured in this run: {', '.join(failed)} (see bench/results.md).", ""]

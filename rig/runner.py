@@ -22,7 +22,9 @@ from rig.target import CYCLES_PER_SAMPLE, INTERNAL_RATE_HZ, Capture, Plan, Unit
 
 BOOT_S = 0.3  # firmware boot and sensor bring-up before the host talks to it
 CAL_S = 5.0  # still time given to calibration (the default procedure needs at most 3 s of data)
-VERIFY_S = 1.5  # still time after calibration over which residuals are re-measured
+VERIFY_S = 5.0  # still time after calibration over which residuals are re-measured: the mean
+# of the datasheet's accel noise (400 ug/rtHz) over T s scatters by 0.4/sqrt(2T) mg, 0.13 mg at
+# 5 s against the 0.5 mg limit (0.23 mg at the 1.5 s this was)
 PARAM_AT_S = 0.35  # the first PARAM_SET: the firmware is up and sampling by then
 PARAM_SPACING_S = 0.25  # between PARAM_SETs: a core parameter restarts the core, and its RX
 # ring holds about one frame meanwhile
@@ -236,9 +238,10 @@ def residuals(capture: Capture, sel: np.ndarray, params: dict, gyro_residual) ->
     return {"residual_accel_mg": acc_mg.tolist(), "residual_gyro_dps": gyro_dps.tolist()}
 
 
-def calibration_metrics(capture: Capture, verify_from_s: float) -> dict:
+def calibration_metrics(capture: Capture, verify_from_s: float,
+                        verify_to_s: float | None = None) -> dict:
     """The metrics JSON's `calibration` block from a calibration session: the last status,
-    and the residuals re-measured from `verify_from_s` on."""
+    and the residuals re-measured from `verify_from_s` on (up to `verify_to_s`)."""
     status = capture.of_type("RIG_CAL_STATUS")
     block = {"converged": False, "iterations": None, "still_s": None,
              "residual_accel_mg": None, "residual_gyro_dps": None}
@@ -253,7 +256,10 @@ def calibration_metrics(capture: Capture, verify_from_s: float) -> dict:
                           "gyro_offset": list(last.gyro_offset),
                           "acc_residual": list(last.acc_residual),
                           "gyro_residual": list(last.gyro_residual)})
-    sel = capture.sample_stim >= int(verify_from_s * INTERNAL_RATE_HZ)
+    stim = capture.sample_stim
+    sel = stim >= int(verify_from_s * INTERNAL_RATE_HZ)
+    if verify_to_s is not None:
+        sel &= stim < int(verify_to_s * INTERNAL_RATE_HZ)
     if block["converged"] and sel.sum() >= 100:
         block.update(residuals(capture, sel, params_of(capture), last.gyro_residual))
     return block
