@@ -80,16 +80,19 @@ firmware: $(BUILD)/firmware/ins.hex
 
 # The build hash names the exact sources of this image; the host checks it against boot info.
 # -mrelax lets the linker shorten calls and jumps within reach, -mcall-prologues shares the
-# register save/restore code (together ~1 KB of flash for about 1 % more cycles). The thesis's
+# register save/restore code (together ~1 KB of flash for about 1 % more cycles).
 # -mstrict-X -fno-move-loop-invariants: 238 B less flash for the same cycles (bench.profile).
-# float pipeline (INS_NO_SEED) stays out of the Uno's image: at ~40,000 cycles a sample it
-# cannot run at 1 kHz and it does not fit beside ours; rig.replay runs it on the host build.
+# --sort-section=name puts avr-libc's float routines (.text.avr-libc.fplib) among our functions
+# instead of after all of them, so that more of the calls to them are in reach of rcall: 82 B
+# less flash at the time, where the order LTO gave had just cost 200. The thesis's float
+# pipeline (INS_NO_SEED) stays out of the Uno's image: at ~40,000 cycles a sample it cannot run
+# at 1 kHz and it does not fit beside ours; rig.replay runs it on the host build.
 $(BUILD)/firmware/ins.elf: $(FW_SRC) $(FW_HDR) firmware/rig.xml $(DIALECT_H)
 	@mkdir -p $(@D)
 	$(eval FW_HASH := 0x$(shell cat $(FW_SRC) $(FW_HDR) firmware/rig.xml | sha256sum | cut -c1-8))
 	$(eval DIALECT_CRC := $(shell $(PY) -c 'import zlib;print(hex(zlib.crc32(open("firmware/rig.xml","rb").read())))'))
 	$(AVR_CC) $(AVR_FLAGS) -mrelax -mcall-prologues -mstrict-X -fno-move-loop-invariants -DINS_NO_SEED -DRIG_FW_HASH=$(FW_HASH)UL -DRIG_DIALECT_HASH=$(DIALECT_CRC)UL \
-	   $(FW_SRC) $(AVR_LDFLAGS) -o $@
+	   $(FW_SRC) $(AVR_LDFLAGS) -Wl,--sort-section=name -o $@
 	echo $(FW_HASH) > $(BUILD)/firmware/ins.hash
 	avr-size $@
 

@@ -27,9 +27,12 @@ static uint8_t main_tick;   /* clock_tick at the last periodic check */
 static void main_periodic(void)
 {
 	/* once the TX ring has room for it and a record (else a tick later): waiting in the
-	 * send, the loop would leave the next sample unread */
-	if ((uint8_t)(clock_tick - main_hb_tick) >= MAIN_HB_TICKS && MAV_ROOM_BESIDE_RECORD(HEARTBEAT)) {
+	 * send, the loop would leave the next sample unread; and as a longer piece of work, so
+	 * that it never follows another into a sample */
+	if ((uint8_t)(clock_tick - main_hb_tick) >= MAIN_HB_TICKS && sample_piece_free() &&
+	    MAV_ROOM_BESIDE_RECORD(HEARTBEAT)) {
 		main_hb_tick += MAIN_HB_TICKS;
+		sample_piece_take();
 		bool bad = sample_source() == RIG_SOURCE_SENSOR && sensor_fault() != SENSOR_FAULT_NONE;
 		mav_heartbeat(bad ? MAV_STATE_CRITICAL : MAV_STATE_ACTIVE);
 	}
@@ -37,32 +40,23 @@ static void main_periodic(void)
 	mav_tick();
 }
 
-/* The slow messages: at most one a sample (or a 4 ms tick, when none come), so that with the
- * record and a GCS message they leave the TX ring room for the next record, and none of them
- * delays a sample by much. */
-static uint8_t main_slow_sample, main_slow_tick;   /* when the last one went */
-
-static void main_slow_sent(void)
-{
-	main_slow_sample = (uint8_t)sample_count();
-	main_slow_tick = clock_tick;
-}
-
+/* The slow messages: a longer piece of work each (sample_piece_free), so that they leave the
+ * TX ring room for the next record, and none of them delays a sample by much. */
 static void main_slow(void)
 {
 	static uint8_t report;   /* after a RIG_TIMING: 1 the drops, then 2 the receiver's pauses */
-	if ((uint8_t)sample_count() == main_slow_sample && clock_tick == main_slow_tick)
+	if (!sample_piece_free())
 		return;
 	if (sample_poll_timing()) {
 		report = 1;
-		main_slow_sent();
+		sample_piece_take();
 	} else if (report && mav_room(MAVLINK_MSG_ID_STATUSTEXT_LEN)) {
 		uint16_t n = report == 1 ? mav_take_drops() : mav_take_rx_pauses();
 		if (n) {
 			mav_statustext_P(MAV_SEVERITY_WARNING,
 					 report == 1 ? PSTR("telemetry behind: %u frames dropped") :
 						       PSTR("link noise: receiver paused %u times"), n);
-			main_slow_sent();
+			sample_piece_take();
 		}
 		report = report == 1 ? 2 : 0;
 	}

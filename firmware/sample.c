@@ -107,12 +107,14 @@ uint32_t sample_count(void)
 
 /* ATTITUDE, LOCAL_POSITION_NED and RAW_IMU at ~50 Hz each, due on different samples so that
  * no sample brings more than one of them (at rates of 150 Hz and up); sent from the state of
- * the moment, after the record. ATTITUDE takes two turns of the loop: its angles (~2.5k
- * cycles) in one (SAMPLE_TX_TILT), the message in the next, so that a sample read meanwhile
- * waits for half of it only (at 1 kHz the whole one made the next sample late, every time). */
-enum { SAMPLE_TX_TILT, SAMPLE_TX_ATTITUDE, SAMPLE_TX_POSITION, SAMPLE_TX_RAW };
+ * the moment, after the record. ATTITUDE takes three pieces of work: its pitch and its roll
+ * (~1.3k cycles each: SAMPLE_TX_TILT, SAMPLE_TX_ROLL), then the message, so that each fits
+ * where the loop has time at 1 kHz (the angles in one piece, ~6k cycles with the interrupts
+ * that landed in it, made a sample late). */
+enum { SAMPLE_TX_TILT, SAMPLE_TX_ROLL, SAMPLE_TX_ATTITUDE, SAMPLE_TX_POSITION, SAMPLE_TX_RAW };
 static uint8_t sample_gcs_due;   /* bit per SAMPLE_TX_ */
-static float sample_roll, sample_pitch;   /* from SAMPLE_TX_TILT for SAMPLE_TX_ATTITUDE */
+static float sample_roll, sample_pitch;   /* from the first two for SAMPLE_TX_ATTITUDE */
+static ins_tilt_t sample_tilt_part;        /* from SAMPLE_TX_TILT for SAMPLE_TX_ROLL */
 
 static void sample_schedule_gcs(void)
 {
@@ -224,7 +226,7 @@ static void sample_tilt(void)
 {
 	int32_t g[3];
 	ins_gravity(&sample_ins, g);
-	ins_roll_pitch(g, &sample_roll, &sample_pitch);
+	sample_pitch = ins_tilt_pitch(g, &sample_tilt_part);
 }
 
 /* Out of line: its registers and ins_output_t are saved and set up only when a record goes
@@ -242,6 +244,27 @@ static void sample_telemetry_record(void)
 	sample_stat(SAMPLE_ST_TOTAL, sample_rec.compute + d);
 }
 
+static uint16_t sample_piece_at, sample_end_at;   /* clock_stamp() at the last piece, sample */
+
+bool sample_piece_free(void)
+{
+	/* From 500 Hz one a millisecond: at 1 kHz one a sample period. (Below, the loop has time
+	 * for them back to back, and a ~50 Hz cycle of two to five samples is too short for its
+	 * five pieces a millisecond apart.) Nor before a block's end while samples come: that
+	 * sample's update and record leave no time to spare. After ~4 ms of neither, the 16-bit
+	 * stamps wrap and may hold a piece up for a millisecond. */
+	uint16_t now = clock_stamp();
+	if (config_ins.rate_hz >= 500 && (uint16_t)(now - sample_piece_at) < CLOCK_CYCLES_PER_MS)
+		return false;
+	return !((uint16_t)(now - sample_end_at) < CLOCK_CYCLES_PER_MS &&
+		 ins_block_ends_next(&sample_ins));
+}
+
+void sample_piece_take(void)
+{
+	sample_piece_at = clock_stamp();
+}
+
 bool sample_telemetry(void)
 {
 	if (sample_rec.due) {
@@ -249,11 +272,17 @@ bool sample_telemetry(void)
 		return true;
 	}
 	uint8_t due = sample_gcs_due;
-	if (!due || sensor_read_ending())
+	if (!due || sensor_read_ending() || !sample_piece_free())
 		return false;
+	sample_piece_take();
 	if (due & (1 << SAMPLE_TX_TILT)) {
-		sample_gcs_due = (due & ~(1 << SAMPLE_TX_TILT)) | 1 << SAMPLE_TX_ATTITUDE;
+		sample_gcs_due = (due & ~(1 << SAMPLE_TX_TILT)) | 1 << SAMPLE_TX_ROLL;
 		sample_tilt();
+		return true;
+	}
+	if (due & (1 << SAMPLE_TX_ROLL)) {
+		sample_gcs_due = (due & ~(1 << SAMPLE_TX_ROLL)) | 1 << SAMPLE_TX_ATTITUDE;
+		sample_roll = ins_tilt_roll(&sample_tilt_part);
 		return true;
 	}
 	uint8_t what = due & (1 << SAMPLE_TX_ATTITUDE) ? SAMPLE_TX_ATTITUDE :
@@ -313,7 +342,7 @@ void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 	 * for the next sample) comes after: not in this sample's latency, nor in its compute. */
 	bool behind = sample_src == RIG_SOURCE_SENSOR && sensor_behind();
 	sensor_sample_end();
-	ins_update(&sample_ins);
+	bool block_end = ins_update(&sample_ins);
 
 	sample_stat(SAMPLE_ST_READ, t_read - t_drdy);
 	sample_stat(SAMPLE_ST_FILTER, t_f - t0);
@@ -335,6 +364,9 @@ void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 	}
 	sample_schedule_gcs();
 	sample_n++;
+	sample_end_at = clock_stamp();
+	if (block_end)
+		sample_piece_at = sample_end_at;   /* the block's work was this period's piece */
 	if (!sample_stat_full && ++sample_stat_n >> sample_stat_log2)
 		sample_stat_full = true;
 }

@@ -50,4 +50,11 @@ bool sample_poll_timing(void);
 void sample_request_timing(void);
 uint32_t sample_count(void);
 
+/* The loop's longer pieces of work (a ~50 Hz message or its angles, a slow message): from
+ * 500 Hz at most one a millisecond, and none around an attitude block's end (before that
+ * sample, and for a millisecond after its update). Two in a row, each allowed on its own, or
+ * one beside a block's end, made samples at 1 kHz late. */
+bool sample_piece_free(void);
+void sample_piece_take(void);
+
 #endif

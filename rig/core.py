@@ -30,6 +30,10 @@ i16x3 = C.c_int16 * 3
 i32x3 = C.c_int32 * 3
 
 
+class Tilt(C.Structure):
+    _fields_ = [("gy", C.c_int16), ("h", C.c_uint16)]
+
+
 class Raw(C.Structure):
     _fields_ = [("acc", i16x3), ("gyro", i16x3), ("temp", C.c_int16)]
 
@@ -159,10 +163,11 @@ class Core:
         for name in ("ins_filter", "ins_fuse"):
             _sig(lib, name, None, P(State), P(Raw))
         _sig(lib, "ins_integrate", None, P(State))
-        _sig(lib, "ins_update", None, P(State))
+        _sig(lib, "ins_update", C.c_bool, P(State))
         _sig(lib, "ins_zero_position", None, P(State))
         _sig(lib, "ins_output", None, P(State), P(Output))
-        _sig(lib, "ins_roll_pitch", None, P(C.c_int32), P(C.c_float), P(C.c_float))
+        _sig(lib, "ins_tilt_pitch", C.c_float, P(C.c_int32), P(Tilt))
+        _sig(lib, "ins_tilt_roll", C.c_float, P(Tilt))
         _sig(lib, "ins_cal_result_default", None, P(CalResult))
         _sig(lib, "ins_cal_sample_rate", C.c_float, P(CalResult), C.c_uint16)
         _sig(lib, "ins_cal_start", None, P(Cal), C.c_int, P(C.c_int16), P(C.c_int16),
@@ -293,7 +298,7 @@ class Pipeline:
         lib, st = self.core.lib, C.byref(self.state)
         raw = Raw()
         out = Output()
-        roll, pitch = C.c_float(), C.c_float()
+        tilt = Tilt()
         for i in range(n):
             raw.acc[:] = acc[i].tolist()
             raw.gyro[:] = gyro[i].tolist()
@@ -307,9 +312,8 @@ class Pipeline:
                     v = getattr(out, k)
                     res[k].append(list(v) if hasattr(v, "__len__") else v)
                 # the firmware's ATTITUDE angles, from the same vector
-                lib.ins_roll_pitch(out.grav, C.byref(roll), C.byref(pitch))
-                res["roll"].append(roll.value)
-                res["pitch"].append(pitch.value)
+                res["pitch"].append(lib.ins_tilt_pitch(out.grav, C.byref(tilt)))
+                res["roll"].append(lib.ins_tilt_roll(C.byref(tilt)))
         out_arr = {k: np.asarray(v) for k, v in res.items()}
         out_arr["index"] = np.asarray(keep)
         out_arr["vel_ms"] = out_arr["vel"] * 1e-4

@@ -457,13 +457,13 @@ void ins_integrate(ins_t *s)
     }
 }
 
-void ins_update(ins_t *s)
+bool ins_update(ins_t *s)
 {
     if (INS_SEED_BUILT && s->cfg.pipeline == INS_PIPELINE_SEED)
-        return;
+        return false;
     ins_fix_t *f = &s->u.fx;
     if (f->att.count < f->att.block_n)
-        return;
+        return false;
     /* on the attitude's block boundary, while still, the drift gathered since the last
      * snapshot goes (a ZUPT this very sample has just taken one: then it changes nothing) */
     if (s->still && s->cfg.drift == INS_DRIFT_ZUPT) {
@@ -471,6 +471,13 @@ void ins_update(ins_t *s)
         snapshot(f);
     }
     ins_att_block(&f->att);
+    return true;
+}
+
+bool ins_block_ends_next(const ins_t *s)
+{
+    return (!INS_SEED_BUILT || s->cfg.pipeline != INS_PIPELINE_SEED) &&
+           s->u.fx.att.count + 1 >= s->u.fx.att.block_n;
 }
 
 void ins_zero_position(ins_t *s)
@@ -529,13 +536,17 @@ void ins_gravity(const ins_t *s, int32_t g[3])
         g[i] = f->att.g[i] + ins_mul16x32((int16_t)f->lead_q8, f->att.turn[i] >> 8);
 }
 
-void ins_roll_pitch(const int32_t grav[3], float *roll, float *pitch)
+float ins_tilt_pitch(const int32_t grav[3], ins_tilt_t *t)
 {
     /* pitch = atan2(-gx, gz), roll = atan2(gy, hypot(gx, gz)), from the Q30 vector cut to
      * Q14 (a byte shift) so the hypot fits a 32-bit isqrt */
-    int16_t gx = (int16_t)((grav[0] + 32768L) >> 16), gy = (int16_t)((grav[1] + 32768L) >> 16);
-    int16_t gz = (int16_t)((grav[2] + 32768L) >> 16);
-    uint16_t h = ins_isqrt32((uint32_t)(ins_mul16(gx, gx) + ins_mul16(gz, gz)));
-    *pitch = (float)ins_atan2(-(int32_t)gx, gz) * (PI_F / 32768.0f);
-    *roll = (float)ins_atan2(gy, h) * (PI_F / 32768.0f);
+    int16_t gx = (int16_t)((grav[0] + 32768L) >> 16), gz = (int16_t)((grav[2] + 32768L) >> 16);
+    t->gy = (int16_t)((grav[1] + 32768L) >> 16);
+    t->h = ins_isqrt32((uint32_t)(ins_mul16(gx, gx) + ins_mul16(gz, gz)));
+    return (float)ins_atan2(-(int32_t)gx, gz) * (PI_F / 32768.0f);
+}
+
+float ins_tilt_roll(const ins_tilt_t *t)
+{
+    return (float)ins_atan2(t->gy, t->h) * (PI_F / 32768.0f);
 }

@@ -30,6 +30,7 @@
 #ifndef INS_H
 #define INS_H
 
+#include <stdbool.h>
 #include <stdint.h>
 #include "ins_cal.h"
 #include "ins_noise.h"
@@ -187,14 +188,23 @@ void ins_init(ins_t *s, const ins_config_t *cfg);
 void ins_filter(ins_t *s, const ins_raw_t *raw);   /* calibration residual/scale + noise filter */
 void ins_fuse(ins_t *s, const ins_raw_t *raw);     /* attitude */
 void ins_integrate(ins_t *s);                      /* gravity removal, trapezoid, ZUPT / drift */
-void ins_update(ins_t *s);                         /* after the estimate: a block's end */
+bool ins_update(ins_t *s);   /* after the estimate: a block's end (true if it was one) */
+/* The next sample ends an attitude block: its ins_update() will have that work to do. */
+bool ins_block_ends_next(const ins_t *s);
 void ins_zero_position(ins_t *s);                  /* velocity and position to zero */
 /* Fills all outputs (converting units) and refreshes s->vel, s->pos. */
 void ins_output(ins_t *s, ins_output_t *out);
 /* The default pipeline's gravity estimate, ins_output_t.grav (the seed's: ins_output). */
 void ins_gravity(const ins_t *s, int32_t g[3]);
-/* Roll and pitch (rad, the convention above) of a Q30 gravity vector (ins_output_t.grav); the
- * record carries the vector itself, this is for the 50 Hz ATTITUDE of ground stations. */
-void ins_roll_pitch(const int32_t grav[3], float *roll, float *pitch);
+/* Roll and pitch (rad, the convention above) of a Q30 gravity vector (ins_output_t.grav), in
+ * two steps of an atan2 each, so that the firmware can take them in two turns of its loop:
+ * ins_tilt_pitch() keeps in t what ins_tilt_roll() needs. The record carries the vector
+ * itself; this is for the 50 Hz ATTITUDE of ground stations. */
+typedef struct {
+    int16_t gy;    /* Q14 */
+    uint16_t h;    /* hypot(gx, gz), Q14 */
+} ins_tilt_t;
+float ins_tilt_pitch(const int32_t grav[3], ins_tilt_t *t);
+float ins_tilt_roll(const ins_tilt_t *t);
 
 #endif

@@ -214,8 +214,9 @@ def test_boot_genuine_chip_at_1khz():
 
 
 def test_a_record_per_sample_at_1khz():
-    """The 1 kHz target: a record per data-ready, consecutive, with next to no overruns (the
-    core's heavier samples, one in 128, leave ~1k cycles of the period to spare)."""
+    """The 1 kHz target: a record per data-ready, consecutive, and no overrun (the loop keeps
+    its longer pieces of work off the samples: docs/interfaces.md, "Samples before
+    telemetry")."""
     r = run([2000])
     samples = r.of("RIG_SAMPLE")
     # one record per data-ready from the first the firmware took (before, it was still
@@ -225,7 +226,7 @@ def test_a_record_per_sample_at_1khz():
     assert len(samples) >= np.count_nonzero(ints >= start - 200) - 5
     idx = np.array([m.sample for m in samples])
     assert (np.diff(idx) == 1).all()
-    assert sum(1 for m in samples if m.flags & mod.RIG_SAMPLE_OVERRUN) <= len(samples) // 1000 + 1
+    assert not [m.sample for m in samples if m.flags & mod.RIG_SAMPLE_OVERRUN]
     assert not any("telemetry behind" in t for t in r.texts())
 
 

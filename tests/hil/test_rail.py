@@ -6,9 +6,11 @@ from rig import imu
 
 
 def test_rail_displacement_and_hold(run_profile, within_limits, seed):
+    """And every sample of the unit estimated in time at the firmware's rate: a late one is
+    flagged and its record dropped (limits: samples)."""
     metrics = run_profile("rail", seed=seed).metrics
     assert metrics["displacement"]["truth_m"] == pytest.approx(1.2, abs=1e-6)
-    within_limits(metrics, "displacement")
+    within_limits(metrics, "displacement", "samples")
 
 
 @pytest.mark.sim_only
