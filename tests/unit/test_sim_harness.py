@@ -312,18 +312,32 @@ def test_uart_bytes_are_not_lost_and_flow_at_line_rate():
     assert line_s < first_int_s < line_s + 0.005
 
 
+def _small_buffer_client(h, first):
+    """A TCP client of the harness that reads slowly (a 4 kB receive buffer), connected before
+    the first samples and the firmware's configuration go in."""
+    host, port = h.url[len("socket://"):].rsplit(":", 1)
+    sock = socket.socket()
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    sock.connect((host, int(port)))
+    sock.settimeout(30)
+    h.send_samples(first)
+    h.send_uart(config_cmd())
+    return sock
+
+
+def _read_to_end(sock) -> bytes:
+    data = bytearray()
+    while chunk := sock.recv(65536):
+        data += chunk
+    return bytes(data)
+
+
 def test_a_lagging_uart_reader_loses_nothing():
     """1.2 MB of output to a client that does not read for a while: the harness buffers 64 kB,
     then holds the simulation (lockstep) until the client catches up; every frame arrives."""
     x = np.tile([0, 0, 9.80665, 0, 0, 0, 25.0], (1000, 1))
     with Harness(fw_elf("mpu_raw")) as h:
-        host, port = h.url[len("socket://"):].rsplit(":", 1)
-        sock = socket.socket()
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-        sock.connect((host, int(port)))
-        sock.settimeout(30)
-        h.send_samples(x[:1])
-        h.send_uart(config_cmd())
+        sock = _small_buffer_client(h, x[:1])
 
         def feed():
             for _ in range(60):
@@ -333,12 +347,10 @@ def test_a_lagging_uart_reader_loses_nothing():
         feeder = threading.Thread(target=feed)
         feeder.start()
         time.sleep(1.0)  # the harness runs into its limit meanwhile
-        data = bytearray()
-        while chunk := sock.recv(65536):
-            data += chunk
+        data = _read_to_end(sock)
         feeder.join()
         h.wait()
-    seq, *_ = sample_frames(frames(bytes(data)))
+    seq, *_ = sample_frames(frames(data))
     assert len(seq) == len(h.events.int_cycles) > 59_000
     assert (seq == np.arange(len(seq)) % 65536).all()
 
@@ -351,21 +363,13 @@ def test_a_uart_reader_late_at_the_end_gets_everything():
     reader test's intermittent "bad checksum": the last frame cut)."""
     x = np.tile([0, 0, 9.80665, 0, 0, 0, 25.0], (7000, 1))
     with Harness(fw_elf("mpu_raw")) as h:
-        host, port = h.url[len("socket://"):].rsplit(":", 1)
-        sock = socket.socket()
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-        sock.connect((host, int(port)))
-        sock.settimeout(30)
-        h.send_samples(x[:1])
-        h.send_uart(config_cmd())
+        sock = _small_buffer_client(h, x[:1])
         h.send_samples(x[1:])
         h.end()
         time.sleep(2.0)
-        data = bytearray()
-        while chunk := sock.recv(65536):
-            data += chunk
+        data = _read_to_end(sock)
         h.wait()
-    seq, *_ = sample_frames(frames(bytes(data)))
+    seq, *_ = sample_frames(frames(data))
     assert len(seq) == len(h.events.int_cycles) > 6_900
     assert (seq == np.arange(len(seq))).all()
 
