@@ -83,8 +83,9 @@ firmware: $(BUILD)/firmware/ins.hex
 # register save/restore code (together ~1 KB of flash for about 1 % more cycles).
 # -mstrict-X -fno-move-loop-invariants: 238 B less flash for the same cycles (bench.profile).
 # --sort-section=name puts avr-libc's float routines (.text.avr-libc.fplib) among our functions
-# instead of after all of them, so that more of the calls to them are in reach of rcall: 82 B
-# less flash at the time, where the order LTO gave had just cost 200. The thesis's float
+# instead of after all of them, so that more of the calls to them are in reach of rcall (82 B
+# less flash at the time, where the order LTO gave had just cost 200); sample_restart, with most
+# of those calls, is named to sort right after them (another 250 B). The thesis's float
 # pipeline (INS_NO_SEED) stays out of the Uno's image: at ~40,000 cycles a sample it cannot run
 # at 1 kHz and it does not fit beside ours; rig.replay runs it on the host build.
 $(BUILD)/firmware/ins.elf: $(FW_SRC) $(FW_HDR) firmware/rig.xml $(DIALECT_H)

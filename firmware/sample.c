@@ -47,6 +47,10 @@ static struct {
 	bool due;
 } sample_rec;
 
+/* ins_init()'s float arithmetic, ~100 calls into avr-libc's float routines, inlined here: the
+ * section's name sorts right after theirs (-Wl,--sort-section=name), so that the calls are
+ * 2-byte rcalls (~250 B of flash less than where LTO put it). */
+__attribute__((section(".text.b_float_users")))
 void sample_restart(void)
 {
 	/* ins_init() clears the state, the configuration in it included: it starts from a copy,
