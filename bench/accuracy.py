@@ -70,8 +70,6 @@ def one(target, profile: str, seed: int) -> dict:
 # (firmware/core/ins_cal.c): 33 s at 1 kHz. Both procedures get that still time.
 CAL_S = 34.0
 CAL_MODES = {OURS: 0, THESIS: 1}
-
-
 SETTLE_S = 0.1  # after the procedure, before its residuals are measured: the filter settles
 
 
@@ -94,29 +92,29 @@ def calibration(target, seed: int, mode: int) -> dict:
     return runner.calibration_metrics(capture, start_s, start_s + runner.VERIFY_S)
 
 
-def _judged(blocks: dict, limits: dict, prefix: str = "") -> dict:
-    """{item: (the value judged, passed, limit)} for metrics blocks {section: block}."""
-    return {prefix + i["item"]: (i["limit"] - i["margin"] if i["bound"] == "max"
-                                 else i["limit"] + i["margin"], i["passed"], i["limit"])
-            for i in analysis.judge(blocks, limits)}
-
-
 def against_limits(per_seed: dict, cal: dict, limits: dict) -> dict:
-    """Per configuration and limit: the worst seed's value and how many seeds are within; and
-    how many units each calibration procedure brought to convergence."""
+    """Per configuration and limit: the worst seed's value (the one nearest to or furthest past
+    its limit) and how many seeds are within; and how many units each calibration procedure
+    brought to convergence."""
     out = {}
     for name in CAL_MODES:
         items = {}
         for seed in common.SEEDS:
-            judged = _judged({"calibration": cal[name][seed]}, limits)
-            judged |= _judged({"displacement": per_seed[RAIL][seed][name]}, limits)
+            judged = [("", i) for i in analysis.judge({"calibration": cal[name][seed]}, limits)]
+            judged += [("", i) for i in analysis.judge(
+                {"displacement": per_seed[RAIL][seed][name]}, limits)]
             for profile in TILT_PROFILES:
-                judged |= _judged({"angle": per_seed[profile][seed][name]}, limits, profile + ".")
-            for item, (value, passed, limit) in judged.items():
-                e = items.setdefault(item, {"limit": limit, "worst": value, "within": 0,
-                                            "of": 0})
-                e["worst"] = max(e["worst"], value)
-                e["within"] += passed
+                judged += [(profile + ".", i) for i in analysis.judge(
+                    {"angle": per_seed[profile][seed][name]}, limits)]
+            for prefix, i in judged:
+                sign = -1 if i["bound"] == "max" else 1
+                worst = i["limit"] + sign * i["margin"]
+                e = items.setdefault(prefix + i["item"], {"limit": i["limit"], "worst": worst,
+                                                          "margin": i["margin"], "within": 0,
+                                                          "of": 0})
+                if i["margin"] < e["margin"]:
+                    e["worst"], e["margin"] = worst, i["margin"]
+                e["within"] += i["passed"]
                 e["of"] += 1
         out[name] = {"items": items,
                      "converged": sum(bool(cal[name][s]["converged"]) for s in common.SEEDS)}
