@@ -40,25 +40,33 @@ static void main_periodic(void)
 	mav_tick();
 }
 
+static const char main_txt_drops[] PROGMEM = "telemetry behind: %u frames dropped";
+static const char main_txt_skipped[] PROGMEM = "GCS messages skipped: %u";
+static const char main_txt_pauses[] PROGMEM = "link noise: receiver paused %u times";
+static const char *const main_reports[] PROGMEM = {
+	main_txt_drops, main_txt_skipped, main_txt_pauses,
+};
+
 /* The slow messages: a longer piece of work each (sample_piece_free), so that they leave the
  * TX ring room for the next record, and none of them delays a sample by much. */
 static void main_slow(void)
 {
-	static uint8_t report;   /* after a RIG_TIMING: 1 the drops, then 2 the receiver's pauses */
+	/* after a RIG_TIMING: 1 the drops, 2 the GCS messages skipped, 3 the receiver's pauses */
+	static uint8_t report;
 	if (!sample_piece_free())
 		return;
 	if (sample_poll_timing()) {
 		report = 1;
 		sample_piece_take();
 	} else if (report && mav_room(MAVLINK_MSG_ID_STATUSTEXT_LEN)) {
-		uint16_t n = report == 1 ? mav_take_drops() : mav_take_rx_pauses();
+		uint16_t n = report == 1 ? mav_take_drops() :
+			     report == 2 ? sample_take_gcs_skipped() : mav_take_rx_pauses();
 		if (n) {
 			mav_statustext_P(MAV_SEVERITY_WARNING,
-					 report == 1 ? PSTR("telemetry behind: %u frames dropped") :
-						       PSTR("link noise: receiver paused %u times"), n);
+					 (const char *)pgm_read_word(&main_reports[report - 1]), n);
 			sample_piece_take();
 		}
-		report = report == 1 ? 2 : 0;
+		report = report == 3 ? 0 : report + 1;
 	}
 }
 

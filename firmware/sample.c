@@ -120,16 +120,34 @@ static uint8_t sample_gcs_due;   /* bit per SAMPLE_TX_ */
 static float sample_roll, sample_pitch;   /* from the first two for SAMPLE_TX_ATTITUDE */
 static ins_tilt_t sample_tilt_part;        /* from SAMPLE_TX_TILT for SAMPLE_TX_ROLL */
 
+/* GCS messages that were due again before the loop had a turn for them: best-effort, but
+ * said (main.c), since a loop with a few hundred cycles less to spare at 1 kHz sends few. */
+static uint16_t sample_gcs_skipped;
+
+static void sample_gcs_schedule(uint8_t bit)
+{
+	if (sample_gcs_due & bit)
+		sample_gcs_skipped++;
+	sample_gcs_due |= bit;
+}
+
 static void sample_schedule_gcs(void)
 {
 	uint8_t k = sample_gcs_k;
 	sample_gcs_k = k + 1 >= sample_gcs_n ? 0 : k + 1;
 	if (k == 0)
-		sample_gcs_due |= 1 << SAMPLE_TX_TILT;
+		sample_gcs_schedule(1 << SAMPLE_TX_TILT);
 	if (k == sample_gcs_at1)
-		sample_gcs_due |= 1 << SAMPLE_TX_POSITION;
+		sample_gcs_schedule(1 << SAMPLE_TX_POSITION);
 	if (k == sample_gcs_at2)
-		sample_gcs_due |= 1 << SAMPLE_TX_RAW;
+		sample_gcs_schedule(1 << SAMPLE_TX_RAW);
+}
+
+uint16_t sample_take_gcs_skipped(void)
+{
+	uint16_t n = sample_gcs_skipped;
+	sample_gcs_skipped = 0;
+	return n;
 }
 
 static bool sample_saturated(const struct mpu_sample *s)
@@ -279,15 +297,18 @@ bool sample_telemetry(void)
 	if (!due || sensor_read_ending() || !sample_piece_free())
 		return false;
 	sample_piece_take();
-	if (due & (1 << SAMPLE_TX_TILT)) {
-		sample_gcs_due = (due & ~(1 << SAMPLE_TX_TILT)) | 1 << SAMPLE_TX_ROLL;
-		sample_tilt();
-		return true;
-	}
-	if (due & (1 << SAMPLE_TX_ROLL)) {
-		sample_gcs_due = (due & ~(1 << SAMPLE_TX_ROLL)) | 1 << SAMPLE_TX_ATTITUDE;
-		sample_roll = ins_tilt_roll(&sample_tilt_part);
-		return true;
+	/* The attitude's pieces oldest first: a new TILT never runs into one under way. */
+	if (!(due & (1 << SAMPLE_TX_ATTITUDE))) {
+		if (due & (1 << SAMPLE_TX_ROLL)) {
+			sample_gcs_due = (due & ~(1 << SAMPLE_TX_ROLL)) | 1 << SAMPLE_TX_ATTITUDE;
+			sample_roll = ins_tilt_roll(&sample_tilt_part);
+			return true;
+		}
+		if (due & (1 << SAMPLE_TX_TILT)) {
+			sample_gcs_due = (due & ~(1 << SAMPLE_TX_TILT)) | 1 << SAMPLE_TX_ROLL;
+			sample_tilt();
+			return true;
+		}
 	}
 	uint8_t what = due & (1 << SAMPLE_TX_ATTITUDE) ? SAMPLE_TX_ATTITUDE :
 		       due & (1 << SAMPLE_TX_POSITION) ? SAMPLE_TX_POSITION : SAMPLE_TX_RAW;

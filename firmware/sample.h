@@ -25,6 +25,8 @@ void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
  * if nothing was. One per main-loop turn: a sample whose read ends meanwhile waits for one
  * frame at most (the data-ready interrupt starts the reads, so the bus never waits). */
 bool sample_telemetry(void);
+/* GCS messages skipped since the last call: due again before they went. */
+uint16_t sample_take_gcs_skipped(void);
 
 /* Restart the estimation core from config_ins (parameters changed, calibration done). */
 void sample_restart(void);

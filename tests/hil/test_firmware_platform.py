@@ -172,6 +172,15 @@ def dropped_reported(r: Run) -> int:
                if t.startswith("telemetry behind: "))
 
 
+GCS_KINDS = ("ATTITUDE", "LOCAL_POSITION_NED", "RAW_IMU")
+
+
+def gcs_skipped_reported(r: Run) -> int:
+    """Ground-station messages the firmware said it skipped ("GCS messages skipped: N")."""
+    return sum(int(t.split()[3]) for t in (m.text for m in r.of("STATUSTEXT"))
+               if t.startswith("GCS messages skipped: "))
+
+
 def test_boot_genuine_chip_at_1khz():
     """Bring-up at the default 1 kHz: every data-ready processed, and a record the CPU could
     not fit would be dropped and counted, never silent (that there are none is
@@ -208,8 +217,9 @@ def test_boot_genuine_chip_at_1khz():
     # level at rest: 1 g on z plus the chip's factory offsets (harness default, x8 at ±2 g)
     acc = np.array([m.acc for m in samples[-200:]], float).mean(axis=0)
     assert np.abs(acc - (-2408 * 8, 1046 * 8, 16384 + 1241 * 8)).max() < 20
-    for kind in ("ATTITUDE", "LOCAL_POSITION_NED", "RAW_IMU"):
+    for kind in GCS_KINDS:
         assert 80 <= len(r.of(kind)) <= 110, kind  # ~50 Hz over 2 s
+    assert gcs_skipped_reported(r) == 0  # the loop has a turn for each of them
     assert timing.stack_free >= 256
 
 
@@ -516,6 +526,13 @@ def test_a_loop_that_cannot_keep_up_counts_and_flags_its_overruns():
     assert (np.diff([m.sample for m in later]) == 1).all()
     assert not any(m.flags & mod.RIG_SAMPLE_OVERRUN for m in later)
     assert not [t for t in r.texts() if "fault" in t]  # slow is not broken: every read ends
+    # the ground-station messages it had no turn for are skipped, and said: up to that
+    # RIG_TIMING each cycle of 20 samples scheduled one of each kind, and those neither sent
+    # by then nor skipped are still pending (one of each kind) or were dropped for room
+    upto = r.msgs.index(timing)
+    sent = sum(1 for m in r.msgs[:upto] if m.get_type() in GCS_KINDS)
+    skipped = gcs_skipped_reported(r)
+    assert 0 < skipped <= len(GCS_KINDS) * (timing.samples // 20 + 1) - sent
 
 
 # --- EEPROM ----------------------------------------------------------------------------------
