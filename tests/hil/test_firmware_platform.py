@@ -166,19 +166,15 @@ def params_of(r: Run) -> dict:
 # --- bring-up ------------------------------------------------------------------------------
 
 
-def dropped_reported(r: Run) -> int:
-    """Frames the firmware said it dropped ("telemetry behind: N frames dropped")."""
-    return sum(int(t.split()[2]) for t in (m.text for m in r.of("STATUSTEXT"))
-               if t.startswith("telemetry behind: "))
-
-
 GCS_KINDS = ("ATTITUDE", "LOCAL_POSITION_NED", "RAW_IMU")
+DROPPED = "telemetry behind: "      # "telemetry behind: N frames dropped"
+GCS_SKIPPED = "GCS messages skipped: "  # "GCS messages skipped: N"
 
 
-def gcs_skipped_reported(r: Run) -> int:
-    """Ground-station messages the firmware said it skipped ("GCS messages skipped: N")."""
-    return sum(int(t.split()[3]) for t in (m.text for m in r.of("STATUSTEXT"))
-               if t.startswith("GCS messages skipped: "))
+def reported(r: Run, prefix: str) -> int:
+    """The sum of the counts the firmware's STATUSTEXTs starting with prefix gave."""
+    return sum(int(t[len(prefix):].split()[0]) for t in (m.text for m in r.of("STATUSTEXT"))
+               if t.startswith(prefix))
 
 
 def test_boot_genuine_chip_at_1khz():
@@ -213,13 +209,13 @@ def test_boot_genuine_chip_at_1khz():
     (timing, *_) = r.of("RIG_TIMING")[-1:]
     sent = idx[idx < timing.samples]
     missing = timing.samples - len(sent)
-    assert missing <= dropped_reported(r) <= missing + 3
+    assert missing <= reported(r, DROPPED) <= missing + 3
     # level at rest: 1 g on z plus the chip's factory offsets (harness default, x8 at ±2 g)
     acc = np.array([m.acc for m in samples[-200:]], float).mean(axis=0)
     assert np.abs(acc - (-2408 * 8, 1046 * 8, 16384 + 1241 * 8)).max() < 20
     for kind in GCS_KINDS:
         assert 80 <= len(r.of(kind)) <= 110, kind  # ~50 Hz over 2 s
-    assert gcs_skipped_reported(r) == 0  # the loop has a turn for each of them
+    assert reported(r, GCS_SKIPPED) == 0  # the loop has a turn for each of them
     assert timing.stack_free >= 256
 
 
@@ -519,7 +515,7 @@ def test_a_loop_that_cannot_keep_up_counts_and_flags_its_overruns():
     assert not (flagged & ~after_gap).any()
     assert flagged.sum() <= timing.overruns
     missing = timing.samples - len(idx)
-    assert missing > 100 and missing <= dropped_reported(r) <= missing + 3
+    assert missing > 100 and missing <= reported(r, DROPPED) <= missing + 3
     # from 100 ms after the bus is fast again to the request (whose answer, a RIG_TIMING cut
     # short, divides): a record per sample, none late
     later = [m for m in recs if timing.samples - 500 < m.sample < timing.samples - 20]
@@ -531,7 +527,7 @@ def test_a_loop_that_cannot_keep_up_counts_and_flags_its_overruns():
     # by then nor skipped are still pending (one of each kind) or were dropped for room
     upto = r.msgs.index(timing)
     sent = sum(1 for m in r.msgs[:upto] if m.get_type() in GCS_KINDS)
-    skipped = gcs_skipped_reported(r)
+    skipped = reported(r, GCS_SKIPPED)
     assert 0 < skipped <= len(GCS_KINDS) * (timing.samples // 20 + 1) - sent
 
 
