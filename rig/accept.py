@@ -38,6 +38,9 @@ from rig.mpu6050 import dlpf_coefficient
 from rig.target import INTERNAL_RATE_HZ, Capture, Plan, Unit, open_target
 
 ACCEPT_SECTIONS = ("calibration", "noise", "temperature")
+ACCEPT_STILL_S = runner.CAL_S + runner.VERIFY_S
+"""Time on the still fixture (after boot): the calibration, then the verification window; a
+shorter still fixture is kept still at its end for that long."""
 ACCEPT_RATE_HZ = 1000
 """The firmware's default sample rate, which the plan's windows (the calibration's runner.CAL_S
 counted in samples) and the limits are made for."""
@@ -176,8 +179,8 @@ def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
     """Run the acceptance check; the record says pass or fail per item and overall."""
     limits = limits or load_limits()
     tilt_table = turns(au.fixture)
-    still = runner.still_profile(motion.load("still").duration, au.fixture) if tilt_table \
-        else au.fixture
+    still = runner.still_profile(ACCEPT_STILL_S, au.fixture) if tilt_table \
+        else runner.kept_still(au.fixture, ACCEPT_STILL_S)
     capture = au.target.execute(acceptance_plan(still, store or tilt_table), au.unit)
     runner.check_boot(capture)
     _check_calibration_answered(capture)
@@ -278,10 +281,9 @@ def _prove_store(au: AcceptUnit, stored: Capture, params: dict, offsets: dict | 
                  limits: dict, window_s: float) -> list:
     """The unit saved its record (the storage command's final COMMAND_ACK came in the session
     that sent it); restarted with its EEPROM it must load the record and hold, re-measured
-    over a still window as long as the first verification's (window_s): the mean of 1.5 s
-    still has ~0.23 mg of noise at the datasheet's density, which failed about one good unit
-    in ten against the 0.5 mg limit. The emulator's every session is a power cycle; a board
-    is rebooted, and only once the save is done."""
+    over a still window as long as the first verification's (window_s: runner.VERIFY_S
+    says why a shorter one fails good units). The emulator's every session is a power
+    cycle; a board is rebooted, and only once the save is done."""
     m = dialect.module()
     saved = any(a.command == m.MAV_CMD_PREFLIGHT_STORAGE and a.result == m.MAV_RESULT_ACCEPTED
                 for a in stored.of_type("COMMAND_ACK"))

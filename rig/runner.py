@@ -22,9 +22,12 @@ from rig.target import CYCLES_PER_SAMPLE, INTERNAL_RATE_HZ, Capture, Plan, Unit
 
 BOOT_S = 0.3  # firmware boot and sensor bring-up before the host talks to it
 CAL_S = 5.0  # still time given to calibration (the default procedure needs at most 3 s of data)
-VERIFY_S = 5.0  # still time after calibration over which residuals are re-measured: the mean
-# of the datasheet's accel noise (400 ug/rtHz) over T s scatters by 0.4/sqrt(2T) mg, 0.13 mg at
-# 5 s against the 0.5 mg limit (0.23 mg at the 1.5 s this was)
+VERIFY_S = 15.0  # still time after calibration over which residuals are re-measured. What it
+# measures scatters by ~0.17 mg per accel axis from unit to unit (the calibration's mean of 3 s
+# at the datasheet's 400 ug/rtHz) against the 0.5 mg limit; the window's own mean adds
+# 0.4/sqrt(2T) mg on top. Of typical units 1-100, 7 failed at 5 s (0.13 mg), 1 at 15 s (0.07
+# mg: unit 67, whose calibration is 0.58 mg off in any window); longer gains little, as the
+# bias's own wander (instability) then outweighs it.
 PARAM_AT_S = 0.35  # the first PARAM_SET: the firmware is up and sampling by then
 PARAM_SPACING_S = 0.25  # between PARAM_SETs: a core parameter restarts the core, and its RX
 # ring holds about one frame meanwhile
@@ -138,9 +141,22 @@ def still_profile(seconds: float, template: motion.Profile | None = None) -> mot
 
 def prefixed(profile: motion.Profile, seconds: float) -> motion.Profile:
     """The profile with `seconds` of still before it (boot time of the session)."""
-    first = motion.Segment(kind="still", duration=seconds)
-    return motion.Profile(profile.name, [first, *profile.segments],
-                          description=profile.description, gravity=profile.gravity,
+    return _with_segments(profile, [motion.Segment(kind="still", duration=seconds),
+                                    *profile.segments])
+
+
+def kept_still(profile: motion.Profile, seconds: float) -> motion.Profile:
+    """The profile, kept still at its end until it lasts `seconds` (unchanged if it does)."""
+    short = seconds - profile.duration
+    if short <= 0:
+        return profile
+    return _with_segments(profile, [*profile.segments,
+                                    motion.Segment(kind="still", duration=short)])
+
+
+def _with_segments(profile: motion.Profile, segments: list) -> motion.Profile:
+    return motion.Profile(profile.name, segments, description=profile.description,
+                          gravity=profile.gravity,
                           temperature=float(profile.evaluate([0.0]).temperature[0]),
                           attitude=profile.attitude, mount=profile.mount)
 
@@ -266,12 +282,14 @@ def calibration_metrics(capture: Capture, verify_from_s: float,
 
 
 def _unit_key(preset: str, seed: int) -> str:
-    """What a cached unit depends on: the firmware build, the preset and seed, and the scale
-    procedure (its fixture profile and the host code that fits it and measures the clock)."""
+    """What a cached unit depends on: the firmware build, the preset and seed, the calibration's
+    windows, and the scale procedure (its fixture profile and the host code that fits it and
+    measures the clock)."""
     from rig import scale
     fw = paths.FIRMWARE_HASH.read_text().strip() if paths.FIRMWARE_HASH.exists() else "dev"
     procedure = zlib.crc32(Path(scale.__file__).read_bytes()
-                           + (paths.PROFILES / f"{scale.FIXTURE}.toml").read_bytes())
+                           + (paths.PROFILES / f"{scale.FIXTURE}.toml").read_bytes()
+                           + f"{CAL_S} {VERIFY_S}".encode())
     return f"{fw}-{procedure:08x}-{Path(preset).stem}-{seed}"
 
 
