@@ -202,7 +202,7 @@ def test_a_board_turned_through_the_tilt_table_passes_with_its_scale_and_clock_s
         tmp_path, record_property):
     # the whole procedure, as on the emulator: offsets on the still fixture, the table's run
     # (a reboot before every session), the fit, RIG_CAL_SET at a rest, the table again to
-    # verify, then --store's reboot and re-measurement: about 135 s in real time
+    # verify, then --store's reboot and re-measurement: about 155 s in real time
     out = tmp_path / "record.json"
     with uno_on_a_fixture("six-position", tmp_path, seed=TABLE_UNIT,
                           calibrated=False) as (url, fix):
