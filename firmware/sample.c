@@ -20,7 +20,7 @@ static uint32_t sample_n;            /* samples processed since boot */
 static uint32_t sample_inj_next;     /* injection index expected next */
 static uint32_t sample_inj_lost;     /* injections skipped: the loop fell behind the link */
 static uint8_t sample_tlm_k;         /* samples since the last RIG_SAMPLE */
-static uint8_t sample_gcs_k;         /* position in the 50 Hz cycle of the GCS messages */
+static uint8_t sample_gcs_k;         /* position in the cycle of the GCS messages */
 static uint8_t sample_gcs_n;         /* samples per cycle, and where in it the 2nd and 3rd go */
 static uint8_t sample_gcs_at1, sample_gcs_at2;
 static struct mpu_sample sample_prev;
@@ -35,7 +35,10 @@ static uint8_t sample_stat_log2;     /* statistics window: 2^log2 samples, about
 static bool sample_stat_full;
 static uint32_t sample_stat_t0;
 
-#define SAMPLE_GCS_HZ 50
+/* A ground station's usual rate. At 50 Hz the three took ~5.5 points of CPU at 1 kHz, the
+ * difference between 54.5 % and 49.0 % of duty without records, and went missing once a sample
+ * took ~150 cycles longer (a chip clock ~1 % fast); at 10 Hz they all go at +150. */
+#define SAMPLE_GCS_HZ 10
 
 /* The record of the last sample, due until sent by sample_telemetry(); a record still due
  * when the next sample is processed is dropped (counted with the link's drops): the samples
@@ -109,8 +112,8 @@ uint32_t sample_count(void)
 	return sample_n;
 }
 
-/* ATTITUDE, LOCAL_POSITION_NED and RAW_IMU at ~50 Hz each, due on different samples so that
- * no sample brings more than one of them (at rates of 150 Hz and up); sent from the state of
+/* ATTITUDE, LOCAL_POSITION_NED and RAW_IMU at SAMPLE_GCS_HZ each, due on different samples so
+ * that no sample brings more than one of them; sent from the state of
  * the moment, after the record. ATTITUDE takes three pieces of work: its pitch and its roll
  * (~1.3k cycles each: SAMPLE_TX_TILT, SAMPLE_TX_ROLL), then the message, so that each fits
  * where the loop has time at 1 kHz (the angles in one piece, ~6k cycles with the interrupts
@@ -271,8 +274,7 @@ static uint16_t sample_piece_at, sample_end_at;   /* clock_stamp() at the last p
 bool sample_piece_free(void)
 {
 	/* From 500 Hz one a millisecond: at 1 kHz one a sample period. (Below, the loop has time
-	 * for them back to back, and a ~50 Hz cycle of two to five samples is too short for its
-	 * five pieces a millisecond apart.) Nor before a block's end while samples come: that
+	 * for them back to back.) Nor before a block's end while samples come: that
 	 * sample's update and record leave no time to spare. After ~4 ms of neither, the 16-bit
 	 * stamps wrap and may hold a piece up for a millisecond. */
 	uint16_t now = clock_stamp();

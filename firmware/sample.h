@@ -21,7 +21,7 @@ enum { SAMPLE_ST_READ, SAMPLE_ST_FILTER, SAMPLE_ST_FUSE, SAMPLE_ST_INTEGRATE, SA
 void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
 		    uint8_t flags);
 
-/* One frame of what is due, the last sample's record first, then the ~50 Hz messages; false
+/* One frame of what is due, the last sample's record first, then the 10 Hz messages; false
  * if nothing was. One per main-loop turn: a sample whose read ends meanwhile waits for one
  * frame at most (the data-ready interrupt starts the reads, so the bus never waits). */
 bool sample_telemetry(void);
@@ -52,7 +52,7 @@ bool sample_poll_timing(void);
 void sample_request_timing(void);
 uint32_t sample_count(void);
 
-/* The loop's longer pieces of work (a ~50 Hz message or its angles, a slow message): from
+/* The loop's longer pieces of work (a 10 Hz message or its angles, a slow message): from
  * 500 Hz at most one a millisecond, and none around an attitude block's end (before that
  * sample, and for a millisecond after its update). Two in a row, each allowed on its own, or
  * one beside a block's end, made samples at 1 kHz late. */

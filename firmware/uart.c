@@ -6,7 +6,7 @@
 #include <avr/io.h>
 #include <string.h>
 
-/* TX ring (UART_TX_SIZE): a 1 kHz RIG_SAMPLE stream plus the 50 Hz messages averages ~70
+/* TX ring (UART_TX_SIZE): a 1 kHz RIG_SAMPLE stream plus the 10 Hz messages averages ~65
  * bytes/ms against ~100 bytes/ms of line, in bursts of up to ~110 bytes; 160 bytes (not 256:
  * SRAM) hold that. */
 uint8_t uart_tx_buf[UART_TX_SIZE] __attribute__((used));

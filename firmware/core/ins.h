@@ -199,7 +199,7 @@ void ins_gravity(const ins_t *s, int32_t g[3]);
 /* Roll and pitch (rad, the convention above) of a Q30 gravity vector (ins_output_t.grav), in
  * two steps of an atan2 each, so that the firmware can take them in two turns of its loop:
  * ins_tilt_pitch() keeps in t what ins_tilt_roll() needs. The record carries the vector
- * itself; this is for the 50 Hz ATTITUDE of ground stations. */
+ * itself; this is for the 10 Hz ATTITUDE of ground stations. */
 typedef struct {
     int16_t gy;    /* Q14 */
     uint16_t h;    /* hypot(gx, gz), Q14 */

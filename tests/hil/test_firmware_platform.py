@@ -167,6 +167,7 @@ def params_of(r: Run) -> dict:
 
 
 GCS_KINDS = ("ATTITUDE", "LOCAL_POSITION_NED", "RAW_IMU")
+GCS_HZ = 10  # each of them (firmware/sample.c SAMPLE_GCS_HZ)
 DROPPED = "telemetry behind: "      # "telemetry behind: N frames dropped"
 GCS_SKIPPED = "GCS messages skipped: "  # "GCS messages skipped: N"
 
@@ -214,7 +215,7 @@ def test_boot_genuine_chip_at_1khz():
     acc = np.array([m.acc for m in samples[-200:]], float).mean(axis=0)
     assert np.abs(acc - (-2408 * 8, 1046 * 8, 16384 + 1241 * 8)).max() < 20
     for kind in GCS_KINDS:
-        assert 80 <= len(r.of(kind)) <= 110, kind  # ~50 Hz over 2 s
+        assert 1.6 * GCS_HZ <= len(r.of(kind)) <= 2.2 * GCS_HZ, kind  # over 2 s
     assert reported(r, GCS_SKIPPED) == 0  # the loop has a turn for each of them
     assert timing.stack_free >= 256
 
@@ -522,13 +523,29 @@ def test_a_loop_that_cannot_keep_up_counts_and_flags_its_overruns():
     assert (np.diff([m.sample for m in later]) == 1).all()
     assert not any(m.flags & mod.RIG_SAMPLE_OVERRUN for m in later)
     assert not [t for t in r.texts() if "fault" in t]  # slow is not broken: every read ends
-    # the ground-station messages it had no turn for are skipped, and said: up to that
-    # RIG_TIMING each cycle of 20 samples scheduled one of each kind, and those neither sent
-    # by then nor skipped are still pending (one of each kind) or were dropped for room
+    # the loop sheds records, not the ground-station messages: up to that RIG_TIMING each cycle
+    # of 1000 / GCS_HZ samples scheduled one of each kind, and all went but the last cycle's
+    upto = r.msgs.index(timing)
+    sent = sum(1 for m in r.msgs[:upto] if m.get_type() in GCS_KINDS)
+    assert sent >= len(GCS_KINDS) * (timing.samples * GCS_HZ // 1000 - 1)
+    assert reported(r, GCS_SKIPPED) == 0
+
+
+def test_ground_station_messages_the_loop_has_no_turn_for_are_counted_and_said():
+    """The thesis's noise filter (FILTER 2) costs a sample ~200 cycles more than the default
+    SMA: at 1 kHz the loop then has no turn for some of the 10 Hz messages before they are due
+    again. Each of those is skipped, counted and said after the RIG_TIMING of its window."""
+    host = Host()
+    r = run([300, host.param_set("FILTER", 2), 3000,
+             host.command(REQUEST_MESSAGE, mod.MAVLINK_MSG_ID_RIG_TIMING), 30])
+    assert params_of(r)["FILTER"] == 2
+    timing = r.after_ack(REQUEST_MESSAGE, "RIG_TIMING")[0]
+    # up to that RIG_TIMING each cycle scheduled one of each kind; those neither sent by then
+    # nor skipped are still pending (one of each kind) or were dropped for room
     upto = r.msgs.index(timing)
     sent = sum(1 for m in r.msgs[:upto] if m.get_type() in GCS_KINDS)
     skipped = reported(r, GCS_SKIPPED)
-    assert 0 < skipped <= len(GCS_KINDS) * (timing.samples // 20 + 1) - sent
+    assert 0 < skipped <= len(GCS_KINDS) * (timing.samples * GCS_HZ // 1000 + 1) - sent
 
 
 # --- EEPROM ----------------------------------------------------------------------------------
