@@ -532,7 +532,7 @@ def test_a_loop_that_cannot_keep_up_counts_and_flags_its_overruns():
 
 
 def test_ground_station_messages_the_loop_has_no_turn_for_are_counted_and_said():
-    """The thesis's noise filter (FILTER 2) costs a sample ~200 cycles more than the default
+    """The thesis's noise filter (FILTER 2) costs a sample ~220 cycles more than the default
     SMA: at 1 kHz the loop then has no turn for some of the 10 Hz messages before they are due
     again. Each of those is skipped, counted and said after the RIG_TIMING of its window."""
     host = Host()
