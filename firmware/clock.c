@@ -7,7 +7,7 @@
 volatile uint8_t clock_tick;
 volatile uint8_t clock_events;
 volatile uint8_t clock_alarm_rang;
-volatile uint16_t clock_woke;
+volatile uint16_t clock_woke __attribute__((used));   /* by name in the asm ISRs */
 static uint32_t clock_idle;
 static volatile uint16_t clock_ovf;     /* upper word of the cycle counter */
 static volatile uint32_t clock_ms_ovf;  /* whole ms at the last overflow */
@@ -98,19 +98,28 @@ uint32_t clock_ms(void)
 	return m;
 }
 
+/* The cycles slept since t0, after the wake-up's interrupt (every handler stamps clock_woke
+ * and clears clock_asleep): none when the interrupt was pending at the sleep and came without
+ * one (the stamp's constant then reaches back before t0). */
+static inline uint16_t clock_slept(uint16_t t0)
+{
+	uint16_t d = clock_woke - t0;
+	if ((int16_t)d < 0)
+		d = 0;
+	return d;
+}
+
 void clock_sleep(void)
 {
-	uint16_t t0 = TCNT1;
-	clock_asleep = 1;
 	sleep_enable();
+	clock_asleep = 1;
+	uint16_t t0 = TCNT1;   /* last before the sleep: CLOCK_WAKE_ENTRY counts what follows */
 	sei();
 	sleep_cpu();
 	sleep_disable();
 	/* The waking ISR has run and stamped clock_woke. Sleeps never outlast an overflow. */
 	cli();
-	uint16_t t1 = clock_asleep ? TCNT1 : clock_woke;
-	clock_asleep = 0;
-	clock_idle += (uint16_t)(t1 - t0);
+	clock_idle += clock_slept(t0);
 	sei();
 }
 
@@ -131,17 +140,15 @@ void clock_wait_events(void)
 	sleep_enable();
 	cli();
 	while (!clock_events) {
-		uint16_t t0 = TCNT1;
 		clock_asleep = 1;
+		uint16_t t0 = TCNT1;   /* as in clock_sleep() */
 		sei();
 		sleep_cpu();
 		/* An interrupt already pending at the sleep is served after the instruction that
 		 * follows it (in simavr 1.6 too): that must not be the cli. */
 		__asm__ volatile("nop");
 		cli();
-		/* the waking ISR has run and stamped clock_woke */
-		idle += (uint16_t)((clock_asleep ? TCNT1 : clock_woke) - t0);
-		clock_asleep = 0;
+		idle += clock_slept(t0);
 	}
 	clock_events = 0;
 	clock_idle = idle;

@@ -25,11 +25,34 @@ void clock_alarm_at(uint16_t stamp);
 void clock_alarm_off(void);
 extern volatile uint8_t clock_alarm_rang;
 
-/* Idle accounting for the duty figure. The main loop sleeps through clock_sleep(); every ISR
- * starts with CLOCK_WAKE() so that the time of the interrupt that woke the CPU counts as busy. */
+/* Idle accounting for the duty figure (RIG_TIMING.duty_permille, on a board the only one).
+ * A sleep sets clock_asleep, reads TCNT1 and sleeps; the interrupt that ends it stamps
+ * clock_woke with the cycle the sleep ended, so that its own time counts as busy: TCNT1 less
+ * the cycles since, which are CLOCK_WAKE_ENTRY (the sleep's own after its read, the wake-up,
+ * the interrupt's response and vector, the stamp's test) and the handler's instructions
+ * before it. The asm handlers count theirs (CLOCK_WAKE_ASM); the Timer1 ones, in C, stamp
+ * after their prologue (CLOCK_WAKE: ~40 cycles late, once in two samples at 1 kHz). Stamped
+ * at the handler's entry instead, the duty read ~4 points under the emulator's count. */
 #define clock_asleep GPIOR0   /* 0 or 1; an I/O register: the asm ISRs test it with sbis */
 extern volatile uint16_t clock_woke;
+#define CLOCK_WAKE_ENTRY 10
 #define CLOCK_WAKE() do { if (clock_asleep) { clock_woke = TCNT1; clock_asleep = 0; } } while (0)
+/* The stamp in an asm handler `n` cycles in (its operands: CLOCK_WAKE_OPERANDS(n)), in two
+ * of r16-r31 that it has saved; SREG too. */
+#define CLOCK_WAKE_ASM(lo, hi)                    \
+	"	sbis %[asleep], 0\n"                     \
+	"	rjmp 9f\n"                               \
+	"	lds " lo ", %[tcntl]\n"                  \
+	"	lds " hi ", %[tcnth]\n"                  \
+	"	subi " lo ", lo8(%[wake])\n"             \
+	"	sbci " hi ", hi8(%[wake])\n"             \
+	"	sts clock_woke+1, " hi "\n"              \
+	"	sts clock_woke, " lo "\n"                \
+	"	cbi %[asleep], 0\n"                      \
+	"9:\n"
+#define CLOCK_WAKE_OPERANDS(n)                                                        \
+	[asleep] "I"(_SFR_IO_ADDR(clock_asleep)), [tcntl] "i"(_SFR_MEM_ADDR(TCNT1L)),  \
+	[tcnth] "i"(_SFR_MEM_ADDR(TCNT1H)), [wake] "i"(CLOCK_WAKE_ENTRY + (n))
 /* Sleep (SLEEP_MODE_IDLE) once: call with interrupts disabled, returns with them enabled after
  * the next interrupt. */
 void clock_sleep(void);

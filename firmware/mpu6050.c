@@ -170,11 +170,14 @@ void mpu_read_arm(uint16_t started)
 	clock_alarm_at(started + MPU_XFER_TIMEOUT);
 }
 
-void mpu_decode(const uint8_t buf[MPU6050_DATA_LEN], struct mpu_sample *s)
+void mpu_decode(struct mpu_sample *s)
 {
-	int16_t *w = s->acc;   /* acc[3], temp, gyro[3] are laid out as on the wire */
-	for (uint8_t i = 0; i < MPU6050_DATA_LEN / 2; i++)
-		w[i] = (int16_t)((uint16_t)buf[2 * i] << 8 | buf[2 * i + 1]);
+	uint8_t *b = (uint8_t *)s;   /* acc[3], temp, gyro[3] are laid out as on the wire */
+	for (uint8_t i = MPU6050_DATA_LEN / 2; i; i--, b += 2) {
+		uint8_t hi = b[0];
+		b[0] = b[1];
+		b[1] = hi;
+	}
 }
 
 uint16_t mpu_accel_lsb_per_g(uint8_t afs_sel)

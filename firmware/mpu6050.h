@@ -84,8 +84,8 @@ void mpu_read_arm(uint16_t started);
 int8_t mpu_read_poll(void);
 /* Sleep until the transfer in flight ends (or times out); its mpu_read_poll() result. */
 int8_t mpu_wait(void);
-/* Big-endian words to the sample; buf may be s itself (each word is read before written). */
-void mpu_decode(const uint8_t buf[MPU6050_DATA_LEN], struct mpu_sample *s);
+/* The burst read's big-endian words, read into s, to its int16 fields, in place. */
+void mpu_decode(struct mpu_sample *s);
 
 /* In injection mode the firmware is the chip: add what moving the offset registers from base
  * to reg would add to the output, with the chip's scaling and rounding (docs/interfaces.md). */

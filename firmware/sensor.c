@@ -55,10 +55,30 @@ static volatile bool sensor_isr_may_read;
 static volatile bool sensor_read_unarmed;   /* ... and then its timeout is the loop's to arm */
 static volatile uint32_t sensor_ovr_total;
 
-ISR(INT0_vect)
+/* Data-ready: the wake-up stamped first, here (the C handler's prologue saves 16 registers),
+ * then the handler, with every register as the interrupt found it. */
+ISR(INT0_vect, ISR_NAKED)
+{
+	__asm__ volatile(
+		"	push r24\n"
+		"	in r24, __SREG__\n"
+		"	push r24\n"
+		"	push r25\n"
+		CLOCK_WAKE_ASM("r24", "r25")
+		"	pop r25\n"
+		"	pop r24\n"
+		"	out __SREG__, r24\n"
+		"	pop r24\n"
+		"	jmp __vector_1_drdy\n"
+		:
+		: CLOCK_WAKE_OPERANDS(7));   /* push, in, push, push */
+}
+
+/* (named __vector_* so that the compiler accepts it as a signal handler; it is in no table) */
+__attribute__((signal, used)) void __vector_1_drdy(void);
+void __vector_1_drdy(void)
 {
 	uint16_t t = clock_stamp();
-	CLOCK_WAKE();
 	uint8_t n = sensor_drdy_n + 1;
 	sensor_drdy_n = n;
 	if (sensor_inproc) {
@@ -435,7 +455,7 @@ bool sensor_poll(struct mpu_sample *s, struct sample_in *in)
 		if (r == MPU_OK) {
 			sensor_errs = 0;
 			sensor_mark_alive();
-			mpu_decode((const uint8_t *)sensor_dst, sensor_dst);
+			mpu_decode(sensor_dst);
 			in->t_drdy = sensor_cur_stamp;
 			in->t_read = t;
 			in->flags = sensor_cur_ovr ? RIG_SAMPLE_OVERRUN : 0;

@@ -59,34 +59,29 @@ uint16_t twi_done_stamp(void)
 
 /* Data byte received and ACKed: 13 of the 19 interrupts of a 14-byte burst read. Its fast path
  * here stores the byte and ACKs or NACKs the next in ~45 cycles; every other state goes to the
- * C handler below (the C version of this path took ~90 cycles). Like any naked ISR it must not
- * assume r1 is zero: the interrupted code may be in the middle of a mul. */
+ * C handler below (the C version of this path took ~90 cycles). Both are stamped here, for
+ * the idle count. Like any naked ISR it must not assume r1 is zero: the interrupted code may
+ * be in the middle of a mul. */
 ISR(TWI_vect, ISR_NAKED)
 {
 	__asm__ volatile(
 		"	push r24\n"
 		"	in r24, __SREG__\n"
 		"	push r24\n"
+		"	push r25\n"
+		CLOCK_WAKE_ASM("r24", "r25")
 		"	lds r24, %[twsr]\n"
 		"	andi r24, 0xF8\n"
 		"	cpi r24, %[data_ack]\n"
 		"	breq 1f\n"
+		"	pop r25\n"
 		"	pop r24\n"
 		"	out __SREG__, r24\n"
 		"	pop r24\n"
 		"	rjmp __vector_twi_states\n"
-		"1:	push r25\n"
-		"	push r30\n"
+		"1:	push r30\n"
 		"	push r31\n"
-		/* CLOCK_WAKE() */
-		"	sbis %[asleep], 0\n"
-		"	rjmp 2f\n"
-		"	lds r24, %[tcntl]\n"
-		"	lds r25, %[tcnth]\n"
-		"	sts clock_woke+1, r25\n"
-		"	sts clock_woke, r24\n"
-		"	cbi %[asleep], 0\n"
-		"2:	lds r25, twi_idx\n"
+		"	lds r25, twi_idx\n"
 		"	lds r30, twi_buf\n"
 		"	lds r31, twi_buf+1\n"
 		"	add r30, r25\n"
@@ -115,18 +110,16 @@ ISR(TWI_vect, ISR_NAKED)
 		: [twsr] "i"(_SFR_MEM_ADDR(TWSR)), [twdr] "i"(_SFR_MEM_ADDR(TWDR)),
 		  [twcr] "i"(_SFR_MEM_ADDR(TWCR)), [data_ack] "i"(TW_MR_DATA_ACK),
 		  [go_ack] "i"(TWI_GO | _BV(TWEA)), [go] "i"(TWI_GO),
-		  [tcntl] "i"(_SFR_MEM_ADDR(TCNT1L)), [tcnth] "i"(_SFR_MEM_ADDR(TCNT1H)),
-		  [asleep] "I"(_SFR_IO_ADDR(clock_asleep)));
+		  CLOCK_WAKE_OPERANDS(7));   /* push, in, push, push */
 }
 
 /* The TWI interrupt's other states: the fast path above jumps here with every register as
- * the interrupt found it */
+ * the interrupt found it, the wake-up stamped */
 /* (named __vector_* so that the compiler accepts it as a signal handler; it is in no table) */
 __attribute__((signal, used)) void __vector_twi_states(void);
 void __vector_twi_states(void)
 {
 	uint8_t end = TWI_GOING;
-	CLOCK_WAKE();
 	switch (TW_STATUS) {
 	case TW_START:
 	case TW_REP_START:

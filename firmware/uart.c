@@ -15,10 +15,11 @@ volatile uint8_t uart_tx_head __attribute__((used));
  * in/out (a cycle each, against two for lds/sts), at ~70 bytes a millisecond. */
 #define uart_tx_tail GPIOR1
 
-/* RX holds two RIG_INJECT frames: the loop parses one message per turn between samples. */
+/* RX holds two RIG_INJECT frames: the loop parses one message per turn between samples. Used
+ * by name in the RX interrupt's assembly. */
 #define UART_RX_SIZE 64
-static uint8_t uart_rx_buf[UART_RX_SIZE];
-static volatile uint8_t uart_rx_head, uart_rx_tail;
+uint8_t uart_rx_buf[UART_RX_SIZE] __attribute__((used));
+volatile uint8_t uart_rx_head __attribute__((used)), uart_rx_tail __attribute__((used));
 
 bool uart_baud_valid(uint32_t baud)
 {
@@ -146,15 +147,8 @@ ISR(USART_UDRE_vect, ISR_NAKED)
 		"	push r24\n"
 		"	push r30\n"
 		"	push r31\n"
-		/* CLOCK_WAKE(): stamp the wake-up if this interrupt ended a sleep */
-		"	sbis %[asleep], 0\n"
-		"	rjmp 1f\n"
-		"	lds r24, %[tcntl]\n"
-		"	lds r30, %[tcnth]\n"
-		"	sts clock_woke+1, r30\n"
-		"	sts clock_woke, r24\n"
-		"	cbi %[asleep], 0\n"
-		"1:	in r30, %[tail]\n"
+		CLOCK_WAKE_ASM("r24", "r30")
+		"	in r30, %[tail]\n"
 		"	ldi r31, 0\n"
 		"	subi r30, lo8(-(uart_tx_buf))\n"
 		"	sbci r31, hi8(-(uart_tx_buf))\n"
@@ -179,24 +173,52 @@ ISR(USART_UDRE_vect, ISR_NAKED)
 		"	pop r24\n"
 		"	reti\n"
 		:
-		: [tcntl] "i"(_SFR_MEM_ADDR(TCNT1L)), [tcnth] "i"(_SFR_MEM_ADDR(TCNT1H)),
-		  [udr] "i"(_SFR_MEM_ADDR(UDR0)), [ucsrb] "i"(_SFR_MEM_ADDR(UCSR0B)),
+		: [udr] "i"(_SFR_MEM_ADDR(UDR0)), [ucsrb] "i"(_SFR_MEM_ADDR(UCSR0B)),
 		  [noudrie] "i"(0xFF & ~_BV(UDRIE0)), [size] "i"(UART_TX_SIZE),
-		  [asleep] "I"(_SFR_IO_ADDR(clock_asleep)), [tail] "I"(_SFR_IO_ADDR(uart_tx_tail)));
+		  [tail] "I"(_SFR_IO_ADDR(uart_tx_tail)),
+		  CLOCK_WAKE_OPERANDS(9));   /* push, in, push, push, push */
 }
 
-ISR(USART_RX_vect)
+/* One byte per interrupt, up to one every 10 us (a host's injections at 1 kHz are ~30 bytes a
+ * sample): in assembly, like the TX one. Full, the byte is dropped, uncounted (a flood drops
+ * most of its bytes here, and lost injections show as gaps in their sample index). */
+ISR(USART_RX_vect, ISR_NAKED)
 {
-	CLOCK_WAKE();
-	uint8_t c = UDR0;
-	uint8_t next = (uart_rx_head + 1) & (UART_RX_SIZE - 1);
-	/* Full: the byte is dropped, uncounted (a flood drops most of its bytes here, and lost
-	 * injections show as gaps in their sample index). */
-	if (next == uart_rx_tail)
-		return;
-	uart_rx_buf[uart_rx_head] = c;
-	uart_rx_head = next;
-	clock_events |= CLOCK_EV_RX;
+	__asm__ volatile(
+		"	push r24\n"
+		"	in r24, __SREG__\n"
+		"	push r24\n"
+		"	push r25\n"
+		CLOCK_WAKE_ASM("r24", "r25")
+		"	push r30\n"
+		"	push r31\n"
+		"	lds r25, %[udr]\n"
+		"	lds r30, uart_rx_head\n"
+		"	mov r24, r30\n"
+		"	inc r24\n"
+		"	andi r24, %[mask]\n"
+		"	lds r31, uart_rx_tail\n"
+		"	cp r24, r31\n"
+		"	breq 1f\n"
+		"	ldi r31, 0\n"
+		"	subi r30, lo8(-(uart_rx_buf))\n"
+		"	sbci r31, hi8(-(uart_rx_buf))\n"
+		"	st Z, r25\n"
+		"	sts uart_rx_head, r24\n"
+		"	lds r24, clock_events\n"
+		"	ori r24, %[ev]\n"
+		"	sts clock_events, r24\n"
+		"1:	pop r31\n"
+		"	pop r30\n"
+		"	pop r25\n"
+		"	pop r24\n"
+		"	out __SREG__, r24\n"
+		"	pop r24\n"
+		"	reti\n"
+		:
+		: [udr] "i"(_SFR_MEM_ADDR(UDR0)), [mask] "i"(UART_RX_SIZE - 1),
+		  [ev] "i"(CLOCK_EV_RX),
+		  CLOCK_WAKE_OPERANDS(7));   /* push, in, push, push */
 }
 
 bool uart_rx_ready(void)

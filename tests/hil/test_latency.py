@@ -1,5 +1,6 @@
 """Per-sample compute and CPU duty at 1 kHz; nothing lost, no overruns."""
 
+import pytest
 from shortfalls import SLOW_AT_1KHZ
 
 
@@ -27,6 +28,20 @@ def test_the_sample_alone_within_the_duty_budget_at_1khz(run_profile, limits):
     assert metrics["samples"]["overruns"] == 0
     duty = metrics["latency"]["cpu_duty"]
     assert duty <= limits["latency"]["cpu_duty_max"], duty
+
+
+@pytest.mark.sim_only  # on a bench the metrics' duty is RIG_TIMING's own
+@pytest.mark.parametrize("tlm_div", [1, 255])
+def test_the_firmware_counts_its_own_duty_as_the_emulator_does(run_profile, tlm_div):
+    """RIG_TIMING.duty_permille, the only duty figure a board has, against the emulator's count
+    of the cycles the AVR slept (the metrics' cpu_duty), with a record per sample and without:
+    the interrupt that ends a sleep counts from the cycle it woke at, not from its stamp."""
+    result = run_profile("rail", seed=1, rate_hz=1000, params={"TLM_DIV": tlm_div})
+    duty = result.metrics["latency"]["cpu_duty"]
+    # every window but the first, which holds the boot
+    own = [m.duty_permille / 1000 for m in result.capture.of_type("RIG_TIMING")[1:]]
+    assert len(own) >= 5
+    assert max(abs(d - duty) for d in own) <= 0.005, (duty, own)
 
 
 def test_nothing_lost_and_no_overruns_at_500hz(run_profile, within_limits):
