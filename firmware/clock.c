@@ -98,17 +98,6 @@ uint32_t clock_ms(void)
 	return m;
 }
 
-/* The cycles slept since t0, after the wake-up's interrupt (every handler stamps clock_woke
- * and clears clock_asleep): none when the interrupt was pending at the sleep and came without
- * one (the stamp's constant then reaches back before t0). */
-static inline uint16_t clock_slept(uint16_t t0)
-{
-	uint16_t d = clock_woke - t0;
-	if ((int16_t)d < 0)
-		d = 0;
-	return d;
-}
-
 void clock_sleep(void)
 {
 	sleep_enable();
@@ -117,9 +106,10 @@ void clock_sleep(void)
 	sei();
 	sleep_cpu();
 	sleep_disable();
-	/* The waking ISR has run and stamped clock_woke. Sleeps never outlast an overflow. */
+	/* The waking ISR has run, stamped clock_woke and cleared clock_asleep (every handler
+	 * does). Sleeps never outlast an overflow. */
 	cli();
-	clock_idle += clock_slept(t0);
+	clock_idle += (uint16_t)(clock_woke - t0);
 	sei();
 }
 
@@ -148,7 +138,7 @@ void clock_wait_events(void)
 		 * follows it (in simavr 1.6 too): that must not be the cli. */
 		__asm__ volatile("nop");
 		cli();
-		idle += clock_slept(t0);
+		idle += (uint16_t)(clock_woke - t0);   /* as in clock_sleep() */
 	}
 	clock_events = 0;
 	clock_idle = idle;
