@@ -56,6 +56,20 @@ extern volatile uint16_t clock_woke;
 #define CLOCK_WAKE_OPERANDS(n)                                                        \
 	[asleep] "I"(_SFR_IO_ADDR(clock_asleep)), [tcntl] "i"(_SFR_MEM_ADDR(TCNT1L)),  \
 	[tcnth] "i"(_SFR_MEM_ADDR(TCNT1H)), [wake] "i"(CLOCK_WAKE_ENTRY + (n))
+/* The entry of an asm handler that works in r24 and r25: saved with SREG, then the stamp (its
+ * operands CLOCK_WAKE_OPERANDS(CLOCK_WAKE_SAVED)); CLOCK_WAKE_RESTORE_ASM puts them back. */
+#define CLOCK_WAKE_SAVE_ASM                       \
+	"	push r24\n"                              \
+	"	in r24, __SREG__\n"                      \
+	"	push r24\n"                              \
+	"	push r25\n"                              \
+	CLOCK_WAKE_ASM("r24", "r25")
+#define CLOCK_WAKE_SAVED 7   /* push, in, push, push */
+#define CLOCK_WAKE_RESTORE_ASM                    \
+	"	pop r25\n"                               \
+	"	pop r24\n"                               \
+	"	out __SREG__, r24\n"                     \
+	"	pop r24\n"
 /* Sleep (SLEEP_MODE_IDLE) once: call with interrupts disabled, returns with them enabled after
  * the next interrupt. */
 void clock_sleep(void);

@@ -60,18 +60,11 @@ static volatile uint32_t sensor_ovr_total;
 ISR(INT0_vect, ISR_NAKED)
 {
 	__asm__ volatile(
-		"	push r24\n"
-		"	in r24, __SREG__\n"
-		"	push r24\n"
-		"	push r25\n"
-		CLOCK_WAKE_ASM("r24", "r25")
-		"	pop r25\n"
-		"	pop r24\n"
-		"	out __SREG__, r24\n"
-		"	pop r24\n"
+		CLOCK_WAKE_SAVE_ASM
+		CLOCK_WAKE_RESTORE_ASM
 		"	jmp __vector_1_drdy\n"
 		:
-		: CLOCK_WAKE_OPERANDS(7));   /* push, in, push, push */
+		: CLOCK_WAKE_OPERANDS(CLOCK_WAKE_SAVED));
 }
 
 /* (named __vector_* so that the compiler accepts it as a signal handler; it is in no table) */

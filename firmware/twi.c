@@ -65,19 +65,12 @@ uint16_t twi_done_stamp(void)
 ISR(TWI_vect, ISR_NAKED)
 {
 	__asm__ volatile(
-		"	push r24\n"
-		"	in r24, __SREG__\n"
-		"	push r24\n"
-		"	push r25\n"
-		CLOCK_WAKE_ASM("r24", "r25")
+		CLOCK_WAKE_SAVE_ASM
 		"	lds r24, %[twsr]\n"
 		"	andi r24, 0xF8\n"
 		"	cpi r24, %[data_ack]\n"
 		"	breq 1f\n"
-		"	pop r25\n"
-		"	pop r24\n"
-		"	out __SREG__, r24\n"
-		"	pop r24\n"
+		CLOCK_WAKE_RESTORE_ASM
 		"	rjmp __vector_twi_states\n"
 		"1:	push r30\n"
 		"	push r31\n"
@@ -101,16 +94,13 @@ ISR(TWI_vect, ISR_NAKED)
 		"3:	sts %[twcr], r24\n"
 		"	pop r31\n"
 		"	pop r30\n"
-		"	pop r25\n"
-		"	pop r24\n"
-		"	out __SREG__, r24\n"
-		"	pop r24\n"
+		CLOCK_WAKE_RESTORE_ASM
 		"	reti\n"
 		:
 		: [twsr] "i"(_SFR_MEM_ADDR(TWSR)), [twdr] "i"(_SFR_MEM_ADDR(TWDR)),
 		  [twcr] "i"(_SFR_MEM_ADDR(TWCR)), [data_ack] "i"(TW_MR_DATA_ACK),
 		  [go_ack] "i"(TWI_GO | _BV(TWEA)), [go] "i"(TWI_GO),
-		  CLOCK_WAKE_OPERANDS(7));   /* push, in, push, push */
+		  CLOCK_WAKE_OPERANDS(CLOCK_WAKE_SAVED));
 }
 
 /* The TWI interrupt's other states: the fast path above jumps here with every register as

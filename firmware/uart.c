@@ -185,11 +185,7 @@ ISR(USART_UDRE_vect, ISR_NAKED)
 ISR(USART_RX_vect, ISR_NAKED)
 {
 	__asm__ volatile(
-		"	push r24\n"
-		"	in r24, __SREG__\n"
-		"	push r24\n"
-		"	push r25\n"
-		CLOCK_WAKE_ASM("r24", "r25")
+		CLOCK_WAKE_SAVE_ASM
 		"	push r30\n"
 		"	push r31\n"
 		"	lds r25, %[udr]\n"
@@ -210,15 +206,12 @@ ISR(USART_RX_vect, ISR_NAKED)
 		"	sts clock_events, r24\n"
 		"1:	pop r31\n"
 		"	pop r30\n"
-		"	pop r25\n"
-		"	pop r24\n"
-		"	out __SREG__, r24\n"
-		"	pop r24\n"
+		CLOCK_WAKE_RESTORE_ASM
 		"	reti\n"
 		:
 		: [udr] "i"(_SFR_MEM_ADDR(UDR0)), [mask] "i"(UART_RX_SIZE - 1),
 		  [ev] "i"(CLOCK_EV_RX),
-		  CLOCK_WAKE_OPERANDS(7));   /* push, in, push, push */
+		  CLOCK_WAKE_OPERANDS(CLOCK_WAKE_SAVED));
 }
 
 bool uart_rx_ready(void)
