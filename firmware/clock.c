@@ -107,8 +107,11 @@ void clock_sleep(void)
 	sleep_cpu();
 	sleep_disable();
 	/* The waking ISR has run, stamped clock_woke and cleared clock_asleep (every handler
-	 * does). Sleeps never outlast an overflow. */
+	 * does), unless none did: simavr 1.6 ends the odd sleep without serving an interrupt (the
+	 * last stamp, from before t0, then wrapped into a window's idle, 0.4 point of its duty),
+	 * and the stamp is now. Sleeps never outlast an overflow. */
 	cli();
+	CLOCK_WAKE();
 	clock_idle += (uint16_t)(clock_woke - t0);
 	sei();
 }
@@ -138,7 +141,8 @@ void clock_wait_events(void)
 		 * follows it (in simavr 1.6 too): that must not be the cli. */
 		__asm__ volatile("nop");
 		cli();
-		idle += (uint16_t)(clock_woke - t0);   /* as in clock_sleep() */
+		CLOCK_WAKE();   /* as in clock_sleep() */
+		idle += (uint16_t)(clock_woke - t0);
 	}
 	clock_events = 0;
 	clock_idle = idle;
