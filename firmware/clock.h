@@ -30,9 +30,11 @@ extern volatile uint8_t clock_alarm_rang;
  * clock_woke with the cycle the sleep ended, so that its own time counts as busy: TCNT1 less
  * the cycles since, which are CLOCK_WAKE_ENTRY (the sleep's own after its read, the wake-up,
  * the interrupt's response and vector, the stamp's test) and the handler's instructions
- * before it. The asm handlers count theirs (CLOCK_WAKE_ASM); the Timer1 ones, in C, stamp
- * after their prologue (CLOCK_WAKE: ~40 cycles late, once in two samples at 1 kHz). Stamped
- * at the handler's entry instead, the duty read ~4 points under the emulator's count. */
+ * before it. The asm handlers count theirs (CLOCK_WAKE_ASM); the data-ready's and Timer1's,
+ * in C, stamp after their prologue (CLOCK_WAKE, ~30 cycles late, about 1.5 times a sample at
+ * 1 kHz: the duty then reads ~0.4 point under the emulator's count; an asm entry in front of
+ * the data-ready's made it exact but delayed the bus read, and the 10 Hz messages lost their
+ * margin). Stamped at each handler's entry, the duty read ~4 points under. */
 #define clock_asleep GPIOR0   /* 0 or 1; an I/O register: the asm ISRs test it with sbis */
 extern volatile uint16_t clock_woke;
 /* simavr 1.6's (the firmware's duty then equals the emulator's count within 0.1 point; at 12

@@ -160,6 +160,7 @@ void mpu_read_start(uint8_t buf[MPU6050_DATA_LEN])
 	mpu_start(MPU6050_REG_ACCEL_XOUT_H, buf, MPU6050_DATA_LEN, true);
 }
 
+__attribute__((always_inline)) inline   /* as twi_start() */
 void mpu_read_begin(uint8_t buf[MPU6050_DATA_LEN])
 {
 	twi_start(mpu_addr, MPU6050_REG_ACCEL_XOUT_H, buf, MPU6050_DATA_LEN, true);

@@ -55,23 +55,10 @@ static volatile bool sensor_isr_may_read;
 static volatile bool sensor_read_unarmed;   /* ... and then its timeout is the loop's to arm */
 static volatile uint32_t sensor_ovr_total;
 
-/* Data-ready: the wake-up stamped first, here (the C handler's prologue saves 16 registers),
- * then the handler, with every register as the interrupt found it. */
-ISR(INT0_vect, ISR_NAKED)
-{
-	__asm__ volatile(
-		CLOCK_WAKE_SAVE_ASM
-		CLOCK_WAKE_RESTORE_ASM
-		"	jmp __vector_1_drdy\n"
-		:
-		: CLOCK_WAKE_OPERANDS(CLOCK_WAKE_SAVED));
-}
-
-/* (named __vector_* so that the compiler accepts it as a signal handler; it is in no table) */
-__attribute__((signal, used)) void __vector_1_drdy(void);
-void __vector_1_drdy(void)
+ISR(INT0_vect)
 {
 	uint16_t t = clock_stamp();
+	CLOCK_WAKE();   /* after the prologue (clock.h) */
 	uint8_t n = sensor_drdy_n + 1;
 	sensor_drdy_n = n;
 	if (sensor_inproc) {

@@ -28,6 +28,9 @@ void twi_init(void)
 	twi_st = TWI_IDLE;
 }
 
+/* Inlined, also into the data-ready interrupt (mpu_read_begin): a call there made its prologue
+ * save every call-clobbered register, ~25 cycles more before the read's START at each sample. */
+__attribute__((always_inline)) inline
 void twi_start(uint8_t addr, uint8_t reg, uint8_t *buf, uint8_t n, bool read)
 {
 	/* A STOP still going out (~2.5 us) must finish before the next START. Bounded: the

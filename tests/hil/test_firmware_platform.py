@@ -532,13 +532,14 @@ def test_a_loop_that_cannot_keep_up_counts_and_flags_its_overruns():
 
 
 def test_ground_station_messages_the_loop_has_no_turn_for_are_counted_and_said():
-    """The thesis's noise filter (FILTER 2) costs a sample ~220 cycles more than the default
-    SMA: at 1 kHz the loop then has no turn for some of the 10 Hz messages before they are due
-    again. Each of those is skipped, counted and said after the RIG_TIMING of its window."""
+    """The thesis's configuration, its noise filter (FILTER 2, ~220 cycles a sample more than
+    the default SMA) at its ±8 g range (ACC_FS 8: the counts' scaling takes shifts): at 1 kHz
+    the loop then has no turn for some of the 10 Hz messages before they are due again. Each of
+    those is skipped, counted and said after the RIG_TIMING of its window."""
     host = Host()
-    r = run([300, host.param_set("FILTER", 2), 3000,
+    r = run([300, host.param_set("FILTER", 2), 300, host.param_set("ACC_FS", 8), 3000,
              host.command(REQUEST_MESSAGE, mod.MAVLINK_MSG_ID_RIG_TIMING), 30])
-    assert params_of(r)["FILTER"] == 2
+    assert params_of(r)["FILTER"] == 2 and params_of(r)["ACC_FS"] == 8
     timing = r.after_ack(REQUEST_MESSAGE, "RIG_TIMING")[0]
     # up to that RIG_TIMING each cycle scheduled one of each kind; those neither sent by then
     # nor skipped are still pending (one of each kind) or were dropped for room
