@@ -37,9 +37,9 @@ extern volatile uint8_t clock_alarm_rang;
  * margin). Stamped at each handler's entry, the duty read ~4 points under. */
 #define clock_asleep GPIOR0   /* 0 or 1; an I/O register: the asm ISRs test it with sbis */
 extern volatile uint16_t clock_woke;
-/* simavr 1.6's (the firmware's duty then equals the emulator's count within 0.1 point; at 12
- * an interrupt pending at the sleep stamped before t0). The datasheet's wake-up takes 4 cycles
- * more, so on a board the figure may read a point or so low, never a wrapped difference. */
+/* simavr 1.6's: the asm handlers' wake-ups then count to the cycle (at 12, one pending at the
+ * sleep stamped before t0). The datasheet's wake-up takes 4 cycles more, so on a board the
+ * figure may read up to a point low, never a wrapped difference. */
 #define CLOCK_WAKE_ENTRY 10
 #define CLOCK_WAKE() do { if (clock_asleep) { clock_woke = TCNT1; clock_asleep = 0; } } while (0)
 /* The stamp in an asm handler `n` cycles in (its operands: CLOCK_WAKE_OPERANDS(n)), in two
