@@ -21,7 +21,11 @@ AVR_CC    := avr-gcc
 AVR_FLAGS := -mmcu=atmega328p -DF_CPU=16000000UL -Os -std=gnu11 -Wall -Wextra -Werror \
              -ffunction-sections -fdata-sections -fno-fat-lto-objects -flto \
              -I$(MAVGEN_DIR)/c -Ifirmware -Ifirmware/core
-AVR_LDFLAGS := -Wl,--gc-sections -lm
+# The flash below the Uno's bootloader (Optiboot has the top 512 B) and the static RAM budget
+# (1,536 of the 2,048 B, the rest for the stack): an image past either is a link error (the
+# linker's own ATmega328P regions are 128 KB and 64 KB).
+AVR_LDFLAGS := -Wl,--gc-sections -lm -Wl,--defsym=__TEXT_REGION_LENGTH__=32256 \
+               -Wl,--defsym=__DATA_REGION_LENGTH__=1536
 
 # Emulator harness (C, against Debian's libsimavr 1.6), sources next to rig.sim.
 HARNESS_SRC := $(wildcard rig/sim/harness/*.c)

@@ -18,56 +18,21 @@
 #include <avr/interrupt.h>
 #include <avr/wdt.h>
 
-/* HEARTBEAT every 244 Timer1 ticks (0.9994 s); the loop never stalls for the 256 ticks that
- * would wrap the difference (the watchdog bites after 500 ms). */
+/* HEARTBEAT due every 244 Timer1 ticks (0.9994 s): the tick turn looks every tick, and the
+ * loop never stalls for the 256 that would wrap the difference (the watchdog bites after
+ * 500 ms). */
 #define MAIN_HB_TICKS 244
 static uint8_t main_hb_tick;   /* clock_tick of the last HEARTBEAT */
 static uint8_t main_tick;   /* clock_tick at the last periodic check */
 
 static void main_periodic(void)
 {
-	/* once the TX ring has room for it and a record (else a tick later): waiting in the
-	 * send, the loop would leave the next sample unread; and as a longer piece of work, so
-	 * that it never follows another into a sample */
-	if ((uint8_t)(clock_tick - main_hb_tick) >= MAIN_HB_TICKS && sample_piece_free() &&
-	    MAV_ROOM_BESIDE_RECORD(HEARTBEAT)) {
+	if ((uint8_t)(clock_tick - main_hb_tick) >= MAIN_HB_TICKS) {
 		main_hb_tick += MAIN_HB_TICKS;
-		sample_piece_take();
-		bool bad = sample_source() == RIG_SOURCE_SENSOR && sensor_fault() != SENSOR_FAULT_NONE;
-		mav_heartbeat(bad ? MAV_STATE_CRITICAL : MAV_STATE_ACTIVE);
+		sample_heartbeat();
 	}
 	stack_poll();
 	mav_tick();
-}
-
-static const char main_txt_drops[] PROGMEM = "telemetry behind: %u frames dropped";
-static const char main_txt_skipped[] PROGMEM = "GCS messages skipped: %u";
-static const char main_txt_pauses[] PROGMEM = "link noise: receiver paused %u times";
-static const char *const main_reports[] PROGMEM = {
-	main_txt_drops, main_txt_skipped, main_txt_pauses,
-};
-
-/* The slow messages: a longer piece of work each (sample_piece_free), so that they leave the
- * TX ring room for the next record, and none of them delays a sample by much. */
-static void main_slow(void)
-{
-	/* after a RIG_TIMING: 1 the drops, 2 the GCS messages skipped, 3 the receiver's pauses */
-	static uint8_t report;
-	if (!sample_piece_free())
-		return;
-	if (sample_poll_timing()) {
-		report = 1;
-		sample_piece_take();
-	} else if (report && mav_room(MAVLINK_MSG_ID_STATUSTEXT_LEN)) {
-		uint16_t n = report == 1 ? mav_take_drops() :
-			     report == 2 ? sample_take_gcs_skipped() : mav_take_rx_pauses();
-		if (n) {
-			mav_statustext_P(MAV_SEVERITY_WARNING,
-					 (const char *)pgm_read_word(&main_reports[report - 1]), n);
-			sample_piece_take();
-		}
-		report = report == 3 ? 0 : report + 1;
-	}
 }
 
 /* The loop calls the handlers, and main the boot-time functions, out of line (noinline in
@@ -119,8 +84,6 @@ int main(void)
 		if (main_tick != clock_tick) {
 			main_tick = clock_tick;
 			main_periodic();
-		} else if (!sent && !sensor_read_ending()) {   /* a turn of its own, not into a sample */
-			main_slow();
 		}
 		if (sent || sensor_pending_work() || sample_injection_due() || uart_rx_ready())
 			continue;

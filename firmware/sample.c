@@ -9,6 +9,7 @@
 #include "uart.h"
 #include "stack.h"
 
+#include <avr/pgmspace.h>
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
@@ -35,9 +36,9 @@ static uint8_t sample_stat_log2;     /* statistics window: 2^log2 samples, about
 static bool sample_stat_full;
 static uint32_t sample_stat_t0;
 
-/* A ground station's usual rate. At 50 Hz the three took ~5.5 points of CPU at 1 kHz, the
- * difference between 54.5 % and 49.0 % of duty without records, and went missing once a sample
- * took ~150 cycles longer (a chip clock ~1 % fast); at 10 Hz they all go at +150. */
+/* A ground station's usual rate. At 50 Hz the three took ~5.5 points of CPU at 1 kHz (54.5 %
+ * of duty without records against 49.0 % at 10 Hz, then), and went missing once a sample took
+ * ~150 cycles longer (a chip clock ~1 % fast); at 10 Hz they all go at +300 (docs/interfaces.md). */
 #define SAMPLE_GCS_HZ 10
 
 /* The record of the last sample, due until sent by sample_telemetry(); a record still due
@@ -118,13 +119,25 @@ uint32_t sample_count(void)
  * (~1.3k cycles each: SAMPLE_TX_TILT, SAMPLE_TX_ROLL), then the message, so that each fits
  * where the loop has time at 1 kHz (the angles in one piece, ~6k cycles with the interrupts
  * that landed in it, made a sample late). */
-enum { SAMPLE_TX_TILT, SAMPLE_TX_ROLL, SAMPLE_TX_ATTITUDE, SAMPLE_TX_POSITION, SAMPLE_TX_RAW };
-static uint8_t sample_gcs_due;   /* bit per SAMPLE_TX_ */
+enum { SAMPLE_TX_TILT, SAMPLE_TX_ROLL, SAMPLE_TX_ATTITUDE, SAMPLE_TX_POSITION, SAMPLE_TX_RAW,
+       SAMPLE_TX_HEARTBEAT, SAMPLE_TX_TIMING, SAMPLE_TX_REPORT };
+#define SAMPLE_TX_SLOW (1 << SAMPLE_TX_HEARTBEAT | 1 << SAMPLE_TX_TIMING | 1 << SAMPLE_TX_REPORT)
+static uint8_t sample_gcs_due;   /* bit per SAMPLE_TX_: one load tests them all */
 static float sample_roll, sample_pitch;   /* from the first two for SAMPLE_TX_ATTITUDE */
 static ins_tilt_t sample_tilt_part;        /* from SAMPLE_TX_TILT for SAMPLE_TX_ROLL */
 
+/* The slow messages go first in the same turns (SAMPLE_TX_SLOW): HEARTBEAT (due each second:
+ * main.c), RIG_TIMING once its window is full, then the reports after it (sample_report: 1 the
+ * drops, 2 the GCS messages skipped, 3 the receiver's pauses). In a loop short of CPU the
+ * 10 Hz messages are due on every turn; behind them these found none there (the thesis's whole
+ * configuration at 1 kHz with a record per sample: HEARTBEAT went 4.6 s without one, a ground
+ * station's link lost, and the reports never went). */
+static uint8_t sample_report;
+static bool sample_send_slow(void);
+
 /* GCS messages that were due again before the loop had a turn for them: best-effort, but
- * said (main.c), since a loop with a few hundred cycles less to spare at 1 kHz sends few. */
+ * said (sample_send_slow), since a loop with a few hundred cycles less to spare at 1 kHz
+ * sends few. */
 static uint16_t sample_gcs_skipped;
 
 static void sample_gcs_schedule(uint8_t bit)
@@ -146,7 +159,7 @@ static void sample_schedule_gcs(void)
 		sample_gcs_schedule(1 << SAMPLE_TX_RAW);
 }
 
-uint16_t sample_take_gcs_skipped(void)
+static uint16_t sample_take_gcs_skipped(void)
 {
 	uint16_t n = sample_gcs_skipped;
 	sample_gcs_skipped = 0;
@@ -291,13 +304,25 @@ void sample_piece_take(void)
 
 bool sample_telemetry(void)
 {
-	if (sample_rec.due) {
+	/* After a record, a piece of work may follow at once unless a sample waits: at 1 kHz a
+	 * piece's turn ends ~600 cycles after the record's, and the loop's way back here took
+	 * ~200 of them. */
+	bool sent = sample_rec.due;
+	if (sent) {
 		sample_telemetry_record();
-		return true;
+		if (sensor_pending_work())
+			return true;
 	}
 	uint8_t due = sample_gcs_due;
 	if (!due || sensor_read_ending() || !sample_piece_free())
-		return false;
+		return sent;
+	if ((due & SAMPLE_TX_SLOW) && sample_send_slow()) {
+		sample_piece_take();
+		return true;
+	}
+	due = sample_gcs_due;   /* the slow bits as sample_send_slow() left them */
+	if (!(due & ~SAMPLE_TX_SLOW))
+		return sent;
 	sample_piece_take();
 	/* The attitude's pieces oldest first: a new TILT never runs into one under way. */
 	if (!(due & (1 << SAMPLE_TX_ATTITUDE))) {
@@ -395,7 +420,7 @@ void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint
 	if (block_end)
 		sample_piece_at = sample_end_at;   /* the block's work was this period's piece */
 	if (!sample_stat_full && ++sample_stat_n >> sample_stat_log2)
-		sample_stat_full = true;
+		sample_request_timing();
 }
 
 /* The last RIG_INJECT, kept for the main loop: processed from the mav_poll() call it came
@@ -446,9 +471,10 @@ bool sample_injected(struct mpu_sample *s, struct sample_in *in)
 void sample_request_timing(void)
 {
 	sample_stat_full = true;
+	sample_gcs_due |= 1 << SAMPLE_TX_TIMING;
 }
 
-/* Out of line, like sample_send(), and behind sample_poll_timing()'s test: entered once a
+/* Out of line, like sample_send(), and behind sample_send_slow()'s test: entered once a
  * second, not on every turn of the loop. */
 __attribute__((noinline))
 static void sample_send_timing(void)
@@ -480,15 +506,51 @@ static void sample_send_timing(void)
 	p.duty_permille = (uint16_t)(((uint32_t)ins_div_q15((uint16_t)busy, (uint16_t)elapsed) * 1000u +
 				      16384u) >> 15);
 	p.stack_free = stack_free_last();
-	MAV_SEND(RIG_TIMING, &p);   /* there is room: sample_poll_timing() */
+	MAV_SEND(RIG_TIMING, &p);   /* there is room: sample_send_slow() */
 }
 
-bool sample_poll_timing(void)
+void sample_heartbeat(void)
 {
-	/* Sent once the TX ring has room for it: waiting in the send, the loop would leave the
-	 * next sample unread. */
-	if (!sample_stat_full || !mav_room(MAVLINK_MSG_ID_RIG_TIMING_LEN))
-		return false;
-	sample_send_timing();
-	return true;
+	sample_gcs_due |= 1 << SAMPLE_TX_HEARTBEAT;
+}
+
+static const char sample_txt_drops[] PROGMEM = "telemetry behind: %u frames dropped";
+static const char sample_txt_skipped[] PROGMEM = "GCS messages skipped: %u";
+static const char sample_txt_pauses[] PROGMEM = "link noise: receiver paused %u times";
+static const char *const sample_reports[] PROGMEM = {
+	sample_txt_drops, sample_txt_skipped, sample_txt_pauses,
+};
+
+/* The first slow message due that the TX ring has room for (HEARTBEAT's beside a record):
+ * waiting in the send, the loop would leave the next sample unread. True if one went. */
+__attribute__((noinline))
+static bool sample_send_slow(void)
+{
+	uint8_t due = sample_gcs_due;
+	if ((due & 1 << SAMPLE_TX_HEARTBEAT) && MAV_ROOM_BESIDE_RECORD(HEARTBEAT)) {
+		sample_gcs_due = due & ~(1 << SAMPLE_TX_HEARTBEAT);
+		bool bad = sample_src == RIG_SOURCE_SENSOR && sensor_fault() != SENSOR_FAULT_NONE;
+		mav_heartbeat(bad ? MAV_STATE_CRITICAL : MAV_STATE_ACTIVE);
+		return true;
+	}
+	if ((due & 1 << SAMPLE_TX_TIMING) && mav_room(MAVLINK_MSG_ID_RIG_TIMING_LEN)) {
+		sample_send_timing();
+		sample_gcs_due = (due & ~(1 << SAMPLE_TX_TIMING)) | 1 << SAMPLE_TX_REPORT;
+		sample_report = 1;
+		return true;
+	}
+	while ((sample_gcs_due & 1 << SAMPLE_TX_REPORT) && mav_room(MAVLINK_MSG_ID_STATUSTEXT_LEN)) {
+		uint8_t r = sample_report;
+		sample_report = r + 1;
+		if (r == 3)
+			sample_gcs_due &= ~(1 << SAMPLE_TX_REPORT);
+		uint16_t n = r == 1 ? mav_take_drops() :
+			     r == 2 ? sample_take_gcs_skipped() : mav_take_rx_pauses();
+		if (n) {
+			mav_statustext_P(MAV_SEVERITY_WARNING,
+					 (const char *)pgm_read_word(&sample_reports[r - 1]), n);
+			return true;
+		}
+	}
+	return false;
 }

@@ -21,12 +21,14 @@ enum { SAMPLE_ST_READ, SAMPLE_ST_FILTER, SAMPLE_ST_FUSE, SAMPLE_ST_INTEGRATE, SA
 void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
 		    uint8_t flags);
 
-/* One frame of what is due, the last sample's record first, then the 10 Hz messages; false
- * if nothing was. One per main-loop turn: a sample whose read ends meanwhile waits for one
- * frame at most (the data-ready interrupt starts the reads, so the bus never waits). */
+/* One frame of what is due, the last sample's record first, then HEARTBEAT, RIG_TIMING and
+ * the reports after it, then the 10 Hz messages; false if nothing was. One per main-loop
+ * turn: a sample whose read ends meanwhile waits for one frame at most (the data-ready
+ * interrupt starts the reads, so the bus never waits). */
 bool sample_telemetry(void);
-/* GCS messages skipped since the last call: due again before they went. */
-uint16_t sample_take_gcs_skipped(void);
+/* HEARTBEAT due (main.c's second): sent by sample_telemetry() once the TX ring has room for it
+ * beside a record. */
+void sample_heartbeat(void);
 
 /* Restart the estimation core from config_ins (parameters changed, calibration done). */
 void sample_restart(void);
@@ -45,10 +47,8 @@ bool sample_injection_due(void);
 
 void sample_stream(bool on);
 
-/* RIG_TIMING once its window (the power of two of samples nearest the rate, about a second)
- * is complete; true if it was sent. */
-bool sample_poll_timing(void);
-/* RIG_TIMING at the next opportunity, for the window so far. */
+/* RIG_TIMING goes once its window (the power of two of samples nearest the rate, about a
+ * second) is complete, or, after this, at the next opportunity, for the window so far. */
 void sample_request_timing(void);
 uint32_t sample_count(void);
 

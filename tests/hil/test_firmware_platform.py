@@ -531,22 +531,37 @@ def test_a_loop_that_cannot_keep_up_counts_and_flags_its_overruns():
     assert reported(r, GCS_SKIPPED) == 0
 
 
+NOISE_BYTES = b"\x55" * 12  # a millisecond of line noise: bytes that start no frame
+
+
 def test_ground_station_messages_the_loop_has_no_turn_for_are_counted_and_said():
-    """The thesis's configuration, its noise filter (FILTER 2, ~220 cycles a sample more than
-    the default SMA) at its ±8 g range (ACC_FS 8: the counts' scaling takes shifts): at 1 kHz
-    the loop then has no turn for some of the 10 Hz messages before they are due again. Each of
-    those is skipped, counted and said after the RIG_TIMING of its window."""
-    host = Host()
-    r = run([300, host.param_set("FILTER", 2), 300, host.param_set("ACC_FS", 8), 3000,
-             host.command(REQUEST_MESSAGE, mod.MAVLINK_MSG_ID_RIG_TIMING), 30])
-    assert params_of(r)["FILTER"] == 2 and params_of(r)["ACC_FS"] == 8
-    timing = r.after_ack(REQUEST_MESSAGE, "RIG_TIMING")[0]
-    # up to that RIG_TIMING each cycle scheduled one of each kind; those neither sent by then
-    # nor skipped are still pending (one of each kind) or were dropped for room
-    upto = r.msgs.index(timing)
+    """Line noise, 12 bytes a millisecond (~1k cycles a sample in the RX interrupt and the
+    parser; under the receiver's pause, 64 in a 4 ms tick, but for the odd tick whose bytes the
+    busy loop parses late), leaves the loop at 1 kHz no turn for most of
+    the 10 Hz messages before they are due again. Each of those is skipped, counted and said
+    once the report has a turn (after HEARTBEAT and RIG_TIMING, which go first: every second,
+    every window, and no sample late for them); here once the noise stops."""
+    r = run([300, *[NOISE_BYTES, 1] * 3000, 1500])
+    at, times = 0, []  # a message's time: the sample index of the record before it
+    for m in r.msgs:
+        at = m.sample if m.get_type() == "RIG_SAMPLE" else at
+        times.append(at)
+    beats, windows = (np.array([t for m, t in zip(r.msgs, times, strict=True)
+                                if m.get_type() == kind]) for kind in ("HEARTBEAT", "RIG_TIMING"))
+    assert len(beats) >= 4 and np.diff(beats).max() < 1100
+    assert len(windows) >= 4 and np.diff(windows).max() < 1100  # 1,024 samples each
+    assert r.of("RIG_TIMING")[-1].overruns == 0
+    said = [i for i, m in enumerate(r.msgs)
+            if m.get_type() == "STATUSTEXT" and m.text.startswith(GCS_SKIPPED)]
+    assert said
+    # up to the last report each cycle of 1000 / GCS_HZ samples scheduled one of each kind;
+    # those neither sent by then nor skipped are still pending (one of each kind at most)
+    upto = said[-1]
+    scheduled = len(GCS_KINDS) * (times[upto] * GCS_HZ // 1000 + 1)
     sent = sum(1 for m in r.msgs[:upto] if m.get_type() in GCS_KINDS)
     skipped = reported(r, GCS_SKIPPED)
-    assert 0 < skipped <= len(GCS_KINDS) * (timing.samples * GCS_HZ // 1000 + 1) - sent
+    assert scheduled - sent - 2 * len(GCS_KINDS) <= skipped <= scheduled - sent
+    assert skipped > len(GCS_KINDS) * 20  # most of the 3 s of noise's
 
 
 # --- EEPROM ----------------------------------------------------------------------------------

@@ -1,5 +1,6 @@
 """Per-sample compute and CPU duty at 1 kHz; nothing lost, no overruns."""
 
+import numpy as np
 import pytest
 from shortfalls import SLOW_AT_1KHZ
 
@@ -49,3 +50,25 @@ def test_nothing_lost_and_no_overruns_at_500hz(run_profile, within_limits):
     metrics = run_profile("rail", seed=1, rate_hz=500).metrics
     assert metrics["samples"]["received"] >= metrics["samples"]["sent"] - 1
     within_limits(metrics, "samples")
+
+
+@pytest.mark.sim_only  # the load is the bus read's: injected samples load the loop otherwise
+def test_the_thesis_configuration_keeps_heartbeat_and_timing_at_1khz(run_profile):
+    """The thesis's noise filter at its ±8 g (FILTER 2, ACC_FS 8) at 1 kHz with a record per
+    sample: the loop's longer pieces of work get a turn only just after a record. HEARTBEAT and
+    RIG_TIMING go first in those turns: no HEARTBEAT is missed twice in a row (a ground station
+    takes four or five missed for a lost link; behind the 10 Hz messages it once went 4.6 s
+    without a turn here), every window has its RIG_TIMING, and no sample is late for them."""
+    result = run_profile("rail", seed=1, rate_hz=1000, params={"FILTER": 2, "ACC_FS": 8})
+    # a message's time: the sample index of the record before it (a sample a millisecond)
+    at, times = 0, {"HEARTBEAT": [], "RIG_TIMING": []}
+    for m in result.capture.messages:
+        if m.get_type() == "RIG_SAMPLE":
+            at = m.sample
+        elif m.get_type() in times:
+            times[m.get_type()].append(at)
+    beats, windows = np.array(times["HEARTBEAT"]), np.array(times["RIG_TIMING"])
+    assert len(beats) >= 9 and np.diff(beats).max() < 2000, beats
+    assert len(windows) >= 9 and np.diff(windows).max() < 1100, windows  # 1,024 samples each
+    samples = result.metrics["samples"]
+    assert samples["overruns"] == 0 and samples["lost"] == 0
