@@ -1,6 +1,6 @@
 /* rig firmware: MPU6050 -> estimation core -> MAVLink, on an ATmega328P at 16 MHz.
- * One loop: serve the sensor first, then the link, then the slow periodic messages; sleep
- * whenever nothing is pending so that an emulator runs as fast as the firmware is lean. */
+ * One loop: serve the sensor first, then the telemetry, then the link; sleep whenever nothing
+ * is pending so that an emulator runs as fast as the firmware is lean. */
 #include "board.h"
 #include "boot.h"
 #include "cal.h"
@@ -70,7 +70,7 @@ int main(void)
 			sample_process(&s, in.t_drdy, in.t_read, in.index, in.flags);
 			continue;
 		}
-		/* Then one frame of telemetry, the link and the rest, a bounded piece each per turn:
+		/* Then the telemetry (sample_telemetry), the link and the rest, bounded each turn:
 		 * a handler that needs the bus waits for a read in flight (sensor.c), and a loop
 		 * short of CPU still serves the link. */
 		bool sent = sample_telemetry();

@@ -21,10 +21,10 @@ enum { SAMPLE_ST_READ, SAMPLE_ST_FILTER, SAMPLE_ST_FUSE, SAMPLE_ST_INTEGRATE, SA
 void sample_process(struct mpu_sample *s, uint16_t t_drdy, uint16_t t_read, uint32_t index,
 		    uint8_t flags);
 
-/* One frame of what is due, the last sample's record first, then HEARTBEAT, RIG_TIMING and
- * the reports after it, then the 10 Hz messages; false if nothing was. One per main-loop
- * turn: a sample whose read ends meanwhile waits for one frame at most (the data-ready
- * interrupt starts the reads, so the bus never waits). */
+/* What is due, the last sample's record first, then HEARTBEAT, RIG_TIMING and the reports
+ * after it, then the 10 Hz messages; false if nothing was. One frame per main-loop turn, or a
+ * record and one piece of work after it: a sample whose read ends meanwhile waits for one
+ * piece at most (the data-ready interrupt starts the reads, so the bus never waits). */
 bool sample_telemetry(void);
 /* HEARTBEAT due (main.c's second): sent by sample_telemetry() once the TX ring has room for it
  * beside a record. */
