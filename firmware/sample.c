@@ -535,8 +535,11 @@ static bool sample_send_slow(void)
 	}
 	if ((due & 1 << SAMPLE_TX_TIMING) && mav_room(MAVLINK_MSG_ID_RIG_TIMING_LEN)) {
 		sample_send_timing();
+		/* the reports from the first, unless the last window's are still under way: each
+		 * takes its count whenever it goes */
+		if (!(due & 1 << SAMPLE_TX_REPORT))
+			sample_report = 1;
 		sample_gcs_due = (due & ~(1 << SAMPLE_TX_TIMING)) | 1 << SAMPLE_TX_REPORT;
-		sample_report = 1;
 		return true;
 	}
 	while ((sample_gcs_due & 1 << SAMPLE_TX_REPORT) && mav_room(MAVLINK_MSG_ID_STATUSTEXT_LEN)) {
