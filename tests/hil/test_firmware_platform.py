@@ -537,10 +537,10 @@ NOISE_BYTES = b"\x55" * 12  # a millisecond of line noise: bytes that start no f
 def test_ground_station_messages_the_loop_has_no_turn_for_are_counted_and_said():
     """Line noise, 12 bytes a millisecond (~1k cycles a sample in the RX interrupt and the
     parser; under the receiver's pause, 64 in a 4 ms tick, but for the odd tick whose bytes the
-    busy loop parses late), leaves the loop at 1 kHz no turn for most of
-    the 10 Hz messages before they are due again. Each of those is skipped, counted and said
-    once the report has a turn (after HEARTBEAT and RIG_TIMING, which go first: every second,
-    every window, and no sample late for them); here once the noise stops."""
+    busy loop parses late), leaves the loop at 1 kHz no turn for most of the 10 Hz messages
+    before they are due again. Each of those is skipped, counted and said once the report has
+    a turn (after HEARTBEAT and RIG_TIMING, which go first: every second, every window, and no
+    sample late for them); here once the noise stops."""
     r = run([300, *[NOISE_BYTES, 1] * 3000, 1500])
     at, times = 0, []  # a message's time: the sample index of the record before it
     for m in r.msgs:
