@@ -22,6 +22,24 @@ def _param(text: str) -> tuple[str, float]:
             f"--param {name}: {value!r} is not a number") from None
 
 
+def _seconds(text: str) -> float:
+    try:
+        seconds = float(text)
+    except ValueError:
+        seconds = float("nan")
+    if not seconds > 0 or seconds == float("inf"):
+        raise argparse.ArgumentTypeError(f"--seconds {text}: give a positive number of seconds")
+    return seconds
+
+
+def _baud(text: str) -> int:
+    # the firmware's UART runs at these two only (firmware/uart.c, uart_baud_valid)
+    if text not in ("115200", "1000000"):
+        raise argparse.ArgumentTypeError(
+            f"--baud {text}: the firmware speaks 1000000 (its default) or 115200")
+    return int(text)
+
+
 def _rig_spec(text: str) -> str:
     if text == "sim" or (text.startswith("serial:") and len(text) > len("serial:")):
         return text
@@ -32,7 +50,8 @@ def _rig_spec(text: str) -> str:
 def _add_target_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rig", type=_rig_spec, default="sim",
                    help="sim (emulated Uno, default) or serial:PORT (a real Uno)")
-    p.add_argument("--baud", type=int, default=1_000_000, help="serial baud rate (bench)")
+    p.add_argument("--baud", type=_baud, default=1_000_000,
+                   help="serial baud rate of a board: 1000000 (default) or 115200")
     p.add_argument("--seed", type=int, default=1,
                    help="seed of the emulated unit and its noise (default 1)")
     p.add_argument("--imu", default="typical",
@@ -102,7 +121,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "(default) or a Uno on --rig serial:PORT.")
     _add_target_options(p)
     p.add_argument("--profile", default="still", help="profile the emulated fixture loops")
-    p.add_argument("--seconds", type=float, default=None, help="stop after this long")
+    p.add_argument("--seconds", type=_seconds, default=None,
+                   help="stop after this long (default: when the plot window is closed)")
     p.add_argument("--save", type=Path, default=None,
                    help="draw off screen and write the plot as a PNG (no display needed)")
     return parser
@@ -126,6 +146,7 @@ def main(argv: list[str] | None = None) -> int:
             return _accept(args)
         if args.command == "live":
             from rig import live
+            _check_outputs(args)
             return live.live(args)
         if args.command == "sim":
             from rig import serve
@@ -142,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
 def _check_outputs(args) -> None:
     """Where results go is checked before the run, so that a long run never ends in a write
     error (--report DIR may be new, its parent must exist)."""
-    for option in ("json", "tlog", "report"):
+    for option in ("json", "tlog", "report", "save"):
         path = getattr(args, option, None)
         if path is None:
             continue

@@ -1,6 +1,7 @@
 """`rig live`: a live plot of acceleration, attitude and position from a running rig, what the
 thesis did in MATLAB. The emulated Uno runs a profile at real time; a real one is read from its
-port. Without a display (or with --save) the plot is drawn off screen and written as a PNG."""
+port. With --save the plot is drawn off screen and written as a PNG; without a display --save is
+needed."""
 
 import collections
 import threading
@@ -9,7 +10,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from rig import analysis
+from rig import RigError, analysis
 from rig.link import Link, LinkClosed
 
 WINDOW_S = 10.0  # seconds of history on screen
@@ -65,7 +66,12 @@ def live(args) -> int:
     if args.save:
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.backends import BackendFilter, backend_registry
 
+    if not args.save and plt.get_backend().lower() not in backend_registry.list_builtin(
+            BackendFilter.INTERACTIVE):
+        raise RigError("no display to plot on (matplotlib fell back to drawing off screen): give "
+                       "--save FILE.png to write the plot there")
     stop = threading.Event()
     traces = Traces()
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)

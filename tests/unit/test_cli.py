@@ -1,5 +1,6 @@
 """The `rig` command's surface: help, argument errors, bench commands without a board."""
 
+import os
 import subprocess
 import sys
 
@@ -27,11 +28,26 @@ def test_every_command_has_help(command):
     (["run", "still", "--rig", "usb"], "--rig 'usb': use `sim`"),
     (["accept", "--rig", "serial:"], "--rig 'serial:'"),
     (["bogus"], "invalid choice: 'bogus'"),
+    (["run", "still", "--baud", "9600"], "--baud 9600: the firmware speaks 1000000"),
+    (["live", "--seconds", "0"], "--seconds 0: give a positive number of seconds"),
+    (["live", "--seconds", "-3"], "--seconds -3: give a positive number of seconds"),
+    (["live", "--save", "/nonexistent/live.png"], "--save /nonexistent/live.png: /nonexistent is "
+                                                  "not a writable directory"),
 ])
 def test_bad_arguments_get_one_clear_sentence_and_exit_2(args, named):
     proc = rig(*args)
     assert proc.returncode == 2
     assert named in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_live_without_a_display_asks_for_save_before_it_starts():
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY",
+                                                            "MPLBACKEND")}
+    proc = subprocess.run([sys.executable, "-m", "rig", "live", "--seconds", "30"],
+                          capture_output=True, text=True, timeout=20, env=env)
+    assert proc.returncode == 2
+    assert "no display to plot on" in proc.stderr and "--save FILE.png" in proc.stderr
     assert "Traceback" not in proc.stderr
 
 
