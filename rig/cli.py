@@ -167,9 +167,25 @@ def _check_outputs(args) -> None:
         path = getattr(args, option, None)
         if path is None:
             continue
+        if option == "report" and path.exists() and not path.is_dir():
+            raise RigError(f"--report {path}: is a file; give a directory (it may be new)")
+        if option != "report" and path.is_dir():
+            raise RigError(f"--{option} {path}: is a directory; give a file name")
         where = path if option == "report" and path.is_dir() else path.parent
         if not where.is_dir() or not os.access(where, os.W_OK):
             raise RigError(f"--{option} {path}: {where} is not a writable directory")
+
+
+def _write_outputs(args, record: dict, write_report) -> None:
+    """--json and --report once the result is on the terminal, which keeps it if a write
+    fails (a disk filled or a directory removed during the run)."""
+    try:
+        if args.json:
+            args.json.write_text(json.dumps(record, indent=2) + "\n")
+        if args.report:
+            write_report()
+    except OSError as err:
+        raise RigError(f"the result above was not saved: {err}") from None
 
 
 def _run(args) -> int:
@@ -182,15 +198,11 @@ def _run(args) -> int:
         calibrate=not args.no_calibrate, tlog=args.tlog, firmware=args.firmware)
     with open_target(args.rig, baud=args.baud, firmware=args.firmware) as target:
         result = runner.run_profile(target, options, progress=sys.stdout.isatty())
-    if args.json:
-        args.json.write_text(json.dumps(result.metrics, indent=2) + "\n")
-    if args.report:
-        report.write_run(args.report, result)
     report.print_metrics(result.metrics)
     if result.error:
         print(f"rig: {result.error}", file=sys.stderr)
-        return EXIT_FAIL
-    return EXIT_PASS
+    _write_outputs(args, result.metrics, lambda: report.write_run(args.report, result))
+    return EXIT_FAIL if result.error else EXIT_PASS
 
 
 def _accept(args) -> int:
@@ -202,9 +214,6 @@ def _accept(args) -> int:
     except KeyboardInterrupt:  # the operator's Ctrl-C, at a prompt or during a rest
         raise RigError("the check was interrupted: the unit is not judged and no record was "
                        "written") from None
-    if args.json:
-        args.json.write_text(json.dumps(record, indent=2) + "\n")
-    if args.report:
-        report.write_accept(args.report, record)
     report.print_accept(record)
+    _write_outputs(args, record, lambda: report.write_accept(args.report, record))
     return EXIT_PASS if record["passed"] else EXIT_FAIL

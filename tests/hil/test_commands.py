@@ -29,6 +29,15 @@ def rig(*args, timeout=300):
                           timeout=timeout)
 
 
+def test_a_result_that_cannot_be_saved_is_shown_and_said():
+    # /dev/full: the directory is writable, the write fails once the run is over
+    proc = rig("run", "still", "--no-calibrate", "--json", "/dev/full")
+    assert proc.returncode == 2
+    assert "samples.received" in proc.stdout  # the result on the terminal, not lost
+    assert "rig: the result above was not saved: [Errno 28]" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
 def test_accept_passes_a_typical_unit_and_writes_its_record(tmp_path):
     proc = rig("accept", "--seed", "4", "--json", str(tmp_path / "a.json"),
                "--report", str(tmp_path / "report"))

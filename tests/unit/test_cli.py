@@ -41,6 +41,21 @@ def test_bad_arguments_get_one_clear_sentence_and_exit_2(args, named):
     assert "Traceback" not in proc.stderr
 
 
+@pytest.mark.parametrize("option, given, said", [
+    ("--json", "dir", "is a directory; give a file name"),
+    ("--tlog", "dir", "is a directory; give a file name"),
+    ("--report", "file", "is a file; give a directory"),
+])
+def test_an_output_of_the_wrong_kind_is_refused_before_the_run(tmp_path, option, given, said):
+    (tmp_path / "file").write_text("kept\n")
+    (tmp_path / "dir").mkdir()
+    proc = rig("run", "still", option, str(tmp_path / given), timeout=20)
+    assert proc.returncode == 2
+    assert f"{option} {tmp_path / given}: {said}" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert (tmp_path / "file").read_text() == "kept\n"
+
+
 def test_live_without_a_display_asks_for_save_before_it_starts():
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY",
                                                             "MPLBACKEND")}
