@@ -18,8 +18,9 @@ def pytest_addoption(parser):
     group = parser.getgroup("rig", "hardware-in-the-loop rig")
     group.addoption("--rig", default="sim", metavar="TARGET",
                     help="sim (emulated Uno, default) or serial:PORT (a real Uno)")
-    group.addoption("--rig-baud", type=int, default=1_000_000, metavar="BAUD",
-                    help="baud rate of the Uno's serial link (default 1000000)")
+    group.addoption("--rig-baud", type=int, choices=(1_000_000, 115_200), default=1_000_000,
+                    metavar="BAUD", help="baud rate of the Uno's serial link: 1000000 "
+                    "(default) or 115200, the firmware's two")
     group.addoption("--rig-firmware", type=Path, default=None, metavar="PATH",
                     help="firmware ELF (default build/firmware/ins.elf)")
     group.addoption("--rig-flash", action="store_true",
@@ -47,6 +48,9 @@ def pytest_configure(config):
         "markers", "sim_only: needs emulator-only features (fault injection); skipped on a bench")
     config.addinivalue_line(
         "markers", "physical: a person performs the motion; runs only with --rig-mode physical")
+    if _on_bench(config) and config.getoption("numprocesses", None):
+        raise pytest.UsageError("--rig=serial:PORT is one board, which one session at a time "
+                                "talks to: run without -n (pytest-xdist)")
     if config.getoption("--rig-mode") == "physical" and not _on_bench(config):
         raise pytest.UsageError("--rig-mode physical needs --rig=serial:PORT: a person moves "
                                 "a real Uno on the fixtures")
@@ -97,9 +101,16 @@ def rig(request):
             raise pytest.UsageError("--rig-flash needs --rig=serial:PORT")
         from rig import bench
         bench.flash(config.getoption("--rig").split(":", 1)[1])
-    with open_target(config.getoption("--rig"), baud=config.getoption("--rig-baud"),
-                            firmware=config.getoption("--rig-firmware"),
-                            mode=config.getoption("--rig-mode")) as target:
+    from rig import RigError
+    spec = config.getoption("--rig")
+    try:
+        target = open_target(spec, baud=config.getoption("--rig-baud"),
+                             firmware=config.getoption("--rig-firmware"),
+                             mode=config.getoption("--rig-mode"))
+    except RigError as err:
+        # one sentence for the session, not the same error under every test that follows
+        pytest.exit(f"--rig={spec}: {err}", returncode=pytest.ExitCode.USAGE_ERROR)
+    with target:
         yield target
 
 
