@@ -73,9 +73,9 @@ def live(args) -> int:
         raise RigError("no display to plot on (matplotlib fell back to drawing off screen): give "
                        "--save FILE.png to write the plot there")
     stop = threading.Event()
-    traces = Traces()
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
     with _source(args) as link:
+        traces = Traces(sample_rate(link))
         reader = threading.Thread(target=read, args=(link, traces, stop), daemon=True)
         reader.start()
         deadline = time.monotonic() + args.seconds if args.seconds else None
@@ -97,6 +97,17 @@ def live(args) -> int:
         fig.savefig(args.save, dpi=90)
         print(f"rig: {len(traces.arrays())} samples plotted into {args.save}")
     return 0
+
+
+def sample_rate(link: Link) -> int:
+    """The firmware's RATE_HZ, the unit of the records' sample index (a board keeps the one it
+    stored)."""
+    from rig import dialect
+    from rig.runner import FIRMWARE_COMPONENT, FIRMWARE_SYSTEM
+    link.send(dialect.module().MAVLink_param_request_read_message(
+        FIRMWARE_SYSTEM, FIRMWARE_COMPONENT, b"RATE_HZ", -1))
+    value = link.wait_for("PARAM_VALUE", timeout=2.0, condition=lambda m: m.param_id == "RATE_HZ")
+    return int(value.param_value)
 
 
 @contextmanager

@@ -70,3 +70,20 @@ def test_serial_target_refuses_a_firmware_mismatch(uno_on_a_pty, tmp_path):
 def test_a_port_in_use_is_refused(uno_on_a_pty):
     with SerialTarget(uno_on_a_pty), pytest.raises(RigError, match=uno_on_a_pty):
         SerialTarget(uno_on_a_pty)
+
+
+def test_live_reads_the_boards_sample_rate_for_its_time_axis(uno_on_a_pty):
+    from rig import live
+    from rig.link import Link
+    with Link(uno_on_a_pty) as link:
+        link.send(runner.param_set("RATE_HZ", 250))
+        link.wait_for("PARAM_VALUE", timeout=2.0, condition=lambda m: m.param_id == "RATE_HZ")
+        traces = live.Traces(live.sample_rate(link))
+        for msg in link.messages(timeout=2.0):
+            if msg.get_type() == "RIG_SAMPLE":
+                traces.add(msg)
+                if len(traces.rows) == 100:
+                    break
+    t = traces.arrays()[:, 0]
+    assert traces.rate_hz == 250
+    assert len(t) == 100 and np.allclose(np.diff(t), 1 / 250)  # seconds, not thousandths
