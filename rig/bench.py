@@ -85,6 +85,7 @@ class SerialTarget:
                  handshake_s: float = 5.0, prompt=None):
         self.name = f"serial:{port}"
         self.port, self.mode = port, mode
+        self.max_rate_hz = INJECT_MAX_HZ if mode == "inject" else 1000
         self.prompt = prompt if prompt is not None else terminal_prompt
         self.link = Link(port, baud=baud)
         try:
@@ -159,6 +160,7 @@ class SerialTarget:
         it on the fixtures (`physical`); either way collect what comes back as a Capture.
         rate_hz: the firmware's sample rate during a physical run, by default the RATE_HZ the
         plan sets or else the rate the board booted with (its EEPROM may hold another)."""
+        self.link.new_stats()
         if self.mode == "physical":
             planned = [msg.param_value for _, msg in plan.messages
                        if msg.get_type() == "PARAM_SET" and _param_name(msg) == "RATE_HZ"]
@@ -247,9 +249,14 @@ class SerialTarget:
         setup.append(self._switch_source(m.RIG_SOURCE_INJECTION))
         settings, listed = self._chip_settings(sensor.chip.accel_factory_offsets)
         quantiser = mpu6050.Quantiser(settings)
+        # the chip latches every step-th internal sample; RIG_INJECT counts the latched ones
+        # one by one (the firmware takes a gap for samples lost on the way)
+        step = 1 + settings.smplrt_div
         # the boot info came with the handshake: the session starts from it
         messages, truth_parts = [self.boot, *setup, *listed], []
         started = time.monotonic()
+        period = step / INTERNAL_RATE_HZ
+        send_at = started
         error = None
         with self._receiving(messages, tlog) as closed:
             try:
@@ -260,12 +267,17 @@ class SerialTarget:
                     for i, k in enumerate(counts.index):
                         while pending and pending[0][0] <= k:
                             self.link.send(pending.pop(0)[1])
-                        self.link.send(m.MAVLink_rig_inject_message(
-                            int(k), counts.accel[i].tolist(), counts.gyro[i].tolist(),
-                            int(counts.temp[i])))
-                        delay = started + (k + 1) / 1000 - time.monotonic()
+                        # One sample a period and never a burst to catch up: the firmware's
+                        # receive ring holds two RIG_INJECTs, and a host late by a few periods
+                        # that sent them back to back would lose samples. The sample index is
+                        # the firmware's clock here, so a late one is only late.
+                        delay = send_at - time.monotonic()
                         if delay > 0:
                             time.sleep(delay)
+                        send_at = max(send_at, time.monotonic()) + period
+                        self.link.send(m.MAVLink_rig_inject_message(
+                            int(k) // step, counts.accel[i].tolist(), counts.gyro[i].tolist(),
+                            int(counts.temp[i])))
                     truth_parts.append(truth)
                     if progress is not None:
                         progress(float(truth.t[-1]))
@@ -281,8 +293,8 @@ class SerialTarget:
             error = closed[0]
         truth = concat_truth(truth_parts)
         # injected samples carry the host's index, and the firmware echoes it in RIG_SAMPLE
-        stim = np.array([r.sample for r in messages if r.get_type() == "RIG_SAMPLE"],
-                        dtype=np.int64)
+        stim = step * np.array([r.sample for r in messages if r.get_type() == "RIG_SAMPLE"],
+                               dtype=np.int64)
         return Capture(messages=messages, truth=truth, sample_stim=stim,
                        link=self.link.stats.as_dict(), events=None, sim_s=len(truth) / 1000,
                        wall_s=time.monotonic() - started, error=error)
@@ -400,6 +412,10 @@ class SerialTarget:
 
 
 REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE of common.xml, which the firmware answers
+# A RIG_INJECT (30 bytes, ~90 cycles a byte to take in) and a record each sample are more than
+# the loop has at 1 kHz, and its 64-byte receive ring overflows while it estimates and sends;
+# at 500 Hz the loop is ~75 % busy and loses nothing (tests/hil/test_serial_path.py).
+INJECT_MAX_HZ = 500
 SOURCE_SWITCH_S = 0.3  # the firmware restarts its core on a source switch (~0.2 s today)
 REBOOT_TIMEOUT_S = 5.0  # from MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN to the new RIG_BOOT_INFO
 

@@ -77,11 +77,6 @@ class Stats:
     last_seq: dict = field(default_factory=dict, repr=False)
     """Last sequence number seen per (system id, component id)."""
 
-    def restart(self, sender: tuple[int, int]) -> None:
-        """Forget a sender's sequence, e.g. after a known firmware reset (its numbering starts
-        again at 0, which would otherwise count as a gap)."""
-        self.last_seq.pop(sender, None)
-
     def as_dict(self) -> dict:
         """The counters as plain JSON-ready values."""
         return {
@@ -362,6 +357,11 @@ class Link:
             raise self._closed_error() from e
 
     # -- receiving -------------------------------------------------------------------------
+
+    def new_stats(self) -> None:
+        """Count in fresh counters from here on: a session's own. After a reboot the board's
+        sequence numbers start again at 0, which the old counters would take for a gap."""
+        self.stats = self._parser.stats = Stats()
 
     def recv(self, timeout: float = 0.1) -> list:
         """All messages received so far and not yet returned; waits up to timeout seconds for

@@ -29,10 +29,10 @@ def pytest_addoption(parser):
                     help="seed(s) of the emulated unit and its noise (repeatable; default 1 2 3)")
     group.addoption("--rig-seeds", type=int, default=None, metavar="COUNT",
                     help="run the seed-parametrised tests on seeds 1..COUNT")
-    group.addoption("--rig-rate", type=int, default=1000, metavar="HZ",
-                    help="sample rate of the accuracy tests (default 1000, the firmware's; it "
-                    "estimates every sample there but sends about 2 records in 3, see "
-                    "tests/hil/test_latency.py)")
+    group.addoption("--rig-rate", type=int, default=None, metavar="HZ",
+                    help="sample rate of the accuracy tests (default: the fastest the target "
+                    "takes, 1000 Hz, the firmware's, and 500 Hz for samples injected into a "
+                    "board, --rig-mode inject)")
     group.addoption("--rig-imu", default="typical", metavar="PRESET",
                     help="sensor error preset of fixtures/imu (ideal, typical, worst)")
     group.addoption("--rig-mode", choices=("inject", "physical"), default="inject",
@@ -146,7 +146,10 @@ def run_profile(request, rig, record_property):
 
     def run(profile, **kwargs):
         kwargs.setdefault("imu", config.getoption("--rig-imu"))
-        kwargs.setdefault("rate_hz", config.getoption("--rig-rate"))
+        kwargs.setdefault("rate_hz", config.getoption("--rig-rate") or rig.max_rate_hz)
+        if kwargs["rate_hz"] > rig.max_rate_hz:
+            pytest.skip(f"{kwargs['rate_hz']} Hz: {rig.name} takes injected samples at up to "
+                        f"{rig.max_rate_hz} Hz; --rig-mode physical runs the board's own sensor")
         tlog = report_dir / f"{_safe(request.node.name)}-{len(results)}.tlog"
         tlog.parent.mkdir(parents=True, exist_ok=True)
         result = runner.run_profile(rig, runner.RunOptions(profile=profile, tlog=tlog, **kwargs))

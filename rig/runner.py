@@ -11,7 +11,7 @@ import shutil
 import tempfile
 import zlib
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -331,12 +331,29 @@ def _private_copy(unit: Unit):
         yield Unit(unit.preset, unit.seed, copy, unit.who_am_i)
 
 
+def session(target, plan: Plan, unit, **kwargs) -> Capture:
+    """One session from the unit's EEPROM: the emulator's is a power cycle; a board is
+    rebooted first, so that nothing an earlier session set (parameters, a calibration not
+    stored) stays into this one."""
+    if not target.emulated:
+        target.reboot()
+    return target.execute(plan, unit, **kwargs)
+
+
 def run_profile(target, options: RunOptions, progress: bool = False) -> RunResult:
     """Run a profile on a (calibrated) unit and compute its metrics."""
     profile = options.profile if isinstance(options.profile, motion.Profile) \
         else motion.load(options.profile)
+    if options.rate_hz is None and "RATE_HZ" not in options.params and target.max_rate_hz < 1000:
+        options = replace(options, rate_hz=target.max_rate_hz)  # the firmware's own is 1000
     params = firmware_params(options)
     rate = int(params.get("RATE_HZ", 1000))
+    if rate > target.max_rate_hz:
+        raise RigError(f"--rate {rate}: {target.name} takes injected samples at up to "
+                       f"{target.max_rate_hz} Hz (a RIG_INJECT and a record each sample are "
+                       "more than the firmware has time for at 1 kHz); give --rate "
+                       f"{target.max_rate_hz}, or let the board read its own sensor (physical "
+                       "mode, `pytest --rig-mode physical`)")
     setup_s = BOOT_S + (PARAM_AT_S + PARAM_SPACING_S * len(params) if params else 0.0)
     injected, fault_records = [], []
     if options.faults:  # before any session: a bad spec fails at once
@@ -358,8 +375,8 @@ def run_profile(target, options: RunOptions, progress: bool = False) -> RunResul
                  for i, (k, v) in enumerate(params.items())], fault_records)
     total_s = profile.duration + setup_s
     with _private_copy(unit) as session_unit, _progress(progress, total_s) as tick:
-        capture = target.execute(plan, session_unit, rate_hz=rate, tlog=options.tlog,
-                                 progress=tick)
+        capture = session(target, plan, session_unit, rate_hz=rate, tlog=options.tlog,
+                          progress=tick)
     check_boot(capture, faulted=bool(injected))
     check_params(capture, params)
     run = align(capture, start, rate)

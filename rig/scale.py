@@ -367,14 +367,6 @@ def capture_plan(fixture: motion.Profile, still_acc_mg: float | None = None) -> 
                  for i, (name, value) in enumerate(params.items())])
 
 
-def _session(target, plan: Plan, unit, **kwargs):
-    """One session from the unit's EEPROM: the emulator's is a power cycle; a board is
-    rebooted first (the capture's parameters are not stored and must not stay)."""
-    if not target.emulated:
-        target.reboot()
-    return target.execute(plan, unit, **kwargs)
-
-
 def cal_set_message(sensor: int, matrix: np.ndarray, residual, clock_ppm: float):
     return dialect.module().MAVLink_rig_cal_set_message(
         runner.FIRMWARE_SYSTEM, runner.FIRMWARE_COMPONENT, sensor,
@@ -413,11 +405,11 @@ def calibrate(target, unit, gyro_residual, fixture: str | motion.Profile = FIXTU
     gyro_residual: the offset calibration's (the gyro fit does not move it)."""
     profile = fixture if isinstance(fixture, motion.Profile) else motion.load(fixture)
     plan = capture_plan(profile, CAPTURE_STILL_ACC_MG)
-    capture = _session(target, plan, unit, rate_hz=CAPTURE_RATE_HZ)
+    capture = runner.session(target, plan, unit, rate_hz=CAPTURE_RATE_HZ)
     runner.check_boot(capture)
     result = fit_capture(capture, plan)
     apply = apply_plan(result, gyro_residual, profile)
-    check_applied(_session(target, apply, unit), apply)
+    check_applied(runner.session(target, apply, unit), apply)
     return result
 
 
@@ -427,7 +419,7 @@ def verify(target, unit, fixture: str | motion.Profile = FIXTURE) -> dict:
     from rig import analysis
     profile = fixture if isinstance(fixture, motion.Profile) else motion.load(fixture)
     plan = capture_plan(profile)
-    capture = _session(target, plan, unit, rate_hz=CAPTURE_RATE_HZ)
+    capture = runner.session(target, plan, unit, rate_hz=CAPTURE_RATE_HZ)
     runner.check_boot(capture)
     s = runner.samples_of(capture)
     lsb, _ = runner.sensitivities(runner.params_of(capture))

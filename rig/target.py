@@ -88,6 +88,7 @@ class SimTarget:
 
     name = "sim"
     emulated = True
+    max_rate_hz = 1000  # the sensor's full rate
 
     def __init__(self, firmware: Path | None = None, uart: str = "tcp", harness_args=()):
         self.elf = Path(firmware) if firmware else paths.built(paths.FIRMWARE_ELF)

@@ -44,7 +44,10 @@ def test_serial_target_injects_a_profile_and_the_estimates_follow_the_counts(uno
             "tilt", params={"RATE_HZ": RATE_HZ}, calibrate=False))
     m = result.metrics
     assert m["rig"] == f"serial:{uno_on_a_pty}" and m["rate_hz"] == RATE_HZ
-    assert m["samples"]["received"] >= 0.98 * m["samples"]["sent"]
+    # every injected sample taken in order and recorded: at 250 Hz the host's index steps by
+    # one chip sample (4 ms), not by four of the stimulus's milliseconds
+    assert m["samples"]["overruns"] == 0 and m["samples"]["lost"] == 0
+    assert m["samples"]["received"] >= m["samples"]["sent"] - 1
     run = result.run
     assert np.all(np.diff(run.t) > 0)  # injected samples carry the host's index
     # same counts in, same estimates out: the injected samples (the core restarted on the

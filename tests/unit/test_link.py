@@ -214,15 +214,6 @@ def test_sequence_wrap_and_gap():
     assert p.stats.lost_by_sender == {(1, 1): 2}
 
 
-def test_restart_forgets_a_senders_sequence():
-    p = Parser()
-    hb = MOD.MAVLink_heartbeat_message
-    p.feed(frame(hb, b"\1", 41))
-    p.stats.restart((1, 1))  # the firmware rebooted: numbering starts again
-    p.feed(frame(hb, b"\1", 0) + frame(hb, b"\1", 1))
-    assert p.stats.lost == 0 and p.stats.frames == 3
-
-
 def test_signed_frames_are_framed_by_their_length():
     # Signing is compiled out of the firmware, but a signed frame (13 more bytes) must not
     # desynchronise the parser.
@@ -279,6 +270,16 @@ def test_send_uses_host_ids_and_sequence(loop):
     assert loop.stats.frames_sent == 3
     assert loop.stats.bytes_sent == sum(len(m.get_msgbuf()) for m in got)
     assert loop.stats.by_type == {"HEARTBEAT": 1, "COMMAND_LONG": 1, "COMMAND_ACK": 1}
+
+
+def test_new_stats_count_a_session_of_its_own(loop):
+    hb = MOD.MAVLink_heartbeat_message
+    loop.port.write(frame(hb, b"\1", 41))
+    assert len(loop.recv(1.0)) == 1
+    loop.new_stats()  # the board rebooted: its numbering starts again, in a new session
+    loop.port.write(frame(hb, b"\1", 0) + frame(hb, b"\1", 1) + frame(hb, b"\1", 3))
+    assert len(loop.recv(1.0)) == 3
+    assert loop.stats.frames == 3 and loop.stats.lost == 1 and loop.stats.gaps == 1
 
 
 def test_pack_writes_nothing_and_writer_takes_the_bytes(loop):
