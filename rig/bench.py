@@ -160,7 +160,7 @@ class SerialTarget:
         it on the fixtures (`physical`); either way collect what comes back as a Capture.
         rate_hz: the firmware's sample rate during a physical run, by default the RATE_HZ the
         plan sets or else the rate the board booted with (its EEPROM may hold another)."""
-        self.link.new_stats()
+        self.link.new_session()
         if self.mode == "physical":
             planned = [msg.param_value for _, msg in plan.messages
                        if msg.get_type() == "PARAM_SET" and _param_name(msg) == "RATE_HZ"]
@@ -292,7 +292,10 @@ class SerialTarget:
         if closed:
             error = closed[0]
         truth = concat_truth(truth_parts)
-        # injected samples carry the host's index, and the firmware echoes it in RIG_SAMPLE
+        # The session's records are the injected samples' (the sensor's, sent before the
+        # switch took, go), and each carries the host's index.
+        messages = [r for r in messages
+                    if r.get_type() != "RIG_SAMPLE" or r.flags & m.RIG_SAMPLE_INJECTED]
         stim = step * np.array([r.sample for r in messages if r.get_type() == "RIG_SAMPLE"],
                                dtype=np.int64)
         return Capture(messages=messages, truth=truth, sample_stim=stim,

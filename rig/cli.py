@@ -176,16 +176,18 @@ def _check_outputs(args) -> None:
             raise RigError(f"--{option} {path}: {where} is not a writable directory")
 
 
-def _write_outputs(args, record: dict, write_report) -> None:
-    """--json and --report once the result is on the terminal, which keeps it if a write
-    fails (a disk filled or a directory removed during the run)."""
+def _write_outputs(args, record: dict, write_report, show) -> None:
+    """--json and --report, then the result on the terminal (`show`), which is shown even if a
+    write fails (a disk filled or a directory removed during the run)."""
     try:
         if args.json:
             args.json.write_text(json.dumps(record, indent=2) + "\n")
         if args.report:
             write_report()
     except OSError as err:
+        show()
         raise RigError(f"the result above was not saved: {err}") from None
+    show()
 
 
 def _run(args) -> int:
@@ -198,10 +200,12 @@ def _run(args) -> int:
         calibrate=not args.no_calibrate, tlog=args.tlog, firmware=args.firmware)
     with open_target(args.rig, baud=args.baud, firmware=args.firmware) as target:
         result = runner.run_profile(target, options, progress=sys.stdout.isatty())
-    report.print_metrics(result.metrics)
-    if result.error:
-        print(f"rig: {result.error}", file=sys.stderr)
-    _write_outputs(args, result.metrics, lambda: report.write_run(args.report, result))
+
+    def show():
+        report.print_metrics(result.metrics)
+        if result.error:
+            print(f"rig: {result.error}", file=sys.stderr)
+    _write_outputs(args, result.metrics, lambda: report.write_run(args.report, result), show)
     return EXIT_FAIL if result.error else EXIT_PASS
 
 
@@ -214,6 +218,6 @@ def _accept(args) -> int:
     except KeyboardInterrupt:  # the operator's Ctrl-C, at a prompt or during a rest
         raise RigError("the check was interrupted: the unit is not judged and no record was "
                        "written") from None
-    report.print_accept(record)
-    _write_outputs(args, record, lambda: report.write_accept(args.report, record))
+    _write_outputs(args, record, lambda: report.write_accept(args.report, record),
+                   lambda: report.print_accept(record))
     return EXIT_PASS if record["passed"] else EXIT_FAIL

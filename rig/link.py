@@ -358,9 +358,11 @@ class Link:
 
     # -- receiving -------------------------------------------------------------------------
 
-    def new_stats(self) -> None:
-        """Count in fresh counters from here on: a session's own. After a reboot the board's
-        sequence numbers start again at 0, which the old counters would take for a gap."""
+    def new_session(self) -> None:
+        """Start a session: what arrived before it and is still queued is dropped, and it
+        counts in fresh counters (after a reboot the board's sequence numbers start again at
+        0, which the old counters would take for a gap)."""
+        self._backlog = []
         self.stats = self._parser.stats = Stats()
 
     def recv(self, timeout: float = 0.1) -> list:

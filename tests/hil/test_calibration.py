@@ -9,6 +9,7 @@ from rig.target import Unit
 GOOD_UNITS = range(11, 31)  # typical chips beside the suite's seeds 1-10
 
 
+@pytest.mark.sim_only  # a run calibrates emulated units only; a board's is `rig accept`'s
 def test_calibration_converges_on_still(run_profile, within_limits, seed):
     metrics = run_profile("still", seed=seed).metrics
     assert metrics["calibration"]["converged"] is True

@@ -90,3 +90,25 @@ def test_live_reads_the_boards_sample_rate_for_its_time_axis(uno_on_a_pty):
     t = traces.arrays()[:, 0]
     assert traces.rate_hz == 250
     assert len(t) == 100 and np.allclose(np.diff(t), 1 / 250)  # seconds, not thousandths
+
+
+def test_a_board_runs_the_suites_profiles_injected_within_their_limits(within_limits):
+    """The suite's bench path end to end, as on a Uno: an emulated board whose EEPROM holds
+    the calibration of the unit the host injects (`rig sim serve`'s), one target for several
+    runs. Injected samples go at 500 Hz by default and are refused at 1 kHz; a run's parameters
+    do not stay into the next (each starts from a reboot)."""
+    from rig import motion
+    from rig.serve import looping_uno
+    short_still = motion.from_dict({"name": "short", "segments": [
+        {"type": "still", "duration": 1.0}]}, source="<test>")
+    with looping_uno("still", "typical", 1, realtime=True) as harness, \
+            SerialTarget(harness.url) as target:
+        with pytest.raises(RigError, match="takes injected samples at up to 500 Hz"):
+            runner.run_profile(target, runner.RunOptions("rail", rate_hz=1000))
+        few = runner.run_profile(target, runner.RunOptions(short_still, params={"TLM_DIV": 50}))
+        assert few.metrics["samples"]["received"] <= 12  # a record every 50th sample
+        result = runner.run_profile(target, runner.RunOptions("rail", seed=1))
+    m = result.metrics
+    assert m["rate_hz"] == 500
+    assert m["samples"]["received"] >= m["samples"]["sent"] - 1  # TLM_DIV back at 1
+    within_limits(m, "displacement", "samples")

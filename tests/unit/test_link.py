@@ -272,13 +272,14 @@ def test_send_uses_host_ids_and_sequence(loop):
     assert loop.stats.by_type == {"HEARTBEAT": 1, "COMMAND_LONG": 1, "COMMAND_ACK": 1}
 
 
-def test_new_stats_count_a_session_of_its_own(loop):
+def test_a_new_session_counts_on_its_own_and_drops_what_came_before(loop):
     hb = MOD.MAVLink_heartbeat_message
-    loop.port.write(frame(hb, b"\1", 41))
-    assert len(loop.recv(1.0)) == 1
-    loop.new_stats()  # the board rebooted: its numbering starts again, in a new session
+    loop.port.write(frame(hb, b"\1", 40) + ack(5).pack(MOD.MAVLink(None, 1, 1)))
+    assert loop.wait_for("HEARTBEAT", timeout=1.0)  # the ACK stays queued...
+    loop.new_session()  # ...until the board reboots: its numbering starts again
     loop.port.write(frame(hb, b"\1", 0) + frame(hb, b"\1", 1) + frame(hb, b"\1", 3))
-    assert len(loop.recv(1.0)) == 3
+    got = loop.recv(1.0)
+    assert [m.get_seq() for m in got] == [0, 1, 3]  # no ACK from before
     assert loop.stats.frames == 3 and loop.stats.lost == 1 and loop.stats.gaps == 1
 
 
