@@ -73,8 +73,9 @@ def flash(port: str, hex_file: Path | None = None) -> None:
 class SerialTarget:
     """A real Uno on a serial port (or anything that speaks like one: the emulator on a pty).
 
-    `inject` mode streams the plan's sensor data as RIG_INJECT raw counts at the profile's rate,
-    quantised on the host by rig.mpu6050 exactly as the emulated chip would; `physical` mode
+    `inject` mode sets the plan's parameters and RIG_CAL_SETs first, then streams its sensor data
+    as RIG_INJECT raw counts at the profile's rate, quantised on the host by rig.mpu6050 exactly
+    as the emulated chip would; `physical` mode
     prompts a person through the fixtures instead (`prompt(step)` for each `Step`, on the
     terminal by default) while the firmware estimates from its own sensor.
     """
@@ -204,12 +205,13 @@ class SerialTarget:
 
     @contextmanager
     def _receiving(self, messages: list, tlog, due: "_Due | None" = None,
-                   stamps: list | None = None):
+                   stamps: list | None = None, answered: "_Answered | None" = None):
         """Append everything the board sends to `messages` (and the .tlog, which holds the
         whole session, the messages so far included) from a thread while the block runs, and
         send each of `due`'s messages once the records reach its sample count; `stamps` gets
-        the host's monotonic time each message was read at. Yields a list that receives the
-        error if the port goes away (unplugged)."""
+        the host's monotonic time each message was read at; `answered` follows the injected
+        samples' records. Yields a list that receives the error if the port goes away
+        (unplugged)."""
         log = TlogWriter(tlog) if tlog else None
         if log is not None:
             log.write(messages)
@@ -226,6 +228,8 @@ class SerialTarget:
                         log.write(got)
                     if due is not None:
                         due.send_through(got)
+                    if answered is not None:
+                        answered.note(got)
             except LinkClosed as e:
                 closed.append(str(e))
 
@@ -246,37 +250,48 @@ class SerialTarget:
         m = dialect.module()
         sensor = imu.Sensor(unit.preset, unit.seed)
         setup = self._set_params(plan)
+        for _, msg in plan.messages:  # in place before the first sample, each with its echo
+            if msg.get_type() == "RIG_CAL_SET":
+                self.link.send(msg)
+                setup.append(self.link.wait_for("RIG_CAL_SET", timeout=ECHO_TIMEOUT_S,
+                                                condition=lambda e, s=msg.sensor: e.sensor == s))
         setup.append(self._switch_source(m.RIG_SOURCE_INJECTION))
         settings, listed = self._chip_settings(sensor.chip.accel_factory_offsets)
         quantiser = mpu6050.Quantiser(settings)
         # the chip latches every step-th internal sample; RIG_INJECT counts the latched ones
         # one by one (the firmware takes a gap for samples lost on the way)
         step = 1 + settings.smplrt_div
+        tlm_div = int(next(v.param_value for v in listed if v.param_id == "TLM_DIV"))
+        answered = _Answered(m.RIG_SAMPLE_INJECTED)
         # the boot info came with the handshake: the session starts from it
         messages, truth_parts = [self.boot, *setup, *listed], []
         started = time.monotonic()
         period = step / INTERNAL_RATE_HZ
         send_at = started
         error = None
-        with self._receiving(messages, tlog) as closed:
+        with self._receiving(messages, tlog, answered=answered) as closed:
             try:
-                pending = sorted((x for x in plan.messages if x[1].get_type() != "PARAM_SET"),
+                pending = sorted((x for x in plan.messages
+                                  if x[1].get_type() not in ("PARAM_SET", "RIG_CAL_SET")),
                                  key=lambda x: x[0])
                 for truth, inputs in sensor.stream(plan.profile, chunk=50):
                     counts = quantiser.push(inputs.accel, inputs.gyro, inputs.temperature)
                     for i, k in enumerate(counts.index):
                         while pending and pending[0][0] <= k:
                             self.link.send(pending.pop(0)[1])
-                        # One sample a period and never a burst to catch up: the firmware's
-                        # receive ring holds two RIG_INJECTs, and a host late by a few periods
-                        # that sent them back to back would lose samples. The sample index is
-                        # the firmware's clock here, so a late one is only late.
+                        # One sample a period, never a burst to catch up, and never more
+                        # than the firmware's receive ring holds unanswered: a host or a link
+                        # late by a few periods that delivered them back to back would lose
+                        # samples. The sample index is the firmware's clock here, so a late
+                        # one is only late.
+                        j = int(k) // step
+                        answered.wait(j - INJECT_WINDOW * tlm_div, INJECT_WAIT_S)
                         delay = send_at - time.monotonic()
                         if delay > 0:
                             time.sleep(delay)
                         send_at = max(send_at, time.monotonic()) + period
                         self.link.send(m.MAVLink_rig_inject_message(
-                            int(k) // step, counts.accel[i].tolist(), counts.gyro[i].tolist(),
+                            j, counts.accel[i].tolist(), counts.gyro[i].tolist(),
                             int(counts.temp[i])))
                     truth_parts.append(truth)
                     if progress is not None:
@@ -292,12 +307,10 @@ class SerialTarget:
         if closed:
             error = closed[0]
         truth = concat_truth(truth_parts)
-        # The session's records are the injected samples' (the sensor's, sent before the
-        # switch took, go), and each carries the host's index.
-        messages = [r for r in messages
-                    if r.get_type() != "RIG_SAMPLE" or r.flags & m.RIG_SAMPLE_INJECTED]
-        stim = step * np.array([r.sample for r in messages if r.get_type() == "RIG_SAMPLE"],
-                               dtype=np.int64)
+        # An injected sample's record carries the host's index; the sensor's, sent before the
+        # switch took, stand for no stimulus (-1)
+        stim = np.array([step * r.sample if r.flags & m.RIG_SAMPLE_INJECTED else -1
+                         for r in messages if r.get_type() == "RIG_SAMPLE"], dtype=np.int64)
         return Capture(messages=messages, truth=truth, sample_stim=stim,
                        link=self.link.stats.as_dict(), events=None, sim_s=len(truth) / 1000,
                        wall_s=time.monotonic() - started, error=error)
@@ -419,6 +432,8 @@ REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE of common.xml, which the firmwa
 # the loop has at 1 kHz, and its 64-byte receive ring overflows while it estimates and sends;
 # at 500 Hz the loop is ~75 % busy and loses nothing (tests/hil/test_serial_path.py).
 INJECT_MAX_HZ = 500
+INJECT_WINDOW = 2  # injected samples unanswered at most (64 bytes of receive ring: two frames)
+INJECT_WAIT_S = 0.1  # for an answer, past which the sample goes anyway (a record dropped)
 SOURCE_SWITCH_S = 0.3  # the firmware restarts its core on a source switch (~0.2 s today)
 REBOOT_TIMEOUT_S = 5.0  # from MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN to the new RIG_BOOT_INFO
 
@@ -478,6 +493,29 @@ def _step_commands(plan, steps: list, rate_hz: int) -> list[list]:
         offset = t - (ends[i] - steps[i].seconds)
         commands[i].append((int(round(offset * rate_hz)), msg))
     return commands
+
+
+class _Answered:
+    """The newest injected sample the board has sent its record of (a record every TLM_DIV
+    samples), for the host to wait on."""
+
+    def __init__(self, injected_flag: int):
+        self._flag = injected_flag
+        self._newest = -1
+        self._changed = threading.Condition()
+
+    def note(self, got: list) -> None:
+        newest = max((r.sample for r in got if r.get_type() == "RIG_SAMPLE"
+                      and r.flags & self._flag), default=None)
+        if newest is not None:
+            with self._changed:
+                self._newest = max(self._newest, newest)
+                self._changed.notify_all()
+
+    def wait(self, sample: int, timeout: float) -> None:
+        """Until the record of `sample` or a later one came, or timeout seconds passed."""
+        with self._changed:
+            self._changed.wait_for(lambda: self._newest >= sample, timeout)
 
 
 class _Due:

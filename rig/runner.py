@@ -31,6 +31,8 @@ VERIFY_S = 15.0  # still time after calibration over which residuals are re-meas
 PARAM_AT_S = 0.35  # the first PARAM_SET: the firmware is up and sampling by then
 PARAM_SPACING_S = 0.25  # between PARAM_SETs: a core parameter restarts the core, and its RX
 # ring holds about one frame meanwhile
+BENCH_VERIFY_S = 5.0  # a board's injected calibration re-measured over this (15 s is the
+# emulator's; a bench run already waits ~10 s for the calibration at 500 Hz)
 FIRMWARE_SYSTEM, FIRMWARE_COMPONENT = 1, 1
 FILTERS = {"none": 0, "kalman": 1, "noise": 2, "sma": 3}
 RATES = (100, 200, 250, 500, 1000)
@@ -217,11 +219,12 @@ def check_params(capture: Capture, params: dict) -> None:
                            f"{values[name]:g}" + (f" ({why})" if why else ""))
 
 
-def calibration_plan(extra_still_s: float = VERIFY_S, store: bool = True) -> Plan:
-    profile = still_profile(BOOT_S + CAL_S + extra_still_s)
+def calibration_plan(extra_still_s: float = VERIFY_S, store: bool = True,
+                     cal_s: float = CAL_S) -> Plan:
+    profile = still_profile(BOOT_S + cal_s + extra_still_s)
     messages = [(int(BOOT_S * INTERNAL_RATE_HZ), calibrate_command())]
     if store:
-        messages.append((int((BOOT_S + CAL_S) * INTERNAL_RATE_HZ), store_command()))
+        messages.append((int((BOOT_S + cal_s) * INTERNAL_RATE_HZ), store_command()))
     return Plan(profile, messages)
 
 
@@ -319,8 +322,44 @@ def calibrated_unit(target, preset: str, seed: int) -> tuple[Unit, dict]:
     return Unit(preset=preset, seed=seed, eeprom=eeprom), json.loads(record.read_text())
 
 
+def injected_calibration(target, options: RunOptions, rate_hz: int) -> tuple[dict, list]:
+    """Calibrate the unit a board is injected with, in the board's RAM and never its EEPROM
+    (which holds the calibration of the board's own MPU6050, and which the firmware would
+    otherwise apply to the injected counts): the offsets by injection, at the session's rate
+    (the calibration counts samples: it takes 1000 / rate_hz times the emulator's still time);
+    then the emulator's scale fit of the same unit, its accel residual moved by what the
+    board's offset calibration found otherwise. Returns the calibration metrics and the
+    two RIG_CAL_SET that finish it (with their sample indices), to open the next session,
+    which follows without a reboot."""
+    from rig import scale
+    from rig.target import SimTarget
+    _, emulated = calibrated_unit(SimTarget(options.firmware), options.imu, options.seed)
+    cal_s = CAL_S * INTERNAL_RATE_HZ / rate_hz
+    plan = calibration_plan(BENCH_VERIFY_S, store=False, cal_s=cal_s)
+    plan = Plan(plan.profile, [(0, param_set("RATE_HZ", rate_hz)), *plan.messages])
+    capture = session(target, plan, Unit(options.imu, options.seed), rate_hz=rate_hz)
+    check_boot(capture)
+    cal = calibration_metrics(capture, BOOT_S + cal_s)
+    if not cal["converged"]:
+        raise RigError(f"calibration of the injected {options.imu} unit (seed {options.seed}) "
+                       f"on {target.name} did not converge (state {cal.get('state')})")
+    board, fit = cal["offsets"], emulated["scale"]
+    # Both offset calibrations brought raw + residual to the same still reading, each with its
+    # own registers (the board's power-on ones are its own chip's): the fit's accel residual
+    # then moves by the difference of their residuals. The fit leaves the gyro's as it was.
+    acc_residual = np.array(fit["acc_residual"]) + np.array(board["acc_residual"]) \
+        - np.array(emulated["offsets"]["acc_residual"])
+    messages = [scale.cal_set_message(0, np.reshape(fit["acc_matrix"], (3, 3)), acc_residual,
+                                      fit["clock_ppm"]),
+                scale.cal_set_message(1, np.reshape(fit["gyro_matrix"], (3, 3)),
+                                      board["gyro_residual"], fit["clock_ppm"])]
+    cal["scale"] = fit
+    return cal, [(int(at * INTERNAL_RATE_HZ), m)
+                 for at, m in zip(scale.SET_AT_S, messages, strict=True)]
+
+
 @contextmanager
-def _private_copy(unit: Unit):
+def private_copy(unit: Unit):
     """The unit with a throw-away copy of its EEPROM, so a run never changes the cached one."""
     if unit.eeprom is None:
         yield unit
@@ -364,19 +403,29 @@ def run_profile(target, options: RunOptions, progress: bool = False) -> RunResul
         fault_records = faults.parse_all(options.faults, offset_s=setup_s,
                                          duration_s=profile.duration)
         injected = [faults.parse(spec) for spec in options.faults]
-    cal = None
+    from rig import scale
+    cal, cal_set = None, []
     if options.calibrate and target.emulated:
         unit, cal = calibrated_unit(target, options.imu, options.seed)
     else:
         unit = Unit(preset=options.imu, seed=options.seed)
+        if options.calibrate and target.mode == "inject":  # a board: its own is physical
+            cal, cal_set = injected_calibration(target, options, rate)
     start = int(round(setup_s * INTERNAL_RATE_HZ))
     plan = Plan(prefixed(profile, setup_s),
                 [(int((PARAM_AT_S + PARAM_SPACING_S * i) * INTERNAL_RATE_HZ), param_set(k, v))
-                 for i, (k, v) in enumerate(params.items())], fault_records)
+                 for i, (k, v) in enumerate(params.items())]
+                + cal_set,
+                fault_records)
     total_s = profile.duration + setup_s
-    with _private_copy(unit) as session_unit, _progress(progress, total_s) as tick:
-        capture = session(target, plan, session_unit, rate_hz=rate, tlog=options.tlog,
-                          progress=tick)
+    with private_copy(unit) as session_unit, _progress(progress, total_s) as tick:
+        if cal_set:  # the calibration's session left the board as this one starts from
+            capture = target.execute(plan, session_unit, rate_hz=rate, tlog=options.tlog,
+                                     progress=tick)
+            scale.check_echoed(capture, [m for _, m in cal_set])
+        else:
+            capture = session(target, plan, session_unit, rate_hz=rate, tlog=options.tlog,
+                              progress=tick)
     check_boot(capture, faulted=bool(injected))
     check_params(capture, params)
     run = align(capture, start, rate)

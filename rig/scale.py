@@ -385,7 +385,15 @@ def apply_plan(result: ScaleFit, gyro_residual, template: motion.Profile) -> Pla
 def check_applied(capture, plan: Plan) -> None:
     """The firmware echoed both RIG_CAL_SETs as sent and acknowledged the EEPROM save."""
     runner.check_boot(capture)
-    sent = [m for _, m in plan.messages if m.get_type() == "RIG_CAL_SET"]
+    check_echoed(capture, [m for _, m in plan.messages if m.get_type() == "RIG_CAL_SET"])
+    mav = dialect.module()
+    if not any(a.command == mav.MAV_CMD_PREFLIGHT_STORAGE and a.result == mav.MAV_RESULT_ACCEPTED
+               for a in capture.of_type("COMMAND_ACK")):
+        raise RigError("the firmware did not acknowledge saving the scale calibration")
+
+
+def check_echoed(capture, sent: list) -> None:
+    """The firmware echoed each RIG_CAL_SET as sent."""
     echoes = {e.sensor: e for e in capture.of_type("RIG_CAL_SET")}
     for m in sent:
         e = echoes.get(m.sensor)
@@ -394,10 +402,6 @@ def check_applied(capture, plan: Plan) -> None:
                 np.float32(e.clock_ppm) != np.float32(m.clock_ppm):
             raise RigError(f"the firmware did not confirm RIG_CAL_SET for sensor {m.sensor} "
                            "(refused: calibrating, or a matrix entry out of range)")
-    mav = dialect.module()
-    if not any(a.command == mav.MAV_CMD_PREFLIGHT_STORAGE and a.result == mav.MAV_RESULT_ACCEPTED
-               for a in capture.of_type("COMMAND_ACK")):
-        raise RigError("the firmware did not acknowledge saving the scale calibration")
 
 
 def calibrate(target, unit, gyro_residual, fixture: str | motion.Profile = FIXTURE) -> ScaleFit:

@@ -174,8 +174,10 @@ def looping_uno(profile_name: str, preset: str, seed: int, *, realtime: bool,
     unit, _ = runner.calibrated_unit(target, preset, seed)
     sensor = imu.Sensor(preset, seed)
     stop = threading.Event()
-    with Harness(target.elf, eeprom=unit.eeprom, realtime=realtime,
-                 accel_factory=sensor.chip.accel_factory_offsets) as harness:
+    # a copy: what a client stores stays in this session, not in the cached unit
+    with runner.private_copy(unit) as session_unit, \
+            Harness(target.elf, eeprom=session_unit.eeprom, realtime=realtime,
+                    accel_factory=sensor.chip.accel_factory_offsets) as harness:
 
         def produce():
             for _, inputs in sensor.stream(profile, chunk=CHUNK):

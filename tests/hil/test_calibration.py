@@ -9,7 +9,9 @@ from rig.target import Unit
 GOOD_UNITS = range(11, 31)  # typical chips beside the suite's seeds 1-10
 
 
-@pytest.mark.sim_only  # a run calibrates emulated units only; a board's is `rig accept`'s
+# On a board the injected unit calibrates at 500 Hz, in twice the still time the limits give
+# it (README, "inject mode"); the board's own calibration is `rig accept`'s.
+@pytest.mark.sim_only
 def test_calibration_converges_on_still(run_profile, within_limits, seed):
     metrics = run_profile("still", seed=seed).metrics
     assert metrics["calibration"]["converged"] is True

@@ -93,22 +93,28 @@ def test_live_reads_the_boards_sample_rate_for_its_time_axis(uno_on_a_pty):
 
 
 def test_a_board_runs_the_suites_profiles_injected_within_their_limits(within_limits):
-    """The suite's bench path end to end, as on a Uno: an emulated board whose EEPROM holds
-    the calibration of the unit the host injects (`rig sim serve`'s), one target for several
-    runs. Injected samples go at 500 Hz by default and are refused at 1 kHz; a run's parameters
-    do not stay into the next (each starts from a reboot)."""
+    """The suite's bench path end to end, as on a Uno: an emulated board whose EEPROM holds the
+    calibration of its own chip (unit 2's), injected with unit 1, one target for several runs.
+    The injected unit is calibrated in the board's RAM first (nothing is stored);
+    injected samples go at 500 Hz by default and are refused at 1 kHz; a run's parameters do
+    not stay into the next (each starts from a reboot)."""
     from rig import motion
     from rig.serve import looping_uno
     short_still = motion.from_dict({"name": "short", "segments": [
         {"type": "still", "duration": 1.0}]}, source="<test>")
-    with looping_uno("still", "typical", 1, realtime=True) as harness, \
+    with looping_uno("still", "typical", 2, realtime=True) as harness, \
             SerialTarget(harness.url) as target:
         with pytest.raises(RigError, match="takes injected samples at up to 500 Hz"):
             runner.run_profile(target, runner.RunOptions("rail", rate_hz=1000))
-        few = runner.run_profile(target, runner.RunOptions(short_still, params={"TLM_DIV": 50}))
+        few = runner.run_profile(target, runner.RunOptions(
+            short_still, params={"TLM_DIV": 50}, calibrate=False))
         assert few.metrics["samples"]["received"] <= 12  # a record every 50th sample
         result = runner.run_profile(target, runner.RunOptions("rail", seed=1))
     m = result.metrics
     assert m["rate_hz"] == 500
     assert m["samples"]["received"] >= m["samples"]["sent"] - 1  # TLM_DIV back at 1
     within_limits(m, "displacement", "samples")
+    cal = m["calibration"]
+    assert cal["converged"] and cal["iterations"] <= 2
+    assert 2 * 2.5 < cal["still_s"] < 2 * 3.0  # the emulator's samples, at half the rate
+    assert max(map(abs, cal["residual_accel_mg"])) < 0.5
