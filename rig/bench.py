@@ -75,7 +75,7 @@ class SerialTarget:
 
     `inject` mode sets the plan's parameters and RIG_CAL_SETs first, then streams its sensor data
     as RIG_INJECT raw counts at the profile's rate, quantised on the host by rig.mpu6050 exactly
-    as the emulated chip would; `physical` mode
+    as the emulated chip would (docs/interfaces.md, "Bench inject mode"); `physical` mode
     prompts a person through the fixtures instead (`prompt(step)` for each `Step`, on the
     terminal by default) while the firmware estimates from its own sensor.
     """
@@ -261,7 +261,7 @@ class SerialTarget:
         # the chip latches every step-th internal sample; RIG_INJECT counts the latched ones
         # one by one (the firmware takes a gap for samples lost on the way)
         step = 1 + settings.smplrt_div
-        tlm_div = int(next(v.param_value for v in listed if v.param_id == "TLM_DIV"))
+        tlm_div = int(next((v.param_value for v in listed if v.param_id == "TLM_DIV"), 1))
         answered = _Answered(m.RIG_SAMPLE_INJECTED)
         # the boot info came with the handshake: the session starts from it
         messages, truth_parts = [self.boot, *setup, *listed], []
