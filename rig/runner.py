@@ -322,7 +322,8 @@ def calibrated_unit(target, preset: str, seed: int) -> tuple[Unit, dict]:
     return Unit(preset=preset, seed=seed, eeprom=eeprom), json.loads(record.read_text())
 
 
-def injected_calibration(target, options: RunOptions, rate_hz: int) -> tuple[dict, list]:
+def injected_calibration(target, options: RunOptions, rate_hz: int,
+                         progress: bool = False) -> tuple[dict, list]:
     """Calibrate the unit a board is injected with, in the board's RAM and never its EEPROM
     (which holds the calibration of the board's own MPU6050, and which the firmware would
     otherwise apply to the injected counts): the offsets by injection, at the session's rate
@@ -337,7 +338,9 @@ def injected_calibration(target, options: RunOptions, rate_hz: int) -> tuple[dic
     cal_s = CAL_S * INTERNAL_RATE_HZ / rate_hz
     plan = calibration_plan(BENCH_VERIFY_S, store=False, cal_s=cal_s)
     plan = Plan(plan.profile, [(0, param_set("RATE_HZ", rate_hz)), *plan.messages])
-    capture = session(target, plan, Unit(options.imu, options.seed), rate_hz=rate_hz)
+    with _progress(progress, plan.profile.duration, "calibrating") as tick:
+        capture = session(target, plan, Unit(options.imu, options.seed), rate_hz=rate_hz,
+                          progress=tick)
     check_boot(capture)
     cal = calibration_metrics(capture, BOOT_S + cal_s)
     if not cal["converged"]:
@@ -410,7 +413,7 @@ def run_profile(target, options: RunOptions, progress: bool = False) -> RunResul
     else:
         unit = Unit(preset=options.imu, seed=options.seed)
         if options.calibrate and target.mode == "inject":  # a board: its own is physical
-            cal, cal_set = injected_calibration(target, options, rate)
+            cal, cal_set = injected_calibration(target, options, rate, progress)
     start = int(round(setup_s * INTERNAL_RATE_HZ))
     plan = Plan(prefixed(profile, setup_s),
                 [(int((PARAM_AT_S + PARAM_SPACING_S * i) * INTERNAL_RATE_HZ), param_set(k, v))
@@ -442,13 +445,13 @@ def run_profile(target, options: RunOptions, progress: bool = False) -> RunResul
 
 
 @contextmanager
-def _progress(enabled: bool, total_s: float):
-    """A progress bar in simulated seconds when the output is a terminal."""
+def _progress(enabled: bool, total_s: float, what: str = "simulated"):
+    """A progress bar in the stimulus's seconds when the output is a terminal."""
     if not enabled:
         yield None
         return
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-    with Progress(TextColumn("simulated"), BarColumn(),
+    with Progress(TextColumn(what), BarColumn(),
                   TextColumn("{task.completed:.1f}/{task.total:.1f} s"),
                   TimeElapsedColumn(), transient=True) as bar:
         task = bar.add_task("run", total=total_s)
