@@ -429,8 +429,9 @@ class SerialTarget:
 
 REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE of common.xml, which the firmware answers
 # A RIG_INJECT (30 bytes, ~90 cycles a byte to take in) and a record each sample are more than
-# the loop has at 1 kHz, and its 64-byte receive ring overflows while it estimates and sends;
-# at 500 Hz the loop is ~75 % busy and loses nothing (tests/hil/test_serial_path.py).
+# the loop has in real time at 1 kHz: held to INJECT_WINDOW, the stream slows to ~430 samples a
+# second (against the emulator; unpaced, the receive ring overflowed and 7-10 % were lost), and
+# the duty is then not the rate's. At 500 Hz it keeps real time, ~65 % busy.
 INJECT_MAX_HZ = 500
 INJECT_WINDOW = 2  # injected samples unanswered at most (64 bytes of receive ring: two frames)
 INJECT_WAIT_S = 0.1  # for an answer, past which the sample goes anyway (a record dropped)
