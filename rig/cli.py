@@ -26,8 +26,8 @@ def _seconds(text: str) -> float:
     try:
         seconds = float(text)
     except ValueError:
-        seconds = float("nan")
-    if not seconds > 0 or seconds == float("inf"):
+        seconds = 0.0
+    if not 0 < seconds < float("inf"):  # nan fails too
         raise argparse.ArgumentTypeError(f"--seconds {text}: give a positive number of seconds")
     return seconds
 
