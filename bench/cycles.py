@@ -3,7 +3,8 @@
 The firmware image carries only the default pipeline (the thesis's does not fit beside it),
 so there are two measurements, both exact simulated cycles:
 - the firmware at 1 kHz: its own per-stage statistics (RIG_TIMING windows, Timer1 stamps),
-  per-sample compute (RIG_SAMPLE) and CPU duty from the debug pin the emulator timed;
+  per-sample compute (RIG_SAMPLE) and CPU duty from the cycles the emulator saw it sleep,
+  with a record per sample and in service (TLM_DIV=255: the duty budget's case);
 - the estimation core alone (bench.core_avr), both pipelines on the counts of that run
   (seed configuration: PIPELINE 1, FILTER kalman): the stage table and the ratio.
 """
@@ -18,6 +19,7 @@ FIRMWARE_STAGES = ("bus read", "filter", "fusion", "integration", "telemetry", "
 PROFILE = "rail"
 RATE_HZ = 1000
 CPU_HZ = 16_000_000
+SERVICE = {"TLM_DIV": 255}
 
 
 def firmware(target) -> tuple[dict, runner.RunResult]:
@@ -29,12 +31,15 @@ def firmware(target) -> tuple[dict, runner.RunResult]:
     means = np.array([t.stage_mean for t in windows], dtype=float)
     maxes = np.array([t.stage_max for t in windows], dtype=float)
     lat = res.metrics["latency"]
+    service = runner.run_profile(target, runner.RunOptions(PROFILE, seed=1, rate_hz=RATE_HZ,
+                                                           params=SERVICE))
     return {
         "stage_mean": dict(zip(FIRMWARE_STAGES, means.mean(axis=0).tolist(), strict=True)),
         "stage_max": dict(zip(FIRMWARE_STAGES, maxes.max(axis=0).tolist(), strict=True)),
         "timing_windows": len(windows),
         **{k: lat[k] for k in ("compute_cycles_p50", "compute_cycles_p99",
                                "compute_cycles_max", "cpu_duty")},
+        "cpu_duty_in_service": service.metrics["latency"]["cpu_duty"],
         "overruns": res.metrics["samples"]["overruns"],
         "samples_received": res.metrics["samples"]["received"],
         "samples_sent": res.metrics["samples"]["sent"],

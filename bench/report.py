@@ -27,9 +27,13 @@ def _cycles(r: dict) -> list[str]:
     if fw:
         rows = [[st, _f(fw["stage_mean"][st]), _f(fw["stage_max"][st])]
                 for st in cycles.FIRMWARE_STAGES]
-        rows += [[k.replace("_", " "), _f(fw[k]), ""]
-                 for k in ("compute_cycles_p50", "compute_cycles_p99", "compute_cycles_max",
-                           "cpu_duty", "overruns")]
+        rows += [[label, _f(fw[k]), ""] for k, label in (
+            ("compute_cycles_p50", "compute cycles p50"),
+            ("compute_cycles_p99", "compute cycles p99"),
+            ("compute_cycles_max", "compute cycles max"),
+            ("cpu_duty", "cpu duty, a record per sample"),
+            ("cpu_duty_in_service", "cpu duty in service (TLM_DIV 255; budget 0.5)"),
+            ("overruns", "overruns"))]
         out += [f"The firmware (default pipeline) at {r['rate_hz']} Hz on `{r['profile']}`, "
                 f"{fw['timing_windows']} RIG_TIMING windows (budget {r['budget_cycles']:,} "
                 "cycles per sample):", "", *_table(["stage", "mean", "max"], rows), ""]
@@ -211,7 +215,9 @@ def _headline(sections: dict) -> list[list]:
             rows += [["firmware compute per sample at 1 kHz, p50 / p99 cycles",
                       f"{_f(fw['compute_cycles_p50'])} / {_f(fw['compute_cycles_p99'])}",
                       f"budget {_f(c['budget_cycles'])}"],
-                     ["firmware CPU duty at 1 kHz", _f(fw["cpu_duty"]), ""]]
+                     ["firmware CPU duty at 1 kHz in service (TLM_DIV 255) / with a "
+                      "record per sample", f"{_f(fw['cpu_duty_in_service'])} / "
+                      f"{_f(fw['cpu_duty'])}", "budget 0.5 in service"]]
         d, s = core["default"]["compute"], core["seed"]["compute"]
         rows.append(["core compute per sample on the AVR, p99 cycles", _f(d["p99"]),
                      f"thesis pipeline {_f(s['p99'])} "
