@@ -128,8 +128,19 @@ def firmware_params(options: RunOptions) -> dict:
         if options.filter not in FILTERS:
             raise RigError(f"--filter {options.filter!r}: choose one of {', '.join(FILTERS)}")
         params["FILTER"] = FILTERS[options.filter]
+    for name, value in options.params.items():
+        if name in params and params[name] != value:
+            option = "--rate" if name == "RATE_HZ" else "--filter"
+            raise RigError(f"{option} and --param {name}={value:g} disagree: give one of them")
     params.update(options.params)
     return params
+
+
+def filter_name(params: dict) -> str:
+    """The noise filter a run's parameters chose, by name: "default" if they left it."""
+    value = params.get("FILTER")
+    return "default" if value is None else next(
+        (name for name, v in FILTERS.items() if v == value), f"{value:g}")
 
 
 def still_profile(seconds: float, template: motion.Profile | None = None) -> motion.Profile:
@@ -502,7 +513,7 @@ def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
     timing = capture.of_type("RIG_TIMING")
     metrics = {
         "profile": profile.name, "seed": options.seed, "rig": target.name, "rate_hz": rate_hz,
-        "filter": options.filter or "default", "imu": options.imu,
+        "filter": filter_name(params_of(capture)), "imu": options.imu,
         "samples": {"sent": n_expected, "received": received,
                     "lost": int(capture.link["lost"]),
                     # over the profile only: setting parameters restarts the core (overruns)

@@ -96,6 +96,7 @@ def test_run_writes_every_metric_of_the_contract(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     metrics = json.loads(out.read_text())
     assert {"profile", "seed", "rig", "rate_hz", "filter"} <= set(metrics)
+    assert metrics["filter"] == "default"
     for section, keys in METRIC_KEYS.items():
         assert keys <= set(metrics[section]), section
     assert metrics["displacement"]["error_m"] is None  # a tilt has no displacement
@@ -120,6 +121,7 @@ def test_run_still_at_8g_reports_the_thesis_noise():
     (["run", "still", "--param", "NOPE=1"], "--param NOPE"),
     (["run", "still", "--param", "RATE_HZ=333"], "--param RATE_HZ=333: refused"),
     (["run", "still", "--param", "SMA_N=40"], "--param SMA_N=40: refused"),
+    (["run", "still", "--rate", "1000", "--param", "RATE_HZ=500"], "disagree"),
     (["run", "still", "--imu", "nonexistent"], "nonexistent"),
 ])
 def test_run_failure_paths_name_the_culprit(args, named):

@@ -62,6 +62,7 @@ def test_the_thesis_configuration_keeps_heartbeat_and_timing_at_1khz(run_profile
     takes four or five missed for a lost link; behind the 10 Hz messages it once went 4.6 s
     without a turn here), every window has its RIG_TIMING, and no sample is late for them."""
     result = run_profile("rail", seed=1, rate_hz=1000, params={"FILTER": 2, "ACC_FS": 8})
+    assert result.metrics["filter"] == "noise"   # named from what the firmware reported
     # a message's time: the sample index of the record before it (a sample a millisecond)
     at, times = 0, {"HEARTBEAT": [], "RIG_TIMING": []}
     for m in result.capture.messages:

@@ -14,10 +14,26 @@ def test_rate_filter_and_params_become_firmware_parameters():
 @pytest.mark.parametrize("opts, named", [
     (runner.RunOptions("rail", rate_hz=300), "--rate 300"),
     (runner.RunOptions("rail", filter="median"), "--filter 'median'"),
+    (runner.RunOptions("rail", rate_hz=1000, params={"RATE_HZ": 500.0}),
+     "--rate and --param RATE_HZ=500 disagree"),
+    (runner.RunOptions("rail", filter="sma", params={"FILTER": 1.0}),
+     "--filter and --param FILTER=1 disagree"),
 ])
 def test_bad_run_options_are_named(opts, named):
     with pytest.raises(RigError, match=named):
         runner.firmware_params(opts)
+
+
+def test_an_option_and_a_param_that_agree_are_one_setting():
+    opts = runner.RunOptions("rail", rate_hz=500, filter="noise",
+                             params={"RATE_HZ": 500.0, "FILTER": 2.0})
+    assert runner.firmware_params(opts) == {"RATE_HZ": 500, "FILTER": 2}
+
+
+@pytest.mark.parametrize("params, named", [({}, "default"), ({"FILTER": 2.0}, "noise"),
+                                           ({"FILTER": 0.0}, "none")])
+def test_the_filter_is_named_from_the_parameters_the_firmware_reported(params, named):
+    assert runner.filter_name(params) == named
 
 
 def test_prefix_delays_the_profile_by_exactly_the_boot_time():
