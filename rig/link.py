@@ -17,6 +17,7 @@ import errno
 import fcntl
 import os
 import select
+import socket
 import struct
 import termios
 import time
@@ -327,6 +328,12 @@ class Link:
         # not", and changing a tty's timeout per call would reprogram the port (tcsetattr).
         fd_backed = type(self.port) in (serial.Serial, protocol_socket.Serial)
         self._fd = self.port.fileno() if fd_backed else None
+        if type(self.port) is protocol_socket.Serial:
+            # Each frame at once: pyserial leaves Nagle's algorithm on, which held the host's
+            # frames until the peer's acknowledgement and sent them together (injected samples
+            # back to back, more than the firmware's receive ring holds).
+            with socket.fromfd(self._fd, socket.AF_INET, socket.SOCK_STREAM) as sock:
+                sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._writer = writer if writer is not None else self._port_write
         if tlog is not None:
             try:

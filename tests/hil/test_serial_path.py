@@ -118,3 +118,36 @@ def test_a_board_runs_the_suites_profiles_injected_within_their_limits(within_li
     assert cal["converged"] and cal["iterations"] <= 2
     assert 2 * 2.5 < cal["still_s"] < 2 * 3.0  # the emulator's samples, at half the rate
     assert max(map(abs, cal["residual_accel_mg"])) < 0.5
+
+
+def test_injection_keeps_its_pace_behind_a_usb_bridge():
+    """Behind the Uno's USB bridge the board's replies come up in bursts, at its 4 ms flush
+    timer. On a socket (an emulated board served on TCP) Nagle's algorithm then held the host's
+    injected samples until the next burst acknowledged them, and they went two or three
+    together: the board took ~250 of its 500 samples a second (records between its HEARTBEATs,
+    which it sends each second of its own clock), ~430 with each frame sent at once. (Held to
+    two samples unanswered, a round trip of ~4.5 ms, the emulator's as the bridge's, keeps it
+    under 500.)"""
+    from usb_bridge import bridged
+
+    from rig import dialect, motion
+    from rig.serve import looping_uno
+    still = motion.from_dict({"name": "still", "segments": [
+        {"type": "still", "duration": 6.0}]}, source="<test>")
+    with looping_uno("still", "typical", 2, realtime=True) as harness, \
+            bridged(harness.url) as url, SerialTarget(url) as target:
+        result = runner.run_profile(target, runner.RunOptions(still, calibrate=False))
+    samples = result.metrics["samples"]
+    assert samples["lost"] == 0 and samples["overruns"] == 0
+    assert samples["received"] >= samples["sent"] - 1
+    injected = dialect.module().RIG_SAMPLE_INJECTED
+    per_second, records = [], None
+    for msg in result.capture.messages:
+        if msg.get_type() == "HEARTBEAT":
+            if records is not None:
+                per_second.append(records)
+            records = 0
+        elif msg.get_type() == "RIG_SAMPLE" and records is not None and msg.flags & injected:
+            records += 1
+    took = [n for n in per_second if n > 0][1:-1]  # the seconds the stream held throughout
+    assert len(took) >= 3 and np.median(took) >= 0.75 * 500, per_second
