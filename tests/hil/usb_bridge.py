@@ -17,7 +17,7 @@ NEARLY_FULL = 96
 
 
 @contextmanager
-def bridged(url: str, flush_s: float = FLUSH_S, nearly_full: int = NEARLY_FULL):
+def bridged(url: str):
     """A socket:// URL for the board at `url` (socket://127.0.0.1:PORT) behind the bridge;
     one host connection."""
     host_name, port = url[len("socket://"):].rsplit(":", 1)
@@ -37,7 +37,7 @@ def bridged(url: str, flush_s: float = FLUSH_S, nearly_full: int = NEARLY_FULL):
         board = socket.create_connection((host_name, int(port)))
         for s in (host, board):
             s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        waiting, flush_at = b"", time.monotonic() + flush_s
+        waiting, flush_at = b"", time.monotonic() + FLUSH_S
         try:
             while not stop.is_set():
                 ready, _, _ = select.select([host, board], [], [],
@@ -52,7 +52,7 @@ def bridged(url: str, flush_s: float = FLUSH_S, nearly_full: int = NEARLY_FULL):
                     if not data:
                         break
                     waiting += data
-                    if len(waiting) >= nearly_full:
+                    if len(waiting) >= NEARLY_FULL:
                         host.sendall(waiting)
                         waiting = b""
                 now = time.monotonic()
@@ -60,7 +60,7 @@ def bridged(url: str, flush_s: float = FLUSH_S, nearly_full: int = NEARLY_FULL):
                     if waiting:
                         host.sendall(waiting)
                         waiting = b""
-                    flush_at += flush_s * (1 + int((now - flush_at) / flush_s))
+                    flush_at += FLUSH_S * (1 + int((now - flush_at) / FLUSH_S))
         except OSError:
             pass
         finally:
