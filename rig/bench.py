@@ -244,7 +244,8 @@ class SerialTarget:
                 log.close()
 
     def _inject(self, plan, unit, tlog, progress):
-        """Stream the plan as injected raw counts in real time and collect what comes back."""
+        """Stream the plan as injected raw counts, paced to real time, and collect what comes
+        back."""
         from rig import dialect, imu
 
         m = dialect.module()
@@ -431,9 +432,13 @@ REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE of common.xml, which the firmwa
 # A RIG_INJECT (30 bytes, ~90 cycles a byte to take in) and a record each sample are more than
 # the loop has in real time at 1 kHz: held to INJECT_WINDOW, the stream slows to ~430 samples a
 # second (against the emulator; unpaced, the receive ring overflowed and 7-10 % were lost), and
-# the duty is then not the rate's. At 500 Hz it keeps real time, ~65 % busy.
+# the duty is then not the rate's. At 500 Hz the loop keeps up (~72 % busy at the full rate), and
+# the window (two samples over a ~4.5 ms round trip) holds the stream to ~440 a second.
 INJECT_MAX_HZ = 500
-INJECT_WINDOW = 2  # injected samples unanswered at most (64 bytes of receive ring: two frames)
+# Injected samples unanswered at most: the firmware's 64-byte receive ring holds two frames.
+# (Two frames back to back never lost one in 4,000 against the emulator; three lost 7, four
+# one in four.)
+INJECT_WINDOW = 2
 INJECT_WAIT_S = 0.1  # for an answer, past which the sample goes anyway (a record dropped)
 SOURCE_SWITCH_S = 0.3  # the firmware restarts its core on a source switch (~0.2 s today)
 REBOOT_TIMEOUT_S = 5.0  # from MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN to the new RIG_BOOT_INFO
