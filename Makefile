@@ -48,7 +48,7 @@ OPTIBOOT     := $(BUILD)/optiboot/optiboot_atmega328.hex
 CORE_SRC := $(wildcard firmware/core/*.c)
 CORE_LIB := $(BUILD)/host/libinscore.so
 
-.PHONY: setup system-deps python-deps build firmware harness optiboot testfw core accept test lint bench bench-uno clean
+.PHONY: setup system-deps python-deps build firmware harness optiboot testfw core examples accept test lint bench bench-uno clean
 
 accept: setup
 	$(VENV)/bin/rig accept
@@ -89,7 +89,7 @@ $(VENV)/.installed: requirements.txt pyproject.toml
 
 # Parts whose sources do not exist yet are skipped, so a partial tree still builds.
 build: $(DIALECT_PY) $(if $(FW_SRC),firmware) $(if $(HARNESS_SRC),harness) $(if $(TESTFW_SRC),testfw) \
-       $(if $(CORE_SRC),core) $(if $(wildcard $(OPTIBOOT_SRC)/optiboot.c),optiboot)
+       $(if $(CORE_SRC),core) $(if $(wildcard $(OPTIBOOT_SRC)/optiboot.c),optiboot) examples
 
 $(DIALECT_H) $(DIALECT_PY) &: firmware/rig.xml $(VENV)/.installed
 	rm -rf $(MAVGEN_DIR) && mkdir -p $(MAVGEN_DIR)/xml $(MAVGEN_DIR)/c $(MAVGEN_DIR)/python
@@ -99,6 +99,25 @@ $(DIALECT_H) $(DIALECT_PY) &: firmware/rig.xml $(VENV)/.installed
 	   --output=$(MAVGEN_DIR)/c $(MAVGEN_DIR)/xml/rig.xml > /dev/null
 	$(PY) -m pymavlink.tools.mavgen --lang=Python3 --wire-protocol=2.0 \
 	   --output=$(DIALECT_PY) $(MAVGEN_DIR)/xml/rig.xml > /dev/null
+
+# Standard MAVLink (common.xml) C headers, for the MAVLink example sketch.
+COMMON_H := $(MAVGEN_DIR)/common/c/common/mavlink.h
+$(COMMON_H): $(VENV)/.installed
+	rm -rf $(MAVGEN_DIR)/common && mkdir -p $(MAVGEN_DIR)/common/c
+	$(PY) -m pymavlink.tools.mavgen --lang=C --wire-protocol=2.0 --output=$(MAVGEN_DIR)/common/c \
+	   "$$($(PY) -c 'import pymavlink,os;print(os.path.dirname(pymavlink.__file__))')/dialects/v20/common.xml" > /dev/null
+
+# Example firmware (examples/NAME/NAME.ino, Arduino sketches) as the Arduino builder makes
+# them, with arduino-core-avr: build/examples/NAME.elf and .hex (rig/arduino.py).
+EXAMPLES := $(patsubst examples/%/,%,$(filter-out examples/common/,$(wildcard examples/*/)))
+EXAMPLE_ELF := $(patsubst %,$(BUILD)/examples/%.elf,$(EXAMPLES))
+examples: $(EXAMPLE_ELF)
+
+.SECONDEXPANSION:
+$(BUILD)/examples/%.elf: $$(wildcard examples/$$*/*.ino) $(wildcard examples/common/*.h) rig/arduino.py $(COMMON_H)
+	@mkdir -p $(@D)
+	$(PY) -m rig.arduino examples/$* $(@D) -I examples/common -I $(MAVGEN_DIR)/common/c > /dev/null
+	avr-size $@
 
 firmware: $(BUILD)/firmware/ins.hex
 

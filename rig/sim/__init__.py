@@ -91,12 +91,19 @@ class Events:
     overrun)."""
     crash: tuple[int, int] | None = None
     """(cycle, program counter) if the firmware crashed."""
+    sample_cycles: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """Cycle of each sample the chip latched (its data-ready, whatever INT_ENABLE says)."""
+    reg_writes: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.int64))
+    """(cycle, register, value): every register write the firmware made to the chip."""
+    tx_bytes: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    """(UDR write cycle, cycle its stop bit ends) of each UART byte sent, with tx_bytes=True."""
     exit_cycle: int | None = None
     exit_status: int | None = None
 
     @classmethod
     def parse(cls, text: str) -> Events:
         ints, pins, tx, ev = [], [], [], cls()
+        latched, regs, txb = [], [], []
         lines = text.split("\n")[:-1]  # a killed harness may leave a cut last line
         for line in lines:
             kind, *f = line.split()
@@ -108,6 +115,12 @@ class Events:
                 ev.resets.append((int(f[0]), f[1]))
             elif kind == "tx":
                 tx.append((int(f[0]), int(f[1])))
+            elif kind == "sample":
+                latched.append(int(f[0]))
+            elif kind == "reg":
+                regs.append((int(f[0]), int(f[1]), int(f[2])))
+            elif kind == "txb":
+                txb.append((int(f[0]), int(f[1])))
             elif kind == "fault":
                 ev.faults.append((int(f[0]), int(f[1]), float(f[2])))
             elif kind == "rxlost":
@@ -119,6 +132,9 @@ class Events:
         ia = np.array(ints, dtype=np.int64).reshape(-1, 2)
         ev.int_cycles, ev.int_sleep = ia[:, 0], ia[:, 1]
         ev.tx = np.array(tx, dtype=np.int64).reshape(-1, 2)
+        ev.sample_cycles = np.array(latched, dtype=np.int64)
+        ev.reg_writes = np.array(regs, dtype=np.int64).reshape(-1, 3)
+        ev.tx_bytes = np.array(txb, dtype=np.int64).reshape(-1, 2)
         pa = np.array(pins, dtype=np.int64).reshape(-1, 2)
         ev.pin_cycles, ev.pin_levels = pa[:, 0], pa[:, 1].astype(np.int8)
         return ev
@@ -197,7 +213,7 @@ class Harness:
                  clock_ppm: float = 0.0, drain_ms: int = 20, extra_args=(),
                  start_timeout: float = 10.0, probes=(), uno: bool = False,
                  bootloader=None, flash=None, blank: bool = False,
-                 reset_on_open: bool | None = None):
+                 reset_on_open: bool | None = None, tx_bytes: bool = False):
         self.elf = Path(elf) if elf is not None else None
         self.uno, self.blank = uno or blank or flash is not None, blank
         self.bootloader = Path(bootloader) if bootloader else OPTIBOOT_HEX
@@ -210,6 +226,8 @@ class Harness:
         self.realtime, self.drain_ms = realtime, drain_ms
         self.clock_ppm = float(clock_ppm)
         self.extra_args = list(extra_args)
+        self.tx_bytes = tx_bytes
+        """Log each UART byte's cycles (Events.tx_bytes): output latency of any firmware."""
         self.start_timeout = start_timeout
         self.probes = list(probes)
         """rig.probes.Probe: variables copied from the AVR's memory at their moments."""
@@ -254,6 +272,8 @@ class Harness:
             cmd.append("--blank")
         if self.reset_on_open:
             cmd.append("--reset-on-open")
+        if self.tx_bytes:
+            cmd.append("--tx-bytes")
         if self.accel_factory is not None:
             cmd += ["--accel-factory", ",".join(str(int(v)) for v in self.accel_factory)]
         if self.probes:

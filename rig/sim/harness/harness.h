@@ -81,6 +81,7 @@ void uart_attach(avr_t *avr);      /* hooks UART0's IRQs */
 void uart_queue_rx(const uint8_t *data, size_t n); /* host -> firmware, at line rate */
 uint64_t uart_rx_overruns(void);   /* queued bytes lost: the firmware did not read them in time */
 extern int g_uart_flow;            /* --uart-flow: bytes wait for room instead (polled readers) */
+extern int g_tx_bytes;             /* --tx-bytes: a `txb` event per byte sent */
 int uart_fd(void);                 /* fd to poll for client input, -1 if none */
 int uart_want_write(void);         /* output pending */
 void uart_service(int readable, int writable); /* after poll() */

@@ -69,7 +69,7 @@ static void usage_error(const char *what)
 	die_usage("%s; usage: rig-harness --elf FILE [--uart tcp:127.0.0.1:PORT | --uart pty] "
 			"[--eeprom FILE] [--events FILE] [--mpu-addr 0x68|0x69] [--who-am-i 0x68] "
 			"[--accel-factory X,Y,Z] [--realtime] [--clock-ppm PPM] [--drain-ms N] "
-			"[--uart-flow] [--probe MOMENT@ADDR+LEN,... --probe-out FILE] "
+			"[--uart-flow] [--tx-bytes] [--probe MOMENT@ADDR+LEN,... --probe-out FILE] "
 			"[--uno [--bootloader HEX]] [--flash FILE] [--blank] [--reset-on-open]", what);
 }
 
@@ -286,7 +286,7 @@ int main(int argc, char **argv)
 		{ "probe", required_argument, 0, 'b' }, { "probe-out", required_argument, 0, 'o' },
 		{ "uno", no_argument, 0, 'N' }, { "bootloader", required_argument, 0, 'L' },
 		{ "flash", required_argument, 0, 'x' }, { "blank", no_argument, 0, 'B' },
-		{ "reset-on-open", no_argument, 0, 'R' },
+		{ "reset-on-open", no_argument, 0, 'R' }, { "tx-bytes", no_argument, 0, 'T' },
 		{ 0, 0, 0, 0 } };
 	opterr = 0;
 	int c;
@@ -299,6 +299,7 @@ int main(int argc, char **argv)
 		case 'v': events_path = optarg; break;
 		case 'r': g_realtime = 1; break;
 		case 'l': g_uart_flow = 1; break;
+		case 'T': g_tx_bytes = 1; break;
 		case 'b': probes_add(optarg); break;
 		case 'o': probe_path = optarg; break;
 		case 'N': g_uno = 1; break;

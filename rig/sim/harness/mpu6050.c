@@ -248,6 +248,7 @@ static uint8_t dmp_step(void)
  * cause, and INT is asserted once if INT_ENABLE enables any of them. */
 static void latch_sample(avr_cycle_count_t at)
 {
+	event("sample %llu", (unsigned long long)at); /* data-ready, whatever INT_ENABLE says */
 	if (!g_fault.stuck)
 		update_outputs();
 	uint8_t cause = DATA_RDY;
@@ -321,6 +322,9 @@ void mpu_avr_reset(void)
 
 static void write_reg(uint8_t r, uint8_t v)
 {
+	/* every write as the firmware made it: the host reads the configuration and the offsets
+	 * it set from these (rig/chip.py) */
+	event("reg %llu %u %u", (unsigned long long)m.avr->cycle, r, v);
 	switch (r) {
 	case INT_STATUS:
 	case ACCEL_XOUT_H ... DATA_END:

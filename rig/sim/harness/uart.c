@@ -194,12 +194,20 @@ static void out_push(const uint8_t *p, size_t n)
 	tx_total += n;
 }
 
+int g_tx_bytes;
+
+/* simavr raises OUTPUT at the UDR write and holds UDRE for a byte time after it: the byte's
+ * stop bit ends then, which `txb WRITE END` logs with --tx-bytes (the end of each output line or frame) */
 static void out_hook(avr_irq_t *irq, uint32_t value, void *param)
 {
 	(void)irq; (void)param;
 	uint8_t b = value;
-	if (client_fd >= 0 && faults_tx(&b))
+	if (client_fd >= 0 && faults_tx(&b)) {
 		out_push(&b, 1);
+		if (g_tx_bytes)
+			event("txb %llu %llu", (unsigned long long)g_avr->cycle,
+					(unsigned long long)(g_avr->cycle + uart->cycles_per_byte));
+	}
 }
 
 void uart_inject_tx(const uint8_t *p, size_t n)
