@@ -53,13 +53,14 @@ def replay(writes: np.ndarray, accel_factory) -> tuple[np.ndarray, list[dict]]:
         for base in (XA_OFFS_H, XG_OFFS_USRH):
             if 0 <= r - base < 6 and (r - base) % 2 == 1:  # the low byte completes a pair
                 pair = r - 1
-                changes.append({"at_s": cycle / CPU_HZ, "register": _OFFSET_NAMES[pair],
+                changes.append({"at_s": float(cycle / CPU_HZ), "register": _OFFSET_NAMES[pair],
                                 "value": _int16(reg, pair)})
     return reg, changes
 
 
-def configuration(reg: np.ndarray, writes: np.ndarray) -> dict:
-    """What the firmware set: full scales, DLPF, sample rate, clock source."""
+def configuration(reg: np.ndarray, writes: np.ndarray, changes: list[dict]) -> dict:
+    """What the firmware set: full scales, DLPF, sample rate, clock source, and the offset
+    registers it wrote (replay's changes)."""
     dlpf = int(reg[CONFIG]) & 7
     gyro_hz = 8000 if dlpf in (0, 7) else 1000
     return {
@@ -71,6 +72,7 @@ def configuration(reg: np.ndarray, writes: np.ndarray) -> dict:
         "asleep": bool(reg[PWR_MGMT_1] & 0x40),
         "int_enable": int(reg[INT_ENABLE]),
         "register_writes": int(len(writes)),
+        "offsets_written": changes,
     }
 
 
@@ -81,8 +83,7 @@ def calibration(reg: np.ndarray, changes: list[dict], input_error_accel: np.ndar
     window with the offset registers in force at the end (still_input_error says how);
     converged: offsets written and every axis within the limits."""
     out = {"converged": None, "iterations": None, "still_s": None,
-           "residual_accel_mg": None, "residual_gyro_dps": None,
-           "offsets_written": changes}
+           "residual_accel_mg": None, "residual_gyro_dps": None}
     if input_error_accel.size == 0:
         return out
     accel = [1000 * (input_error_accel[i] / G0 + (_int16(reg, XA_OFFS_H + 2 * i) & ~1)

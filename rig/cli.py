@@ -77,7 +77,11 @@ def _add_target_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--imu", default="typical",
                    help="sensor error preset of fixtures/imu (ideal, typical, worst)")
     p.add_argument("--firmware", type=Path, default=None,
-                   help="firmware ELF to run (default build/firmware/ins.elf)")
+                   help="firmware to run: an ELF or an Intel HEX (default "
+                   "build/firmware/ins.elf)")
+    p.add_argument("--describe", type=Path, default=None, metavar="FILE.toml",
+                   help="how to read the firmware: its output protocol, columns, probes "
+                   "(docs/any-firmware.md; ours, firmware/ins.toml, is the default for our ELF)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -270,6 +274,9 @@ def _run(args) -> int:
     from rig import report, runner
     from rig.target import capabilities, open_target
     _check_outputs(args)
+    foreign = _foreign_description(args)
+    if foreign is not None:
+        return _run_foreign(args, foreign)
     options = runner.RunOptions(
         profile=args.profile, seed=args.seed, imu=args.imu, rate_hz=args.rate,
         filter=args.filter, params=dict(args.param), faults=args.fault,
@@ -293,6 +300,43 @@ def _run(args) -> int:
             print(f"rig: {result.error}", file=sys.stderr)
     _write_outputs(args, result.metrics, lambda: report.write_run(args.report, result), show)
     return EXIT_FAIL if result.error else EXIT_PASS
+
+
+def _foreign_description(args):
+    """The description of a firmware other than ours (read by rig.foreign), or None for ours
+    (read through the rig protocol by rig.runner)."""
+    from rig import describe, foreign
+    desc = describe.load(args.describe) if args.describe else \
+        foreign.default_description(args.firmware)
+    if desc is not None and desc.protocol == "rig":
+        return None
+    if args.rig != "sim":
+        raise RigError(f"--rig {args.rig}: a firmware other than rig's runs on the emulator "
+                       "(--rig sim) for now")
+    if args.firmware is None:
+        raise RigError(f"--describe {args.describe} describes a firmware of another protocol "
+                       f"than rig's: give that firmware with --firmware FILE")
+    return desc or False
+
+
+def _run_foreign(args, desc) -> int:
+    from rig import foreign, report
+    unsupported = [o for o, v in (("--rate", args.rate), ("--filter", args.filter),
+                                  ("--param", args.param), ("--fault", args.fault),
+                                  ("--instrument", args.instrument), ("--tlog", args.tlog),
+                                  ("--report", args.report)) if v]
+    if unsupported:
+        raise RigError(f"{', '.join(unsupported)}: rig's own firmware only; a described "
+                       "firmware sets its own rate and filter")
+    metrics, error = foreign.run(args.firmware, desc or None, args.profile, seed=args.seed,
+                                 preset=args.imu)
+
+    def show():
+        report.print_metrics(metrics)
+        if error:
+            print(f"rig: {error}", file=sys.stderr)
+    _write_outputs(args, metrics, lambda: None, show)
+    return EXIT_FAIL if error else EXIT_PASS
 
 
 def _accept(args) -> int:

@@ -350,8 +350,7 @@ def metrics(s: Session, desc: describe.Description, profile: motion.Profile, *, 
         "samples": {"sent": n_truth, "due": None, "record_every": None, "instrument": desc.protocol,
                     "received": len(outputs), "lost": None, "overruns": None},
         "calibration": {"converged": None, "iterations": None, "still_s": None,
-                        "residual_accel_mg": None, "residual_gyro_dps": None,
-                        "offsets_written": []},
+                        "residual_accel_mg": None, "residual_gyro_dps": None},
         "latency": dict.fromkeys(("compute_cycles_p50", "compute_cycles_p99",
                                   "compute_cycles_max", "p99_us", "cpu_duty", "output_p50_us",
                                   "output_p99_us", "output_max_us", "estimate_lag_ms")),
@@ -378,7 +377,7 @@ def metrics(s: Session, desc: describe.Description, profile: motion.Profile, *, 
         m["output"]["first_s"] = outputs[0].end / CPU_HZ
     if ev is not None:
         reg, changes = chip.replay(ev.reg_writes, s.accel_factory)
-        m["chip"] = chip.configuration(reg, ev.reg_writes)
+        m["chip"] = chip.configuration(reg, ev.reg_writes, changes)
         still = analysis.windows(_moving(s.truth)).still
         err_a, err_g = chip.still_input_error(s.truth, s.input_accel, s.input_gyro, still)
         m["calibration"] = chip.calibration(reg, changes, err_a, err_g,

@@ -23,7 +23,10 @@ def pytest_addoption(parser):
                     metavar="BAUD", help="baud rate of the Uno's serial link: 1000000 "
                     "(default) or 115200, the firmware's two")
     group.addoption("--rig-firmware", type=Path, default=None, metavar="PATH",
-                    help="firmware ELF (default build/firmware/ins.elf)")
+                    help="firmware ELF or Intel HEX (default build/firmware/ins.elf)")
+    group.addoption("--rig-describe", type=Path, default=None, metavar="FILE.toml",
+                    help="how to read that firmware (docs/any-firmware.md); the fixture "
+                    "firmware_under_test runs it")
     group.addoption("--rig-flash", action="store_true",
                     help="flash the firmware onto the Uno with avrdude before the session")
     group.addoption("--rig-seed", type=seed_option, action="append", default=None, metavar="N",
@@ -222,3 +225,39 @@ def pytest_terminal_summary(terminalreporter, config):
     widths = [max(len(r[i]) for r in lines) for i in range(len(header))]
     for r in lines:
         terminalreporter.write_line("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
+
+
+class FirmwareUnderTest:
+    """A described firmware on the emulated Uno (rig.foreign): run(profile) gives its metrics
+    JSON, or fails the test with rig's one-sentence reason."""
+
+    def __init__(self, firmware: Path, description: Path | None, seed: int, preset: str):
+        self.firmware, self.description = firmware, description
+        self.seed, self.preset = seed, preset
+
+    def run(self, profile: str) -> dict:
+        from rig import RigError, describe, foreign
+        try:
+            desc = describe.load(self.description) if self.description else None
+            metrics, error = foreign.run(self.firmware, desc, profile, seed=self.seed,
+                                         preset=self.preset)
+        except RigError as err:
+            pytest.fail(str(err), pytrace=False)
+        if error:
+            pytest.fail(error, pytrace=False)
+        return metrics
+
+
+@pytest.fixture(scope="session")
+def firmware_under_test(request) -> FirmwareUnderTest:
+    """The firmware of --rig-firmware read as --rig-describe says; skips without
+    --rig-firmware."""
+    config = request.config
+    firmware = config.getoption("--rig-firmware")
+    if firmware is None:
+        pytest.skip("no --rig-firmware given")
+    if _on_bench(config):
+        pytest.skip("a described firmware runs on the emulator (--rig sim)")
+    return FirmwareUnderTest(firmware, config.getoption("--rig-describe"),
+                             (config.getoption("--rig-seed") or [1])[0],
+                             config.getoption("--rig-imu"))

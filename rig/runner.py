@@ -661,6 +661,11 @@ def align(capture: Capture, start: int, rate_hz: int) -> Run | None:
         moving=(speed > 1e-9) | rotating, rotating=rotating)
 
 
+NO_OUTPUT_LATENCY = {"output_p50_us": None, "output_p99_us": None}
+"""A described firmware's output latency (rig.foreign); ours is measured per sample instead
+(p99_us, from its data-ready to its record)."""
+
+
 def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
                options: RunOptions, target, rate_hz: int, cal: dict | None,
                run_start: int = 0) -> dict:
@@ -688,7 +693,7 @@ def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
         "calibration": cal or {"converged": None, "iterations": None, "still_s": None,
                                "residual_accel_mg": None, "residual_gyro_dps": None},
         "latency": dict.fromkeys(("compute_cycles_p50", "compute_cycles_p99",
-                                  "compute_cycles_max", "p99_us", "cpu_duty")),
+                                  "compute_cycles_max", "p99_us", "cpu_duty")) | NO_OUTPUT_LATENCY,
         "displacement": dict.fromkeys(("truth_m", "estimate_m", "error_m", "error_pct",
                                        "hold_drift_m")),
         "angle": dict.fromkeys(("tilt_err_still_deg", "tilt_err_peak_deg",
@@ -709,7 +714,8 @@ def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
         duty = analysis.duty_from_sleep(ev.int_cycles[sel], ev.int_sleep[sel])
     elif timing:
         duty = timing[-1].duty_permille / 1000
-    metrics["latency"] = analysis.latency(run.compute_cycles, run.latency_cycles, duty=duty)
+    metrics["latency"] = analysis.latency(run.compute_cycles, run.latency_cycles,
+                                          duty=duty) | NO_OUTPUT_LATENCY
     w = analysis.windows(run.moving)
     metrics["noise"] = analysis.noise(run.acc, run.gyro, w.still)
     translating = np.linalg.norm(run.truth_vel, axis=1) > 1e-9

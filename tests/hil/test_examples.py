@@ -1,0 +1,95 @@
+"""The example sketches (examples/), unmodified Arduino firmware, through the command a user
+runs: `rig run tilt --firmware build/examples/NAME.elf --describe examples/NAME.toml --json F`,
+judged against examples/limits.toml."""
+
+import fcntl
+import json
+import subprocess
+import sys
+import tomllib
+
+import pytest
+
+from rig import analysis, paths
+
+EXAMPLES = ("mpu_angles", "mpu_mavlink")
+
+
+@pytest.fixture(scope="session")
+def examples_built():
+    """Both sketches built as `make examples` builds them (one make at a time)."""
+    out = paths.BUILD / "examples"
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / ".build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        r = subprocess.run(["make", "-s", "-C", str(paths.ROOT), "examples"],
+                           capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+@pytest.mark.parametrize("name", EXAMPLES)
+def test_example_tilt(name, examples_built, tmp_path):
+    out = tmp_path / "metrics.json"
+    r = subprocess.run([sys.executable, "-m", "rig", "run", "tilt", "--firmware",
+                        str(examples_built / f"{name}.elf"), "--describe",
+                        str(paths.ROOT / "examples" / f"{name}.toml"), "--json", str(out)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    m = json.loads(out.read_text())
+    limits = tomllib.loads((paths.ROOT / "examples" / "limits.toml").read_text())
+    items = analysis.judge(m, limits)
+    failed = [i for i in items if not i["passed"]]
+    assert not failed, failed
+    # every limit applied: a metric that came out null would pass unjudged
+    assert len(items) == sum(len(t) for t in limits.values())
+    assert m["calibration"]["converged"] is True
+    assert m["chip"]["sample_rate_hz"] == 100 and m["chip"]["dlpf_hz"] == 44
+    assert {c["register"] for c in m["chip"]["offsets_written"]} == {
+        "XA_OFFS", "YA_OFFS", "ZA_OFFS", "XG_OFFS_USR", "YG_OFFS_USR", "ZG_OFFS_USR"}
+    # the output is read whole: 100 Hz from the end of calibration to the end of the profile
+    assert m["output"]["attitudes"] >= 0.95 * 100 * (m["sim"]["sim_s"] - 1.1)
+    assert m["output"]["unparsed"] == (2 if name == "mpu_angles" else 0)  # its two # lines
+    # the byte time bounds the latency from below: the last byte's 10 bits at 115200 baud
+    assert m["latency"]["output_p50_us"] > 1e6 * 10 / 115200
+
+
+def test_example_hex_reads_as_its_elf(examples_built, tmp_path):
+    """The Intel HEX of a sketch (what the Arduino IDE exports) runs as its ELF does: the same
+    image, so the same bytes out, and no probes (a HEX has no symbols)."""
+    from rig import describe, foreign
+    desc = describe.load(paths.ROOT / "examples" / "mpu_mavlink.toml")
+    short = tmp_path / "short.toml"
+    short.write_text('[[segments]]\ntype = "still"\nduration = 1.5\n')
+    m_elf, err_elf = foreign.run(examples_built / "mpu_mavlink.elf", desc, str(short))
+    m_hex, err_hex = foreign.run(examples_built / "mpu_mavlink.hex", desc, str(short))
+    assert err_elf is None and err_hex is None
+    assert m_hex["output"] == m_elf["output"]
+    assert m_hex["latency"] == m_elf["latency"]
+    assert m_hex["output"]["kinds"]["ATTITUDE"] > 0
+
+
+def test_columns_that_never_match(examples_built, tmp_path):
+    desc_path = tmp_path / "wrong.toml"
+    desc_path.write_text('[output]\nprotocol = "text"\nseparator = ","\n'
+                         'columns = ["roll", "pitch"]\nroll = "roll"\npitch = "pitch"\n')
+    short = tmp_path / "short.toml"
+    short.write_text('[[segments]]\ntype = "still"\nduration = 1.5\n')
+    r = subprocess.run([sys.executable, "-m", "rig", "run", str(short), "--firmware",
+                        str(examples_built / "mpu_angles.elf"), "--describe", str(desc_path)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 1
+    message = r.stderr.strip().splitlines()[-1]
+    assert message.startswith("rig: none of the ") and "fix separator or columns" in message
+    assert "Traceback" not in r.stderr
+
+
+def test_no_description_says_what_it_saw(examples_built):
+    r = subprocess.run([sys.executable, "-m", "rig", "run", "tilt", "--firmware",
+                        str(examples_built / "mpu_mavlink.elf")],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 2
+    line = r.stderr.strip()
+    assert "\n" not in line and "Traceback" not in line
+    assert "has no description: in 5 s it sent MAVLink (ATTITUDE x" in line
+    assert "--describe FILE.toml" in line
