@@ -60,7 +60,7 @@ def prototypes(source: str) -> list[str]:
     """Prototypes of the functions a sketch defines at file scope, in order of definition."""
     clean = _strip_comments(source)
     depth, top = 0, []
-    for i, ch in enumerate(clean):  # file-scope character positions
+    for ch in clean:  # file-scope character positions
         if ch == "{":
             depth += 1
         elif ch == "}":
@@ -159,7 +159,8 @@ def build(sketch_dir: Path, out_dir: Path, include_dirs=()) -> Path:
     _compile(work / f"{name}.ino.cpp", work / f"{name}.ino.o", includes)
     objects.append(work / f"{name}.ino.o")
     for lib in libs:
-        for i, src in enumerate(sorted(p for p in lib.rglob("*") if p.suffix in (".c", ".cpp", ".S"))):
+        sources = sorted(p for p in lib.rglob("*") if p.suffix in (".c", ".cpp", ".S"))
+        for i, src in enumerate(sources):
             obj = work / f"lib.{lib.parent.name}.{i}.{src.name}.o"
             _compile(src, obj, includes)
             objects.append(obj)

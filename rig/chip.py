@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import numpy as np
 
-
 CPU_HZ = 16_000_000
 G0 = 9.80665
 XA_OFFS_H, XG_OFFS_USRH = 0x06, 0x13
@@ -96,7 +95,7 @@ def calibration(reg: np.ndarray, changes: list[dict], input_error_accel: np.ndar
         out["converged"] = False
         return out
     times = [c["at_s"] for c in changes]
-    out["iterations"] = 1 + sum(int(b - a > BURST_GAP_S) for a, b in zip(times, times[1:]))
+    out["iterations"] = 1 + int((np.diff(times) > BURST_GAP_S).sum())
     out["still_s"] = times[-1]
     out["converged"] = bool(max(map(abs, accel)) <= accel_limit_mg and
                             max(map(abs, gyro)) <= gyro_limit_dps)

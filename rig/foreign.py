@@ -418,7 +418,8 @@ def _moving(truth: motion.Truth) -> np.ndarray:
     return (np.linalg.norm(truth.vel, axis=1) > 1e-9) | (np.linalg.norm(truth.rate, axis=1) > 1e-9)
 
 
-def _judge_attitude(truth: motion.Truth, k: np.ndarray, rp: np.ndarray) -> tuple[dict, float | None]:
+def _judge_attitude(truth: motion.Truth, k: np.ndarray,
+                    rp: np.ndarray) -> tuple[dict, float | None]:
     """angle.* of estimates rp (roll, pitch; rad) taken from truth samples k, and the lag (ms)
     that best aligns them with truth while it turns (None without a turn)."""
     up_true = truth.up()

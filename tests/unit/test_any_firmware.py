@@ -1,0 +1,155 @@
+"""Bad input for a firmware under test and its description: one sentence each, no emulator
+needed. The HIL side (examples run, columns that never match) is tests/hil/test_examples.py."""
+
+import subprocess
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from rig import RigError, arduino, chip, describe, foreign, paths
+
+
+def _load(tmp_path, text):
+    p = tmp_path / "fw.toml"
+    p.write_text(text)
+    return describe.load(p)
+
+
+def _one_sentence(err) -> str:
+    msg = str(err.value)
+    assert "\n" not in msg and msg.count(". ") == 0, msg
+    return msg
+
+
+TEXT = '[output]\nprotocol = "text"\ncolumns = ["r", "p"]\nroll = "r"\npitch = "-p"\n'
+
+
+def test_text_description(tmp_path):
+    d = _load(tmp_path, TEXT + '[[send]]\nat_s = 2.0\ntext = "x"\n[[send]]\nat_s = 0.5\n'
+              'text = "go\\n"\n')
+    assert d.columns == ["r", "p"] and d.separator is None
+    assert d.pitch == describe.Field("p", negate=True)
+    assert [(s.at_s, s.data) for s in d.send] == [(0.5, b"go\n"), (2.0, b"x")]
+
+
+@pytest.mark.parametrize("text, names", [
+    ('[output]\nprotocol = "csv"\n', "protocol"),
+    (TEXT + 'bogus = 1\n', "bogus"),
+    ('[output]\nprotocol = "text"\ncolumns = ["r"]\nroll = "x"\npitch = "r"\n', "no column 'x'"),
+    ('[output]\nprotocol = "text"\ncolumns = ["r", "r"]\nroll = "r"\npitch = "r"\n',
+     "each name once"),
+    ('[output]\nprotocol = "text"\nseparator = "|"\ncolumns = ["r"]\n', "separator"),
+    ('[output]\nprotocol = "mavlink"\ncolumns = ["r"]\n', "columns"),
+    ('[output]\nprotocol = "text"\ncolumns = ["r"]\nroll = "r"\n', "both roll and pitch"),
+    ('[output]\nprotocol = "text"\ncolumns = ["r", "p"]\n', "nothing to judge"),
+    (TEXT + '[[send]]\nat_s = -1\ntext = "x"\n', "at_s"),
+    (TEXT + '[probes]\nroll = "a b"\npitch = "c"\n', "float variable"),
+    ('[output]\nprotocol = "text"\nunits = "grad"\ncolumns = ["r"]\n', "units"),
+    ('protocol = "text"\n', "unknown key 'protocol'"),
+    ('[output\n', "not valid TOML"),
+])
+def test_bad_description(tmp_path, text, names):
+    with pytest.raises(RigError) as err:
+        _load(tmp_path, text)
+    msg = _one_sentence(err)
+    assert names in msg and "fw.toml" in msg
+
+
+def test_ours_is_the_default_for_our_elf():
+    assert foreign.default_description(None).protocol == "rig"
+    assert foreign.default_description(paths.FIRMWARE_ELF).protocol == "rig"
+    assert foreign.default_description(paths.TESTFW / "idle.elf") is None
+
+
+def test_elf_for_another_machine(tmp_path):
+    with pytest.raises(RigError) as err:
+        foreign.firmware_elf(paths.CORE_LIB, tmp_path)  # the host build: x86-64
+    assert "ELF for another machine" in _one_sentence(err)
+
+
+def test_elf_for_another_avr(tmp_path):
+    src = tmp_path / "m.c"
+    src.write_text("int main(void) { for (;;) {} }\n")
+    elf = tmp_path / "mega.elf"
+    subprocess.run(["avr-gcc", "-mmcu=atmega2560", "-Os", str(src), "-o", str(elf)], check=True)
+    with pytest.raises(RigError) as err:
+        foreign.firmware_elf(elf, tmp_path)
+    assert "another AVR (architecture avr6)" in _one_sentence(err)
+
+
+def _hex_line(addr: int, data: bytes, kind: int = 0) -> str:
+    raw = bytes([len(data), addr >> 8, addr & 0xFF, kind]) + data
+    return ":" + (raw + bytes([-sum(raw) & 0xFF])).hex().upper()
+
+
+def test_hex_that_does_not_fit(tmp_path):
+    hexfile = tmp_path / "big.hex"
+    hexfile.write_text("\n".join([_hex_line(0, b"\x0c\x94\x34\x00"),
+                                  _hex_line(0x7E00, b"\xff" * 16), ":00000001FF"]) + "\n")
+    with pytest.raises(RigError) as err:
+        foreign.firmware_elf(hexfile, tmp_path)
+    assert "does not fit" in _one_sentence(err) and "0x7e10" in str(err.value)
+
+
+def test_hex_with_a_bad_checksum(tmp_path):
+    hexfile = tmp_path / "bad.hex"
+    hexfile.write_text(_hex_line(0, b"\x0c\x94")[:-2] + "00\n:00000001FF\n")
+    with pytest.raises(RigError) as err:
+        foreign.firmware_elf(hexfile, tmp_path)
+    assert "line 1" in _one_sentence(err)
+
+
+def test_missing_probe_symbol(tmp_path):
+    d = _load(tmp_path, TEXT + '[probes]\nroll = "no_such_angle"\npitch = "no_such_pitch"\n')
+    with pytest.raises(RigError) as err:
+        foreign._probes(paths.FIRMWARE_ELF, True, d)
+    assert "no_such_angle" in _one_sentence(err)
+
+
+def test_probes_of_a_hex(tmp_path):
+    d = _load(tmp_path, TEXT + '[probes]\nroll = "a"\npitch = "b"\n')
+    with pytest.raises(RigError) as err:
+        foreign._probes(tmp_path / "x.hex.elf", False, d)
+    assert "Intel HEX, which has no symbols" in _one_sentence(err)
+
+
+@given(st.lists(st.tuples(st.floats(-180, 180), st.floats(-90, 90)), max_size=20),
+       st.lists(st.text(alphabet="abc# \t", max_size=10), max_size=5))
+def test_text_lines_parse_or_count(values, junk):
+    """Every well-formed line is read with its values, every other non-empty one counted."""
+    desc = describe.from_dict({"output": {"protocol": "text", "columns": ["r", "p"],
+                                          "roll": "r", "pitch": "p"}})
+    lines = [f"{r:.3f}\t {p:.3f}" for r, p in values] + junk
+    data = "".join(f"{ln}\r\n" for ln in lines).encode()
+    tx = [(i, i + 10) for i in range(len(data))]
+    import numpy as np
+    outputs, bad = foreign.text_outputs(data, np.array(tx).reshape(-1, 2), desc)
+    assert [(o.values["r"], o.values["p"]) for o in outputs] == \
+        [(float(f"{r:.3f}"), float(f"{p:.3f}")) for r, p in values]
+    assert bad == sum(bool(j.strip()) for j in junk)
+
+
+def test_offsets_replayed_from_register_writes():
+    import numpy as np
+    factory = (-2408, 1046, 1241)
+    writes = np.array([[100, 0x6B, 0x01], [200, 0x06, 0xF6], [210, 0x07, 0x01],
+                       [300, 0x13, 0xFF], [310, 0x14, 0xFE], [400, 0x1A, 3], [410, 0x19, 9]])
+    reg, changes = chip.replay(writes, factory)
+    assert [(c["register"], c["value"]) for c in changes] == [("XA_OFFS", -2559),
+                                                              ("XG_OFFS_USR", -2)]
+    cfg = chip.configuration(reg, writes, changes)
+    assert cfg["sample_rate_hz"] == 100 and cfg["clock_source"] == "gyro X PLL"
+    cal = chip.calibration(reg, changes, np.zeros(3), np.zeros(3), 2.0, 0.1)
+    # an ideal unit: the residual is what the registers add (YA/ZA left at the factory trim)
+    assert cal["residual_accel_mg"][1] == pytest.approx(1000 * 1046 / 2048)
+    assert cal["residual_gyro_dps"][0] == pytest.approx(-2 / 32.8)
+    assert cal["converged"] is False
+
+
+def test_sketch_prototypes():
+    src = ("#include <Wire.h>\nstruct P { int a; };\nstatic float f(int a, P *p) {\n"
+           "  if (a) { return 1; }\n  return 0;\n}\nvoid setup() {}\n"
+           "// void commented() {}\nvoid loop()\n{\n  f(1, 0);\n}\n")
+    assert arduino.prototypes(src) == ["static float f(int a, P *p);", "void setup();",
+                                       "void loop();"]
