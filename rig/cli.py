@@ -148,6 +148,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--flash", type=Path, default=None, metavar="FILE",
                    help="keep the board's flash in FILE (loaded when it exists), so that a "
                    "flashed board stays flashed")
+    s.add_argument("--firmware", type=Path, default=None,
+                   help="firmware to serve: an ELF or an Intel HEX (default "
+                   "build/firmware/ins.elf)")
+    s.add_argument("--describe", type=Path, default=None, metavar="FILE.toml",
+                   help="how the firmware speaks (docs/any-firmware.md): a text firmware is "
+                   "served on --pty, a MAVLink one also on --tcp/--out")
     s.add_argument("--profile", default="still", help="profile streamed in a loop (default still)")
     s.add_argument("--seed", type=seed_option, default=1,
                    help=f"seed of the emulated unit, 0..{SEED_MAX} (default 1)")

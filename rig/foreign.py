@@ -137,6 +137,18 @@ def is_ours(elf: Path) -> bool:
 
 # --- reading what it sends -------------------------------------------------------------------
 
+def parse_line(line: str, desc: describe.Description) -> dict | None:
+    """A text line's values by column name, or None if it does not parse into the columns."""
+    fields = line.split(desc.separator) if desc.separator else line.split()
+    try:
+        values = [float(f) for f in fields]
+    except ValueError:
+        return None
+    if len(values) != len(desc.columns):
+        return None
+    return dict(zip(desc.columns, values, strict=True))
+
+
 def text_outputs(data: bytes, tx: np.ndarray, desc: describe.Description) -> tuple[list, int]:
     """The lines that parse into the description's columns, and how many did not."""
     outputs, bad, start = [], 0, 0
@@ -146,16 +158,11 @@ def text_outputs(data: bytes, tx: np.ndarray, desc: describe.Description) -> tup
         start = nl + 1
         if not line:
             continue
-        fields = line.split(desc.separator) if desc.separator else line.split()
-        try:
-            values = [float(f) for f in fields]
-        except ValueError:
-            values = None
-        if values is None or len(values) != len(desc.columns) or last >= len(tx):
+        values = parse_line(line, desc)
+        if values is None or last >= len(tx):
             bad += 1
             continue
-        outputs.append(Output(int(tx[first, 0]), int(tx[last, 1]),
-                              dict(zip(desc.columns, values, strict=True))))
+        outputs.append(Output(int(tx[first, 0]), int(tx[last, 1]), values))
     return outputs, bad
 
 
@@ -195,27 +202,34 @@ def _value(values: dict, f: describe.Field | None):
     return -v if f.negate else v
 
 
+def roll_pitch(values: dict, kind: str, desc: describe.Description) -> tuple | None:
+    """Roll and pitch (rad) of one output (a text line's values or a MAVLink message's
+    fields), or None if it has no attitude the description names."""
+    if kind == "ATTITUDE_QUATERNION":
+        q = np.array([values[k] for k in ("q1", "q2", "q3", "q4")])
+    elif kind == "line" and desc.quaternion:
+        q = np.array([_value(values, f) for f in desc.quaternion])
+    elif kind in ("line", "ATTITUDE"):
+        roll, pitch = _value(values, desc.roll), _value(values, desc.pitch)
+        if roll is None or pitch is None:
+            return None
+        if desc.radians or desc.protocol == "mavlink":
+            return roll, pitch
+        return np.radians(roll), np.radians(pitch)
+    else:
+        return None
+    roll, pitch, _ = motion.euler_from_quat(q / np.linalg.norm(q))
+    return roll, pitch
+
+
 def attitude(outputs: list, desc: describe.Description) -> tuple[np.ndarray, list]:
     """(N, 2) roll, pitch in radians and the outputs they came from."""
     rows, used = [], []
-    radians = desc.radians or desc.protocol == "mavlink"
     for o in outputs:
-        if o.kind == "ATTITUDE_QUATERNION":
-            q = np.array([o.values[k] for k in ("q1", "q2", "q3", "q4")])
-            roll, pitch, _ = motion.euler_from_quat(q / np.linalg.norm(q))
-        elif desc.quaternion:
-            q = np.array([_value(o.values, f) for f in desc.quaternion])
-            roll, pitch, _ = motion.euler_from_quat(q / np.linalg.norm(q))
-        elif o.kind in ("line", "ATTITUDE"):
-            roll, pitch = _value(o.values, desc.roll), _value(o.values, desc.pitch)
-            if roll is None or pitch is None:
-                continue
-            if not radians:
-                roll, pitch = np.radians(roll), np.radians(pitch)
-        else:
-            continue
-        rows.append((roll, pitch))
-        used.append(o)
+        rp = roll_pitch(o.values, o.kind, desc)
+        if rp is not None:
+            rows.append(rp)
+            used.append(o)
     return np.array(rows, float).reshape(-1, 2), used
 
 

@@ -9,8 +9,9 @@ import time
 from contextlib import contextmanager
 
 import numpy as np
+import serial
 
-from rig import RigError, analysis
+from rig import RigError, analysis, describe
 from rig.link import Link, LinkClosed
 
 WINDOW_S = 10.0  # seconds of history on screen
@@ -31,6 +32,11 @@ class Traces:
             self.rows.append((msg.sample / self.rate_hz, *msg.acc_f, roll, pitch,
                               *(p * 1e-6 for p in msg.pos)))
 
+    def add_attitude(self, t: float, roll: float, pitch: float) -> None:
+        """One output of a described firmware: its roll and pitch (rad) only."""
+        with self.lock:
+            self.rows.append((t, *[np.nan] * 3, roll, pitch, *[np.nan] * 3))
+
     def arrays(self) -> np.ndarray:
         with self.lock:
             return np.array(self.rows, dtype=float).reshape(-1, 9)
@@ -43,6 +49,30 @@ def read(link: Link, traces: Traces, stop: threading.Event) -> None:
                 if msg.get_type() == "RIG_SAMPLE":
                     traces.add(msg)
     except LinkClosed:
+        stop.set()
+
+
+def read_described(stream, desc, traces: Traces, stop: threading.Event) -> None:
+    """A described firmware's roll and pitch as its text lines or MAVLink frames arrive, on
+    the wall clock (its own time is not known)."""
+    from rig import foreign
+    mav = foreign._mavlink() if desc.protocol == "mavlink" else None
+    t0, pending = time.monotonic(), b""
+    try:
+        while not stop.is_set():
+            chunk = stream.read(4096)
+            now = time.monotonic() - t0
+            if mav is not None:
+                outputs = [(m.to_dict(), m.get_type()) for m in mav.parse_buffer(chunk) or []]
+            else:
+                *lines, pending = (pending + chunk).split(b"\n")
+                outputs = [(foreign.parse_line(ln.decode("ascii", "replace").strip(), desc),
+                            "line") for ln in lines]
+            for values, kind in outputs:
+                rp = foreign.roll_pitch(values, kind, desc) if values is not None else None
+                if rp is not None:
+                    traces.add_attitude(now, *rp)
+    except (OSError, serial.SerialException):
         stop.set()
 
 
@@ -73,10 +103,16 @@ def live(args) -> int:
         raise RigError("no display to plot on (matplotlib fell back to drawing off screen): give "
                        "--save FILE.png to write the plot there")
     stop = threading.Event()
+    desc = _description(args)
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-    with _source(args) as link:
-        traces = Traces(sample_rate(link))
-        reader = threading.Thread(target=read, args=(link, traces, stop), daemon=True)
+    with _source(args, desc) as (link, stream):
+        if desc is None:
+            traces = Traces(sample_rate(link))
+            reader = threading.Thread(target=read, args=(link, traces, stop), daemon=True)
+        else:
+            traces = Traces()
+            reader = threading.Thread(target=read_described, args=(stream, desc, traces, stop),
+                                      daemon=True)
         reader.start()
         deadline = time.monotonic() + args.seconds if args.seconds else None
         interactive = not args.save
@@ -110,14 +146,37 @@ def sample_rate(link: Link) -> int:
     return int(value.param_value)
 
 
+def _description(args):
+    """A described firmware's description (--describe, or none for ours: None)."""
+    from rig import foreign
+    desc = describe.load(args.describe) if args.describe else \
+        foreign.default_description(args.firmware)
+    if desc is None:
+        raise RigError(f"--firmware {args.firmware} is not rig's: say how it speaks with "
+                       "--describe FILE.toml (docs/any-firmware.md)")
+    return None if desc.protocol == "rig" else desc
+
+
 @contextmanager
-def _source(args):
-    """The link to watch: the emulated Uno (at real time, the profile on a loop) or a port."""
-    if args.rig != "sim":
-        with Link(args.rig.split(":", 1)[1], baud=args.baud) as link:
-            yield link
+def _source(args, desc):
+    """What to watch, (link, None) for ours and (None, a byte stream) for a described
+    firmware: the emulated Uno (at real time, the profile on a loop) or a port."""
+    port = args.rig.split(":", 1)[1] if args.rig != "sim" else None
+    if desc is not None:
+        if port is not None:
+            with serial.Serial(port, desc.baud, timeout=0.1) as stream:
+                yield None, stream
+            return
+        from rig.serve import looping_uno
+        with looping_uno(args.profile, args.imu, args.seed, firmware=args.firmware) as harness, \
+                serial.serial_for_url(harness.url, timeout=0.1) as stream:
+            yield None, stream
+        return
+    if port is not None:
+        with Link(port, baud=args.baud) as link:
+            yield link, None
         return
     from rig.serve import looping_uno
     with looping_uno(args.profile, args.imu, args.seed,
                      firmware=args.firmware) as harness, Link(harness.url) as link:
-        yield link
+        yield link, None

@@ -15,15 +15,16 @@ import os
 import selectors
 import socket
 import sys
+import tempfile
 import threading
 import time
 from contextlib import contextmanager
 from pathlib import Path
 
-from rig import RigError, dialect, imu, motion, runner
+from rig import RigError, describe, dialect, foreign, imu, motion, runner
 from rig.link import HOST_COMPONENT, HOST_SYSTEM, Parser
 from rig.sim import CPU_HZ, CYCLES_PER_SAMPLE
-from rig.target import CHUNK, SimTarget
+from rig.target import CHUNK, SimTarget, Unit
 
 CLIENT_STALL_S = 2.0  # a ground station that takes no bytes this long is dropped
 LOOP_HOURS = 24  # the profile repeats for this long: a day of a ground station's attention
@@ -261,23 +262,29 @@ def looping_uno(profile_name: str, preset: str, seed: int, *, speed: float = 1.0
     from rig.sim import Harness
 
     profile = looped(motion.load(profile_name))
-    target = SimTarget(firmware)
-    unit, _ = runner.calibrated_unit(target, preset, seed)
+    own = firmware is None or foreign.is_ours(Path(firmware))
+    if own:
+        target = SimTarget(firmware)
+        unit, _ = runner.calibrated_unit(target, preset, seed)
+    else:  # another firmware: an uncalibrated unit of this preset and seed, erased EEPROM
+        unit = Unit(preset=preset, seed=seed)
     sensor = imu.Sensor(preset, seed)
     stop = threading.Event()
     keep_flash = flash is not None and Path(flash).exists()
-    elf = None if blank or keep_flash else target.elf
+    workdir = tempfile.TemporaryDirectory(prefix="rig-serve-")
+    image = target.elf if own else foreign.firmware_elf(Path(firmware), Path(workdir.name))[0]
+    elf = None if blank or keep_flash else image
     sample_s = CYCLES_PER_SAMPLE / CPU_HZ
     # At real time the harness paces each sample itself (--realtime); at another speed the
     # feed does, PACE_SAMPLES at a time: lockstep, the emulator never passes the newest sample
     # sent, so releasing sample k at k / speed ms of wall time paces it (alone it runs ~2x).
     realtime = speed == 1
     # a copy: what a client stores stays in this session, not in the cached unit
-    with runner.private_copy(unit) as session_unit, \
+    with workdir, runner.private_copy(unit) as session_unit, \
             Harness(elf, eeprom=session_unit.eeprom, realtime=realtime, uart=uart,
                     accel_factory=sensor.chip.accel_factory_offsets, uno=uno, blank=blank,
                     flash=flash, reset_on_open=reset_on_open) as harness:
-        if not records:
+        if not records and own:
             harness.send_uart(instrument_off())
 
         def produce():
@@ -324,7 +331,8 @@ def serve_pty(args) -> int:
     window."""
     what = f"an emulated Uno ({'blank' if args.blank else args.profile}, seed {args.seed})"
     with looping_uno(args.profile, args.imu, args.seed, uart="pty", uno=True,
-                     blank=args.blank, flash=args.flash) as harness, \
+                     blank=args.blank, flash=args.flash,
+                     firmware=args.firmware) as harness, \
             pty_link(args.pty, harness.url):
         print(f"rig: {what} is on {args.pty} ({harness.url}); each open of it resets the "
               "board; Ctrl-C stops", flush=True)
@@ -335,10 +343,30 @@ def serve_pty(args) -> int:
     return 0
 
 
+def _check_firmware(args) -> None:
+    """The TCP and UDP relay carries MAVLink frames; a firmware that speaks otherwise (or whose
+    speech no description tells) is served on a pty, which carries any bytes."""
+    if args.firmware is not None and args.blank:
+        raise RigError("--firmware and --blank exclude each other: a blank board has no "
+                       "application (flash one with `rig flash`)")
+    if args.pty is not None:
+        return
+    desc = describe.load(args.describe) if args.describe else \
+        foreign.default_description(args.firmware)
+    if desc is None:
+        raise RigError(f"--firmware {args.firmware}: the network relay carries MAVLink only; "
+                       "say that it speaks MAVLink with --describe FILE.toml, or serve it on a "
+                       "pty (--pty LINK), which carries any bytes")
+    if desc.protocol == "text":
+        raise RigError(f"{desc.source} describes text output, which the MAVLink relay does not "
+                       "carry; serve it on a pty (--pty LINK)")
+
+
 def serve(args) -> int:
     if not 0 < args.speed <= 100:  # nan fails too
         raise RigError(f"--speed {args.speed:g}: give a factor of real time above 0 and up to "
                        "100, e.g. 2")
+    _check_firmware(args)
     if args.pty is not None:
         if args.tcp or args.out:
             raise RigError("--pty serves the Uno on a pty, --tcp and --out on the network: "
@@ -355,7 +383,7 @@ def serve(args) -> int:
         # and the unit stays in service: docs/uno-boot.md)
         with looping_uno(args.profile, args.imu, args.seed, speed=args.speed,
                          records=args.records, uno=True, blank=args.blank, flash=args.flash,
-                         reset_on_open=False) as harness:
+                         reset_on_open=False, firmware=args.firmware) as harness:
             up_host, up_port = harness.url.removeprefix("socket://").rsplit(":", 1)
             upstream = socket.create_connection((up_host, int(up_port)))
             where = [f"tcp:{a[0]}:{a[1]}" for a in (s.getsockname() for s in servers)]
