@@ -280,15 +280,15 @@ def _run(args) -> int:
     from rig import report, runner
     from rig.target import capabilities, open_target
     _check_outputs(args)
-    foreign = _foreign_description(args)
-    if foreign is not None:
-        return _run_foreign(args, foreign)
     options = runner.RunOptions(
         profile=args.profile, seed=args.seed, imu=args.imu, rate_hz=args.rate,
         filter=args.filter, params=dict(args.param), faults=args.fault,
         calibrate=not args.no_calibrate, tlog=args.tlog, firmware=args.firmware,
         instrument=args.instrument)
     runner.prepare(options, **capabilities(args.rig))  # what cannot work, before opening
+    foreign = _foreign_description(args)
+    if foreign is not None:
+        return _run_foreign(args, foreign)
     try:
         with open_target(args.rig, baud=args.baud, firmware=args.firmware) as target:
             result = runner.run_profile(target, options, progress=sys.stdout.isatty())

@@ -477,8 +477,9 @@ def run(firmware: Path, desc: describe.Description | None, profile_name: str, *,
 
 
 def default_description(firmware: Path | None) -> describe.Description | None:
-    """Ours for our firmware (or no --firmware), else None."""
-    if firmware is None or is_ours(Path(firmware)):
+    """Ours for our firmware (or no --firmware), else None (and for a file that is not there:
+    firmware_elf says so)."""
+    if firmware is None or (Path(firmware).is_file() and is_ours(Path(firmware))):
         return describe.load(describe.OURS)
     return None
 

@@ -106,12 +106,17 @@ def test_bad_serve_option_is_one_sentence_naming_it(args, named):
     assert named in one_sentence(proc.stderr)
 
 
-def test_a_firmware_that_is_not_an_elf_is_named(tmp_path, short_profile):
+def test_a_firmware_that_is_no_image_is_named(tmp_path, short_profile):
     hexfile = tmp_path / "ins.hex"
-    hexfile.write_text(":00000001FF\n")
+    hexfile.write_text(":00000001FF\n")  # an Intel HEX with no data
     proc = rig("run", str(short_profile), "--no-calibrate", "--firmware", str(hexfile))
     assert proc.returncode == 2
-    assert f"{hexfile} is not an ELF file" in one_sentence(proc.stderr)
+    assert f"{hexfile} holds no data" in one_sentence(proc.stderr)
+    text = tmp_path / "notes.txt"
+    text.write_text("not firmware\n")
+    proc = rig("run", str(short_profile), "--no-calibrate", "--firmware", str(text))
+    assert proc.returncode == 2
+    assert f"{text} is neither an ELF nor an Intel HEX" in one_sentence(proc.stderr)
 
 
 @pytest.mark.parametrize("args, named", [
