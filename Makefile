@@ -48,7 +48,7 @@ OPTIBOOT     := $(BUILD)/optiboot/optiboot_atmega328.hex
 CORE_SRC := $(wildcard firmware/core/*.c)
 CORE_LIB := $(BUILD)/host/libinscore.so
 
-.PHONY: setup system-deps python-deps build firmware harness optiboot testfw core accept test lint bench bench-uno clean
+.PHONY: setup system-deps python-deps build firmware harness optiboot testfw core accept test lint benchmarks bench-uno clean
 
 accept: setup
 	$(VENV)/bin/rig accept
@@ -105,14 +105,14 @@ firmware: $(BUILD)/firmware/ins.hex
 # The build hash names the exact sources of this image; the host checks it against boot info.
 # -mrelax lets the linker shorten calls and jumps within reach, -mcall-prologues shares the
 # register save/restore code (together ~1 KB of flash for about 1 % more cycles).
-# -mstrict-X -fno-move-loop-invariants: 238 B less flash for the same cycles (bench.profile).
+# -mstrict-X -fno-move-loop-invariants: 238 B less flash for the same cycles (benchmarks.profile).
 # --sort-section=name puts avr-libc's float routines (.text.avr-libc.fplib) among our functions
 # instead of after all of them, so that more of the calls to them are in reach of rcall (82 B
 # less flash at the time, where the order LTO gave had just cost 200); sample_restart, with most
 # of those calls, is named to sort right after them (another 250 B). The thesis's float
 # pipeline (INS_NO_SEED) stays out of the Uno's image: at ~40,000 cycles a sample it cannot run
-# at 1 kHz and it does not fit beside ours; rig.replay runs it on the host build.
-# ins.debug.elf: the same build with DWARF, for its types only (rig.probes: struct members by
+# at 1 kHz and it does not fit beside ours; rig.analysis.replay runs it on the host build.
+# ins.debug.elf: the same build with DWARF, for its types only (rig.sim.probes: struct members by
 # name; the data addresses are checked against ins.elf's symbols). Not the image itself: with
 # debug info -mrelax leaves an unreachable `ret` after each tail jump it shortens (18 B of flash
 # that other code may need); avr-gcc 5's plain -g is stabs, so -gdwarf-4.
@@ -166,11 +166,11 @@ $(CORE_LIB): $(CORE_SRC) $(wildcard firmware/core/*.h)
 	gcc -O2 -std=gnu11 -Wall -Wextra -Werror -ffp-contract=off -fPIC -shared -o $@ $(CORE_SRC) -lm
 
 lint: $(VENV)/.installed
-	$(VENV)/bin/ruff check rig tests bench
+	$(VENV)/bin/ruff check rig tests benchmarks
 
-bench: setup
-	$(PY) -m pip install -q --disable-pip-version-check -r bench/requirements.txt
-	$(PY) -m bench
+benchmarks: setup
+	$(PY) -m pip install -q --disable-pip-version-check -r benchmarks/requirements.txt
+	$(PY) -m benchmarks
 
 clean:
 	rm -rf $(BUILD)

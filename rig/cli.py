@@ -8,7 +8,13 @@ import signal
 import sys
 from pathlib import Path
 
-from rig import SEED_MAX, RigError
+from rig import SEED_MAX, RigError, live, report, serve
+from rig.mavlink import dialect
+from rig.procedures import accept
+from rig.procedures.run import RunOptions, prepare, run_profile
+from rig.targets import capabilities, open_target
+from rig.targets.avrdude import flash
+from rig.targets.ports import describe_ports
 
 EXIT_PASS, EXIT_FAIL, EXIT_ERROR = 0, 1, 2
 FLOAT32_MAX = 3.4028234663852886e38
@@ -204,27 +210,22 @@ def main(argv: list[str] | None = None) -> int:
 def _command(args) -> int:
     try:
         if args.command == "ports":
-            from rig import bench
-            for line in bench.describe_ports():
+            for line in describe_ports():
                 print(line)
             return EXIT_PASS
         if args.command == "flash":
-            from rig import bench
-            print(f"rig: {bench.flash(args.port, args.hex)}")
+            print(f"rig: {flash(args.port, args.hex)}")
             return EXIT_PASS
         if args.command == "run":
             return _run(args)
         if args.command == "accept":
             return _accept(args)
         if args.command == "live":
-            from rig import live
             _check_outputs(args)
             return live.live(args)
         if args.command == "dialect":
-            from rig import dialect
             return dialect.command(args)
         if args.command == "sim":
-            from rig import serve
             return serve.serve(args)
     except RigError as err:
         print(f"rig: {err}", file=sys.stderr)
@@ -267,18 +268,16 @@ def _write_outputs(args, record: dict, write_report, show) -> None:
 
 
 def _run(args) -> int:
-    from rig import report, runner
-    from rig.target import capabilities, open_target
     _check_outputs(args)
-    options = runner.RunOptions(
+    options = RunOptions(
         profile=args.profile, seed=args.seed, imu=args.imu, rate_hz=args.rate,
         filter=args.filter, params=dict(args.param), faults=args.fault,
         calibrate=not args.no_calibrate, tlog=args.tlog, firmware=args.firmware,
         instrument=args.instrument)
-    runner.prepare(options, **capabilities(args.rig))  # what cannot work, before opening
+    prepare(options, **capabilities(args.rig))  # what cannot work, before opening
     try:
         with open_target(args.rig, baud=args.baud, firmware=args.firmware) as target:
-            result = runner.run_profile(target, options, progress=sys.stdout.isatty())
+            result = run_profile(target, options, progress=sys.stdout.isatty())
     except (KeyboardInterrupt, Terminated):
         # the .tlog holds what arrived; a --json there is an earlier run's, not this one's
         if args.json is not None and args.json.is_file():
@@ -296,7 +295,6 @@ def _run(args) -> int:
 
 
 def _accept(args) -> int:
-    from rig import accept, report
     _check_outputs(args)
     try:
         with accept.open_unit(args) as unit:

@@ -11,7 +11,10 @@ from contextlib import contextmanager
 import numpy as np
 
 from rig import RigError, analysis
-from rig.link import Link, LinkClosed
+from rig.mavlink import dialect
+from rig.mavlink.link import Link, LinkClosed
+from rig.mavlink.messages import FIRMWARE_COMPONENT, FIRMWARE_SYSTEM
+from rig.serve import looping_uno
 
 WINDOW_S = 10.0  # seconds of history on screen
 
@@ -102,8 +105,6 @@ def live(args) -> int:
 def sample_rate(link: Link) -> int:
     """The firmware's RATE_HZ, the unit of the records' sample index (a board keeps the one it
     stored)."""
-    from rig import dialect
-    from rig.runner import FIRMWARE_COMPONENT, FIRMWARE_SYSTEM
     link.send(dialect.module().MAVLink_param_request_read_message(
         FIRMWARE_SYSTEM, FIRMWARE_COMPONENT, b"RATE_HZ", -1))
     value = link.wait_for("PARAM_VALUE", timeout=2.0, condition=lambda m: m.param_id == "RATE_HZ")
@@ -117,7 +118,6 @@ def _source(args):
         with Link(args.rig.split(":", 1)[1], baud=args.baud) as link:
             yield link
         return
-    from rig.serve import looping_uno
     with looping_uno(args.profile, args.imu, args.seed,
                      firmware=args.firmware) as harness, Link(harness.url) as link:
         yield link

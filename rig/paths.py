@@ -17,7 +17,7 @@ DIALECT_PY = BUILD / "mavlink" / "python" / "rig_dialect.py"
 FIRMWARE_ELF = BUILD / "firmware" / "ins.elf"
 FIRMWARE_HEX = BUILD / "firmware" / "ins.hex"
 FIRMWARE_HASH = BUILD / "firmware" / "ins.hash"
-FIRMWARE_DEBUG_ELF = BUILD / "firmware" / "ins.debug.elf"  # its DWARF types (rig.probes)
+FIRMWARE_DEBUG_ELF = BUILD / "firmware" / "ins.debug.elf"  # its DWARF types (rig.sim.probes)
 HARNESS = BUILD / "sim" / "rig-harness"
 TESTFW = BUILD / "testfw"
 CORE_LIB = BUILD / "host" / "libinscore.so"
@@ -50,3 +50,11 @@ def load_fixture(name_or_path: str | Path, folder: Path, what: str, hint: str = 
         raise RigError(f"cannot read {what} {path}: {exc.strerror}") from exc
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise RigError(f"{path}: not valid TOML ({exc}){hint}") from exc
+
+
+def no_unknown_keys(table: dict, allowed: set[str], where: str) -> None:
+    """A fixture file's table holds only the keys its kind allows: the first other is named."""
+    unknown = sorted(str(k) for k in table if k not in allowed)
+    if unknown:
+        raise RigError(f"{where}: unknown key {unknown[0]!r}; allowed: "
+                       f"{', '.join(sorted(allowed))}")

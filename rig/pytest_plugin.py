@@ -6,13 +6,16 @@ with the same stimulus and the same limits.
 
 import json
 import re
-import tomllib
 from pathlib import Path
 
 import pytest
 
-from rig import paths
+from rig import RigError, paths, report
 from rig.cli import seed_option
+from rig.limits import judge, load_limits
+from rig.procedures import run
+from rig.targets import open_target
+from rig.targets.avrdude import flash
 
 
 def pytest_addoption(parser):
@@ -90,8 +93,7 @@ def pytest_generate_tests(metafunc):
 @pytest.fixture(scope="session")
 def limits() -> dict:
     """The pass/fail limits of fixtures/limits.toml."""
-    with paths.LIMITS.open("rb") as f:
-        return tomllib.load(f)
+    return load_limits()
 
 
 @pytest.fixture(scope="session")
@@ -99,14 +101,11 @@ def rig(request):
     """The target of this session, emulated or bench, behind one interface.
 
     Under pytest-xdist every worker gets its own emulator (ports are picked free)."""
-    from rig.target import open_target
     config = request.config
     if config.getoption("--rig-flash"):
         if not _on_bench(config):
             raise pytest.UsageError("--rig-flash needs --rig=serial:PORT")
-        from rig import bench
-        bench.flash(config.getoption("--rig").split(":", 1)[1])
-    from rig import RigError
+        flash(config.getoption("--rig").split(":", 1)[1])
     spec = config.getoption("--rig")
     try:
         target = open_target(spec, baud=config.getoption("--rig-baud"),
@@ -123,10 +122,9 @@ def rig(request):
 def within_limits(limits):
     """`within_limits(metrics, "angle", ...)`: every limit of those sections holds; the
     failure names each item outside its limit."""
-    from rig import analysis
 
     def check(metrics: dict, *sections: str) -> None:
-        items = analysis.judge(metrics, {s: limits[s] for s in sections})
+        items = judge(metrics, {s: limits[s] for s in sections})
         judged = {i["item"].split(".")[0] for i in items}
         # a section asked for and not measured is no pass (a rail run with no displacement)
         assert judged == set(sections), \
@@ -150,12 +148,11 @@ def run_profile(request, rig, record_property):
 
     Metrics go into the JUnit XML as properties; on failure, or always with --rig-report, the
     .tlog, the metrics JSON and plots are kept, named after the test."""
-    from rig import report, runner
     config = request.config
     report_dir = config.getoption("--rig-report") or (paths.BUILD / "hil-failures")
     results = []
 
-    def run(profile, **kwargs):
+    def run_on_rig(profile, **kwargs):
         kwargs.setdefault("imu", config.getoption("--rig-imu"))
         kwargs.setdefault("rate_hz", config.getoption("--rig-rate") or rig.max_rate_hz)
         kwargs.setdefault("instrument", config.getoption("--rig-instrument"))
@@ -164,7 +161,7 @@ def run_profile(request, rig, record_property):
                         f"{rig.max_rate_hz} Hz; --rig-mode physical runs the board's own sensor")
         tlog = report_dir / f"{_safe(request.node.name)}-{len(results)}.tlog"
         tlog.parent.mkdir(parents=True, exist_ok=True)
-        result = runner.run_profile(rig, runner.RunOptions(profile=profile, tlog=tlog, **kwargs))
+        result = run.run_profile(rig, run.RunOptions(profile=profile, tlog=tlog, **kwargs))
         results.append((tlog, result))
         for key, value in report.flatten(result.metrics).items():
             record_property(key, value)
@@ -172,7 +169,7 @@ def run_profile(request, rig, record_property):
             pytest.fail(f"the run did not complete: {result.error}", pytrace=False)
         return result
 
-    yield run
+    yield run_on_rig
     failed = getattr(request.node, "rig_failed", False)
     for i, (tlog, result) in enumerate(results):
         name = f"{_safe(request.node.name)}-{i}"
@@ -210,7 +207,6 @@ _rows: list = []
 
 
 def pytest_terminal_summary(terminalreporter, config):
-    from rig import report
     if not _rows:
         return
     terminalreporter.section("rig metrics")

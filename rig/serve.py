@@ -20,10 +20,15 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
-from rig import RigError, dialect, imu, motion, runner
-from rig.link import HOST_COMPONENT, HOST_SYSTEM, Parser
-from rig.sim import CPU_HZ, CYCLES_PER_SAMPLE
-from rig.target import CHUNK, SimTarget
+from rig import RigError
+from rig.mavlink import dialect
+from rig.mavlink.link import HOST_COMPONENT, HOST_SYSTEM, Parser
+from rig.mavlink.messages import command
+from rig.model import imu, motion
+from rig.procedures.units import calibrated_unit, private_copy
+from rig.sim import CPU_HZ, CYCLES_PER_SAMPLE, Harness
+from rig.targets.base import CHUNK
+from rig.targets.sim import SimTarget
 
 CLIENT_STALL_S = 2.0  # a ground station that takes no bytes this long is dropped
 LOOP_HOURS = 24  # the profile repeats for this long: a day of a ground station's attention
@@ -244,7 +249,7 @@ def instrument_off() -> bytes:
     """MAV_CMD_RIG_STREAM 0 from the rig's ids: the unit as in service, no instrument stream."""
     mod = dialect.module()
     mav = mod.MAVLink(None, srcSystem=HOST_SYSTEM, srcComponent=HOST_COMPONENT)
-    return runner.command(mod.MAV_CMD_RIG_STREAM, 0).pack(mav)
+    return command(mod.MAV_CMD_RIG_STREAM, 0).pack(mav)
 
 
 @contextmanager
@@ -258,11 +263,10 @@ def looping_uno(profile_name: str, preset: str, seed: int, *, speed: float = 1.0
     through Optiboot, and the port's open resets it (reset_on_open); blank: Optiboot only, as
     fresh from a bootloader burn; flash: the file its flash lives in (as the last session left
     it when it exists, else burned now)."""
-    from rig.sim import Harness
 
     profile = looped(motion.load(profile_name))
     target = SimTarget(firmware)
-    unit, _ = runner.calibrated_unit(target, preset, seed)
+    unit, _ = calibrated_unit(target, preset, seed)
     sensor = imu.Sensor(preset, seed)
     stop = threading.Event()
     keep_flash = flash is not None and Path(flash).exists()
@@ -273,7 +277,7 @@ def looping_uno(profile_name: str, preset: str, seed: int, *, speed: float = 1.0
     # sent, so releasing sample k at k / speed ms of wall time paces it (alone it runs ~2x).
     realtime = speed == 1
     # a copy: what a client stores stays in this session, not in the cached unit
-    with runner.private_copy(unit) as session_unit, \
+    with private_copy(unit) as session_unit, \
             Harness(elf, eeprom=session_unit.eeprom, realtime=realtime, uart=uart,
                     accel_factory=sensor.chip.accel_factory_offsets, uno=uno, blank=blank,
                     flash=flash, reset_on_open=reset_on_open) as harness:

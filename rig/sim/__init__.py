@@ -26,9 +26,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import serial
 
 from rig import RigError
 from rig.paths import HARNESS, OPTIBOOT_HEX, ROOT, TESTFW
+from rig.sim import probes
 
 CPU_HZ = 16_000_000
 CYCLES_PER_SAMPLE = 16_000  # one stimulus sample: 1 ms of simulated time
@@ -212,9 +214,9 @@ class Harness:
         self.extra_args = list(extra_args)
         self.start_timeout = start_timeout
         self.probes = list(probes)
-        """rig.probes.Probe: variables copied from the AVR's memory at their moments."""
+        """rig.sim.probes.Probe: variables copied from the AVR's memory at their moments."""
         self.probe_records: list | None = None
-        """One structured array per probe (rig.probes.read), available after wait()."""
+        """One structured array per probe (rig.sim.probes.read), available after wait()."""
         self.url: str | None = None
         """The UART as a pyserial URL: socket://127.0.0.1:PORT, or a /dev/pts/N path."""
         self.events: Events | None = None
@@ -257,7 +259,6 @@ class Harness:
         if self.accel_factory is not None:
             cmd += ["--accel-factory", ",".join(str(int(v)) for v in self.accel_factory)]
         if self.probes:
-            from rig import probes
             cmd += probes.harness_args(self.probes, os.path.join(self._tmp, "probes.bin"))
         if self.realtime:
             cmd.append("--realtime")
@@ -346,7 +347,6 @@ class Harness:
     # --- UART ----------------------------------------------------------------------------------
     def open_uart(self, timeout: float = 1.0):
         """A pyserial object connected to the firmware's UART (closed by close())."""
-        import serial
 
         self._serial = serial.serial_for_url(self.url, timeout=timeout)
         return self._serial
@@ -403,7 +403,6 @@ class Harness:
                 self.events = Events.parse(f.read())
         probe_file = os.path.join(self._tmp, "probes.bin")
         if self.probes and os.path.exists(probe_file):
-            from rig import probes
             self.probe_records = probes.read(probe_file, self.probes)
         if self.returncode == 0:
             return

@@ -201,8 +201,8 @@ def reset_cause(mcusr: int) -> str:
 def message_cycles(messages: list, tx) -> list[int]:
     """The simulated cycle by which each message had been handed to the host, from the
     harness's `tx` events (cycle, bytes so far) and where each frame ended in the received
-    stream (rig.link.Parser): exact whatever frames a link fault corrupted; faults that add or
-    remove bytes shift it by those bytes."""
+    stream (rig.mavlink.link.Parser): exact whatever frames a link fault corrupted; faults that add
+    or remove bytes shift it by those bytes."""
     ends = np.array([m._stream_end for m in messages])
     if not len(tx):
         return [0] * len(messages)
@@ -253,7 +253,7 @@ def _sensor_report(fault: Fault, after: list[tuple]) -> tuple[str, int] | None:
     return None if said is None else (what, said[1])
 
 
-def judge(capture, faults: list[Fault], offset_s: float) -> str | None:
+def run_error(capture, faults: list[Fault], offset_s: float) -> str | None:
     """The error that ends a faulted run, naming the fault and what the firmware did, or None
     when only tolerable link faults were injected. `offset_s`: the profile's start in the run."""
     m_boots = capture.of_type("RIG_BOOT_INFO")

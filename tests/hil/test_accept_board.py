@@ -17,8 +17,12 @@ import pytest
 from terminal import at_a_terminal
 from test_bench_physical import ScriptedOperator, uno_on_a_fixture
 
-from rig import accept, dialect, imu, motion, paths, runner
-from rig.bench import SerialTarget
+from rig import paths
+from rig.mavlink import dialect
+from rig.mavlink.messages import param_set, store_command
+from rig.model import imu, motion
+from rig.procedures import accept
+from rig.targets.board import SerialTarget
 
 pytestmark = pytest.mark.sim_only
 DATA = Path(__file__).parent / "data"
@@ -273,9 +277,9 @@ def test_a_board_storing_another_rate_cannot_be_tested_in_one_sentence(tmp_path)
     # the calibration's window is counted in samples and the limits are made for 1 kHz
     with uno_on_a_fixture("still", tmp_path, calibrated=False) as (url, _):
         with SerialTarget(url, mode="physical") as board:  # a ground station's earlier visit
-            board.link.send(runner.param_set("RATE_HZ", 500))
+            board.link.send(param_set("RATE_HZ", 500))
             board.link.wait_for("PARAM_VALUE", condition=lambda v: v.param_id == "RATE_HZ")
-            board.link.send(runner.store_command())
+            board.link.send(store_command())
             board.link.wait_for("COMMAND_ACK", condition=lambda a: a.result == 0 and a.command
                                 == dialect.module().MAV_CMD_PREFLIGHT_STORAGE)
             board.reboot()

@@ -1,4 +1,4 @@
-"""Physical mode's code path (rig.bench.SerialTarget, mode "physical") for real, against the
+"""Physical mode's code path (rig.targets.board.SerialTarget, mode "physical") for real, against the
 emulated Uno on a pty: the firmware estimates from its own (emulated) sensor, a scripted
 operator answers every prompt at once, and the emulated fixture performs each move when the
 operator is asked for it. No person needed: these run in CI. The tests a person performs at
@@ -17,10 +17,15 @@ import numpy as np
 import pytest
 from terminal import at_a_terminal
 
-from rig import RigError, bench, imu, motion, paths, runner
-from rig.bench import SerialTarget
+from rig import RigError, paths
+from rig.model import imu, motion
+from rig.procedures.run import RunOptions, RunResult, run_profile
+from rig.procedures.session import BOOT_S, PARAM_AT_S, PARAM_SPACING_S
+from rig.procedures.units import calibrated_unit
 from rig.sim import Harness
-from rig.target import SimTarget
+from rig.targets import physical
+from rig.targets.board import SerialTarget
+from rig.targets.sim import SimTarget
 
 pytestmark = pytest.mark.sim_only
 RATE_HZ = 500  # the suite's rate (--rig-rate): sensor mode streams no injection to slow it
@@ -98,7 +103,7 @@ def uno_on_a_fixture(profile_name: str, tmp_path, seed: int = 1, calibrated: boo
     scale in its EEPROM, as a unit off the line."""
     eeprom = tmp_path / "eeprom.bin"
     if calibrated:
-        unit, _ = runner.calibrated_unit(SimTarget(), preset, seed)
+        unit, _ = calibrated_unit(SimTarget(), preset, seed)
         shutil.copy(unit.eeprom, eeprom)  # every boot counts in the EEPROM: not the cached one
     sensor = imu.Sensor(preset, seed)
     fixture = EmulatedFixture(motion.load(profile_name), sensor)
@@ -115,9 +120,9 @@ def uno_on_a_fixture(profile_name: str, tmp_path, seed: int = 1, calibrated: boo
             feeder.join(timeout=5)
 
 
-def run_physically(url: str, operator: ScriptedOperator, profile) -> runner.RunResult:
+def run_physically(url: str, operator: ScriptedOperator, profile) -> RunResult:
     with SerialTarget(url, mode="physical", prompt=operator) as target:
-        return runner.run_profile(target, runner.RunOptions(profile, params={
+        return run_profile(target, RunOptions(profile, params={
             "RATE_HZ": RATE_HZ}))
 
 
@@ -131,7 +136,7 @@ def test_rail_is_prompted_and_compared_at_the_end_stop(tmp_path):
     assert "end stop (1.2 m along +x)" in push.text and "at the stop" in hold.text
     # the session's setup (one parameter) and the profile's 3 s: one rest
     assert still.seconds == pytest.approx(
-        runner.BOOT_S + runner.PARAM_AT_S + runner.PARAM_SPACING_S + 3.0)
+        BOOT_S + PARAM_AT_S + PARAM_SPACING_S + 3.0)
     assert push.seconds == 2.5 and hold.seconds == 5.0
     assert fixture.started == [3.0]  # the push happened, when the operator was asked for it
     assert result.error is None and result.capture.truth_at_rest_only
@@ -189,7 +194,7 @@ def test_a_move_during_a_rest_fails_the_run_naming_the_step(tmp_path):
 
 
 def test_an_operator_who_does_not_move_is_told_so_in_time(tmp_path, monkeypatch):
-    monkeypatch.setattr(bench, "MOVE_TIMEOUT_S", 2.0)  # not 15 s: the test waits for it
+    monkeypatch.setattr(physical, "MOVE_TIMEOUT_S", 2.0)  # not 15 s: the test waits for it
     quick_push = motion.from_dict({"segments": [
         {"type": "still", "duration": 1.0},
         {"type": "translate", "axis": "x", "distance": 1.2, "duration": 2.5},
@@ -204,7 +209,7 @@ def test_an_operator_who_does_not_move_is_told_so_in_time(tmp_path, monkeypatch)
 
 
 def test_an_uncalibrated_unit_is_told_so(tmp_path, monkeypatch):
-    monkeypatch.setattr(bench, "STILL_TIMEOUT_S", 1.0)
+    monkeypatch.setattr(physical, "STILL_TIMEOUT_S", 1.0)
     with uno_on_a_fixture("rail", tmp_path, calibrated=False) as (url, fixture):
         # its gyro bias (up to 20 deg/s) is far above the stillness threshold (2 deg/s)
         with pytest.raises(RigError, match=r"^the firmware never saw the unit still during "

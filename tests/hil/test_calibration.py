@@ -3,8 +3,9 @@ passes the good units it calibrates."""
 
 import pytest
 
-from rig import accept, motion
-from rig.target import Unit
+from rig.model import motion
+from rig.procedures import accept
+from rig.targets.base import Unit
 
 GOOD_UNITS = range(11, 31)  # typical chips beside the suite's seeds 1-10
 

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from rig import analysis, imu
+from rig.limits import judge, load_limits
+from rig.model import imu
 
 pytestmark = pytest.mark.sim_only
 DATA = Path(__file__).parent / "data"
@@ -145,11 +146,10 @@ def test_bad_profile_file_is_named_with_its_segment(tmp_path):
 def test_judge_of_the_metrics_matches_the_limits_file():
     # the limits file parses and every section names a metrics block the runner writes, or one
     # only `rig accept` measures (temperature, scale)
-    from rig import accept
-    limits = accept.load_limits()
+    limits = load_limits()
     for section in limits:
         assert section in METRIC_KEYS or section in ("temperature", "scale"), section
-    assert analysis.judge({}, limits) == []
+    assert judge({}, limits) == []
 
 
 def test_live_plots_a_running_emulated_uno(tmp_path):

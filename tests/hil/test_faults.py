@@ -18,11 +18,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rig import dialect, paths, runner, tlog
-from rig.link import HOST_COMPONENT, HOST_SYSTEM, Parser
+from rig import paths
+from rig.mavlink import dialect, tlog
+from rig.mavlink.link import HOST_COMPONENT, HOST_SYSTEM, Parser
+from rig.procedures.run import RunOptions, run_profile
+from rig.procedures.session import BOOT_S, still_profile
 from rig.sim import CYCLES_PER_SAMPLE, Events, Harness, fw_elf
 from rig.sim import faults as F
-from rig.target import Plan, SimTarget, Unit
+from rig.targets.base import Plan, Unit
+from rig.targets.sim import SimTarget
 
 pytestmark = [pytest.mark.hil, pytest.mark.sim_only]
 
@@ -366,9 +370,9 @@ def test_eeprom_corruption_before_boot_is_found(tmp_path):
 
 
 def run(faults, seconds=1.0, tlog=None, calibrate=False):
-    opts = runner.RunOptions(runner.still_profile(seconds), faults=faults, calibrate=calibrate,
+    opts = RunOptions(still_profile(seconds), faults=faults, calibrate=calibrate,
                              tlog=tlog)
-    return runner.run_profile(SimTarget(ELF), opts)
+    return run_profile(SimTarget(ELF), opts)
 
 
 def test_a_sensor_fault_ends_the_run_with_an_error_naming_it(tmp_path):
@@ -432,7 +436,7 @@ def test_a_reset_mid_run_is_reported_and_never_merged():
     assert "the firmware restarted during the run" in result.error
     cap = result.capture
     stim = cap.sample_stim
-    assert (stim[stim >= 0] < (0.5 + runner.BOOT_S) * 1000 + 1).all()
+    assert (stim[stim >= 0] < (0.5 + BOOT_S) * 1000 + 1).all()
     assert (stim < 0).sum() > 100  # the samples after the restart, kept apart
     assert cap.link["lost"] <= 2  # the restart's sequence jump is no loss
 
@@ -476,7 +480,7 @@ def test_rig_run_exits_1_naming_the_fault_and_writes_json_and_tlog(tmp_path):
 def test_a_closed_pty_mid_run_is_a_clear_error_and_the_log_is_complete(tmp_path):
     """The bench path (SerialTarget, injection) against the emulator on a pty, paced at real
     time; killing the emulator closes the pty as pulling the cable would."""
-    from rig.bench import SerialTarget
+    from rig.targets.board import SerialTarget
 
     with Harness(ELF, uart="pty", realtime=True) as h:
         def feed():
@@ -493,7 +497,7 @@ def test_a_closed_pty_mid_run_is_a_clear_error_and_the_log_is_complete(tmp_path)
             h._proc.kill()
         threading.Thread(target=unplug, daemon=True).start()
         try:
-            capture = target.execute(Plan(runner.still_profile(5.0)), Unit(), tlog=tlog)
+            capture = target.execute(Plan(still_profile(5.0)), Unit(), tlog=tlog)
         finally:
             target.close()
     assert capture.error and capture.error.startswith("link closed by the other end")

@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rig import dialect, paths
-from rig.link import HOST_COMPONENT, HOST_SYSTEM, Parser
+from rig import paths
+from rig.mavlink import dialect
+from rig.mavlink.link import HOST_COMPONENT, HOST_SYSTEM, Parser
 from rig.sim import CYCLES_PER_SAMPLE, Events, Harness
 from rig.sim import faults as F
 

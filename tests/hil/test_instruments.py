@@ -5,8 +5,10 @@ nothing, so an emulated run measures it as it runs in service."""
 import numpy as np
 import pytest
 
-from rig import motion, runner
-from rig.target import CYCLES_PER_SAMPLE, Plan
+from rig.model import motion
+from rig.procedures.session import BOOT_S, still_profile, with_still_lead
+from rig.procedures.units import calibrated_unit, private_copy
+from rig.targets.base import CYCLES_PER_SAMPLE, Plan
 
 FIELDS = ("acc", "gyro", "acc_f", "vel", "pos", "up", "compute_cycles", "latency_cycles",
           "flags")
@@ -18,9 +20,9 @@ def test_one_run_read_through_both_instruments_gives_the_same_values_bit_for_bit
     """One session with a record per sample (TLM_DIV 1) and the probes reading beside it: the
     rail's push, its holds and the attitude blocks' ends (their work after the sample, which
     the record sees) give the same values in every field."""
-    unit, _ = runner.calibrated_unit(rig, "typical", 1)
-    plan = Plan(runner.prefixed(motion.load("rail"), runner.BOOT_S))
-    with runner.private_copy(unit) as u:
+    unit, _ = calibrated_unit(rig, "typical", 1)
+    plan = Plan(with_still_lead(motion.load("rail"), BOOT_S))
+    with private_copy(unit) as u:
         capture = rig.execute(plan, u, instrument="probes")
     records = capture.of_type("RIG_SAMPLE")
     probed = capture.samples
@@ -53,7 +55,7 @@ def test_an_emulated_run_observes_every_sample_of_the_firmware_in_service(run_pr
 def test_samples_read_after_a_restart_are_kept_apart_as_records_are(run_profile):
     """A watchdog reset mid-run: the probes' samples after it (the firmware counts from 0
     again) are no part of the run, as records after a restart are not, and the run says so."""
-    result = run_profile(runner.still_profile(1.0), calibrate=False, faults=["wdt-reset@0.5"],
+    result = run_profile(still_profile(1.0), calibrate=False, faults=["wdt-reset@0.5"],
                          instrument="probes")
     assert result.metrics["samples"]["instrument"] == "probes"
     assert "the firmware restarted during the run" in result.error

@@ -1,7 +1,7 @@
 """A person at the bench moves the Uno on the fixtures, prompted on the terminal:
 `pytest -m physical --rig=serial:/dev/ttyACM0 --rig-mode physical`. The estimate is compared
 with the fixtures' known stops, with the suite's limits; the metrics that need the truth
-during the motion are null (rig.bench, physical mode). Skipped unless --rig-mode physical."""
+during the motion are null (rig.targets.physical). Skipped unless --rig-mode physical."""
 
 import pytest
 

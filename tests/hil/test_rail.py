@@ -2,7 +2,7 @@
 
 import pytest
 
-from rig import imu
+from rig.model import imu
 
 
 def test_rail_displacement_and_hold(run_profile, within_limits, seed):

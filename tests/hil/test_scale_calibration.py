@@ -8,9 +8,13 @@ import struct
 import numpy as np
 import pytest
 
-from rig import dialect, runner, scale
-from rig.imu import Sensor
-from rig.target import INTERNAL_RATE_HZ, Plan, Unit
+from rig.analysis.calibration import calibration_metrics
+from rig.mavlink import dialect
+from rig.mavlink.messages import FIRMWARE_COMPONENT, FIRMWARE_SYSTEM, calibrate_command
+from rig.model.imu import Sensor
+from rig.procedures import scale
+from rig.procedures.session import BOOT_S, CAL_S, calibration_plan, check_boot, still_profile
+from rig.targets.base import INTERNAL_RATE_HZ, Plan, Unit
 
 pytestmark = pytest.mark.sim_only
 CHIP = 4  # one unit: the rail and tilt tests run seeds 1-3 through the same procedure
@@ -21,8 +25,8 @@ REC = 16  # record address in the EEPROM image (firmware/store.c)
 def offset_calibrated(rig, tmp_path_factory):
     """A typical unit after the still fixture's offset calibration, stored."""
     eeprom = tmp_path_factory.mktemp("scale") / "offsets.eeprom"
-    capture = rig.execute(runner.calibration_plan(), Unit("typical", CHIP, eeprom))
-    cal = runner.calibration_metrics(capture, runner.BOOT_S + runner.CAL_S)
+    capture = rig.execute(calibration_plan(), Unit("typical", CHIP, eeprom))
+    cal = calibration_metrics(capture, BOOT_S + CAL_S)
     assert cal["converged"]
     return eeprom, cal["offsets"]["gyro_residual"]
 
@@ -56,16 +60,16 @@ def test_cal_set_is_refused_out_of_range_or_while_calibrating(rig, offset_calibr
     shutil.copy(offset_calibrated[0], eeprom)
 
     def cal_set(q):
-        return mav.MAVLink_rig_cal_set_message(runner.FIRMWARE_SYSTEM, runner.FIRMWARE_COMPONENT,
+        return mav.MAVLink_rig_cal_set_message(FIRMWARE_SYSTEM, FIRMWARE_COMPONENT,
                                                0, [q, 0, 0, 0, q, 0, 0, 0, q], [1.0, 2.0, 3.0])
 
-    at = [0.35, runner.BOOT_S + 0.2, runner.BOOT_S + 0.5, runner.BOOT_S + runner.CAL_S]
-    plan = Plan(runner.still_profile(at[-1] + 0.5),
+    at = [0.35, BOOT_S + 0.2, BOOT_S + 0.5, BOOT_S + CAL_S]
+    plan = Plan(still_profile(at[-1] + 0.5),
                 [(int(s * INTERNAL_RATE_HZ), m) for s, m in zip(at, [
-                    cal_set(scale.Q14_MAX + 1), runner.calibrate_command(),
+                    cal_set(scale.Q14_MAX + 1), calibrate_command(),
                     cal_set(scale.Q14), cal_set(scale.Q14 - 7)], strict=True)])
     capture = rig.execute(plan, Unit("typical", CHIP, eeprom))
-    runner.check_boot(capture)
+    check_boot(capture)
     echoes = capture.of_type("RIG_CAL_SET")
     assert [e.matrix[0] for e in echoes] == [scale.Q14 - 7]  # only the one after calibration
     assert np.float32(echoes[0].residual).tolist() == [1.0, 2.0, 3.0]

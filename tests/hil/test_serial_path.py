@@ -1,5 +1,5 @@
-"""The bench code path (rig.bench.SerialTarget, as for /dev/ttyACM0) against the emulated Uno
-exposed on a pty: handshake, hash check, raw-count injection, metrics."""
+"""The bench code path (rig.targets.board.SerialTarget, as for /dev/ttyACM0) against the emulated
+Uno exposed on a pty: handshake, hash check, raw-count injection, metrics."""
 
 import socket
 import threading
@@ -8,9 +8,16 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from rig import RigError, analysis, dialect, imu, mpu6050, paths, replay, runner
-from rig.bench import SerialTarget
+from rig import RigError, analysis, paths
+from rig.analysis import replay
+from rig.mavlink import dialect
+from rig.mavlink.messages import param_set
+from rig.model import imu, mpu6050
+from rig.procedures.run import RunOptions, run_profile
+from rig.procedures.session import still_profile
 from rig.sim import Harness
+from rig.targets.base import samples_of
+from rig.targets.board import SerialTarget
 
 pytestmark = pytest.mark.sim_only
 # at 1 kHz a RIG_INJECT a sample (~90 cycles a byte to receive and parse) overloads the loop
@@ -26,7 +33,7 @@ def uno_on_a_pty():
         stop = threading.Event()
 
         def feed():
-            for _, inputs in sensor.stream(runner.still_profile(600.0), chunk=100):
+            for _, inputs in sensor.stream(still_profile(600.0), chunk=100):
                 if stop.is_set():
                     break
                 harness.send_samples(inputs.stimulus())
@@ -41,7 +48,7 @@ def uno_on_a_pty():
 def test_serial_target_injects_a_profile_and_the_estimates_follow_the_counts(uno_on_a_pty):
     with SerialTarget(uno_on_a_pty) as target:
         assert target.boot.who_am_i == 0x68
-        result = runner.run_profile(target, runner.RunOptions(
+        result = run_profile(target, RunOptions(
             "tilt", params={"RATE_HZ": RATE_HZ}, calibrate=False))
     m = result.metrics
     assert m["rig"] == f"serial:{uno_on_a_pty}" and m["rate_hz"] == RATE_HZ
@@ -55,7 +62,7 @@ def test_serial_target_injects_a_profile_and_the_estimates_follow_the_counts(uno
     # restarted on the switch to injection; the sensor's records before it are another
     # stream, as long as the switch took), through the host build give the firmware's
     # attitude (every record came: lost 0, above)
-    rec = runner.samples_of(result.capture)
+    rec = samples_of(result.capture)
     first = np.flatnonzero(rec["flags"] & dialect.module().RIG_SAMPLE_INJECTED)[0]
     rec = {k: v[first:] for k, v in rec.items()}
     out = replay.pipeline_outputs(SimpleNamespace(acc=rec["acc"], gyro=rec["gyro"]), None,
@@ -85,9 +92,9 @@ def test_a_port_in_use_is_refused(uno_on_a_pty):
 
 def test_live_reads_the_boards_sample_rate_for_its_time_axis(uno_on_a_pty):
     from rig import live
-    from rig.link import Link
+    from rig.mavlink.link import Link
     with Link(uno_on_a_pty) as link:
-        link.send(runner.param_set("RATE_HZ", 250))
+        link.send(param_set("RATE_HZ", 250))
         # bounds for a stalled emulator on a loaded machine, not rates
         link.wait_for("PARAM_VALUE", timeout=10.0, condition=lambda m: m.param_id == "RATE_HZ")
         traces = live.Traces(live.sample_rate(link))
@@ -107,18 +114,18 @@ def test_a_board_runs_the_suites_profiles_injected_within_their_limits(within_li
     The injected unit is calibrated in the board's RAM first (nothing is stored);
     injected samples go at 500 Hz by default and are refused at 1 kHz; a run's parameters do
     not stay into the next (each starts from a reboot)."""
-    from rig import motion
+    from rig.model import motion
     from rig.serve import looping_uno
     short_still = motion.from_dict({"name": "short", "segments": [
         {"type": "still", "duration": 1.0}]}, source="<test>")
     with looping_uno("still", "typical", 2) as harness, \
             SerialTarget(harness.url) as target:
         with pytest.raises(RigError, match="takes injected samples at up to 500 Hz"):
-            runner.run_profile(target, runner.RunOptions("rail", rate_hz=1000))
-        few = runner.run_profile(target, runner.RunOptions(
+            run_profile(target, RunOptions("rail", rate_hz=1000))
+        few = run_profile(target, RunOptions(
             short_still, params={"TLM_DIV": 50}, calibrate=False))
         assert few.metrics["samples"]["received"] <= 12  # a record every 50th sample
-        result = runner.run_profile(target, runner.RunOptions("rail", seed=1))
+        result = run_profile(target, RunOptions("rail", seed=1))
     m = result.metrics
     assert m["rate_hz"] == 500
     assert m["samples"]["received"] >= m["samples"]["sent"] - 1  # TLM_DIV back at 1
@@ -134,14 +141,14 @@ def test_injection_behind_a_usb_bridge_loses_nothing_and_sends_each_frame_at_onc
     timer. On a socket (an emulated board served on TCP, a ser2net port) Nagle's algorithm then
     held the host's injected samples until the next burst acknowledged them, and they went two
     or three together: the board took ~250 of its 500 samples a second, ~430 with each frame
-    sent at once (`python -m bench throughput`). That pace is a wall-clock figure, the
+    sent at once (`python -m benchmarks throughput`). That pace is a wall-clock figure, the
     benchmark's: on a loaded machine it falls as low without Nagle (measured: a median of 258
     with four busy processes beside the test), so the test holds the cause instead, the link's
     socket sending each frame at once, and what must hold at any pace: every sample taken,
     every record received."""
     from usb_bridge import bridged
 
-    from rig import motion
+    from rig.model import motion
     from rig.serve import looping_uno
     still = motion.from_dict({"name": "still", "segments": [
         {"type": "still", "duration": 6.0}]}, source="<test>")
@@ -150,7 +157,7 @@ def test_injection_behind_a_usb_bridge_loses_nothing_and_sends_each_frame_at_onc
         with socket.fromfd(target.link.port.fileno(), socket.AF_INET,
                            socket.SOCK_STREAM) as sock:
             assert sock.getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY)
-        result = runner.run_profile(target, runner.RunOptions(still, calibrate=False))
+        result = run_profile(target, RunOptions(still, calibrate=False))
     samples = result.metrics["samples"]
     assert result.error is None
     assert samples["lost"] == 0 and samples["overruns"] == 0

@@ -17,7 +17,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common
 
-from rig.link import Parser
+from rig.mavlink.link import Parser
 
 pytestmark = pytest.mark.sim_only
 

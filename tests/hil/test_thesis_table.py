@@ -3,14 +3,15 @@
 The thesis reports 0.416 m (Kalman), 0.367 m (noise filter) and 0.025 m (SMA) of error on a
 1.2 m push, the SMA figure only right after the move. Its pipeline (the core's `seed`
 configuration) runs on the host build of the same C core, fed the counts the emulated firmware
-read: see rig.replay for why it is not on the Uno."""
+read: see rig.analysis.replay for why it is not on the Uno."""
 
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from rig import replay
+from rig.analysis import replay
+from rig.procedures.run import RunOptions, run_profile
 
 # The firmware's rate: the replay needs every sample's counts, and it sends a record for each.
 RATE_HZ = 1000
@@ -18,9 +19,8 @@ RATE_HZ = 1000
 
 @pytest.fixture(scope="module")
 def rail(request):
-    from rig import runner
-    from rig.target import SimTarget
-    return runner.run_profile(SimTarget(), runner.RunOptions("rail", seed=1, rate_hz=RATE_HZ,
+    from rig.targets.sim import SimTarget
+    return run_profile(SimTarget(), RunOptions("rail", seed=1, rate_hz=RATE_HZ,
                                                              instrument="uart"))
 
 

@@ -13,10 +13,17 @@ import time
 import numpy as np
 import pytest
 
-from rig import paths, runner, tlog
-from rig.link import Parser
-from rig.target import Capture, SimTarget
-from rig.tlog import EMULATED_EPOCH_US
+from rig import RigError, paths
+from rig.mavlink import tlog
+from rig.mavlink.link import Parser
+from rig.mavlink.tlog import EMULATED_EPOCH_US
+from rig.model import motion
+from rig.procedures import units
+from rig.procedures.run import RunOptions, run_profile
+from rig.procedures.session import BOOT_S, CAL_S, check_boot, still_profile
+from rig.procedures.units import _unit_key, calibrated_unit
+from rig.targets.base import Capture
+from rig.targets.sim import SimTarget
 
 pytestmark = pytest.mark.sim_only
 
@@ -27,21 +34,21 @@ SEED = 4242  # a unit of its own
 def own_cache(tmp_path, monkeypatch):
     """The unit's cache entry, copied into a cache of this test's own: the tests break it,
     and tests on other workers must not see that."""
-    eeprom = runner.calibrated_unit(SimTarget(), "typical", SEED)[0].eeprom
+    eeprom = calibrated_unit(SimTarget(), "typical", SEED)[0].eeprom
     record = eeprom.with_suffix(".json")
-    monkeypatch.setattr(runner, "UNITS", tmp_path / "units")
-    runner.UNITS.mkdir()
-    shutil.copy(eeprom, runner.UNITS / eeprom.name)
-    shutil.copy(record, runner.UNITS / record.name)
+    monkeypatch.setattr(units, "UNITS", tmp_path / "units")
+    units.UNITS.mkdir()
+    shutil.copy(eeprom, units.UNITS / eeprom.name)
+    shutil.copy(record, units.UNITS / record.name)
 
 
 def _entry(seed: int):
-    stem = runner.UNITS / runner._unit_key("typical", seed)
+    stem = units.UNITS / _unit_key("typical", seed)
     return stem.with_suffix(".eeprom"), stem.with_suffix(".json")
 
 
 def _still(seconds: float = 3.0):
-    return runner.RunOptions(runner.still_profile(seconds), seed=SEED)
+    return RunOptions(still_profile(seconds), seed=SEED)
 
 
 def flip_a_bit(path):
@@ -62,11 +69,11 @@ def empty(path):
 def test_a_cached_unit_that_does_not_verify_is_calibrated_again_and_said(damage, capfd,
                                                                         own_cache):
     target = SimTarget()
-    runner.calibrated_unit(target, "typical", SEED)
+    calibrated_unit(target, "typical", SEED)
     eeprom, record = _entry(SEED)
     good = eeprom.read_bytes()
     damage(eeprom)
-    result = runner.run_profile(target, _still())
+    result = run_profile(target, _still())
     assert "did not verify (EEPROM image: " in capfd.readouterr().err
     assert result.error is None
     cal = result.metrics["calibration"]
@@ -78,30 +85,30 @@ def test_a_cached_unit_that_does_not_verify_is_calibrated_again_and_said(damage,
 
 def test_a_unit_record_cut_short_is_calibrated_again(capfd, own_cache):
     target = SimTarget()
-    runner.calibrated_unit(target, "typical", SEED)
+    calibrated_unit(target, "typical", SEED)
     _, record = _entry(SEED)
     record.write_text(record.read_text()[:40])  # killed during the write
-    _, cal = runner.calibrated_unit(target, "typical", SEED)
+    _, cal = calibrated_unit(target, "typical", SEED)
     assert "is unreadable" in capfd.readouterr().err
     assert cal["converged"] and json.loads(record.read_text()) == cal
 
 
 def test_a_record_that_disagrees_with_its_eeprom_is_calibrated_again(capfd, own_cache):
     target = SimTarget()
-    runner.calibrated_unit(target, "typical", SEED)
+    calibrated_unit(target, "typical", SEED)
     _, record = _entry(SEED)
     cal = json.loads(record.read_text())
     cal["offsets"]["gyro_offset"][0] += 1  # an EEPROM of another unit, or of another run
     record.write_text(json.dumps(cal))
-    runner.calibrated_unit(target, "typical", SEED)
+    calibrated_unit(target, "typical", SEED)
     assert "its gyro_offset is" in capfd.readouterr().err
 
 
 def test_a_run_reports_the_calibration_the_firmware_loaded_at_this_boot():
     """Residuals are re-measured in the run, never copied from the calibration's."""
     target = SimTarget()
-    _, cached = runner.calibrated_unit(target, "typical", SEED)
-    result = runner.run_profile(target, _still(3.0))
+    _, cached = calibrated_unit(target, "typical", SEED)
+    result = run_profile(target, _still(3.0))
     cal = result.metrics["calibration"]
     assert cal["loaded"] and cal["converged"]
     assert cal["residual_accel_mg"] != cached["residual_accel_mg"]
@@ -117,13 +124,13 @@ def test_two_runs_on_a_new_unit_calibrate_it_once(tmp_path, monkeypatch):
         sessions.append(unit.seed)
         return execute(plan, unit, **kw)
     counted.execute = counting
-    monkeypatch.setattr(runner, "UNITS", tmp_path / "solo")
-    runner.calibrated_unit(counted, "typical", 77)
+    monkeypatch.setattr(units, "UNITS", tmp_path / "solo")
+    calibrated_unit(counted, "typical", 77)
     one_calibration, sessions[:] = len(sessions), []
-    monkeypatch.setattr(runner, "UNITS", tmp_path / "shared")
+    monkeypatch.setattr(units, "UNITS", tmp_path / "shared")
     results = []
     threads = [threading.Thread(target=lambda: results.append(
-        runner.calibrated_unit(counted, "typical", 77)[1])) for _ in range(2)]
+        calibrated_unit(counted, "typical", 77)[1])) for _ in range(2)]
     for t in threads:
         t.start()
     for t in threads:
@@ -133,37 +140,37 @@ def test_two_runs_on_a_new_unit_calibrate_it_once(tmp_path, monkeypatch):
 
 
 def test_a_link_that_goes_silent_fails_the_run_saying_when():
-    result = runner.run_profile(SimTarget(), runner.RunOptions(
-        runner.still_profile(3.0), calibrate=False, faults=["drop-bytes@0.5:1"]))
+    result = run_profile(SimTarget(), RunOptions(
+        still_profile(3.0), calibrate=False, faults=["drop-bytes@0.5:1"]))
     assert result.error and "the link went silent 0.49" in result.error
     samples = result.metrics["samples"]
     assert samples["received"] < 600 and samples["lost"] == samples["due"] - samples["received"]
 
 
 def test_a_link_silent_from_the_start_says_so():
-    result = runner.run_profile(SimTarget(), runner.RunOptions(
-        runner.still_profile(1.0), calibrate=False, faults=["drop-bytes@0:1"]))
+    result = run_profile(SimTarget(), RunOptions(
+        still_profile(1.0), calibrate=False, faults=["drop-bytes@0:1"]))
     assert result.error and "the link is silent" in result.error
     assert result.metrics["samples"]["received"] == 0
 
 
 def test_a_link_silent_from_boot_says_so_not_flash_it():
-    with pytest.raises(runner.RigError, match="the link is silent: no MAVLink frame arrived"):
-        runner.check_boot(Capture(
+    with pytest.raises(RigError, match="the link is silent: no MAVLink frame arrived"):
+        check_boot(Capture(
             messages=[], truth=None, sample_stim=None, link={"frames": 0, "bytes_received": 3},
             events=None, sim_s=1.0, wall_s=1.0))
 
 
 def test_a_profile_too_short_to_measure_is_no_pass():
-    profile = runner.motion.from_dict({"name": "blink", "segments": [
+    profile = motion.from_dict({"name": "blink", "segments": [
         {"type": "still", "duration": 1e-9}]})
-    result = runner.run_profile(SimTarget(), runner.RunOptions(profile, calibrate=False))
+    result = run_profile(SimTarget(), RunOptions(profile, calibrate=False))
     assert result.error and "nothing was measured" in result.error
 
 
 def test_records_thinned_by_tlm_div_are_counted_against_those_due():
-    result = runner.run_profile(SimTarget(), runner.RunOptions(
-        runner.still_profile(3.0), calibrate=False, params={"TLM_DIV": 50}, instrument="uart"))
+    result = run_profile(SimTarget(), RunOptions(
+        still_profile(3.0), calibrate=False, params={"TLM_DIV": 50}, instrument="uart"))
     samples = result.metrics["samples"]
     assert result.error is None
     assert samples["record_every"] == 50 and samples["due"] == samples["sent"] // 50
@@ -215,15 +222,15 @@ def test_tlog_time_is_the_emulators_simulated_time(tmp_path, fault):
     """Monotonic through a reset (the sample index starts again) and after a sensor fault
     (no more samples to take the time from), and true: heartbeats a second apart."""
     tlog = tmp_path / "r.tlog"
-    runner.run_profile(SimTarget(), runner.RunOptions(
-        runner.still_profile(3.0), calibrate=False, faults=[fault], tlog=tlog))
+    run_profile(SimTarget(), RunOptions(
+        still_profile(3.0), calibrate=False, faults=[fault], tlog=tlog))
     stamps = _stamps(tlog)
     times = [t for _, t in stamps]
     assert times == sorted(times) and len(stamps) > 1000
     beats = [t for name, t in stamps if name == "HEARTBEAT"]
-    late = [b for b in beats if b > 1.0 + runner.BOOT_S + 0.1]
+    late = [b for b in beats if b > 1.0 + BOOT_S + 0.1]
     assert len(late) >= 2 and all(0.9 < d < 1.1 for d in np.diff(late))
-    assert times[-1] >= 3.0 + runner.BOOT_S - 0.1  # the log ends when the run did
+    assert times[-1] >= 3.0 + BOOT_S - 0.1  # the log ends when the run did
 
 
 class _LinkCutAt(SimTarget):
@@ -240,9 +247,10 @@ class _LinkCutAt(SimTarget):
 
 
 def test_accept_never_passes_a_unit_whose_verification_was_not_measured(tmp_path):
-    from rig import accept, motion
-    from rig.target import Unit
-    verify_from = int((runner.BOOT_S + runner.CAL_S) * 1000)
+    from rig.model import motion
+    from rig.procedures import accept
+    from rig.targets.base import Unit
+    verify_from = int((BOOT_S + CAL_S) * 1000)
     record = accept.accept(accept.AcceptUnit(
         _LinkCutAt(verify_from + 50), Unit("typical", 3, eeprom=tmp_path / "e.bin"),
         motion.load("still"), "cut"))

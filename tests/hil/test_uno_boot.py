@@ -12,8 +12,10 @@ from contextlib import contextmanager
 import pytest
 from intelhex import IntelHex
 
-from rig import RigError, bench, paths, runner
-from rig.bench import SerialTarget
+from rig import RigError, paths
+from rig.procedures.run import RunOptions, run_profile
+from rig.targets.avrdude import avrdude_failure
+from rig.targets.board import SerialTarget
 
 pytestmark = pytest.mark.sim_only
 
@@ -84,14 +86,14 @@ def test_the_bench_path_runs_on_a_uno_served_on_tcp_behind_its_usb_bridge(tmp_pa
     the 16U2's bursts."""
     from usb_bridge import bridged
 
-    from rig import motion
+    from rig.model import motion
     still = motion.from_dict({"name": "still", "segments": [
         {"type": "still", "duration": 2.0}]}, source="<test>")
     with served("--tcp", "127.0.0.1:0", "--records") as line:
         url = "socket://" + re.search(r"tcp:(127\.0\.0\.1:\d+)", line).group(1)
         with bridged(url) as through_usb, SerialTarget(through_usb) as target:
             assert target.boot.fw_hash == build_hash()
-            result = runner.run_profile(target, runner.RunOptions(still, calibrate=False))
+            result = run_profile(target, RunOptions(still, calibrate=False))
             booted = target.boot.boot_count  # the session's reboot counted too
         with bridged(url) as through_usb, SerialTarget(through_usb) as again:
             assert again.boot.boot_count == booted  # the connection did not reset it
@@ -114,7 +116,7 @@ def test_avrdude_without_a_bootloader_on_the_port_is_one_sentence(tmp_path):
         os.close(master)
         os.close(slave)
     assert done.returncode != 0
-    said = bench.avrdude_failure(done.stderr, port, paths.FIRMWARE_HEX)
+    said = avrdude_failure(done.stderr, port, paths.FIRMWARE_HEX)
     assert said.startswith(f"no bootloader answered avrdude on {port}")
     assert "\n" not in said
 

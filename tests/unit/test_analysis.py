@@ -6,6 +6,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from rig import analysis
+from rig.limits import judge
 
 angles = st.floats(-np.pi, np.pi, allow_nan=False)
 
@@ -116,7 +117,7 @@ def test_judge_applies_each_limit_to_its_metric():
               "displacement": {"error_pct_max": 1.0},
               "noise": {"accel_density_ug_rthz_max": 600.0},
               "temperature": {"die_c_min": 0.0}}
-    items = {i["item"]: i for i in analysis.judge(metrics, limits)}
+    items = {i["item"]: i for i in judge(metrics, limits)}
     assert set(items) == {"calibration.iterations", "calibration.residual_accel_mg",
                           "noise.accel_density_ug_rthz"}
     assert items["calibration.iterations"]["passed"]
@@ -126,5 +127,5 @@ def test_judge_applies_each_limit_to_its_metric():
 
 
 def test_judge_lower_bounds():
-    items = analysis.judge({"temperature": {"die_c": -5.0}}, {"temperature": {"die_c_min": 0.0}})
+    items = judge({"temperature": {"die_c": -5.0}}, {"temperature": {"die_c_min": 0.0}})
     assert len(items) == 1 and not items[0]["passed"] and items[0]["margin"] == -5.0

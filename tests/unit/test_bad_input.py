@@ -16,8 +16,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rig import RigError, accept, dialect, imu, motion, paths
-from rig.link import Parser
+from rig import RigError, paths
+from rig.limits import load_limits
+from rig.mavlink import dialect
+from rig.mavlink.link import Parser
+from rig.model import imu, motion
 
 fuzz = settings(derandomize=True, database=None, deadline=None, max_examples=300,
                 suppress_health_check=[HealthCheck.too_slow])
@@ -303,18 +306,18 @@ def test_bad_limits_file_is_one_sentence_naming_it(tmp_path, text, named):
     path = tmp_path / "limits.toml"
     path.write_text(text)
     with pytest.raises(RigError) as err:
-        accept.load_limits(path)
+        load_limits(path)
     assert str(path) in str(err.value) and named in str(err.value)
     assert "\n" not in str(err.value)
 
 
 def test_the_shipped_limits_load():
-    assert accept.load_limits()["samples"]["lost_max"] == 0
+    assert load_limits()["samples"]["lost_max"] == 0
 
 
 def test_a_missing_limits_file_is_named(tmp_path):
     with pytest.raises(RigError, match="limits file .*nope.toml does not exist"):
-        accept.load_limits(tmp_path / "nope.toml")
+        load_limits(tmp_path / "nope.toml")
 
 
 # --- parameter values: the firmware's verdict -------------------------------------------------

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from rig import bench
+from rig.targets.ports import guess_uno
 
 
 def rig(*args, timeout=60):
@@ -94,7 +94,7 @@ def test_ports_lists_every_port_pyserial_sees_or_says_none():
 
 
 def test_uno_bridges_are_recognised():
-    assert "Uno" in bench.guess_uno(0x2341, 0x0043)
-    assert "CH340" in bench.guess_uno(0x1A86, 0x7523)
-    assert bench.guess_uno(0x046D, 0xC52B) is None
-    assert bench.guess_uno(None, None) is None
+    assert "Uno" in guess_uno(0x2341, 0x0043)
+    assert "CH340" in guess_uno(0x1A86, 0x7523)
+    assert guess_uno(0x046D, 0xC52B) is None
+    assert guess_uno(None, None) is None

@@ -14,7 +14,7 @@ import ctypes as C  # noqa: E402
 
 import core_reference as ref  # noqa: E402
 
-from rig.core import (  # noqa: E402
+from rig.analysis.core import (
     CAL_CONVERGED,
     CAL_FAILED_MOVED,
     CAL_FAILED_NO_CONVERGENCE,

@@ -1,6 +1,6 @@
 """The unit's sample clock in the core (ins_cal_result_t.clock_ppm, measured on the tilt table
-by rig.scale): every per-second constant is of the true sample period, so a chip whose clock
-is off measures the rail push and a 90 deg turn as a nominal one does. Without it the push
+by rig.procedures.scale): every per-second constant is of the true sample period, so a chip whose
+clock is off measures the rail push and a 90 deg turn as a nominal one does. Without it the push
 comes out (1 + e)^2 long and the turn (1 + e) too far."""
 
 import dataclasses
@@ -10,8 +10,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rig import imu, motion, mpu6050, scale
-from rig.core import shared
+from rig.analysis.core import shared
+from rig.model import imu, motion, mpu6050
+from rig.procedures import scale
 
 RATES = [1000, 500, 250, 200, 100]
 

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 sys.path.insert(0, str(Path(__file__).parent))
 import core_reference as ref  # noqa: E402
 
-from rig.core import ACC_ONE, DRIFT_NONE, FILTER_NONE, shared  # noqa: E402
+from rig.analysis.core import ACC_ONE, DRIFT_NONE, FILTER_NONE, shared
 
 core = shared  # the host library, loaded once
 

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rig.core import Core
+from rig.analysis.core import Core
 
 
 @pytest.fixture(scope="module")

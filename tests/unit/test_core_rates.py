@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 sys.path.insert(0, str(Path(__file__).parent))
 import core_reference as ref  # noqa: E402
 
-from rig import imu, motion, mpu6050  # noqa: E402
-from rig.core import Core, shared  # noqa: E402
+from rig.analysis.core import Core, shared
+from rig.model import imu, motion, mpu6050
 
 RATES = [1000, 500, 250, 200, 100]
 STILL_S = 0.25   # ins_config_default's still_ms

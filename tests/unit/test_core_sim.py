@@ -15,7 +15,7 @@ import ctypes as C  # noqa: E402
 
 import core_reference as ref  # noqa: E402
 
-from rig.core import CalResult, CalSix, CalTurn, Core, Raw, i16x3  # noqa: E402
+from rig.analysis.core import CalResult, CalSix, CalTurn, Core, Raw, i16x3
 
 SEEDS = range(10)
 

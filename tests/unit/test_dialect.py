@@ -1,5 +1,5 @@
-"""The rig dialect: every message survives a trip through rig.link, the standard messages are
-true copies of common.xml, the custom ids are free, and the generated module matches the XML."""
+"""The rig dialect: every message survives a trip through rig.mavlink.link, the standard messages
+are true copies of common.xml, the custom ids are free, and the generated module matches the XML."""
 
 import re
 import struct
@@ -11,8 +11,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rig import dialect, paths
-from rig.link import HOST_COMPONENT, HOST_SYSTEM, Link
+from rig import paths
+from rig.mavlink import dialect
+from rig.mavlink.link import HOST_COMPONENT, HOST_SYSTEM, Link
 
 MOD = dialect.module()
 MESSAGES = sorted(MOD.mavlink_map.values(), key=lambda cls: cls.id)

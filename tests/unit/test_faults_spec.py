@@ -8,8 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rig import RigError, dialect
-from rig.link import Parser
+from rig import RigError
+from rig.mavlink import dialect
+from rig.mavlink.link import Parser
 from rig.sim import faults
 
 ROOT = Path(__file__).resolve().parents[2]

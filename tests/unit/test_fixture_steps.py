@@ -11,7 +11,11 @@ import time
 import numpy as np
 import pytest
 
-from rig import RigError, bench, motion, runner
+from rig import RigError
+from rig.mavlink.messages import calibrate_command
+from rig.model import motion
+from rig.procedures.session import with_still_lead
+from rig.targets.physical import _step_commands, fixture_steps, performed
 
 
 def _profile(*segments, **top):
@@ -29,7 +33,7 @@ STILL = {"type": "still", "duration": 3.0}
                   "board's y axis points up"),
 ])
 def test_a_builtin_profile_becomes_ready_rest_move_rest(name, move):
-    steps = bench.fixture_steps(runner.prefixed(motion.load(name), 0.5))
+    steps = fixture_steps(with_still_lead(motion.load(name), 0.5))
     assert [s.kind for s in steps] == ["ready", "still", "move", "still"]
     assert "start pose" in steps[0].text and steps[0].durations == ()
     assert steps[1].durations == (0.5, 3.0)  # the session's setup and the profile's rest
@@ -38,11 +42,11 @@ def test_a_builtin_profile_becomes_ready_rest_move_rest(name, move):
 
 
 def test_still_and_a_push_there_and_back_are_fixture_stops():
-    assert [s.kind for s in bench.fixture_steps(motion.load("still"))] == ["ready", "still"]
+    assert [s.kind for s in fixture_steps(motion.load("still"))] == ["ready", "still"]
     there_and_back = _profile(
         STILL, {"type": "translate", "axis": "x", "distance": 1.2, "duration": 2.5}, STILL,
         {"type": "translate", "axis": "x", "distance": -1.2, "duration": 2.5}, STILL)
-    steps = bench.fixture_steps(there_and_back)
+    steps = fixture_steps(there_and_back)
     assert steps[4].text == "push the carriage back to the rail's start stop in about 2.5 s"
 
 
@@ -52,7 +56,7 @@ STOPS = ("the rail stops at 0 and 1.2 m along x; the tilt table turns about its 
 
 
 def test_the_six_position_table_is_told_by_the_board_axis_up():
-    steps = bench.fixture_steps(runner.prefixed(motion.load("six-position"), 0.9))
+    steps = fixture_steps(with_still_lead(motion.load("six-position"), 0.9))
     assert steps[0].text == ("put the unit on the tilt table flat, the board's +z axis up, and "
                              "let go")
     moves = [s.text for s in steps if s.kind == "move"]
@@ -102,13 +106,13 @@ def test_the_six_position_table_is_told_by_the_board_axis_up():
 ])
 def test_a_profile_the_fixtures_cannot_perform_is_one_sentence(profile, message):
     with pytest.raises(RigError) as refused:
-        bench.fixture_steps(profile)
+        fixture_steps(profile)
     assert str(refused.value) == message
 
 
 def test_the_performed_profile_keeps_the_stops_and_takes_the_durations():
     rail = motion.load("rail")
-    done = bench.performed(rail, [3.4, 2.9, 5.0])
+    done = performed(rail, [3.4, 2.9, 5.0])
     assert [s.duration for s in done.segments] == [3.4, 2.9, 5.0]
     truth = done.truth(1000)
     assert len(truth) == 11300
@@ -118,13 +122,13 @@ def test_the_performed_profile_keeps_the_stops_and_takes_the_durations():
 
 def _prompt_in(step: str) -> list[str]:
     return [sys.executable, "-c", "from rig import RigError, bench\n"
-            f"try:\n    bench.terminal_prompt({step})\n    print('answered')\n"
+            f"try:\n    terminal_prompt({step})\n    print('answered')\n"
             "except RigError as e:\n    print(e)\n"]
 
 
 def test_the_terminal_prompt_without_a_terminal_says_so():
     # a new session has no controlling terminal, as under CI
-    out = subprocess.run(_prompt_in("bench.Step('move', 'push it')"), capture_output=True,
+    out = subprocess.run(_prompt_in("Step('move', 'push it')"), capture_output=True,
                          text=True, timeout=30, start_new_session=True, env=os.environ)
     assert out.stdout.strip() == (
         "physical mode prompts the person at the fixture on a terminal and this process has "
@@ -159,34 +163,34 @@ def _on_a_tty(step: str, answer: bytes = b"") -> str:
 
 
 def test_the_terminal_prompt_waits_for_enter_after_a_move():
-    shown = _on_a_tty("bench.Step('move', 'push the carriage to its end stop')", b"\n")
+    shown = _on_a_tty("Step('move', 'push the carriage to its end stop')", b"\n")
     assert "rig: push the carriage to its end stop; then press Enter" in shown
     assert shown.rstrip().endswith("answered")
 
 
 def test_the_terminal_prompt_counts_a_rest_down():
     started = time.monotonic()
-    shown = _on_a_tty("bench.Step('still', 'keep the unit still', (0.5,))")
+    shown = _on_a_tty("Step('still', 'keep the unit still', (0.5,))")
     assert time.monotonic() - started >= 0.5
     assert "rig: keep the unit still:  0.5 s" in shown and "keep the unit still: done" in shown
     assert shown.rstrip().endswith("answered")
 
 
 def _plan(profile, *at_s):
-    from rig.target import Plan
-    return Plan(profile, [(int(t * 1000), runner.calibrate_command()) for t in at_s])
+    from rig.targets.base import Plan
+    return Plan(profile, [(int(t * 1000), calibrate_command()) for t in at_s])
 
 
 def test_a_plans_commands_go_to_the_rest_they_fall_in_counted_from_its_start():
-    rail = runner.prefixed(motion.load("rail"), 0.5)  # rests 0.5 + 3 s, push 2.5 s, rest 5 s
-    steps = bench.fixture_steps(rail)
-    commands = bench._step_commands(_plan(rail, 0.3, 6.5), steps, rate_hz=500)
+    rail = with_still_lead(motion.load("rail"), 0.5)  # rests 0.5 + 3 s, push 2.5 s, rest 5 s
+    steps = fixture_steps(rail)
+    commands = _step_commands(_plan(rail, 0.3, 6.5), steps, rate_hz=500)
     assert [[offset for offset, _ in c] for c in commands] == [[], [150], [], [250]]
     assert commands[1][0][1].get_type() == "COMMAND_LONG"
 
 
 def test_the_still_fixture_is_asked_for_as_such():
-    assert bench.fixture_steps(motion.load("still"))[0].text == (
+    assert fixture_steps(motion.load("still"))[0].text == (
         "put the unit on the still fixture and let go")
 
 
@@ -197,31 +201,31 @@ def test_the_still_fixture_is_asked_for_as_such():
     (12.0, "the plan's COMMAND_LONG at 12 s comes at or after the end of profile 'rail' (11 s)"),
 ])
 def test_a_command_a_person_cannot_be_timed_for_is_one_sentence(at_s, message):
-    rail = runner.prefixed(motion.load("rail"), 0.5)
+    rail = with_still_lead(motion.load("rail"), 0.5)
     with pytest.raises(RigError) as refused:
-        bench._step_commands(_plan(rail, at_s), bench.fixture_steps(rail), rate_hz=1000)
+        _step_commands(_plan(rail, at_s), fixture_steps(rail), rate_hz=1000)
     assert str(refused.value) == message
 
 
 def test_the_scale_calibrations_messages_go_to_the_rest_at_the_firmwares_counts():
     # RIG_CAL_SET restarts the core: sent in a rest, each after the previous one's echo
-    from rig import scale
+    from rig.procedures import scale
     fit = scale.ScaleFit(np.eye(3), np.zeros(3), np.eye(3), [0, 1, 2], [0.0] * 6, 120.0)
     plan = scale.apply_plan(fit, [0.0, 0.0, 0.0], motion.load("six-position"))
-    steps = bench.fixture_steps(plan.profile)
-    commands = bench._step_commands(plan, steps, rate_hz=1000)
+    steps = fixture_steps(plan.profile)
+    commands = _step_commands(plan, steps, rate_hz=1000)
     assert [(offset, m.get_type()) for offset, m in commands[1]] == [
         (350, "RIG_CAL_SET"), (600, "RIG_CAL_SET"), (850, "COMMAND_LONG")]
 
 
 def test_a_message_physical_mode_cannot_send_in_a_rest_is_refused():
-    from rig.target import Plan
+    from rig.targets.base import Plan
     still = motion.load("still")
-    from rig import dialect
+    from rig.mavlink import dialect
     plan = Plan(still, [(350, dialect.module().MAVLink_rig_inject_message(
         0, [0, 0, 0], [0, 0, 0], 0))])
     with pytest.raises(RigError) as refused:
-        bench._step_commands(plan, bench.fixture_steps(still), rate_hz=1000)
+        _step_commands(plan, fixture_steps(still), rate_hz=1000)
     assert str(refused.value) == (
         "physical mode sends PARAM_SET first and COMMAND_LONG, PARAM_REQUEST_LIST, "
         "PARAM_REQUEST_READ, RIG_CAL_SET during rests, and the plan's RIG_INJECT at 0.35 s is "

@@ -1,4 +1,4 @@
-"""rig.imu: determinism, the error statistics against the presets, and the thesis's 13 LSB."""
+"""rig.model.imu: determinism, the error statistics against the presets, and the thesis's 13 LSB."""
 
 import hashlib
 import math
@@ -10,8 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rig import RigError, imu, motion, paths
-from rig import mpu6050 as m
+from rig import RigError, paths
+from rig.model import imu, motion
+from rig.model import mpu6050 as m
 
 G = 9.80665
 

@@ -1,5 +1,5 @@
-"""rig.link: framing robustness (hypothesis), loss accounting, the receive API, end of stream,
-exclusive open and the clear errors. Real pyserial ports throughout: loop://, a pty, a TCP
+"""rig.mavlink.link: framing robustness (hypothesis), loss accounting, the receive API, end of
+stream, exclusive open and the clear errors. Real pyserial ports throughout: loop://, a pty, a TCP
 socket."""
 
 import os
@@ -13,8 +13,9 @@ import serial
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rig import RigError, dialect
-from rig.link import HOST_COMPONENT, HOST_SYSTEM, Link, LinkClosed, Parser
+from rig import RigError
+from rig.mavlink import dialect
+from rig.mavlink.link import HOST_COMPONENT, HOST_SYSTEM, Link, LinkClosed, Parser
 
 MOD = dialect.module()
 MESSAGES = sorted(MOD.mavlink_map.values(), key=lambda cls: cls.id)

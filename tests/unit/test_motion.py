@@ -1,4 +1,4 @@
-"""rig.motion: built-in profiles, kinematic consistency of truth, and the loader's errors."""
+"""rig.model.motion: built-in profiles, kinematic consistency of truth, and the loader's errors."""
 
 import math
 
@@ -7,14 +7,15 @@ import pytest
 from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
-from rig import RigError, motion
+from rig import RigError
+from rig.model import motion
 
 G = 9.80665
 BUILTINS = ["still", "rail", "tilt", "tilt-roll", "six-position"]
 
 
 def rotation_matrix(roll, pitch, yaw):
-    """R = Rz(yaw) Ry(pitch) Rx(roll), built independently of rig.motion's quaternions."""
+    """R = Rz(yaw) Ry(pitch) Rx(roll), built independently of rig.model.motion's quaternions."""
     cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch),
                               math.sin(pitch), math.cos(yaw), math.sin(yaw))
     rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])

@@ -1,4 +1,5 @@
-"""rig.mpu6050: the quantiser against the docs/interfaces.md spec, and the register helpers."""
+"""rig.model.mpu6050: the quantiser against the docs/interfaces.md spec, and the register
+helpers."""
 
 import math
 
@@ -8,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rig import RigError
-from rig import mpu6050 as m
+from rig.model import mpu6050 as m
 
 G = 9.80665
 

@@ -1,4 +1,4 @@
-"""Probes (rig.probes + rig-harness --probe): variables named from real ELFs, read from the
+"""Probes (rig.sim.probes + rig-harness --probe): variables named from real ELFs, read from the
 emulated AVR's memory at each moment, against what the firmware does at those moments."""
 
 import shutil
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from rig import RigError, paths
-from rig.probes import Elf, Probe
 from rig.sim import Harness, fw_elf
+from rig.sim.probes import Elf, Probe
 
 # mpu_raw's config command (tests/unit/test_sim_harness.py config_cmd): 1 kHz, DLPF 1, +-2 g,
 # 250 dps, INT active high, no offsets

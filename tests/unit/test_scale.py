@@ -1,14 +1,17 @@
-"""The host's scale fit (rig.scale) on host-made counts: the fixture's poses from the truth,
-the Q14 quantiser of RIG_CAL_SET, and the fit through the core's C against the chip's drawn
-errors (rig.imu, quantised by rig.mpu6050 as the emulated chip does)."""
+"""The host's scale fit (rig.procedures.scale) on host-made counts: the fixture's poses from the
+truth, the Q14 quantiser of RIG_CAL_SET, and the fit through the core's C against the chip's drawn
+errors (rig.model.imu, quantised by rig.model.mpu6050 as the emulated chip does)."""
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rig import RigError, dialect, imu, motion, scale
-from rig.mpu6050 import ChipSettings, raw_counts
+from rig import RigError
+from rig.mavlink import dialect
+from rig.model import imu, motion
+from rig.model.mpu6050 import ChipSettings, raw_counts
+from rig.procedures import scale
 
 DEG = np.pi / 180
 

@@ -1,6 +1,6 @@
 """The emulated MPU6050's FIFO and DMP (rig/sim/harness/mpu6050.c, dmp.c) end to end: real simavr,
 firmware/testfw/mpu_fifo.c driving the chip as the host scripts it. FIFO contents are compared
-with rig.mpu6050's quantiser (the other implementation of the chip's counts), the DMP's
+with rig.model.mpu6050's quantiser (the other implementation of the chip's counts), the DMP's
 quaternion with the motion profile's truth."""
 
 import struct
@@ -11,8 +11,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_sim_harness import SETTLE, frames, stimulus
 
-from rig import imu, motion
-from rig.mpu6050 import ChipSettings, Quantiser
+from rig.model import imu, motion
+from rig.model.mpu6050 import ChipSettings, Quantiser
 from rig.sim import CYCLES_PER_SAMPLE, Harness, fw_elf
 
 FIFO_SIZE = 1024

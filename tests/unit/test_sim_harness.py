@@ -1,6 +1,6 @@
 """The emulator harness (rig.sim + build/sim/rig-harness), end to end: real simavr, real test
 firmwares from firmware/testfw/, no mocks. The raw-count tests compare the emulated chip with
-rig.mpu6050's quantiser, the other implementation of the same spec."""
+rig.model.mpu6050's quantiser, the other implementation of the same spec."""
 
 import os
 import socket
@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rig import RigError
-from rig.mpu6050 import ChipSettings, Quantiser
+from rig.model.mpu6050 import ChipSettings, Quantiser
 from rig.sim import CYCLES_PER_SAMPLE, Harness, fw_elf
 
 fixed = settings(derandomize=True, database=None, deadline=None, max_examples=100,

@@ -1,4 +1,4 @@
-""".tlog recording by rig.link: the standard layout, read back by stock pymavlink tools with
+""".tlog recording by rig.mavlink.link: the standard layout, read back by stock pymavlink tools with
 the common dialect; reproducible stamps; nothing lost when the process dies."""
 
 import os
@@ -11,9 +11,10 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from rig import RigError, dialect
-from rig.link import Link
-from rig.tlog import SampleClock, TlogWriter, wall_clock_us
+from rig import RigError
+from rig.mavlink import dialect
+from rig.mavlink.link import Link
+from rig.mavlink.tlog import SampleClock, TlogWriter, wall_clock_us
 
 MOD = dialect.module()
 ROOT = Path(__file__).resolve().parents[2]
@@ -138,8 +139,8 @@ def test_mavlogdump_reads_the_log(tmp_path):
 
 KILLED_RUN = """
 import os, signal, sys
-from rig import dialect
-from rig.link import Link
+from rig.mavlink import dialect
+from rig.mavlink.link import Link
 m = dialect.module()
 link = Link("loop://", tlog=sys.argv[1])
 for k in range(50):

@@ -1,3 +1,0 @@
-"""Benchmarks of rig (not tests): `python -m bench` runs every section and writes
-bench/results.json and bench/results.md. Each section is a module with a `run()` returning a
-JSON-ready dict; a section that fails is recorded with its error and the others still run."""
