@@ -8,7 +8,14 @@ import signal
 import sys
 from pathlib import Path
 
-from rig import SEED_MAX, RigError
+from rig import SEED_MAX, RigError, live, report, serve
+from rig.mavlink import dialect
+from rig.model import description as describe
+from rig.procedures import accept, foreign
+from rig.procedures.run import RunOptions, prepare, run_profile
+from rig.targets import capabilities, open_target
+from rig.targets.avrdude import flash
+from rig.targets.ports import describe_ports
 
 EXIT_PASS, EXIT_FAIL, EXIT_ERROR = 0, 1, 2
 FLOAT32_MAX = 3.4028234663852886e38
@@ -214,27 +221,22 @@ def main(argv: list[str] | None = None) -> int:
 def _command(args) -> int:
     try:
         if args.command == "ports":
-            from rig import bench
-            for line in bench.describe_ports():
+            for line in describe_ports():
                 print(line)
             return EXIT_PASS
         if args.command == "flash":
-            from rig import bench
-            print(f"rig: {bench.flash(args.port, args.hex)}")
+            print(f"rig: {flash(args.port, args.hex)}")
             return EXIT_PASS
         if args.command == "run":
             return _run(args)
         if args.command == "accept":
             return _accept(args)
         if args.command == "live":
-            from rig import live
             _check_outputs(args)
             return live.live(args)
         if args.command == "dialect":
-            from rig import dialect
             return dialect.command(args)
         if args.command == "sim":
-            from rig import serve
             return serve.serve(args)
     except RigError as err:
         print(f"rig: {err}", file=sys.stderr)
@@ -277,21 +279,19 @@ def _write_outputs(args, record: dict, write_report, show) -> None:
 
 
 def _run(args) -> int:
-    from rig import report, runner
-    from rig.target import capabilities, open_target
     _check_outputs(args)
-    options = runner.RunOptions(
+    options = RunOptions(
         profile=args.profile, seed=args.seed, imu=args.imu, rate_hz=args.rate,
         filter=args.filter, params=dict(args.param), faults=args.fault,
         calibrate=not args.no_calibrate, tlog=args.tlog, firmware=args.firmware,
         instrument=args.instrument)
-    runner.prepare(options, **capabilities(args.rig))  # what cannot work, before opening
+    prepare(options, **capabilities(args.rig))  # what cannot work, before opening
     foreign = _foreign_description(args)
     if foreign is not None:
         return _run_foreign(args, foreign)
     try:
         with open_target(args.rig, baud=args.baud, firmware=args.firmware) as target:
-            result = runner.run_profile(target, options, progress=sys.stdout.isatty())
+            result = run_profile(target, options, progress=sys.stdout.isatty())
     except (KeyboardInterrupt, Terminated):
         # the .tlog holds what arrived; a --json there is an earlier run's, not this one's
         if args.json is not None and args.json.is_file():
@@ -309,9 +309,8 @@ def _run(args) -> int:
 
 
 def _foreign_description(args):
-    """The description of a firmware other than ours (read by rig.foreign), or None for ours
-    (read through the rig protocol by rig.runner)."""
-    from rig import describe, foreign
+    """The description of a firmware other than ours (read by rig.procedures.foreign), or
+    None for ours (read through the rig protocol by rig.procedures.run)."""
     desc = describe.load(args.describe) if args.describe else \
         foreign.default_description(args.firmware)
     if desc is not None and desc.protocol == "rig":
@@ -326,7 +325,6 @@ def _foreign_description(args):
 
 
 def _run_foreign(args, desc) -> int:
-    from rig import foreign, report
     unsupported = [o for o, v in (("--rate", args.rate), ("--filter", args.filter),
                                   ("--param", args.param), ("--fault", args.fault),
                                   ("--instrument", args.instrument), ("--tlog", args.tlog),
@@ -346,7 +344,6 @@ def _run_foreign(args, desc) -> int:
 
 
 def _accept(args) -> int:
-    from rig import accept, report
     _check_outputs(args)
     try:
         with accept.open_unit(args) as unit:

@@ -11,8 +11,13 @@ from contextlib import contextmanager
 import numpy as np
 import serial
 
-from rig import RigError, analysis, describe
-from rig.link import Link, LinkClosed
+from rig import RigError, analysis
+from rig.mavlink import dialect
+from rig.mavlink.link import Link, LinkClosed
+from rig.mavlink.messages import FIRMWARE_COMPONENT, FIRMWARE_SYSTEM
+from rig.model import description as describe
+from rig.procedures import foreign
+from rig.serve import looping_uno
 
 WINDOW_S = 10.0  # seconds of history on screen
 
@@ -55,7 +60,6 @@ def read(link: Link, traces: Traces, stop: threading.Event) -> None:
 def read_described(stream, desc, traces: Traces, stop: threading.Event) -> None:
     """A described firmware's roll and pitch as its text lines or MAVLink frames arrive, on
     the wall clock (its own time is not known)."""
-    from rig import foreign
     mav = foreign._mavlink() if desc.protocol == "mavlink" else None
     t0, pending = time.monotonic(), b""
     try:
@@ -138,8 +142,6 @@ def live(args) -> int:
 def sample_rate(link: Link) -> int:
     """The firmware's RATE_HZ, the unit of the records' sample index (a board keeps the one it
     stored)."""
-    from rig import dialect
-    from rig.runner import FIRMWARE_COMPONENT, FIRMWARE_SYSTEM
     link.send(dialect.module().MAVLink_param_request_read_message(
         FIRMWARE_SYSTEM, FIRMWARE_COMPONENT, b"RATE_HZ", -1))
     value = link.wait_for("PARAM_VALUE", timeout=2.0, condition=lambda m: m.param_id == "RATE_HZ")
@@ -148,7 +150,6 @@ def sample_rate(link: Link) -> int:
 
 def _description(args):
     """A described firmware's description (--describe, or none for ours: None)."""
-    from rig import foreign
     desc = describe.load(args.describe) if args.describe else \
         foreign.default_description(args.firmware)
     if desc is None:
@@ -167,7 +168,6 @@ def _source(args, desc):
             with serial.Serial(port, desc.baud, timeout=0.1) as stream:
                 yield None, stream
             return
-        from rig.serve import looping_uno
         with looping_uno(args.profile, args.imu, args.seed, firmware=args.firmware) as harness, \
                 serial.serial_for_url(harness.url, timeout=0.1) as stream:
             yield None, stream
@@ -176,7 +176,6 @@ def _source(args, desc):
         with Link(port, baud=args.baud) as link:
             yield link, None
         return
-    from rig.serve import looping_uno
     with looping_uno(args.profile, args.imu, args.seed,
                      firmware=args.firmware) as harness, Link(harness.url) as link:
         yield link, None

@@ -6,11 +6,13 @@ import fcntl
 import json
 import subprocess
 import sys
-import tomllib
 
 import pytest
 
-from rig import analysis, paths
+from rig import paths
+from rig.limits import judge, load_limits
+from rig.model import description as describe
+from rig.procedures import foreign
 
 EXAMPLES = ("mpu_angles", "mpu_mavlink")
 CONTRACT_KEYS = {
@@ -50,8 +52,8 @@ def test_example_tilt(name, examples_built, tmp_path):
     m = json.loads(out.read_text())
     for section, keys in CONTRACT_KEYS.items():  # all of them, null where they do not apply
         assert keys <= set(m[section]), section
-    limits = tomllib.loads((paths.ROOT / "examples" / "limits.toml").read_text())
-    items = analysis.judge(m, limits)
+    limits = load_limits(paths.ROOT / "examples" / "limits.toml")
+    items = judge(m, limits)
     failed = [i for i in items if not i["passed"]]
     assert not failed, failed
     # every limit applied: a metric that came out null would pass unjudged
@@ -70,7 +72,6 @@ def test_example_tilt(name, examples_built, tmp_path):
 def test_example_hex_reads_as_its_elf(examples_built, tmp_path):
     """The Intel HEX of a sketch (what the Arduino IDE exports) runs as its ELF does: the same
     image, so the same bytes out, and no probes (a HEX has no symbols)."""
-    from rig import describe, foreign
     desc = describe.load(paths.ROOT / "examples" / "mpu_mavlink.toml")
     short = tmp_path / "short.toml"
     short.write_text('[[segments]]\ntype = "still"\nduration = 1.5\n')

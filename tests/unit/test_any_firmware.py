@@ -7,7 +7,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rig import RigError, arduino, chip, describe, foreign, paths
+from rig import RigError, arduino, paths
+from rig.analysis import chip
+from rig.model import description as describe
+from rig.procedures import foreign
 
 
 def _load(tmp_path, text):
