@@ -227,6 +227,27 @@ def roll_pitch(values: dict, kind: str, desc: describe.Description) -> tuple | N
     return roll, pitch
 
 
+def position(values: dict, kind: str, desc: describe.Description) -> tuple | None:
+    """Position (m) of one output in the navigation frame (x along the rail, z up), or None:
+    text columns as named, LOCAL_POSITION_NED turned from north-east-down (x, -y, -z)."""
+    if kind == "LOCAL_POSITION_NED":
+        return values["x"], -values["y"], -values["z"]
+    if kind == "line" and desc.position:
+        return tuple(_value(values, f) for f in desc.position)
+    return None
+
+
+def positions(outputs: list, desc: describe.Description) -> tuple[np.ndarray, list]:
+    """(N, 3) positions (m) and the outputs they came from."""
+    rows, used = [], []
+    for o in outputs:
+        p = position(o.values, o.kind, desc)
+        if p is not None:
+            rows.append(p)
+            used.append(o)
+    return np.array(rows, float).reshape(-1, 3), used
+
+
 def attitude(outputs: list, desc: describe.Description) -> tuple[np.ndarray, list]:
     """(N, 2) roll, pitch in radians and the outputs they came from."""
     rows, used = [], []
@@ -411,12 +432,13 @@ def metrics(s: Session, desc: describe.Description, profile: motion.Profile, *, 
             m["latency"]["output_p99_us"] = float(np.percentile(lat_us, 99))
             m["latency"]["output_max_us"] = float(lat_us.max())
     if used and latched.size:
-        first = np.array([o.first for o in used])
-        j = np.searchsorted(latched, first, side="right") - 1
-        k = np.where(j >= 0, latched[np.maximum(j, 0)] // CYCLES_PER_SAMPLE, -1)
-        sel = (k >= 0) & (k < n_truth)
+        k, sel = _based_on(used, latched, n_truth)
         m["angle"], lag = _judge_attitude(s.truth, k[sel], rp[sel])
         m["latency"]["estimate_lag_ms"] = lag
+    pos, with_pos = positions(outputs, desc)
+    if with_pos and latched.size:
+        k, sel = _based_on(with_pos, latched, n_truth)
+        m["displacement"] = _judge_position(s.truth, k[sel], pos[sel])
     if s.probe_records:
         rec = s.probe_records[0]
         names = list(desc.probes)
@@ -428,6 +450,28 @@ def metrics(s: Session, desc: describe.Description, profile: motion.Profile, *, 
             sel = k < n_truth
             m["probe_angle"], _ = _judge_attitude(s.truth, k[sel], prp[sel])
     return m
+
+
+def _based_on(outputs: list, latched: np.ndarray, n_truth: int) -> tuple[np.ndarray, np.ndarray]:
+    """The truth sample each output could be based on (the newest the chip latched before its
+    first byte), and which of them are within the profile."""
+    j = np.searchsorted(latched, np.array([o.first for o in outputs]), side="right") - 1
+    k = np.where(j >= 0, latched[np.maximum(j, 0)] // CYCLES_PER_SAMPLE, -1)
+    return k, (k >= 0) & (k < n_truth)
+
+
+def _output_rate(k: np.ndarray) -> float:
+    return len(k) / max((k[-1] - k[0]) / INTERNAL_RATE_HZ, 1e-9) if len(k) > 1 else 1.0
+
+
+def _judge_position(truth: motion.Truth, k: np.ndarray, pos: np.ndarray) -> dict:
+    """displacement.* of positions taken from truth samples k (null without a translation)."""
+    keys = ("truth_m", "estimate_m", "error_m", "error_pct", "hold_drift_m")
+    translating = np.linalg.norm(truth.vel[k], axis=1) > 1e-9
+    if not len(k) or not translating.any():
+        return dict.fromkeys(keys)
+    w = analysis.windows(_moving(truth)[k])
+    return analysis.displacement(pos, truth.pos[k] - truth.pos[k[0]], w, _output_rate(k))
 
 
 def _moving(truth: motion.Truth) -> np.ndarray:
@@ -443,7 +487,7 @@ def _judge_attitude(truth: motion.Truth, k: np.ndarray,
     est = up_of(rp[:, 0], rp[:, 1])
     moving = _moving(truth)[k]
     w = analysis.windows(moving)
-    rate_hz = len(k) / max((k[-1] - k[0]) / INTERNAL_RATE_HZ, 1e-9) if len(k) > 1 else 1.0
+    rate_hz = _output_rate(k)
     out = analysis.angle(est, up_true[k], w, rotating_all[k], rate_hz, STEADY_SKIP_S)
     lag = None
     if rotating_all[k].any():

@@ -156,3 +156,27 @@ def test_sketch_prototypes():
            "// void commented() {}\nvoid loop()\n{\n  f(1, 0);\n}\n")
     assert arduino.prototypes(src) == ["static float f(int a, P *p);", "void setup();",
                                        "void loop();"]
+
+
+def test_displacement_of_a_described_firmware():
+    """Positions judged as the rail's: exact positions give no error, a 2 % scale 2 %."""
+    import numpy as np
+
+    from rig.model import motion
+    truth = motion.load("rail").truth(1000)
+    k = np.arange(0, len(truth), 10)
+    exact = foreign._judge_position(truth, k, truth.pos[k] - truth.pos[0])
+    assert exact["error_m"] == pytest.approx(0, abs=1e-12)
+    assert exact["truth_m"] == pytest.approx(1.2, rel=1e-3)
+    scaled = foreign._judge_position(truth, k, 1.02 * (truth.pos[k] - truth.pos[0]))
+    assert scaled["error_pct"] == pytest.approx(2.0, rel=1e-6)
+    still = motion.load("still").truth(1000)
+    ks = np.arange(0, len(still), 10)
+    assert foreign._judge_position(still, ks, still.pos[ks])["error_m"] is None
+
+
+def test_local_position_ned_is_turned_into_the_rail_frame():
+    d = describe.from_dict({"output": {"protocol": "mavlink"}})
+    assert foreign.position({"x": 1.0, "y": 2.0, "z": -3.0}, "LOCAL_POSITION_NED", d) == \
+        (1.0, -2.0, 3.0)
+    assert foreign.position({"roll": 0.1}, "ATTITUDE", d) is None
