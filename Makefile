@@ -152,9 +152,8 @@ $(BUILD)/firmware/ins.hex: $(BUILD)/firmware/ins.elf
 
 harness: $(HARNESS)
 
-$(HARNESS): $(HARNESS_SRC) $(HARNESS_HDR)
-	@mkdir -p $(@D)
-	gcc -O2 -std=gnu11 -Wall -Wextra -ffp-contract=off -o $@ $(HARNESS_SRC) $$(pkg-config --cflags --libs simavr) -lelf -lm
+$(HARNESS): $(HARNESS_SRC) $(HARNESS_HDR) rig/sim/build.py $(VENV)/.installed
+	$(PY) -m rig.sim.build $@
 
 optiboot: $(OPTIBOOT)
 

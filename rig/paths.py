@@ -1,17 +1,41 @@
-"""Where the repository keeps things: build products, fixtures."""
+"""Where rig keeps things: build products, fixtures.
 
+From the repository (or an editable install of it) both are in the checkout. An installed
+wheel carries the fixtures and the firmware's description files in the package (rig/data,
+copied there by setup.py) and builds what it needs (the emulator harness) on first use into a
+per-user cache, never into site-packages or the user's tree."""
+
+import os
 import tomllib
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 from rig import RigError
 
-ROOT = Path(__file__).resolve().parent.parent
-BUILD = ROOT / "build"
-FIXTURES = ROOT / "fixtures"
+PACKAGE = Path(__file__).resolve().parent
+ROOT = PACKAGE.parent
+CHECKOUT = (ROOT / "Makefile").is_file() and (ROOT / "fixtures").is_dir()
+
+
+def _user_cache() -> Path:
+    """$XDG_CACHE_HOME/rig/VERSION (~/.cache by default): one per installed version."""
+    try:
+        release = version("rig")
+    except PackageNotFoundError:
+        release = "unversioned"
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "rig" / release
+
+
+DATA = ROOT if CHECKOUT else PACKAGE / "data"
+BUILD = ROOT / "build" if CHECKOUT else _user_cache()
+FIXTURES = DATA / "fixtures"
 PROFILES = FIXTURES / "profiles"
 IMU_PRESETS = FIXTURES / "imu"
 LIMITS = FIXTURES / "limits.toml"
-DIALECT_XML = ROOT / "firmware" / "rig.xml"
+DIALECT_XML = DATA / "firmware" / "rig.xml"
+FIRMWARE_DESCRIPTION = DATA / "firmware" / "ins.toml"
+"""Our firmware's description (rig.model.description): the default for its ELF."""
 
 DIALECT_PY = BUILD / "mavlink" / "python" / "rig_dialect.py"
 FIRMWARE_ELF = BUILD / "firmware" / "ins.elf"
@@ -28,6 +52,9 @@ OPTIBOOT_HEX = BUILD / "optiboot" / "optiboot_atmega328.hex"
 def built(path: Path) -> Path:
     """Return a build product, or explain how to make it."""
     if not path.exists():
+        if not CHECKOUT:
+            raise RigError(f"{path.name} is built from rig's repository (`make build` there); "
+                           "an installed rig runs described firmware only")
         raise RigError(f"{path.relative_to(ROOT)} is not built; run `make build` in {ROOT}")
     return path
 

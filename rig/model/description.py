@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rig import RigError
-from rig.paths import ROOT, no_unknown_keys
+from rig.paths import FIRMWARE_DESCRIPTION, no_unknown_keys
 
-OURS = ROOT / "firmware" / "ins.toml"
+OURS = FIRMWARE_DESCRIPTION
 
 PROTOCOLS = ("rig", "mavlink", "text")
 SEPARATORS = {"whitespace": None, ",": ",", ";": ";", "\t": "\t"}

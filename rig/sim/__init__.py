@@ -29,8 +29,9 @@ import numpy as np
 import serial
 
 from rig import RigError
-from rig.paths import HARNESS, OPTIBOOT_HEX, ROOT, TESTFW
+from rig.paths import CHECKOUT, HARNESS, OPTIBOOT_HEX, ROOT, TESTFW
 from rig.sim import probes
+from rig.sim.build import SOURCES, build_harness
 
 CPU_HZ = 16_000_000
 CYCLES_PER_SAMPLE = 16_000  # one stimulus sample: 1 ms of simulated time
@@ -162,7 +163,19 @@ def _sources_newer(target: Path, *globs: str) -> bool:
 
 def ensure_built(optiboot: bool = False) -> None:
     """Build the harness and the test firmwares if they are missing or older than sources, and
-    Optiboot if it is asked for and missing (only the Uno's boot path needs arduino-core-avr)."""
+    Optiboot if it is asked for and missing (only the Uno's boot path needs arduino-core-avr).
+    An installed rig builds the harness alone, into the per-user cache."""
+    if not CHECKOUT:
+        if optiboot and not OPTIBOOT_HEX.exists():
+            raise RigError("the Uno's boot path (Optiboot) is built from rig's repository "
+                           "(`make optiboot` there); an installed rig runs firmware without it")
+        newest = max(p.stat().st_mtime for p in SOURCES.iterdir())
+        HARNESS.parent.mkdir(parents=True, exist_ok=True)
+        with open(HARNESS.parent / ".build.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # parallel test workers: one build at a time
+            if not HARNESS.exists() or HARNESS.stat().st_mtime < newest:
+                build_harness(HARNESS)
+        return
     stale = _sources_newer(HARNESS, "rig/sim/harness/*.[ch]") or any(
         _sources_newer(fw_elf(src.stem), "firmware/testfw/*.[ch]")
         for src in (ROOT / "firmware" / "testfw").glob("*.c")

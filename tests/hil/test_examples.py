@@ -2,7 +2,6 @@
 runs: `rig run tilt --firmware build/examples/NAME.elf --describe examples/NAME.toml --json F`,
 judged against examples/limits.toml."""
 
-import fcntl
 import json
 import subprocess
 import sys
@@ -26,19 +25,6 @@ CONTRACT_KEYS = {
     "noise": {"accel_lsb_sigma", "gyro_lsb_sigma"},
     "sim": {"sim_s", "wall_s", "rtf"},
 }
-
-
-@pytest.fixture(scope="session")
-def examples_built():
-    """Both sketches built as `make examples` builds them (one make at a time)."""
-    out = paths.BUILD / "examples"
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / ".build.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        r = subprocess.run(["make", "-s", "-C", str(paths.ROOT), "examples"],
-                           capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    return out
 
 
 @pytest.mark.parametrize("name", EXAMPLES)
