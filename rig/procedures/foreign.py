@@ -282,7 +282,7 @@ class Session:
 
 
 def session(elf: Path, profile: motion.Profile, seed: int, preset: str, sends=(),
-            probes=(), progress=None) -> Session:
+            probes=()) -> Session:
     """One emulated run of `elf` through the profile from power-on."""
     sensor = imu.Sensor(preset, seed)
     truth_parts, accel, gyro = [], [], []
@@ -305,8 +305,6 @@ def session(elf: Path, profile: motion.Profile, seed: int, preset: str, sends=()
             truth_parts.append(truth)
             accel.append(inputs.accel)
             gyro.append(inputs.gyro)
-            if progress:
-                progress(idx[-1] / INTERNAL_RATE_HZ)
         harness.end()
 
     error = None
@@ -316,7 +314,9 @@ def session(elf: Path, profile: motion.Profile, seed: int, preset: str, sends=()
         producer = threading.Thread(target=produce, args=(h,), name="rig-foreign", daemon=True)
         producer.start()
         try:
-            events = h.wait(timeout=max(60.0, 10 * profile.duration))
+            # lockstep: the run ends with the stimulus whatever the firmware does; this bounds
+            # only a harness that stopped (the emulator runs at a third of real time or more)
+            events = h.wait(timeout=max(120.0, 30 * profile.duration))
         except RigError as e:
             events, error = h.events, str(e)
         producer.join(timeout=10)
@@ -378,14 +378,19 @@ def metrics(s: Session, desc: describe.Description, profile: motion.Profile, *, 
     else:
         outputs, unparsed = mavlink_outputs(s.data, tx)
     rp, used = attitude(outputs, desc)
+    pos, with_pos = positions(outputs, desc)
+    # rate and latency of the outputs that carry the estimate (not a HEARTBEAT beside them)
+    judged = sorted({id(o): o for o in used + with_pos}.values(), key=lambda o: o.first) \
+        or outputs
     n_truth = len(s.truth)
     latched = ev.sample_cycles if ev is not None else np.zeros(0, np.int64)
 
     m = {
         "profile": profile.name, "seed": seed, "rig": "sim", "rate_hz": None, "filter": None,
         "imu": preset, "firmware": str(firmware), "description": desc.source,
-        "samples": {"sent": n_truth, "due": None, "record_every": None, "instrument": desc.protocol,
-                    "received": len(outputs), "lost": None, "overruns": None},
+        "samples": {"sent": int(latched.size), "due": None, "record_every": None,
+                    "instrument": desc.protocol, "received": len(outputs), "lost": None,
+                    "overruns": None},
         "calibration": {"converged": None, "iterations": None, "still_s": None,
                         "residual_accel_mg": None, "residual_gyro_dps": None},
         "latency": dict.fromkeys(("compute_cycles_p50", "compute_cycles_p99",
@@ -408,10 +413,10 @@ def metrics(s: Session, desc: describe.Description, profile: motion.Profile, *, 
     }
     for o in outputs:
         m["output"]["kinds"][o.kind] = m["output"]["kinds"].get(o.kind, 0) + 1
-    if len(outputs) >= 2:
-        span = (outputs[-1].end - outputs[0].end) / CPU_HZ
-        m["output"]["rate_hz"] = (len(outputs) - 1) / span if span > 0 else None
-        m["output"]["first_s"] = outputs[0].end / CPU_HZ
+    if len(judged) >= 2:
+        span = (judged[-1].end - judged[0].end) / CPU_HZ
+        m["output"]["rate_hz"] = (len(judged) - 1) / span if span > 0 else None
+        m["output"]["first_s"] = judged[0].end / CPU_HZ
     if ev is not None:
         reg, changes = chip.replay(ev.reg_writes, s.accel_factory)
         m["chip"] = chip.configuration(reg, ev.reg_writes, changes)
@@ -422,11 +427,11 @@ def metrics(s: Session, desc: describe.Description, profile: motion.Profile, *, 
                                             desc.residual_gyro_dps_max)
 
     # each output against the newest sample latched before its first byte
-    if outputs and latched.size:
-        first = np.array([o.first for o in outputs])
+    if judged and latched.size:
+        first = np.array([o.first for o in judged])
         j = np.searchsorted(latched, first, side="right") - 1
         ok = j >= 0
-        lat_us = (np.array([o.end for o in outputs])[ok] - latched[j[ok]]) * 1e6 / CPU_HZ
+        lat_us = (np.array([o.end for o in judged])[ok] - latched[j[ok]]) * 1e6 / CPU_HZ
         if lat_us.size:
             m["latency"]["output_p50_us"] = float(np.percentile(lat_us, 50))
             m["latency"]["output_p99_us"] = float(np.percentile(lat_us, 99))
@@ -435,7 +440,6 @@ def metrics(s: Session, desc: describe.Description, profile: motion.Profile, *, 
         k, sel = _based_on(used, latched, n_truth)
         m["angle"], lag = _judge_attitude(s.truth, k[sel], rp[sel])
         m["latency"]["estimate_lag_ms"] = lag
-    pos, with_pos = positions(outputs, desc)
     if with_pos and latched.size:
         k, sel = _based_on(with_pos, latched, n_truth)
         m["displacement"] = _judge_position(s.truth, k[sel], pos[sel])
@@ -501,7 +505,7 @@ def _judge_attitude(truth: motion.Truth, k: np.ndarray,
 
 
 def run(firmware: Path, desc: describe.Description | None, profile_name: str, *, seed: int = 1,
-        preset: str = "typical", progress=None) -> tuple[dict, str | None]:
+        preset: str = "typical") -> tuple[dict, str | None]:
     """Run a foreign firmware through a profile; (metrics, error or None)."""
     profile = motion.load(profile_name)
     with tempfile.TemporaryDirectory(prefix="rig-fw-") as tmp:
@@ -509,7 +513,7 @@ def run(firmware: Path, desc: describe.Description | None, profile_name: str, *,
         if desc is None:
             raise RigError(discover(elf, firmware, seed, preset))
         probes = _probes(elf, has_symbols, desc)
-        s = session(elf, profile, seed, preset, desc.send, probes, progress)
+        s = session(elf, profile, seed, preset, desc.send, probes)
     m = metrics(s, desc, profile, seed=seed, preset=preset, firmware=firmware)
     error = s.error
     if error is None and desc.protocol == "text" and m["output"]["outputs"] == 0:
