@@ -7,7 +7,7 @@
 #include <avr/pgmspace.h>
 #include <util/delay.h>
 
-static uint8_t mpu_addr = MPU6050_ADDR;
+static uint8_t mpu_addr = MPU6050_I2C_ADDRESS;
 
 static uint8_t mpu_err_of(uint8_t st)
 {
@@ -73,7 +73,7 @@ uint8_t mpu_probe(uint8_t *who)
 	uint8_t e = MPU_ERR_NACK;
 	*who = 0;
 	for (uint8_t i = 0; i < 2 && e != MPU_OK; i++) {
-		mpu_addr = i ? MPU6050_ADDR_ALT : MPU6050_ADDR;
+		mpu_addr = i ? MPU6050_I2C_ADDRESS_AD0 : MPU6050_I2C_ADDRESS;
 		e = mpu_xfer(MPU6050_REG_WHO_AM_I, who, 1, true);
 	}
 	if (e != MPU_OK)
@@ -84,7 +84,7 @@ uint8_t mpu_probe(uint8_t *who)
 
 uint8_t mpu_reset(void)
 {
-	uint8_t e = mpu_write_reg(MPU6050_REG_PWR_MGMT_1, MPU6050_PWR_MGMT_1_DEVICE_RESET);
+	uint8_t e = mpu_write_reg(MPU6050_REG_PWR_MGMT_1, MPU6050_BIT_DEVICE_RESET);
 	if (e == MPU_OK)
 		_delay_ms(MPU6050_RESET_MS);
 	return e;
@@ -104,15 +104,15 @@ uint8_t mpu_configure(const struct mpu_config *cfg)
 		MPU6050_GYRO_CONFIG_FS_SEL(cfg->fs_sel),
 		MPU6050_ACCEL_CONFIG_AFS_SEL(cfg->afs_sel),
 	};
-	uint8_t e = mpu_write_reg(MPU6050_REG_PWR_MGMT_1, MPU6050_PWR_MGMT_1_CLKSEL_PLL_XGYRO);
+	uint8_t e = mpu_write_reg(MPU6050_REG_PWR_MGMT_1, MPU6050_CLKSEL_PLL_XGYRO);
 	if (e == MPU_OK)   /* quiet while the rate changes */
 		e = mpu_write_reg(MPU6050_REG_INT_ENABLE, 0);
 	if (e == MPU_OK)
 		e = mpu_xfer(MPU6050_REG_SMPLRT_DIV, rates, sizeof rates, false);
 	if (e == MPU_OK)
-		e = mpu_write_reg(MPU6050_REG_INT_PIN_CFG, MPU6050_INT_PIN_CFG_INT_RD_CLEAR);
+		e = mpu_write_reg(MPU6050_REG_INT_PIN_CFG, MPU6050_BIT_INT_RD_CLEAR);
 	if (e == MPU_OK)
-		e = mpu_write_reg(MPU6050_REG_INT_ENABLE, MPU6050_INT_ENABLE_DATA_RDY_EN);
+		e = mpu_write_reg(MPU6050_REG_INT_ENABLE, MPU6050_BIT_DATA_RDY_EN);
 	return e;
 }
 

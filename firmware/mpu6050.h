@@ -1,35 +1,18 @@
-/* MPU6050: the one place that knows the chip. Register names follow the InvenSense register
- * map RM-MPU-6000A (offset registers: the undocumented ones every calibration sketch uses). */
+/* MPU6050: the firmware's driver, the one place in the firmware that knows the chip; its
+ * registers are mpu6050_regs.h's. */
 #ifndef MPU6050_H
 #define MPU6050_H
 
 #include <stdbool.h>
 #include <stdint.h>
 
-#define MPU6050_ADDR            0x68    /* AD0 low; 0x69 with AD0 high */
-#define MPU6050_ADDR_ALT        0x69
-#define MPU6050_WHO_AM_I_VALUE  0x68
+#include "mpu6050_regs.h"
 
-#define MPU6050_REG_XA_OFFS_H       0x06    /* X/Y/Z at 0x06/08/0A, ±16 g units, bit 0 reserved */
-#define MPU6050_REG_XG_OFFS_USRH    0x13    /* X/Y/Z at 0x13/0x15/0x17, ±1000 °/s units */
-#define MPU6050_REG_SMPLRT_DIV      0x19
-#define MPU6050_REG_CONFIG          0x1A
-#define MPU6050_REG_GYRO_CONFIG     0x1B
-#define MPU6050_REG_ACCEL_CONFIG    0x1C
-#define MPU6050_REG_INT_PIN_CFG     0x37
-#define MPU6050_REG_INT_ENABLE      0x38
-#define MPU6050_REG_INT_STATUS      0x3A
-#define MPU6050_REG_ACCEL_XOUT_H    0x3B    /* ACCEL XYZ, TEMP, GYRO XYZ: 14 bytes, big-endian */
-#define MPU6050_REG_PWR_MGMT_1      0x6B
-#define MPU6050_REG_WHO_AM_I        0x75
-
+/* CONFIG, GYRO_CONFIG and ACCEL_CONFIG values of a setting */
 #define MPU6050_CONFIG_DLPF_CFG(x)      ((x) & 7)
-#define MPU6050_GYRO_CONFIG_FS_SEL(x)   (((x) & 3) << 3)
-#define MPU6050_ACCEL_CONFIG_AFS_SEL(x) (((x) & 3) << 3)
-#define MPU6050_INT_PIN_CFG_INT_RD_CLEAR 0x10   /* others 0: active high, push-pull, 50 us pulse */
-#define MPU6050_INT_ENABLE_DATA_RDY_EN   0x01
-#define MPU6050_PWR_MGMT_1_DEVICE_RESET  0x80
-#define MPU6050_PWR_MGMT_1_CLKSEL_PLL_XGYRO 0x01
+#define MPU6050_GYRO_CONFIG_FS_SEL(x)   (((x) & 3) << MPU6050_FS_SEL_SHIFT)
+#define MPU6050_ACCEL_CONFIG_AFS_SEL(x) (((x) & 3) << MPU6050_AFS_SEL_SHIFT)
+
 #define MPU6050_RESET_MS            100     /* PS-MPU-6000A: registers valid 100 ms after reset */
 #define MPU6050_DATA_LEN            14
 
