@@ -133,9 +133,10 @@ $(BUILD)/firmware/ins.hex: $(BUILD)/firmware/ins.elf
 
 harness: $(HARNESS)
 
-$(HARNESS): $(HARNESS_SRC) $(HARNESS_HDR)
+# -Ifirmware: the chip's registers, firmware/mpu6050_regs.h, are the firmware driver's.
+$(HARNESS): $(HARNESS_SRC) $(HARNESS_HDR) firmware/mpu6050_regs.h
 	@mkdir -p $(@D)
-	gcc -O2 -std=gnu11 -Wall -Wextra -ffp-contract=off -o $@ $(HARNESS_SRC) $$(pkg-config --cflags --libs simavr) -lelf -lm
+	gcc -O2 -std=gnu11 -Wall -Wextra -ffp-contract=off -Ifirmware -o $@ $(HARNESS_SRC) $$(pkg-config --cflags --libs simavr) -lelf -lm
 
 optiboot: $(OPTIBOOT)
 

@@ -145,7 +145,7 @@ def _sources_newer(target: Path, *globs: str) -> bool:
 def ensure_built(optiboot: bool = False) -> None:
     """Build the harness and the test firmwares if they are missing or older than sources, and
     Optiboot if it is asked for and missing (only the Uno's boot path needs arduino-core-avr)."""
-    stale = _sources_newer(HARNESS, "rig/sim/harness/*.[ch]") or any(
+    stale = _sources_newer(HARNESS, "rig/sim/harness/*.[ch]", "firmware/mpu6050_regs.h") or any(
         _sources_newer(fw_elf(src.stem), "firmware/testfw/*.[ch]")
         for src in (ROOT / "firmware" / "testfw").glob("*.c")
     )

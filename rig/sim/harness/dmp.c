@@ -13,9 +13,7 @@
 #include <string.h>
 #include "dmp.h"
 
-#define BANK_SIZE 256
-#define BANKS 32 /* BANK_SEL's MEM_SEL field, bits 4:0 */
-#define RATE_DIV_ADDR (2 * BANK_SIZE + 0x16)
+#define RATE_DIV_ADDR (2 * DMP_BANK_SIZE + 0x16)
 enum { START_42 = 0x0300, START_28 = 0x0400 };
 
 /* Fusion: the accelerometer pulls the estimated gravity direction towards the measured one at
@@ -28,69 +26,64 @@ enum { START_42 = 0x0300, START_28 = 0x0400 };
 #define STILL_DPS 1.0
 #define STILL_G 0.05
 
-static struct {
-	uint8_t mem[BANKS * BANK_SIZE];
-	int loaded;          /* memory written since power-on */
-	double q[4];         /* w x y z, sensor to world (the world's z is up at start) */
-	double bias[3];      /* dps */
-	double still_t, still_sum[3], still_ref_g[3], still_ref_a[3];
-	unsigned long samples; /* since the DMP (re)started: the rate counter */
-} d;
-
-void dmp_reset(void)
+void dmp_reset(dmp_t *d)
 {
-	d.q[0] = 1, d.q[1] = d.q[2] = d.q[3] = 0;
-	memset(d.bias, 0, sizeof(d.bias));
-	d.still_t = 0;
-	d.samples = 0;
+	d->q[0] = 1, d->q[1] = d->q[2] = d->q[3] = 0;
+	memset(d->bias, 0, sizeof(d->bias));
+	d->still_t = 0;
+	d->samples = 0;
 }
 
-void dmp_power_on(void)
+void dmp_power_on(dmp_t *d)
 {
-	memset(d.mem, 0, sizeof(d.mem));
-	d.loaded = 0;
-	dmp_reset();
+	memset(d->mem, 0, sizeof(d->mem));
+	d->loaded = 0;
+	dmp_reset(d);
 }
 
-static unsigned mem_index(uint8_t bank_sel, uint8_t addr) { return (bank_sel & (BANKS - 1)) * BANK_SIZE + addr; }
-
-uint8_t dmp_mem_read(uint8_t bank_sel, uint8_t *addr)
+static unsigned mem_index(uint8_t bank_sel, uint8_t addr)
 {
-	return d.mem[mem_index(bank_sel, (*addr)++)];
+	return (bank_sel & (DMP_BANKS - 1)) * DMP_BANK_SIZE + addr;
 }
 
-void dmp_mem_write(uint8_t bank_sel, uint8_t *addr, uint8_t v)
+uint8_t dmp_mem_read(dmp_t *d, uint8_t bank_sel, uint8_t *addr)
 {
-	d.mem[mem_index(bank_sel, (*addr)++)] = v;
-	d.loaded = 1;
+	return d->mem[mem_index(bank_sel, (*addr)++)];
 }
 
-static void calibrate(const double g[3], const double a[3], double dt)
+void dmp_mem_write(dmp_t *d, uint8_t bank_sel, uint8_t *addr, uint8_t v)
 {
-	int moved = d.still_t == 0;
+	d->mem[mem_index(bank_sel, (*addr)++)] = v;
+	d->loaded = 1;
+}
+
+static void calibrate(dmp_t *d, const double g[3], const double a[3], double dt)
+{
+	int moved = d->still_t == 0;
 	for (int i = 0; i < 3; i++)
-		moved |= fabs(g[i] - d.still_ref_g[i]) > STILL_DPS || fabs(a[i] - d.still_ref_a[i]) > STILL_G;
+		moved |= fabs(g[i] - d->still_ref_g[i]) > STILL_DPS ||
+			 fabs(a[i] - d->still_ref_a[i]) > STILL_G;
 	if (moved) { /* a new still period starts here */
-		memcpy(d.still_ref_g, g, sizeof(d.still_ref_g));
-		memcpy(d.still_ref_a, a, sizeof(d.still_ref_a));
-		memset(d.still_sum, 0, sizeof(d.still_sum));
-		d.still_t = 0;
+		memcpy(d->still_ref_g, g, sizeof(d->still_ref_g));
+		memcpy(d->still_ref_a, a, sizeof(d->still_ref_a));
+		memset(d->still_sum, 0, sizeof(d->still_sum));
+		d->still_t = 0;
 	}
 	for (int i = 0; i < 3; i++)
-		d.still_sum[i] += g[i] * dt;
-	d.still_t += dt;
-	if (d.still_t >= STILL_S - 1e-9) {
+		d->still_sum[i] += g[i] * dt;
+	d->still_t += dt;
+	if (d->still_t >= STILL_S - 1e-9) {
 		for (int i = 0; i < 3; i++)
-			d.bias[i] = d.still_sum[i] / d.still_t;
-		d.still_t = 0;
+			d->bias[i] = d->still_sum[i] / d->still_t;
+		d->still_t = 0;
 	}
 }
 
-static void fuse(const double g[3], const double a[3], double dt)
+static void fuse(dmp_t *d, const double g[3], const double a[3], double dt)
 {
-	double *q = d.q, w[3];
+	double *q = d->q, w[3];
 	for (int i = 0; i < 3; i++)
-		w[i] = (g[i] - d.bias[i]) * (M_PI / 180);
+		w[i] = (g[i] - d->bias[i]) * (M_PI / 180);
 	double n = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
 	if (n > 0) { /* w += KP * (measured up x estimated up), both in sensor axes */
 		double v[3] = { 2 * (q[1] * q[3] - q[0] * q[2]), 2 * (q[0] * q[1] + q[2] * q[3]),
@@ -128,24 +121,25 @@ static uint8_t *be16(uint8_t *p, int16_t v)
 	return p + 2;
 }
 
-unsigned dmp_sample(const int16_t accel[3], const int16_t gyro[3], double accel_lsb_per_g,
-		double gyro_lsb_per_dps, double dt, uint16_t prgm_start, uint8_t out[DMP_PACKET_MAX])
+unsigned dmp_sample(dmp_t *d, const int16_t accel[3], const int16_t gyro[3],
+		double accel_lsb_per_g, double gyro_lsb_per_dps, double dt, uint16_t prgm_start,
+		uint8_t out[DMP_PACKET_MAX])
 {
-	if (!d.loaded || (prgm_start != START_42 && prgm_start != START_28))
+	if (!d->loaded || (prgm_start != START_42 && prgm_start != START_28))
 		return 0;
 	double g[3], a[3];
 	for (int i = 0; i < 3; i++) {
 		g[i] = gyro[i] / gyro_lsb_per_dps;
 		a[i] = accel[i] / accel_lsb_per_g;
 	}
-	calibrate(g, a, dt);
-	fuse(g, a, dt);
-	unsigned div = d.mem[RATE_DIV_ADDR] << 8 | d.mem[RATE_DIV_ADDR + 1];
-	if (d.samples++ % (1ul + div))
+	calibrate(d, g, a, dt);
+	fuse(d, g, a, dt);
+	unsigned div = d->mem[RATE_DIV_ADDR] << 8 | d->mem[RATE_DIV_ADDR + 1];
+	if (d->samples++ % (1ul + div))
 		return 0;
 	uint8_t *p = out;
 	for (int i = 0; i < 4; i++) /* q30: 1.0 is 2^30; |q| <= 1 fits */
-		p = be32(p, (int32_t)lround(d.q[i] * 1073741824.0));
+		p = be32(p, (int32_t)lround(d->q[i] * 1073741824.0));
 	if (prgm_start == START_28) { /* accel then gyro, int16 counts */
 		for (int i = 0; i < 3; i++)
 			p = be16(p, accel[i]);

@@ -11,8 +11,9 @@
 #define MCUSR_ADDR 0x54
 #define EEPROM_SIZE 1024
 
-fault_state_t g_fault;
-
+static mpu6050_t *chip;
+static double shock_g;   /* added to each accel axis before the DLPF (g): a shock is physical */
+static double temp_step; /* added to the die temperature (degrees C) */
 static int reset_pending; /* MCUSR bit of a reset due at the next instruction boundary */
 
 /* splitmix64: small, and good enough for choosing bits and bytes. */
@@ -33,6 +34,16 @@ static uint64_t seed_of(uint8_t id, double value, avr_cycle_count_t at)
 	uint64_t s = bits ^ ((uint64_t)id << 56) ^ at;
 	mix(&s);
 	return s;
+}
+
+void faults_attach(mpu6050_t *p) { chip = p; }
+
+void faults_physical(mpu6050_input_t *in)
+{
+	double shock = shock_g * 9.80665;
+	for (int i = 0; i < 3; i++)
+		in->a[i] += shock;
+	in->t += temp_step;
 }
 
 /* Link faults on firmware -> host bytes. */
@@ -88,25 +99,22 @@ int faults_apply(uint8_t id, double value, avr_cycle_count_t at)
 	uint64_t rng = seed_of(id, value, at);
 	int on = value != 0;
 	switch (id) {
-	case FAULT_NACK: g_fault.nack = on; break;
-	case FAULT_STUCK: g_fault.stuck = on; break;
-	case FAULT_BUS_LOW:
-		g_fault.bus_low = on;
-		twi_fix_bus_low(on);
-		break;
+	case FAULT_NACK: chip->nack = on; break;
+	case FAULT_STUCK: chip->stuck = on; break;
+	case FAULT_BUS_LOW: twi_fix_bus_low(on); break;
 	case FAULT_BUS_SLOW:
 		if (value != 0 && (value < 1 || value > 100 || value != floor(value)))
 			return 0;
 		twi_fix_bus_slow((unsigned)value);
 		break;
-	case FAULT_INT_STOP: g_fault.int_stop = on; break;
+	case FAULT_INT_STOP: chip->int_stop = on; break;
 	case FAULT_WHO_AM_I:
 		if (value < 0 || value > 255 || value != floor(value))
 			return 0;
-		mpu_set_who_am_i((uint8_t)value);
+		mpu6050_set_who_am_i(chip, (uint8_t)value);
 		break;
-	case FAULT_SATURATE: g_fault.shock_g = value; break;
-	case FAULT_TEMP_STEP: g_fault.temp_step = value; break;
+	case FAULT_SATURATE: shock_g = value; break;
+	case FAULT_TEMP_STEP: temp_step = value; break;
 	case FAULT_BIT_ERRORS:
 		if (value < 0 || value > 1)
 			return 0;

@@ -7,6 +7,7 @@
 #include <stdint.h>
 #include <stdio.h>
 #include <simavr/sim_avr.h>
+#include "mpu6050.h"
 
 #define CPU_HZ 16000000u
 #define CYCLES_PER_SAMPLE 16000u /* one stimulus sample = 1 ms at 16 MHz */
@@ -14,13 +15,6 @@ extern uint64_t g_sleep_cycles; /* cycles the AVR spent asleep since start */
 
 /* Exit statuses (docs/interfaces.md). */
 enum { EXIT_OK = 0, EXIT_USAGE = 2, EXIT_STREAM = 3, EXIT_CRASH = 4, EXIT_CLIENT = 5 };
-
-/* One internal sample of physical input: specific force, angular rate, temperature. */
-typedef struct stim_sample_t {
-	double a[3]; /* m/s^2, sensor axes */
-	double w[3]; /* rad/s, sensor axes */
-	double t;    /* degrees C */
-} stim_sample_t;
 
 /* main.c */
 extern avr_t *g_avr;
@@ -63,11 +57,17 @@ static inline void probes_watch(void)
 void probes_avr_reset(void);        /* after an AVR reset: re-arms the every:N timers */
 void probes_close(int clean);       /* clean: the exit probes read first */
 
-/* stimulus.c: the RIGS stream on stdin. */
+/* stimulus.c: the RIGS stream on stdin, and the emulated chip's world (mpu6050_world_t). */
 /* Consumes records up to and including the next sample, applying U/F records on the way at
  * the sample boundary `at`. Blocks (servicing the UART) until it arrives. Returns 0 after `E`
  * (no more samples). */
-int stim_next_sample(stim_sample_t *s, uint64_t at);
+int stim_next_sample(mpu6050_input_t *s, uint64_t at);
+/* The chip's input: the next sample with the physical faults added; at `E` the drain begins. */
+int stim_chip_input(void *param, avr_cycle_count_t at, mpu6050_input_t *in);
+/* After each tick of the chip's clock: the `tx` log, --realtime pacing (sleeps, servicing the
+ * UART, while simulated time is ahead of wall time) or else I/O polled at most once per
+ * wall-clock millisecond. */
+void stim_chip_ticked(void *param, avr_cycle_count_t at);
 /* Reads what stdin has without blocking (timeout_ms 0) or up to timeout_ms; -1 = forever. */
 void stim_poll(int timeout_ms);
 int stim_ended(void); /* `E` seen */
@@ -109,33 +109,16 @@ const char *uart_pty_name(void);       /* uart.c: the pty slave's path, NULL on 
 /* twi_fix.c: simavr 1.6 TWI master corrections (sticky TWINT, SLA+W status, bus time). */
 void twi_fix_attach(avr_t *avr);
 
-/* mpu6050.c: the emulated chip. */
-typedef struct mpu_config_t {
-	uint8_t addr;            /* 7-bit I2C address, 0x68 or 0x69 */
-	uint8_t who_am_i;
-	int16_t accel_factory[3]; /* XA/YA/ZA_OFFS reset values (register units) */
-} mpu_config_t;
-void mpu_init(avr_t *avr, const mpu_config_t *cfg);
-/* Consumes sample 0 and arms the internal sample clock; call once before running. */
-void mpu_start(void);
-/* After an AVR reset: re-arms the chip's timers (avr_reset deleted them), idles the bus. */
-void mpu_avr_reset(void);
-
 /* faults.c: `F` records (ids as in rig/sim/faults.py; value 0 clears a lasting fault). */
 enum {
 	FAULT_NACK = 1, FAULT_STUCK, FAULT_BUS_LOW, FAULT_INT_STOP, FAULT_WHO_AM_I, FAULT_SATURATE,
 	FAULT_TEMP_STEP, FAULT_BIT_ERRORS, FAULT_DROP_BYTES, FAULT_GARBAGE, FAULT_FLOOD,
 	FAULT_WDT_RESET, FAULT_EXT_RESET, FAULT_BROWNOUT, FAULT_EEPROM_CORRUPT, FAULT_BUS_SLOW,
 };
-typedef struct fault_state_t {
-	int nack;         /* the chip answers no address: gone from the bus */
-	int stuck;        /* output registers frozen */
-	int bus_low;      /* SDA held low: no bus operation completes */
-	int int_stop;     /* data-ready no longer drives INT */
-	double shock_g;   /* added to each accel axis before the DLPF (g) */
-	double temp_step; /* added to the die temperature (degrees C) */
-} fault_state_t;
-extern fault_state_t g_fault;
+/* The chip the sensor faults act on. */
+void faults_attach(mpu6050_t *chip);
+/* The physical faults on an input sample: a shock on each accel axis, a temperature step. */
+void faults_physical(mpu6050_input_t *in);
 /* Applies a fault record at the sample boundary `at` and logs it; 0 if id or value is bad. */
 int faults_apply(uint8_t id, double value, avr_cycle_count_t at);
 /* A firmware -> host byte through the link faults: 0 drops it, else *b (maybe bits flipped). */
@@ -146,14 +129,7 @@ void faults_poll(void);
 /* Hooks for faults in the parts. */
 void twi_fix_bus_low(int on);                  /* twi_fix.c: stall (or free) the TWI */
 void twi_fix_bus_slow(unsigned factor);        /* twi_fix.c: every SCL period x factor (1: none) */
-void mpu_set_who_am_i(uint8_t v);              /* mpu6050.c: a clone's identity */
 void uart_inject_tx(const uint8_t *p, size_t n); /* uart.c: bytes to the host, not from the AVR */
 void uart_log_tx(avr_cycle_count_t at);        /* uart.c: `tx` event of the bytes so far */
-
-/* stimulus.c, for the chip's clock: --realtime pacing (sleeps, servicing the UART, while
- * simulated time is ahead of wall time) and a wall-clock rate limiter for I/O polling (true at
- * most once per millisecond). */
-void pace_realtime(void);
-int wall_tick(void);
 
 #endif

@@ -26,6 +26,7 @@
 #include <unistd.h>
 #include <simavr/avr_eeprom.h>
 #include <simavr/avr_ioport.h>
+#include <simavr/avr_twi.h>
 #include <simavr/sim_cycle_timers.h>
 #include <simavr/sim_elf.h>
 #include <simavr/sim_core.h>
@@ -170,6 +171,16 @@ uint64_t g_sleep_cycles; /* cycles the AVR slept so far: its CPU duty, measured 
 static void noop_sleep(avr_t *avr, avr_cycle_count_t howlong) { (void)avr; g_sleep_cycles += howlong + 1; }
 
 static avr_cycle_count_t reset_cycle;
+static mpu6050_t mpu;
+
+/* The chip's INT for its sample at `at`: the chip's clock, not instruction granular; and the
+ * AVR's sleep so far (duty). */
+static void mpu_int_asserted(void *param, avr_cycle_count_t at)
+{
+	(void)param;
+	event("int %llu %llu", (unsigned long long)at, (unsigned long long)g_sleep_cycles);
+	probes_int(at);
+}
 
 /* Logs the cause one cycle after the reset: the watchdog sets WDRF in its own reset hook,
  * which simavr may call after ours. */
@@ -188,7 +199,7 @@ static void on_reset(avr_io_t *io)
 	(void)io;
 	reset_cycle = g_avr->cycle;
 	avr_cycle_timer_register(g_avr, 1, log_reset, NULL);
-	mpu_avr_reset();
+	mpu6050_avr_reset(&mpu);
 	uart_avr_reset();
 	probes_avr_reset();
 	if (drain_end)
@@ -273,7 +284,8 @@ int main(int argc, char **argv)
 
 	const char *elf = NULL, *uart_spec = "tcp:127.0.0.1:0", *events_path = NULL;
 	const char *probe_path = NULL;
-	mpu_config_t cfg = { .addr = 0x68, .who_am_i = 0x68, .accel_factory = { -2408, 1046, 1241 } };
+	mpu6050_config_t cfg = { .addr = MPU6050_I2C_ADDRESS, .who_am_i = MPU6050_WHO_AM_I_VALUE,
+		.accel_factory = { -2408, 1046, 1241 } };
 	static const struct option opts[] = {
 		{ "elf", required_argument, 0, 'e' }, { "uart", required_argument, 0, 'u' },
 		{ "eeprom", required_argument, 0, 'p' }, { "events", required_argument, 0, 'v' },
@@ -331,7 +343,7 @@ int main(int argc, char **argv)
 			break;
 		case 'a': {
 			long a = strtol(optarg, &end, 0);
-			if (*end || (a != 0x68 && a != 0x69))
+			if (*end || (a != MPU6050_I2C_ADDRESS && a != MPU6050_I2C_ADDRESS_AD0))
 				usage_error("--mpu-addr must be 0x68 or 0x69");
 			cfg.addr = a;
 			break;
@@ -408,7 +420,12 @@ int main(int argc, char **argv)
 	avr_register_io(g_avr, &reset_io);
 	twi_fix_attach(g_avr);
 	avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ('B'), 0), pin_hook, NULL);
-	mpu_init(g_avr, &cfg);
+	/* the Uno's wiring: the chip on TWI 0 (A4/A5), its INT on PD2 (INT0) */
+	mpu6050_init(g_avr, &mpu, &cfg, &(mpu6050_world_t){ .input = stim_chip_input,
+			.ticked = stim_chip_ticked, .int_asserted = mpu_int_asserted });
+	mpu6050_attach(g_avr, &mpu, AVR_IOCTL_TWI_GETIRQ(0),
+			avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ('D'), 2));
+	faults_attach(&mpu);
 	uart_attach(g_avr);
 	if (events_path)
 		events_open(events_path);
@@ -427,7 +444,7 @@ int main(int argc, char **argv)
 	uart_wait_client();
 	boot_client_connected(g_avr);
 	event("reset 0 power-on");
-	mpu_start();
+	mpu6050_start(&mpu);
 
 	for (;;) {
 		/* a profile counts the cycles of each instruction (and of the interrupt entry it

@@ -1,6 +1,7 @@
 /* The stimulus stream on stdin (docs/interfaces.md): header, then S/U/F/E records. Records are
  * consumed only when the chip needs its next sample, so the simulated time at which a U or F
- * record takes effect depends on stream order alone, never on how fast the host writes. */
+ * record takes effect depends on stream order alone, never on how fast the host writes. The
+ * chip's world (mpu6050_world_t) is here too: its input and the pacing of its clock. */
 #include <errno.h>
 #include <poll.h>
 #include <stdio.h>
@@ -108,7 +109,7 @@ static void check_header(void)
 	header_ok = 1;
 }
 
-int stim_next_sample(stim_sample_t *s, uint64_t at)
+int stim_next_sample(mpu6050_input_t *s, uint64_t at)
 {
 	if (!header_ok)
 		check_header();
@@ -155,7 +156,8 @@ static double wall_now(clockid_t c)
 	return ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
-int wall_tick(void)
+/* True at most once per wall-clock millisecond: the rate limiter of I/O polling. */
+static int wall_tick(void)
 {
 	static double last;
 	double now = wall_now(CLOCK_MONOTONIC_COARSE); /* vDSO: cheap enough for every tick */
@@ -165,7 +167,8 @@ int wall_tick(void)
 	return 1;
 }
 
-void pace_realtime(void)
+/* --realtime: sleeps, servicing the UART, while simulated time is ahead of wall time. */
+static void pace_realtime(void)
 {
 	static double start = -1;
 	if (start < 0)
@@ -181,4 +184,25 @@ void pace_realtime(void)
 		uart_service(0, 1);
 		stim_poll((int)(ahead * 1000) + 1);
 	}
+}
+
+int stim_chip_input(void *param, avr_cycle_count_t at, mpu6050_input_t *in)
+{
+	(void)param;
+	if (!stim_next_sample(in, at)) {
+		harness_begin_drain(at); /* `E`: the chip has no more input */
+		return 0;
+	}
+	faults_physical(in);
+	return 1;
+}
+
+void stim_chip_ticked(void *param, avr_cycle_count_t at)
+{
+	(void)param;
+	uart_log_tx(at);
+	if (g_realtime)
+		pace_realtime();
+	else if (wall_tick())
+		stim_poll(0);
 }
