@@ -1,7 +1,7 @@
 /* The emulated MPU6050 as a simavr part, in the style of simavr's own (i2c_eeprom.c): all its
  * state in an instance, set up by mpu6050_init(), then wired to a TWI bus and an INT pin by
- * mpu6050_attach(); any number of chips, at any address or pin. Its registers are
- * firmware/mpu6050_regs.h's. What the chip measures comes from outside, through
+ * mpu6050_attach(), so that a second chip, another address or another pin is a parameter. Its
+ * registers are firmware/mpu6050_regs.h's. What the chip measures comes from outside, through
  * mpu6050_world_t: the chip asks for the physical input at each of its 1 kHz internal sample
  * instants and reports its clock's ticks and its INT assertions. */
 #ifndef RIG_MPU6050_H
