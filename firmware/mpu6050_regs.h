@@ -1,5 +1,5 @@
 /* The MPU6050's registers: the one description, included by the firmware's driver
- * (firmware/mpu6050.c) and the emulated chip (rig/sim/harness/mpu6050.c); rig/mpu6050.py's
+ * (firmware/mpu6050.c) and the emulated chip (rig/sim/harness/mpu6050.c); rig/model/mpu6050.py's
  * copy is checked against it (tests/unit/test_mpu6050_regs.py). Names are the register map's
  * (RM-MPU-6000A rev 4.2), prefixed as the Linux inv_mpu6050 driver does: MPU6050_REG_ for an
  * address, MPU6050_BIT_ for a bit of one; fields have a _SHIFT. The accel offset, DMP memory and

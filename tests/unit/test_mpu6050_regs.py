@@ -1,4 +1,4 @@
-"""rig.mpu6050's register map against firmware/mpu6050_regs.h, the one description of the
+"""rig.model.mpu6050's register map against firmware/mpu6050_regs.h, the one description of the
 chip's registers that the firmware's driver and the emulated chip both compile.
 
 The Python module writes its register addresses and register values in hex (`WHO_AM_I = 0x75`);
@@ -10,7 +10,7 @@ import re
 
 import pytest
 
-from rig import mpu6050
+from rig.model import mpu6050
 from rig.paths import ROOT
 
 HEADER = ROOT / "firmware" / "mpu6050_regs.h"
@@ -33,7 +33,7 @@ def header_defines() -> dict[str, int]:
 
 
 def python_hex_constants() -> dict[str, int]:
-    """rig.mpu6050's module-level constants written as hex literals, by name."""
+    """rig.model.mpu6050's module-level constants written as hex literals, by name."""
     source = inspect.getsource(mpu6050)
     found = {}
     for node in ast.parse(source).body:
@@ -70,7 +70,8 @@ def test_python_finds_its_registers_in_the_module():
 def test_python_register_constant_is_the_headers(name):
     defines = header_defines()
     c_name = next((c for c in (f"MPU6050_REG_{name}", f"MPU6050_{name}") if c in defines), None)
-    assert c_name, (f"rig.mpu6050.{name} is not in {HEADER.name}: add it there as "
+    assert c_name, (f"rig.model.mpu6050.{name} is not in {HEADER.name}: add it there as "
                     f"MPU6050_REG_{name} (a register) or MPU6050_{name} (a value)")
-    assert getattr(mpu6050, name) == defines[c_name], (
-        f"rig.mpu6050.{name} = {getattr(mpu6050, name):#04x}, {c_name} = {defines[c_name]:#04x}")
+    value = getattr(mpu6050, name)
+    assert value == defines[c_name], (
+        f"rig.model.mpu6050.{name} = {value:#04x}, {c_name} = {defines[c_name]:#04x}")
