@@ -24,6 +24,7 @@ from rig.analysis.calibration import calibration_metrics, sensitivities
 from rig.limits import judge, load_limits
 from rig.mavlink import dialect
 from rig.mavlink.messages import calibrate_command, param_set
+from rig.model.mpu6050 import INTERNAL_RATE_HZ
 from rig.procedures.run import RunOptions, run_profile
 from rig.procedures.session import (
     PARAM_AT_S,
@@ -33,7 +34,7 @@ from rig.procedures.session import (
     check_params,
     still_profile,
 )
-from rig.targets.base import INTERNAL_RATE_HZ, Plan, Unit, params_of, samples_of
+from rig.targets.base import Plan, Unit, params_of, samples_of
 from rig.targets.sim import SimTarget
 
 # The firmware's rate, the HIL suite's --rig-rate default: every sample estimated and recorded.

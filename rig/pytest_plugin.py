@@ -4,11 +4,14 @@ The same test body runs against the emulated Uno (default) or a real one (`--rig
 with the same stimulus and the same limits.
 """
 
+import io
 import json
 import re
 from pathlib import Path
 
 import pytest
+from rich.console import Console
+from rich.table import Table
 
 from rig import RigError, paths, report
 from rig.cli import seed_option
@@ -210,11 +213,13 @@ def pytest_terminal_summary(terminalreporter, config):
     if not _rows:
         return
     terminalreporter.section("rig metrics")
-    header = ["test", "profile"] + [c.split(".")[1] for c in _SUMMARY_COLUMNS]
-    lines = [header]
+    table = Table(box=None, pad_edge=False)
+    for column in ["test", "profile"] + [c.split(".")[1] for c in _SUMMARY_COLUMNS]:
+        table.add_column(column, no_wrap=True)
     for name, props in _rows:
-        lines.append([name, str(props["profile"])]
-                     + [report.fmt(props.get(c)) for c in _SUMMARY_COLUMNS])
-    widths = [max(len(r[i]) for r in lines) for i in range(len(header))]
-    for r in lines:
-        terminalreporter.write_line("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
+        table.add_row(name, str(props["profile"]),
+                      *[report.fmt(props.get(c)) for c in _SUMMARY_COLUMNS])
+    console = Console(file=io.StringIO(), width=10_000, color_system=None)
+    console.print(table)
+    for line in console.file.getvalue().splitlines():
+        terminalreporter.write_line(line.rstrip())

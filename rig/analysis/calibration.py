@@ -6,8 +6,14 @@ import numpy as np
 
 from rig.mavlink import dialect
 from rig.model import motion
-from rig.model.mpu6050 import ACCEL_LSB_PER_G, ACCEL_RANGE_G, GYRO_LSB_PER_DPS, GYRO_RANGE_DPS
-from rig.targets.base import INTERNAL_RATE_HZ, Capture, params_of, samples_of
+from rig.model.mpu6050 import (
+    ACCEL_LSB_PER_G,
+    ACCEL_RANGE_G,
+    GYRO_LSB_PER_DPS,
+    GYRO_RANGE_DPS,
+    INTERNAL_RATE_HZ,
+)
+from rig.targets.base import Capture, params_of, samples_of
 
 
 def sensitivities(params: dict) -> tuple[float, float]:

@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from rig import FixtureNotPerformed, RigError
-from rig.analysis.calibration import calibration_metrics, residuals, sensitivities
+from rig.analysis.calibration import calibration_metrics, residuals
+from rig.analysis.noise import noise_metrics
 from rig.limits import judge, load_limits
 from rig.mavlink import dialect
 from rig.mavlink.messages import (
@@ -43,7 +44,7 @@ from rig.mavlink.messages import (
     store_command,
 )
 from rig.model import motion
-from rig.model.mpu6050 import dlpf_coefficient
+from rig.model.mpu6050 import INTERNAL_RATE_HZ
 from rig.procedures import scale
 from rig.procedures.session import (
     BOOT_S,
@@ -55,7 +56,7 @@ from rig.procedures.session import (
     with_still_lead,
 )
 from rig.targets import open_target
-from rig.targets.base import INTERNAL_RATE_HZ, Capture, Plan, Unit, params_of, samples_of
+from rig.targets.base import Capture, Plan, Unit, params_of, samples_of
 from rig.targets.physical import fixture_steps
 
 ACCEPT_SECTIONS = ("calibration", "noise", "temperature")
@@ -67,33 +68,6 @@ ACCEPT_RATE_HZ = 1000
 counted in samples) and the limits are made for."""
 
 
-
-
-def dlpf_noise_bandwidth_hz(dlpf_cfg: int) -> float:
-    """Equivalent noise bandwidth of the chip's DLPF model at the 1 kHz internal rate:
-    white noise of density N leaves it with variance N² x this."""
-    k = dlpf_coefficient(dlpf_cfg)
-    h = np.zeros(4000)
-    y1 = y2 = 0.0
-    for i in range(h.size):  # impulse response of the two cascaded sections
-        y1 += k * ((1.0 if i == 0 else 0.0) - y1)
-        y2 += k * (y1 - y2)
-        h[i] = y2
-    return float(np.sum(h**2) * INTERNAL_RATE_HZ / 2)
-
-
-def noise_metrics(samples: dict, sel: np.ndarray, params: dict) -> dict:
-    """Noise per axis over the still window: raw-count sigma and the density it implies."""
-    acc_lsb, gyro_lsb = sensitivities(params)
-    bw = dlpf_noise_bandwidth_hz(int(params.get("DLPF_CFG", 1)))
-    acc_sigma = np.std(samples["acc"][sel].astype(float), axis=0)
-    gyro_sigma = np.std(samples["gyro"][sel].astype(float), axis=0)
-    return {
-        "accel_lsb_sigma": acc_sigma.tolist(),
-        "gyro_lsb_sigma": gyro_sigma.tolist(),
-        "accel_density_ug_rthz": (acc_sigma / acc_lsb * 1e6 / np.sqrt(bw)).tolist(),
-        "gyro_density_mdps_rthz": (gyro_sigma / gyro_lsb * 1e3 / np.sqrt(bw)).tolist(),
-    }
 
 
 def acceptance_plan(fixture: motion.Profile, store: bool) -> Plan:
@@ -153,7 +127,7 @@ def open_unit(args):
 def _check_board_fixture(fixture: motion.Profile) -> None:
     """A board is accepted at rest on the still fixture, or turned by the operator through the
     tilt table's orientations; anything else is refused before anyone is prompted."""
-    if turns(fixture):
+    if has_turns(fixture):
         try:
             fixture_steps(fixture)
         except RigError as e:
@@ -168,19 +142,19 @@ def _check_board_fixture(fixture: motion.Profile) -> None:
                        "or turned on the tilt table (six-position)")
 
 
-def turns(fixture: motion.Profile) -> bool:
+def has_turns(fixture: motion.Profile) -> bool:
     """Is the fixture the tilt table (it rotates the unit), so that scale can be calibrated?"""
     return any(seg.kind == "rotate" for seg in fixture.segments)
 
 
-def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
+def accept(candidate: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
            limits: dict | None = None) -> dict:
     """Run the acceptance check; the record says pass or fail per item and overall."""
     limits = limits or load_limits()
-    tilt_table = turns(au.fixture)
-    still = still_profile(ACCEPT_STILL_S, au.fixture) if tilt_table \
-        else kept_still(au.fixture, ACCEPT_STILL_S)
-    capture = au.target.execute(acceptance_plan(still, store or tilt_table), au.unit)
+    tilt_table = has_turns(candidate.fixture)
+    still = still_profile(ACCEPT_STILL_S, candidate.fixture) if tilt_table \
+        else kept_still(candidate.fixture, ACCEPT_STILL_S)
+    capture = candidate.target.execute(acceptance_plan(still, store or tilt_table), candidate.unit)
     check_boot(capture)
     _check_calibration_answered(capture)
     params = params_of(capture)
@@ -207,29 +181,30 @@ def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
                                     "verification window")
     fit, why_not_scaled = None, {}
     if tilt_table and cal["converged"]:
-        fit, metrics["scale"], scale_items, why_not_scaled = _scale(au, offsets)
+        fit, metrics["scale"], scale_items, why_not_scaled = _scale(candidate, offsets)
         judged += scale_items
         judged += judge(metrics, {"scale": limits.get("scale", {})})
     if store:
-        judged += _prove_store(au, capture, params, offsets, limits,
+        judged += _prove_store(candidate, capture, params, offsets, limits,
                                window_s=still.duration - CAL_S)
     boot = capture.of_type("RIG_BOOT_INFO")[0]
     reasons = {"calibration.converged": why_not, **unmeasured, **why_not_scaled}
     failed = [i["item"] + (f" ({reasons[i['item']]})" if reasons.get(i["item"]) else "")
               for i in judged if not i["passed"]]
-    verdict = (f"Unit {unit_id or au.unit_id} passes all {len(judged)} acceptance items."
+    verdict = (f"Unit {unit_id or candidate.unit_id} passes all {len(judged)} acceptance items."
                if not failed else
-               f"Unit {unit_id or au.unit_id} FAILS acceptance: {', '.join(failed)}.")
-    return {"unit_id": unit_id or au.unit_id, "rig": au.target.name,
-            "seed": au.unit.seed if au.unit else None,
-            "imu": au.unit.preset if au.unit else None, "fw_hash": f"{boot.fw_hash:#010x}",
+               f"Unit {unit_id or candidate.unit_id} FAILS acceptance: {', '.join(failed)}.")
+    return {"unit_id": unit_id or candidate.unit_id, "rig": candidate.target.name,
+            "seed": candidate.unit.seed if candidate.unit else None,
+            "imu": candidate.unit.preset if candidate.unit else None,
+            "fw_hash": f"{boot.fw_hash:#010x}",
             "dialect_hash": f"{boot.dialect_hash:#010x}", "limits": limits,
             "measured": metrics, "offsets": offsets,
             "scale": fit.as_dict() if fit else None, "items": judged,
             "passed": not failed, "verdict": verdict}
 
 
-def _scale(au: AcceptUnit, offsets: dict) -> tuple:
+def _scale(candidate: AcceptUnit, offsets: dict) -> tuple:
     """Scale-calibrate on the tilt table, then verify on a second run of it: the fit, the
     `scale` metrics (fit residual, distance of the matrices from identity, the clock's from
     nominal, verified errors), the yes/no items `scale.calibrated` and `scale.verified`, and why
@@ -240,13 +215,14 @@ def _scale(au: AcceptUnit, offsets: dict) -> tuple:
                              "gyro_cross", "clock_dev_ppm", "verify_accel_mg",
                              "verify_tilt_deg"))
     try:
-        fit = scale.calibrate(au.target, au.unit, offsets["gyro_residual"], au.fixture)
+        fit = scale.calibrate(candidate.target, candidate.unit, offsets["gyro_residual"],
+                              candidate.fixture)
     except FixtureNotPerformed as e:  # nothing to verify
         return None, metrics, [_item("scale.calibrated", False)], {"scale.calibrated": str(e)}
-    metrics.update(fit_residual_mg=fit.fit_residual_mg, **scale.bounds(fit))
+    metrics.update(fit_residual_mg=fit.fit_residual_mg, **scale.deviations(fit))
     items = [_item("scale.calibrated", True)]
     try:
-        check = scale.verify(au.target, au.unit, au.fixture)
+        check = scale.verify(candidate.target, candidate.unit, candidate.fixture)
     except FixtureNotPerformed as e:
         return fit, metrics, items + [_item("scale.verified", False)], {"scale.verified": str(e)}
     metrics.update(verify_accel_mg=check["verify_accel_mg"],
@@ -286,7 +262,7 @@ def _die_temperature(capture) -> float | None:
     return float(np.mean(temps)) / 100.0 if temps else None
 
 
-def _prove_store(au: AcceptUnit, stored: Capture, params: dict, offsets: dict | None,
+def _prove_store(candidate: AcceptUnit, stored: Capture, params: dict, offsets: dict | None,
                  limits: dict, window_s: float) -> list:
     """The unit saved its record (the storage command's final COMMAND_ACK came in the session
     that sent it); restarted with its EEPROM it must load the record and hold, re-measured
@@ -299,11 +275,11 @@ def _prove_store(au: AcceptUnit, stored: Capture, params: dict, offsets: dict | 
     items = [_item("store.saved", saved)]
     if not saved:
         return items
-    if not au.target.emulated:
-        au.target.reboot()
-    plan = Plan(still_profile(BOOT_S + window_s, au.fixture),
+    if not candidate.target.emulated:
+        candidate.target.reboot()
+    plan = Plan(still_profile(BOOT_S + window_s, candidate.fixture),
                 [(int(BOOT_S * INTERNAL_RATE_HZ) // 3, _request_params())])
-    capture = au.target.execute(plan, au.unit)
+    capture = candidate.target.execute(plan, candidate.unit)
     check_boot(capture)
     boot = capture.of_type("RIG_BOOT_INFO")[0]
     loaded = boot.eeprom_state == 0

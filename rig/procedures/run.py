@@ -10,11 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
-from rig import RigError, analysis, paths
+from rig import RigError, paths
 from rig.analysis.calibration import booted_calibration, calibration_metrics
-from rig.mavlink import dialect
+from rig.analysis.run_metrics import Run, align, metrics_of
 from rig.mavlink.messages import param_set
 from rig.model import motion
+from rig.model.mpu6050 import INTERNAL_RATE_HZ
 from rig.procedures import scale
 from rig.procedures.session import (
     BENCH_VERIFY_S,
@@ -34,14 +35,11 @@ from rig.procedures.session import (
 from rig.procedures.units import calibrated_unit, private_copy
 from rig.sim import faults
 from rig.targets.base import (
-    CYCLES_PER_SAMPLE,
-    INTERNAL_RATE_HZ,
     Capture,
     Plan,
     Target,
     Unit,
     params_of,
-    samples_of,
 )
 from rig.targets.sim import SimTarget
 
@@ -66,32 +64,6 @@ class RunOptions:
     records, one a sample: the instrument a board has, the link's own test, and the default
     of a run with faults, judged on the firmware's reports, and of another firmware). A board
     has only "uart"."""
-
-
-@dataclass
-class Run:
-    """Telemetry aligned with truth by sample index (one row per RIG_SAMPLE), SI units."""
-
-    t: np.ndarray
-    acc: np.ndarray
-    gyro: np.ndarray
-    acc_f: np.ndarray
-    vel: np.ndarray
-    pos: np.ndarray
-    up: np.ndarray
-    """Estimated gravity direction in sensor axes, unit vectors."""
-    roll: np.ndarray
-    pitch: np.ndarray
-    compute_cycles: np.ndarray
-    latency_cycles: np.ndarray
-    flags: np.ndarray
-    truth_pos: np.ndarray
-    truth_vel: np.ndarray
-    truth_roll: np.ndarray
-    truth_pitch: np.ndarray
-    truth_up: np.ndarray
-    moving: np.ndarray
-    rotating: np.ndarray
 
 
 @dataclass
@@ -264,7 +236,9 @@ def run_profile(target: Target, options: RunOptions, progress: bool = False) -> 
                             f"without its calibration (EEPROM: {cal['eeprom_state']}): the "
                             "run measured an uncalibrated unit")
     run = align(capture, start, rate)
-    metrics = metrics_of(capture, run, profile, options, target, rate, cal, start)
+    metrics = metrics_of(capture, run, profile, rate, cal, start, seed=options.seed,
+                         imu=options.imu, rig=target.name,
+                         filter=filter_name(params_of(capture)))
     metrics["faults"] = []
     if injected:
         # A faulted run ends with an error naming each fault (a tolerable link fault only
@@ -332,89 +306,5 @@ def _progress(enabled: bool, total_s: float, what: str = "simulated"):
         yield tick
 
 
-def align(capture: Capture, start: int, rate_hz: int) -> Run | None:
-    """Telemetry from stimulus sample `start` on, aligned with truth by sample index."""
-    s = samples_of(capture)
-    stim = capture.sample_stim
-    truth = capture.truth
-    sel = (stim >= start) & (stim < len(truth))
-    if not sel.any():
-        return None
-    k = stim[sel]
-    rate = truth.rate[k]
-    speed = np.linalg.norm(truth.vel[k], axis=1)
-    rotating = np.linalg.norm(rate, axis=1) > 1e-9
-    up = s["up"][sel] / analysis.UP_ONE
-    roll, pitch = analysis.roll_pitch_from_up(up)
-    return Run(
-        t=(k - start) / INTERNAL_RATE_HZ,
-        acc=s["acc"][sel], gyro=s["gyro"][sel], acc_f=s["acc_f"][sel],
-        vel=s["vel"][sel] * 1e-4, pos=s["pos"][sel] * 1e-6,
-        up=up, roll=roll, pitch=pitch,
-        compute_cycles=s["compute_cycles"][sel], latency_cycles=s["latency_cycles"][sel],
-        flags=s["flags"][sel],
-        truth_pos=truth.pos[k] - truth.pos[k[0]], truth_vel=truth.vel[k],
-        truth_roll=truth.rpy[k, 0], truth_pitch=truth.rpy[k, 1], truth_up=truth.up()[k],
-        moving=(speed > 1e-9) | rotating, rotating=rotating)
 
 
-def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
-               options: RunOptions, target, rate_hz: int, cal: dict | None,
-               run_start: int = 0) -> dict:
-    """The metrics JSON (contract in docs/usage.md): every key present, null where it does not
-    apply."""
-    # what the stimulus held: the chip's own clock (ppm) sets how many samples the profile took
-    n_expected = -(-(len(capture.truth) - run_start) * rate_hz // INTERNAL_RATE_HZ)
-    received = 0 if run is None else len(run.t)
-    # records due: one per TLM_DIV samples the firmware processed (an overrun is a sample it
-    # did not process, counted apart); probes read every sample processed
-    every = 1 if capture.samples is not None else max(1, int(params_of(capture).get("TLM_DIV", 1)))
-    overrun = dialect.module().RIG_SAMPLE_OVERRUN
-    overruns = 0 if run is None else int(((run.flags & overrun) != 0).sum())
-    due = max(0, n_expected - overruns) // every
-    overrun_flag = dialect.module().RIG_SAMPLE_OVERRUN
-    timing = capture.of_type("RIG_TIMING")
-    metrics = {
-        "profile": profile.name, "seed": options.seed, "rig": target.name, "rate_hz": rate_hz,
-        "filter": filter_name(params_of(capture)), "imu": options.imu,
-        "samples": {"sent": n_expected, "due": due, "record_every": every,
-                    "instrument": "uart" if capture.samples is None else "probes",
-                    "received": received, "lost": max(0, due - received),
-                    # over the profile only: setting parameters restarts the core (overruns)
-                    "overruns": 0 if run is None
-                    else int(((run.flags & overrun_flag) != 0).sum())},
-        "calibration": cal or {"converged": None, "iterations": None, "still_s": None,
-                               "residual_accel_mg": None, "residual_gyro_dps": None},
-        "latency": dict.fromkeys(("compute_cycles_p50", "compute_cycles_p99",
-                                  "compute_cycles_max", "p99_us", "cpu_duty")),
-        "displacement": dict.fromkeys(("truth_m", "estimate_m", "error_m", "error_pct",
-                                       "hold_drift_m")),
-        "angle": dict.fromkeys(("tilt_err_still_deg", "tilt_err_peak_deg",
-                                "tilt_err_steady_deg")),
-        "noise": {"accel_lsb_sigma": None, "gyro_lsb_sigma": None},
-        "link": capture.link,
-        "sim": {"sim_s": capture.sim_s, "wall_s": capture.wall_s,
-                "rtf": capture.sim_s / capture.wall_s if capture.wall_s else None},
-    }
-    if run is None:
-        return metrics
-    duty = None
-    ev = capture.events
-    if ev is not None and ev.int_cycles.size:
-        # over the profile: the data-ready edges from its first to its last sample
-        k = ev.int_cycles // CYCLES_PER_SAMPLE
-        sel = (k >= run_start) & (k < len(capture.truth))
-        duty = analysis.duty_from_sleep(ev.int_cycles[sel], ev.int_sleep[sel])
-    elif timing:
-        duty = timing[-1].duty_permille / 1000
-    metrics["latency"] = analysis.latency(run.compute_cycles, run.latency_cycles, duty=duty)
-    w = analysis.windows(run.moving)
-    metrics["noise"] = analysis.noise(run.acc, run.gyro, w.still)
-    translating = np.linalg.norm(run.truth_vel, axis=1) > 1e-9
-    if translating.any():
-        metrics["displacement"] = analysis.displacement(run.pos, run.truth_pos, w, rate_hz)
-    if run.rotating.any() or not w.has_motion:
-        metrics["angle"] = analysis.angle(run.up, run.truth_up, w, run.rotating, rate_hz)
-        if capture.truth_at_rest_only:  # the peak is during the turn, where no truth is
-            metrics["angle"]["tilt_err_peak_deg"] = None
-    return metrics

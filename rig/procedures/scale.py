@@ -34,7 +34,7 @@ from rig.analysis.calibration import sensitivities
 from rig.mavlink import dialect
 from rig.mavlink.messages import FIRMWARE_COMPONENT, FIRMWARE_SYSTEM, param_set, store_command
 from rig.model import motion
-from rig.model.mpu6050 import ACCEL_LSB_PER_G, ACCEL_RANGE_G
+from rig.model.mpu6050 import ACCEL_LSB_PER_G, ACCEL_RANGE_G, INTERNAL_RATE_HZ
 from rig.procedures.session import (
     BOOT_S,
     PARAM_AT_S,
@@ -44,7 +44,7 @@ from rig.procedures.session import (
     still_profile,
     with_still_lead,
 )
-from rig.targets.base import INTERNAL_RATE_HZ, Plan, Target, params_of, samples_of
+from rig.targets.base import Plan, Target, params_of, samples_of
 
 FIXTURE = "six-position"  # the tilt table's calibration profile
 CAPTURE_RATE_HZ = 250  # the firmware keeps up with a record per sample here (not at 1 kHz)
@@ -455,7 +455,7 @@ def verify(target: Target, unit, fixture: str | motion.Profile = FIXTURE) -> dic
             "verify_tilt_deg": tilt_deg}
 
 
-def bounds(result: ScaleFit) -> dict:
+def deviations(result: ScaleFit) -> dict:
     """How far each correction is from identity: |diagonal - 1| (scale) and the off-diagonal
     terms (cross-axis), and the sample clock from nominal, for the plausibility limits."""
     off = ~np.eye(3, dtype=bool)

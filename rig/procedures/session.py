@@ -8,25 +8,18 @@ from rig import FixtureNotPerformed, RigError
 from rig.mavlink import dialect
 from rig.mavlink.messages import calibrate_command, store_command
 from rig.model import motion
+from rig.model.mpu6050 import INTERNAL_RATE_HZ
 from rig.sim import faults
-from rig.targets.base import CYCLES_PER_SAMPLE, INTERNAL_RATE_HZ, Capture, Plan, Target, Unit
+from rig.targets.base import CYCLES_PER_SAMPLE, Capture, Plan, Target, Unit
 
 BOOT_S = 0.3  # firmware boot and sensor bring-up before the host talks to it
 CAL_S = 5.0  # still time given to calibration (the default procedure needs at most 3 s of data)
-VERIFY_S = 15.0  # still time after calibration over which residuals are re-measured. What it
-# measures scatters by ~0.17 mg per accel axis from unit to unit (the calibration's mean of 3 s
-# at the datasheet's 400 ug/rtHz) against the 0.5 mg limit; the window's own mean adds
-# 0.4/sqrt(2T) mg on top. Of typical units 1-100, 7 failed at 5 s (0.13 mg), 1 at 15 s (0.07
-# mg: unit 67, whose calibration is 0.58 mg off in any window); longer gains little, as the
-# bias's own wander (instability) then outweighs it.
-# measures scatters by ~0.17 mg per accel axis from unit to unit (the calibration's mean of 3 s
-# at the datasheet's 400 ug/rtHz) against the 0.5 mg limit; the window's own mean adds
-# 0.4/sqrt(2T) mg on top. Of typical units 1-100, 7 failed at 5 s (0.13 mg), 1 at 15 s (0.07
-# mg: unit 67, whose calibration is 0.58 mg off in any window); longer gains little, as the
-# bias's own wander (instability) then outweighs it.
+VERIFY_S = 15.0  # still time after calibration over which residuals are re-measured. The
+# calibration's own mean scatters ~0.17 mg per axis (3 s at 400 ug/rtHz) against the 0.5 mg
+# limit, and the window's mean adds 0.4/sqrt(2T) mg: 0.07 mg at 15 s (0.13 mg at 5 s would fail
+# good units); a longer window gains little, as the bias's instability then outweighs it.
 PARAM_AT_S = 0.35  # the first PARAM_SET: the firmware is up and sampling by then
 PARAM_SPACING_S = 0.25  # between PARAM_SETs: a core parameter restarts the core, and its RX
-# ring holds about one frame meanwhile
 # ring holds about one frame meanwhile
 BENCH_VERIFY_S = 5.0  # a board's injected calibration re-measured over this (15 s is the
 # emulator's; a bench run already waits ~10 s for the calibration at 500 Hz)

@@ -14,7 +14,6 @@ import numpy as np
 
 from rig.model import motion
 
-INTERNAL_RATE_HZ = 1000  # the MPU6050's internal sample clock with the DLPF on
 CYCLES_PER_SAMPLE = 16_000  # at 16 MHz
 CYCLES_PER_US = 16
 CHUNK = 50  # stimulus samples per stream write: the granularity of message placement

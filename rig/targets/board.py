@@ -14,7 +14,8 @@ from rig.mavlink.link import Link, LinkClosed
 from rig.mavlink.messages import command
 from rig.mavlink.tlog import TlogWriter
 from rig.model import imu, mpu6050
-from rig.targets.base import INTERNAL_RATE_HZ, Capture, concat_truth
+from rig.model.mpu6050 import INTERNAL_RATE_HZ
+from rig.targets.base import Capture, concat_truth
 from rig.targets.physical import ECHO_TIMEOUT_S, MessageSchedule, perform, terminal_prompt
 
 
@@ -263,20 +264,16 @@ class SerialTarget:
 
 
 
-# A RIG_INJECT (30 bytes, ~90 cycles a byte to take in) and a record each sample are more than
-# the loop has in real time at 1 kHz: held to INJECT_WINDOW, the stream slows to ~430 samples a
-# second (against the emulator; unpaced, the receive ring overflowed and 7-10 % were lost), and
-# the duty is then not the rate's. At 500 Hz (rig.target.INJECT_MAX_HZ) the loop keeps up (~72 %
-# busy at the full rate), and the window (two samples over a ~4.5 ms round trip) holds the
-# stream to ~440 a second.
-# Injected samples unanswered at most: the firmware's 64-byte receive ring holds two frames.
-# (Two frames back to back never lost one in 4,000 against the emulator; three lost 7, four
-# one in four.)
+# Injected samples unanswered at most: the firmware's 64-byte receive ring holds two RIG_INJECT
+# frames, and a third in flight overflows it.
 INJECT_WINDOW = 2
+# A RIG_INJECT (30 bytes, ~90 cycles a byte to take in) and a record each sample are more than
+# the loop has at 1 kHz; at 500 Hz it keeps up (~72 % busy), and the window (two samples over a
+# ~4.5 ms round trip) paces the stream to ~440 a second, so the duty is the rate's.
 INJECT_MAX_HZ = 500
-"""Samples a second a board takes injected (INJECT_WINDOW's comment says why)."""
+"""Samples a second a board takes injected."""
 INJECT_WAIT_S = 0.1  # for an answer, past which the sample goes anyway (a record dropped)
-SOURCE_SWITCH_S = 0.3  # the firmware restarts its core on a source switch (~0.2 s today)
+SOURCE_SWITCH_S = 0.3  # the firmware restarts its core on a source switch (~0.2 s)
 REBOOT_TIMEOUT_S = 5.0  # from MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN to the new RIG_BOOT_INFO
 
 

@@ -17,7 +17,8 @@ from rig import FixtureNotPerformed, RigError
 from rig.mavlink import dialect
 from rig.mavlink.link import Link
 from rig.model import motion
-from rig.targets.base import INTERNAL_RATE_HZ, Capture
+from rig.model.mpu6050 import INTERNAL_RATE_HZ
+from rig.targets.base import Capture
 
 IN_REST_MESSAGES = ("COMMAND_LONG", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "RIG_CAL_SET")
 """What physical mode sends during a rest. A RIG_CAL_SET restarts the core, its stillness
@@ -219,7 +220,7 @@ def fixture_steps(profile: motion.Profile) -> list[Step]:
     return steps
 
 
-def performed(profile: motion.Profile, durations) -> motion.Profile:
+def performed_profile(profile: motion.Profile, durations) -> motion.Profile:
     """The profile as the person performed it: the same segments, each lasting as long as it
     took (seconds of the firmware's sample count)."""
     # a rest of less than a sample (rounded away) still needs a duration to be evaluated
@@ -440,7 +441,7 @@ def perform(target, plan, rate_hz: int, tlog, progress):
     in_session = np.array([i >= records.skip for i, y in enumerate(is_record) if y],
                           dtype=bool)
     if error is None:
-        truth = performed(plan.profile, np.diff(starts) / rate_hz).truth(INTERNAL_RATE_HZ)
+        truth = performed_profile(plan.profile, np.diff(starts) / rate_hz).truth(INTERNAL_RATE_HZ)
         # the firmware counts its samples since boot: the run starts at the first step
         stim = np.where(in_session & (counts >= starts[0]), np.round(
             (counts - starts[0]) * INTERNAL_RATE_HZ / rate_hz), -1).astype(np.int64)

@@ -14,6 +14,7 @@ from rig import RigError, paths
 from rig.mavlink.link import Link, LinkClosed
 from rig.mavlink.tlog import EMULATED_EPOCH_US, SampleClock, restamp
 from rig.model import imu
+from rig.model.mpu6050 import INTERNAL_RATE_HZ
 from rig.sim import Harness
 from rig.sim.faults import message_cycles, reset_cause
 from rig.sim.probes import RigSamples
@@ -21,7 +22,6 @@ from rig.targets.base import (
     CHUNK,
     CYCLES_PER_SAMPLE,
     CYCLES_PER_US,
-    INTERNAL_RATE_HZ,
     Capture,
     Plan,
     Unit,

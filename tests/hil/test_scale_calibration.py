@@ -12,9 +12,10 @@ from rig.analysis.calibration import calibration_metrics
 from rig.mavlink import dialect
 from rig.mavlink.messages import FIRMWARE_COMPONENT, FIRMWARE_SYSTEM, calibrate_command
 from rig.model.imu import Sensor
+from rig.model.mpu6050 import INTERNAL_RATE_HZ
 from rig.procedures import scale
 from rig.procedures.session import BOOT_S, CAL_S, calibration_plan, check_boot, still_profile
-from rig.targets.base import INTERNAL_RATE_HZ, Plan, Unit
+from rig.targets.base import Plan, Unit
 
 pytestmark = pytest.mark.sim_only
 CHIP = 4  # one unit: the rail and tilt tests run seeds 1-3 through the same procedure

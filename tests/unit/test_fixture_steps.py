@@ -15,7 +15,7 @@ from rig import RigError
 from rig.mavlink.messages import calibrate_command
 from rig.model import motion
 from rig.procedures.session import with_still_lead
-from rig.targets.physical import _step_commands, fixture_steps, performed
+from rig.targets.physical import _step_commands, fixture_steps, performed_profile
 
 
 def _profile(*segments, **top):
@@ -112,7 +112,7 @@ def test_a_profile_the_fixtures_cannot_perform_is_one_sentence(profile, message)
 
 def test_the_performed_profile_keeps_the_stops_and_takes_the_durations():
     rail = motion.load("rail")
-    done = performed(rail, [3.4, 2.9, 5.0])
+    done = performed_profile(rail, [3.4, 2.9, 5.0])
     assert [s.duration for s in done.segments] == [3.4, 2.9, 5.0]
     truth = done.truth(1000)
     assert len(truth) == 11300
@@ -121,7 +121,8 @@ def test_the_performed_profile_keeps_the_stops_and_takes_the_durations():
 
 
 def _prompt_in(step: str) -> list[str]:
-    return [sys.executable, "-c", "from rig import RigError, bench\n"
+    return [sys.executable, "-c", "from rig import RigError\n"
+            "from rig.targets.physical import Step, terminal_prompt\n"
             f"try:\n    terminal_prompt({step})\n    print('answered')\n"
             "except RigError as e:\n    print(e)\n"]
 
