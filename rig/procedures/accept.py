@@ -34,7 +34,7 @@ import numpy as np
 
 from rig import FixtureNotPerformed, RigError
 from rig.analysis.calibration import calibration_metrics, residuals
-from rig.analysis.noise import noise_metrics
+from rig.analysis.noise_density import noise_metrics
 from rig.limits import judge, load_limits
 from rig.mavlink import dialect
 from rig.mavlink.messages import (

@@ -87,3 +87,15 @@ def test_rig_modules_are_imported_at_the_top_of_a_module():
         inside += [f"{name}:{node.lineno} imports {module}" for module, node in _imports(tree)
                    if id(node) not in top]
     assert inside == []
+
+
+def test_no_package_defines_a_name_that_one_of_its_modules_would_replace():
+    # importing rig.analysis.X binds X in rig.analysis, over a function X defined there
+    clashes = []
+    for name, path in MODULES.items():
+        if path.name != "__init__.py":
+            continue
+        defined = {n.name for n in ast.parse(path.read_text()).body
+                   if isinstance(n, ast.FunctionDef | ast.ClassDef)}
+        clashes += [f"{name}.{sub}" for sub in defined if f"{name}.{sub}" in MODULES]
+    assert clashes == []
