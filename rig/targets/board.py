@@ -18,6 +18,11 @@ from rig.model.mpu6050 import INTERNAL_RATE_HZ
 from rig.targets.base import Capture, concat_truth
 from rig.targets.physical import ECHO_TIMEOUT_S, MessageSchedule, perform, terminal_prompt
 
+# From opening the port to RIG_BOOT_INFO: a Uno takes ~1.6 s (Optiboot's wait, then the boot);
+# an emulated one on a busy host several times that, and only a board that does not answer
+# waits it all.
+HANDSHAKE_S = 10.0
+
 
 class SerialTarget:
     """A real Uno on a serial port (or anything that speaks like one: the emulator on a pty).
@@ -32,7 +37,7 @@ class SerialTarget:
     emulated = False
 
     def __init__(self, port: str, *, baud: int = 1_000_000, firmware=None, mode: str = "inject",
-                 handshake_s: float = 5.0, prompt=None):
+                 handshake_s: float = HANDSHAKE_S, prompt=None):
         self.name = f"serial:{port}"
         self.port, self.mode = port, mode
         self.max_rate_hz = INJECT_MAX_HZ if mode == "inject" else 1000

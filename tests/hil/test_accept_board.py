@@ -21,7 +21,7 @@ from rig import paths
 from rig.mavlink import dialect
 from rig.mavlink.messages import param_set, store_command
 from rig.model import imu, motion
-from rig.procedures import accept
+from rig.procedures import accept, scale
 from rig.targets.board import SerialTarget
 
 pytestmark = pytest.mark.sim_only
@@ -230,7 +230,7 @@ def test_a_board_turned_through_the_tilt_table_passes_with_its_scale_and_clock_s
     items = {i["item"]: i for i in record["items"]}
     assert {"calibration.converged", "scale.calibrated", "scale.verified",
             "scale.fit_residual_mg", "scale.acc_scale_dev", "scale.acc_cross",
-            "scale.gyro_scale_dev", "scale.gyro_cross", "scale.clock_dev_ppm",
+            "scale.gyro_scale_dev", "scale.gyro_cross",
             "scale.verify_accel_mg", "scale.verify_tilt_deg", "store.saved", "store.loaded",
             "store.residual_accel_mg", "store.residual_gyro_dps"} <= set(items)
     assert all(i["passed"] for i in record["items"])
@@ -248,9 +248,16 @@ def test_a_board_turned_through_the_tilt_table_passes_with_its_scale_and_clock_s
                         ("verify_tilt_deg_max", max(record["measured"]["scale"]
                                                     ["verify_tilt_deg"]))):
         record_property(name, value)
-    assert fit["clock"]["source"] == "host clock" and fit["clock"]["uncalibrated"] is None
-    assert fit["clock_ppm"] == pytest.approx(true_ppm, abs=50), (fit["clock"], true_ppm)
-    assert fit["clock"]["uncertainty_ppm"] < 20 and fit["clock"]["span_s"] > 45
+    assert fit["clock"]["source"] == "host clock" and fit["clock"]["span_s"] > 45
+    # The emulated board is paced to the host's clock; on a host too busy to keep that pace the
+    # receive times scatter, and the rig must then leave the clock nominal, saying so, rather
+    # than store what it could not measure. Otherwise the measurement is the chip's clock.
+    if fit["clock"]["uncalibrated"] is not None:
+        assert fit["clock"]["uncertainty_ppm"] > scale.CLOCK_UNCERTAINTY_MAX_PPM, fit["clock"]
+        assert fit["clock_ppm"] == 0.0 and "scale.clock_dev_ppm" not in items
+    else:
+        assert fit["clock_ppm"] == pytest.approx(true_ppm, abs=50), (fit["clock"], true_ppm)
+        assert fit["clock"]["uncertainty_ppm"] < 20 and items["scale.clock_dev_ppm"]["passed"]
     scale_m = record["measured"]["scale"]
     assert max(scale_m["verify_accel_mg"]) < 1.0 and max(scale_m["verify_tilt_deg"]) < 0.1
 
