@@ -81,9 +81,9 @@ system-deps:
 
 python-deps: $(VENV)/.installed
 
-$(VENV)/.installed: requirements.txt pyproject.toml
+$(VENV)/.installed: requirements.txt requirements-dev.txt pyproject.toml
 	[ -x $(PY) ] || $(PYTHON_SYSTEM) -m venv $(VENV)
-	$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt
+	$(PY) -m pip install -q --disable-pip-version-check -r requirements-dev.txt
 	$(PY) -m pip install -q --disable-pip-version-check --no-deps -e .
 	touch $@
 
@@ -152,8 +152,10 @@ $(BUILD)/firmware/ins.hex: $(BUILD)/firmware/ins.elf
 
 harness: $(HARNESS)
 
-$(HARNESS): $(HARNESS_SRC) $(HARNESS_HDR) rig/sim/build.py $(VENV)/.installed
-	$(PY) -m rig.sim.build $@
+# The recipe is rig/sim/build.py's (an installed rig builds with it too): -Ifirmware there,
+# the chip's registers, firmware/mpu6050_regs.h, are the firmware driver's.
+$(HARNESS): $(HARNESS_SRC) $(HARNESS_HDR) firmware/mpu6050_regs.h rig/sim/build.py $(VENV)/.installed
+	$(PY) -c 'from rig.sim.build import main; main()' $@
 
 optiboot: $(OPTIBOOT)
 

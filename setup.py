@@ -1,6 +1,6 @@
 """The wheel carries what rig reads at run time from outside its package in a checkout: the
-fixtures and the firmware's description files, copied into rig/data (rig.paths.DATA). The
-metadata is in pyproject.toml."""
+fixtures, the firmware's description files and the chip's register header the harness is built
+with, copied into rig/data (rig.paths.DATA). The metadata is in pyproject.toml."""
 
 import shutil
 from pathlib import Path
@@ -10,7 +10,8 @@ from setuptools.command.build_py import build_py
 
 HERE = Path(__file__).resolve().parent
 DATA = {"fixtures": "fixtures", "firmware/rig.xml": "firmware/rig.xml",
-        "firmware/ins.toml": "firmware/ins.toml"}
+        "firmware/ins.toml": "firmware/ins.toml",
+        "firmware/mpu6050_regs.h": "firmware/mpu6050_regs.h"}
 
 
 class BuildWithData(build_py):

@@ -23,9 +23,10 @@ from rig import RigError, analysis
 from rig.analysis import chip
 from rig.model import description as describe
 from rig.model import imu, motion
+from rig.model.mpu6050 import INTERNAL_RATE_HZ
 from rig.sim import Harness
 from rig.sim.probes import Elf, Probe
-from rig.targets.base import CYCLES_PER_SAMPLE, INTERNAL_RATE_HZ, concat_truth
+from rig.targets.base import CYCLES_PER_SAMPLE, concat_truth
 
 CPU_HZ = 16_000_000
 APP_FLASH = 32256

@@ -1,8 +1,6 @@
 """The emulator harness's one build recipe (gcc against Debian's libsimavr): the Makefile's
 `harness` target runs it in a checkout, and an installed rig runs it on first use into the
 per-user cache (rig.paths.BUILD).
-
-    python -m rig.sim.build OUT
 """
 
 import os
@@ -11,9 +9,13 @@ import sys
 from pathlib import Path
 
 from rig import RigError
+from rig.paths import DATA
 
 SOURCES = Path(__file__).resolve().parent / "harness"
-CFLAGS = ["-O2", "-std=gnu11", "-Wall", "-Wextra", "-ffp-contract=off"]
+REGISTERS = DATA / "firmware"
+"""The chip's registers, firmware/mpu6050_regs.h, are the firmware driver's (the wheel carries
+a copy in rig/data/firmware)."""
+CFLAGS = ["-O2", "-std=gnu11", "-Wall", "-Wextra", "-ffp-contract=off", f"-I{REGISTERS}"]
 
 
 def build_harness(out: Path) -> None:
@@ -35,7 +37,9 @@ def build_harness(out: Path) -> None:
     os.replace(tmp, out)
 
 
-if __name__ == "__main__":
+def main() -> None:
+    """The Makefile's entry: the output path is the one argument. (Not `python -m`: rig.sim
+    imports this module, which -m would then run a second time.)"""
     try:
         build_harness(Path(sys.argv[1]))
     except (RigError, IndexError) as err:
