@@ -6,7 +6,7 @@ VENV      := .venv
 PY        := $(VENV)/bin/python
 BUILD     := build
 DEB_PACKAGES := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev avrdude \
-                arduino-core-avr pkg-config gcc make python3-venv
+                arduino-core-avr ser2net pkg-config gcc make python3-venv
 SUDO      := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 # Generated MAVLink code: C headers for the firmware and a Python module for the host.

@@ -133,8 +133,9 @@ def open_unit(args):
         _check_board_fixture(fixture)
         # physical mode: the firmware reads its own MPU6050; injected counts would say
         # nothing of it
+        from rig import labgrid
         with open_target(args.rig, baud=args.baud, firmware=args.firmware,
-                         mode="physical") as target:
+                         mode="physical", **labgrid.cli_options(args)) as target:
             if target.boot.rate_hz != ACCEPT_RATE_HZ:
                 raise RigError(f"the board on {target.port} samples at {target.boot.rate_hz} Hz "
                                f"(RATE_HZ in its EEPROM) and rig accept checks at "

@@ -159,14 +159,14 @@ class SerialTarget:
     def _handshake(self, timeout: float, firmware):
         """Opening the port resets a Uno (DTR): Optiboot waits 1.4 s for avrdude (docs/uno-boot.md),
         then the firmware boots and announces itself. A port that does not reset the board (a
-        board without auto-reset, the harness's plain pty) is asked for the boot info after
-        half the timeout, past Optiboot's window: bytes sent into it are STK500 commands to
-        the bootloader. The hashes must match."""
+        board without auto-reset, the harness's plain pty) is asked for the boot info once the
+        firmware's HEARTBEAT shows it runs: bytes sent before that may reach Optiboot, as
+        STK500 commands (through ser2net the reset comes later than the host's open, by as
+        much as the host cannot know). The hashes must match."""
         from rig import dialect
         m = dialect.module()
-        try:
-            boot = self.link.wait_for("RIG_BOOT_INFO", timeout=timeout / 2)
-        except RigError:
+        boot = self.link.wait_for(("RIG_BOOT_INFO", "HEARTBEAT"), timeout=timeout)
+        if boot.get_type() == "HEARTBEAT":
             self.link.send(_command(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_RIG_BOOT_INFO))
             boot = self.link.wait_for("RIG_BOOT_INFO", timeout=timeout / 2)
         if boot.dialect_hash != dialect.dialect_hash():

@@ -61,15 +61,22 @@ def _baud(text: str) -> int:
 
 
 def _rig_spec(text: str) -> str:
-    if text == "sim" or (text.startswith("serial:") and len(text) > len("serial:")):
+    if text == "sim" or any(text.startswith(kind) and len(text) > len(kind)
+                            for kind in ("serial:", "labgrid:")):
         return text
     raise argparse.ArgumentTypeError(
-        f"--rig {text!r}: use `sim` (the emulator) or `serial:PORT` (e.g. serial:/dev/ttyACM0)")
+        f"--rig {text!r}: use `sim` (the emulator), `serial:PORT` (e.g. serial:/dev/ttyACM0) "
+        "or `labgrid:PLACE`")
 
 
 def _add_target_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rig", type=_rig_spec, default="sim",
-                   help="sim (emulated Uno, default) or serial:PORT (a real Uno)")
+                   help="sim (emulated Uno, default), serial:PORT (a real Uno) or labgrid:PLACE "
+                   "(a Uno on a labgrid farm, or labgrid:TAG=VALUE,...; coordinator "
+                   "LG_COORDINATOR)")
+    p.add_argument("--rig-wait", type=float, default=0.0, metavar="SECONDS",
+                   help="labgrid: wait up to SECONDS for a place someone holds (default 0: "
+                   "refuse at once, naming the holder)")
     p.add_argument("--baud", type=_baud, default=1_000_000,
                    help="serial baud rate of a board: 1000000 (default) or 115200")
     p.add_argument("--seed", type=seed_option, default=1,
@@ -267,7 +274,7 @@ def _write_outputs(args, record: dict, write_report, show) -> None:
 
 
 def _run(args) -> int:
-    from rig import report, runner
+    from rig import labgrid, report, runner
     from rig.target import capabilities, open_target
     _check_outputs(args)
     options = runner.RunOptions(
@@ -277,7 +284,8 @@ def _run(args) -> int:
         instrument=args.instrument)
     runner.prepare(options, **capabilities(args.rig))  # what cannot work, before opening
     try:
-        with open_target(args.rig, baud=args.baud, firmware=args.firmware) as target:
+        with open_target(args.rig, baud=args.baud, firmware=args.firmware,
+                         **labgrid.cli_options(args)) as target:
             result = runner.run_profile(target, options, progress=sys.stdout.isatty())
     except (KeyboardInterrupt, Terminated):
         # the .tlog holds what arrived; a --json there is an earlier run's, not this one's

@@ -41,6 +41,7 @@ _HEADER = 10
 _CRC = 2
 _SIGNATURE = 13
 _READ_MAX = 1 << 16
+_POLL_S = 0.001  # a port without a file descriptor is polled this often: 115 bytes at 1 Mbaud
 _FIONREAD = struct.Struct("i")
 
 LOCK_DIR = Path("/run/lock") if os.access("/run/lock", os.W_OK) else Path("/tmp")
@@ -313,7 +314,10 @@ class Link:
         if local:
             self._lock = _PortLock(url)
         try:
-            kwargs = {"baudrate": baud, "timeout": 0}  # never blocks: waits are done here
+            # never blocks: waits are done here, and reads ask only for the bytes there (with
+            # a timeout of 0 pyserial's RFC2217 port returns one byte a read, so it has one
+            # that it never waits out)
+            kwargs = {"baudrate": baud, "timeout": 1.0 if url.startswith("rfc2217://") else 0}
             if local:
                 kwargs["exclusive"] = True
             self.port = serial.serial_for_url(url, **kwargs)
@@ -462,11 +466,13 @@ class Link:
         if n:
             return port.read(min(n, _READ_MAX))
         if self._fd is None:
-            if port.timeout != timeout:
-                port.timeout = timeout
-            first = port.read(1)
-            n = self._available() if first else 0
-            return first + port.read(min(n, _READ_MAX)) if n else first
+            # Polled: pyserial's timeout setter reconfigures the port, which over RFC2217 is a
+            # round trip per setting and has ser2net reprogram the device, dropping its input.
+            deadline = time.monotonic() + timeout
+            while not n and time.monotonic() < deadline:
+                time.sleep(_POLL_S)
+                n = self._available()
+            return port.read(min(n, _READ_MAX)) if n else b""
         if not select.select([self._fd], [], [], timeout)[0]:
             return b""
         # Readable with nothing to read is the end of the stream: pyserial's read raises its

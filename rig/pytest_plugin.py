@@ -18,7 +18,12 @@ from rig.cli import seed_option
 def pytest_addoption(parser):
     group = parser.getgroup("rig", "hardware-in-the-loop rig")
     group.addoption("--rig", default="sim", metavar="TARGET",
-                    help="sim (emulated Uno, default) or serial:PORT (a real Uno)")
+                    help="sim (emulated Uno, default), serial:PORT (a real Uno) or "
+                    "labgrid:PLACE (a Uno on a labgrid farm; labgrid:TAG=VALUE,... any place "
+                    "with those tags; coordinator LG_COORDINATOR)")
+    group.addoption("--rig-wait", type=float, default=0.0, metavar="SECONDS",
+                    help="labgrid: wait up to SECONDS for a place someone holds (default 0: "
+                    "refuse at once, naming the holder)")
     group.addoption("--rig-baud", type=int, choices=(1_000_000, 115_200), default=1_000_000,
                     metavar="BAUD", help="baud rate of the Uno's serial link: 1000000 "
                     "(default) or 115200, the firmware's two")
@@ -49,6 +54,9 @@ def pytest_addoption(parser):
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "hil: runs against the selected rig (emulator by default)")
+    config.addinivalue_line(
+        "markers", "labgrid: starts a labgrid farm of emulated Unos on this host (coordinator, "
+        "exporter, ser2net) and runs sessions on its places")
     config.addinivalue_line(
         "markers", "sim_only: needs emulator-only features (fault injection); skipped on a bench")
     config.addinivalue_line(
@@ -101,22 +109,38 @@ def rig(request):
     Under pytest-xdist every worker gets its own emulator (ports are picked free)."""
     from rig.target import open_target
     config = request.config
+    spec = config.getoption("--rig")
+    labgrid = spec.startswith("labgrid:")
     if config.getoption("--rig-flash"):
         if not _on_bench(config):
-            raise pytest.UsageError("--rig-flash needs --rig=serial:PORT")
-        from rig import bench
-        bench.flash(config.getoption("--rig").split(":", 1)[1])
+            raise pytest.UsageError("--rig-flash needs --rig=serial:PORT or labgrid:PLACE")
+        if not labgrid:
+            from rig import bench
+            bench.flash(spec.split(":", 1)[1])
     from rig import RigError
-    spec = config.getoption("--rig")
     try:
         target = open_target(spec, baud=config.getoption("--rig-baud"),
                              firmware=config.getoption("--rig-firmware"),
-                             mode=config.getoption("--rig-mode"))
+                             mode=config.getoption("--rig-mode"),
+                             **(dict(flash=config.getoption("--rig-flash"),
+                                     wait_s=config.getoption("--rig-wait"),
+                                     progress=_say(config)) if labgrid else {}))
     except RigError as err:
         # one sentence for the session, not the same error under every test that follows
         pytest.exit(f"--rig={spec}: {err}", returncode=pytest.ExitCode.USAGE_ERROR)
     with target:
         yield target
+
+
+def _say(config):
+    """A line on the terminal from a session fixture, past pytest's capture."""
+    capture = config.pluginmanager.getplugin("capturemanager")
+    writer = config.get_terminal_writer()
+
+    def say(text: str) -> None:
+        with capture.global_and_fixture_disabled():
+            writer.line(f"rig: {text}")
+    return say
 
 
 @pytest.fixture

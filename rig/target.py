@@ -282,11 +282,15 @@ def capabilities(spec: str, mode: str = "inject") -> dict:
 
 
 def open_target(spec: str, *, baud: int = 1_000_000, firmware: Path | None = None,
-                mode: str = "inject"):
-    """The target a `--rig` value names: `sim` or `serial:PORT`."""
+                mode: str = "inject", **labgrid):
+    """The target a `--rig` value names: `sim`, `serial:PORT` or `labgrid:PLACE` (labgrid:
+    rig.labgrid.LabgridTarget's flash, wait_s and progress)."""
     if spec == "sim":
         return SimTarget(firmware)
     if spec.startswith("serial:"):
         from rig.bench import SerialTarget
         return SerialTarget(spec.split(":", 1)[1], baud=baud, firmware=firmware, mode=mode)
-    raise RigError(f"--rig {spec!r}: use `sim` or `serial:PORT`")
+    if spec.startswith("labgrid:"):
+        from rig.labgrid import LabgridTarget
+        return LabgridTarget(spec, baud=baud, firmware=firmware, mode=mode, **labgrid)
+    raise RigError(f"--rig {spec!r}: use `sim`, `serial:PORT` or `labgrid:PLACE`")
