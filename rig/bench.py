@@ -161,8 +161,8 @@ class SerialTarget:
         then the firmware boots and announces itself. A port that does not reset the board (a
         board without auto-reset, the harness's plain pty) is asked for the boot info once the
         firmware's HEARTBEAT shows it runs: bytes sent before that may reach Optiboot, as
-        STK500 commands (through ser2net the reset comes later than the host's open, by as
-        much as the host cannot know). The hashes must match."""
+        STK500 commands, for as long as the board takes to get past it (an emulated one on a
+        loaded host, wall-clock seconds). The hashes must match."""
         from rig import dialect
         m = dialect.module()
         boot = self.link.wait_for(("RIG_BOOT_INFO", "HEARTBEAT"), timeout=timeout)

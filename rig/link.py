@@ -314,13 +314,14 @@ class Link:
         if local:
             self._lock = _PortLock(url)
         try:
-            # never blocks: waits are done here, and reads ask only for the bytes there (with
-            # a timeout of 0 pyserial's RFC2217 port returns one byte a read, so it has one
-            # that it never waits out)
-            kwargs = {"baudrate": baud, "timeout": 1.0 if url.startswith("rfc2217://") else 0}
+            kwargs = {"baudrate": baud, "timeout": 0}  # never blocks: waits are done here
             if local:
                 kwargs["exclusive"] = True
-            self.port = serial.serial_for_url(url, **kwargs)
+            if url.startswith("rfc2217://"):  # a labgrid place's port, through ser2net
+                from rig import rfc2217
+                self.port = rfc2217.Serial(url, **kwargs)
+            else:
+                self.port = serial.serial_for_url(url, **kwargs)
         except serial.SerialException as e:
             self._release()
             raise _open_error(url, e) from e
