@@ -53,8 +53,9 @@ CORE_LIB := $(BUILD)/host/libinscore.so
 accept: setup
 	$(VENV)/bin/rig accept
 
+# --dist loadgroup: the tests of one labgrid farm (tests/labgrid, xdist_group) share a worker
 test: setup
-	$(VENV)/bin/pytest -n 2
+	$(VENV)/bin/pytest -n 2 --dist loadgroup
 
 # The bench suite on an emulated Uno through the path a real one takes (docs/uno-boot.md): a
 # blank board (Optiboot only) on a pty, flashed with `rig flash` (avrdude), reset at each open.

@@ -95,7 +95,8 @@ def avrdude_failure(stderr: str, port: str, image: Path) -> str:
                 f"{found.group(1) if found else 'another'}, an ATmega328P's 0x1e950f); "
                 "flash it with its own board's image")
     if "verification" in text and ("mismatch" in text or "error" in text):
-        where = re.search(r"(first mismatch at byte 0x[0-9a-f]+|page addr 0x[0-9a-f]+)", text)
+        where = re.search(r"(device 0x[0-9a-f]+ != input 0x[0-9a-f]+ at addr 0x[0-9a-f]+|"
+                          r"first mismatch at byte 0x[0-9a-f]+|page addr 0x[0-9a-f]+)", text)
         return (f"the flash of the Uno on {port} does not read back as {image} "
                 f"({where.group(1) if where else 'verification mismatch'}): flash it again, "
                 "and if it persists the chip's flash is worn")

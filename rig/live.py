@@ -113,6 +113,12 @@ def sample_rate(link: Link) -> int:
 @contextmanager
 def _source(args):
     """The link to watch: the emulated Uno (at real time, the profile on a loop) or a port."""
+    if args.rig.startswith("labgrid:"):
+        from rig.labgrid import Place, cli_options
+        with Place(args.rig, **cli_options(args)) as place, \
+                Link(place.port, baud=args.baud) as link:
+            yield link
+        return
     if args.rig != "sim":
         with Link(args.rig.split(":", 1)[1], baud=args.baud) as link:
             yield link

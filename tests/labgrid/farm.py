@@ -23,7 +23,6 @@ LABGRID_BIN = Path(sys.executable).parent
 class Uno:
     place: str
     tags: dict
-    blank: bool = False
     seed: int = 1
 
 
@@ -131,8 +130,8 @@ def farm(root: Path, unos: list):
             link = root / uno.place
             f.start(f"serve-{uno.place}", [sys.executable, "-m", "rig", "sim", "serve", "--pty",
                                           str(link), "--seed", str(uno.seed),
-                                          "--flash", str(root / f"{uno.place}.flash")]
-                    + (["--blank"] if uno.blank else []), cwd=paths.ROOT)
+                                          "--flash", str(root / f"{uno.place}.flash")],
+                    cwd=paths.ROOT)
             links.append(link)
         for uno, link in zip(unos, links, strict=True):
             _wait_for(f"rig sim serve for {uno.place}", lambda lk=link: lk.is_symlink(),

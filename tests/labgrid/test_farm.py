@@ -26,7 +26,7 @@ pytestmark = [pytest.mark.labgrid, pytest.mark.xdist_group("labgrid")]
 BENCH = ["-m", "hil", "tests/hil/test_tilt.py::test_tilt_error[seed1-tilt]"]
 SESSION_S = 900  # bound for a loaded machine, not a rate
 
-UNOS = [Uno("uno-1", {"board": "r3", "whoami": "0x68", "unit": "sim1"}, blank=True, seed=1),
+UNOS = [Uno("uno-1", {"board": "r3", "whoami": "0x68", "unit": "sim1"}, seed=1),
         Uno("uno-2", {"board": "ch340", "whoami": "0x68", "unit": "sim2"}, seed=2)]
 HOST = socket.gethostname()
 
@@ -55,10 +55,9 @@ def times(log: str, place: str) -> tuple[float, float]:
 
 
 def test_two_sessions_in_parallel_each_acquire_a_place_and_pass_the_bench_suite(lab):
-    """alice asks for uno-1 by name and flashes its blank board first (avrdude through the
-    exporter's device, this host's); bob asks by tags and gets uno-2, the CH340 clone."""
+    """alice asks for uno-1 by name, bob asks by tags and gets uno-2, the CH340 clone."""
     with sessions() as run:
-        alice = run(lab, "alice", "alice", *BENCH, "--rig=labgrid:uno-1", "--rig-flash")
+        alice = run(lab, "alice", "alice", *BENCH, "--rig=labgrid:uno-1")
         bob = run(lab, "bob", "bob", *BENCH, "--rig=labgrid:board=ch340,whoami=0x68")
         for proc in (alice, bob):
             proc.wait(timeout=SESSION_S)
@@ -74,6 +73,20 @@ def test_two_sessions_in_parallel_each_acquire_a_place_and_pass_the_bench_suite(
     assert [e for _, e in events[:2]] == ["acquired", "acquired"], events
     assert {p for p, _ in events[:2]} == {"uno-1", "uno-2"}
     assert places(lab) == {"uno-1": (None, None), "uno-2": (None, None)}
+
+
+def test_rig_flash_flashes_the_place_through_the_exporters_device(lab):
+    """avrdude speaks no RFC2217: it writes and verifies through the exporter's device, this
+    host's, then the session opens the place's port and runs."""
+    with sessions() as run:
+        hana = run(lab, "hana", "hana", *BENCH, "--rig=labgrid:uno-1", "--rig-flash")
+        hana.wait(timeout=SESSION_S)
+    log = lab.log("hana")
+    assert hana.returncode == 0 and re.search(r"^1 passed", log, re.M), log
+    assert re.search(r"^rig: flashed \S+ onto /dev/pts/\d+: \d+ B written in [\d.]+ s, "
+                     r"verified in [\d.]+ s$", log, re.M), log
+    times(log, "uno-1")
+    assert places(lab)["uno-1"] == (None, None)
 
 
 def test_a_held_place_is_refused_naming_its_holder_or_waited_for_with_progress(
