@@ -114,7 +114,7 @@ def _wait_for(what: str, condition, proc=None, log=None, timeout: float = START_
 @contextmanager
 def farm(root: Path, unos: list):
     """The farm running, its places made and their resources exported."""
-    from rig.labgrid import _Session
+    from rig.targets.labgrid import _Session
     f = Farm(root, unos)
     try:
         coordinator_dir = root / "coordinator"  # its places.yaml and resources.yaml

@@ -15,7 +15,7 @@ import pytest
 from farm import Uno, farm, sessions
 
 from rig import RigError, paths
-from rig.labgrid import Place, _Session
+from rig.targets.labgrid import Place, _Session
 
 pytestmark = [pytest.mark.labgrid, pytest.mark.xdist_group("labgrid")]
 

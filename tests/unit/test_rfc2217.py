@@ -1,10 +1,10 @@
-"""rig.rfc2217's telnet decoder: the same events as telnet's rules byte by byte (pyserial's
+"""rig.mavlink.rfc2217's telnet decoder: the same events as telnet's rules byte by byte (pyserial's
 reader, restated here), whatever the chunks the stream arrives in."""
 
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rig.rfc2217 import IAC, NEGOTIATIONS, SB, SE, TelnetDecoder
+from rig.mavlink.rfc2217 import IAC, NEGOTIATIONS, SB, SE, TelnetDecoder
 
 NOP = b"\xf1"
 
