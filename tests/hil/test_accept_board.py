@@ -166,7 +166,7 @@ def test_a_port_where_nothing_answers_cannot_be_tested_in_one_sentence():
         os.close(master)
         os.close(slave)
     assert proc.returncode == 2, proc.stdout + proc.stderr
-    assert "waiting for RIG_BOOT_INFO" in _one_sentence(proc.stderr)
+    assert "waiting for HEARTBEAT or RIG_BOOT_INFO" in _one_sentence(proc.stderr)
 
 
 def test_a_fixture_a_board_cannot_be_accepted_on_is_refused_before_the_port_is_opened(

@@ -38,7 +38,7 @@ def test_a_board_that_does_not_answer_ends_the_session_with_one_sentence(tmp_pat
     assert proc.returncode == 4, proc.stdout + proc.stderr
     out = proc.stdout + proc.stderr
     assert f"--rig=serial:{name}: timed out" in out
-    assert "waiting for RIG_BOOT_INFO" in out
+    assert "waiting for HEARTBEAT or RIG_BOOT_INFO" in out  # the firmware never spoke
     assert "ERROR at setup" not in out and "Traceback" not in out
 
 
