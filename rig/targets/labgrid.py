@@ -390,11 +390,9 @@ class LabgridTarget:
             self.place.release()
             raise
         self.name = f"labgrid:{self.place.name}"
-        self.max_rate_hz = self.serial.max_rate_hz
-        self.boot = self.serial.boot
 
     def __getattr__(self, attr):
-        # the rest of the bench path's interface (execute, reboot, mode, port ...)
+        # the rest of the bench path's interface (execute, reboot, boot, max_rate_hz ...)
         if attr == "serial":
             raise AttributeError(attr)
         return getattr(self.serial, attr)
