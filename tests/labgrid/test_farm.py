@@ -142,8 +142,9 @@ def test_a_place_is_released_when_its_session_fails_or_is_interrupted(lab, tmp_p
     with sessions() as run:
         if end == "a failed test":
             (tmp_path / "test_failing.py").write_text(FAILING_TEST)
-            proc = run(lab, "gina", "gina", "-p", "rig.pytest_plugin",
-                       str(tmp_path / "test_failing.py"), "--rig=labgrid:uno-2")
+            # outside the repository rig's plugin comes from its entry point, as for a user
+            proc = run(lab, "gina", "gina", str(tmp_path / "test_failing.py"),
+                       "--rig=labgrid:uno-2")
         else:
             proc = run(lab, "gina", "gina", *BENCH, "--rig=labgrid:uno-2")
             deadline = time.monotonic() + 120
