@@ -32,7 +32,9 @@ class SerialTarget:
     emulated = False
 
     def __init__(self, port: str, *, baud: int = 1_000_000, firmware=None, mode: str = "inject",
-                 handshake_s: float = 5.0, prompt=None):
+                 handshake_s: float = 10.0, prompt=None):
+        # handshake_s: a Uno answers within 2 s of the open; an emulated one on a loaded host,
+        # its first boot on a farm place, took 5 s and more
         self.name = f"serial:{port}"
         self.port, self.mode = port, mode
         self.max_rate_hz = INJECT_MAX_HZ if mode == "inject" else 1000

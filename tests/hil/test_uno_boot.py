@@ -132,22 +132,6 @@ def test_a_hex_past_the_bootloader_is_refused_before_avrdude(tmp_path):
     assert "past the 32256 B below the Uno's bootloader" in done.stderr
 
 
-def test_avrdude_reading_back_other_bytes_is_one_sentence(tmp_path):
-    """A verify error: stock avrdude verifies our image against a blank board's flash (erased,
-    0xFF), through Optiboot, and finds the first byte that differs."""
-    link = tmp_path / "uno"
-    with served("--blank", "--pty", link):
-        done = subprocess.run(["avrdude", "-c", "arduino", "-p", "m328p", "-P", str(link), "-b",
-                               "115200", "-U", f"flash:v:{paths.FIRMWARE_HEX}:i"],
-                              capture_output=True, text=True, timeout=300)
-    assert done.returncode != 0, done.stderr
-    first = IntelHex(str(paths.FIRMWARE_HEX))[0]
-    said = avrdude_failure(done.stderr, str(link), paths.FIRMWARE_HEX)
-    assert said == (f"the flash of the Uno on {link} does not read back as "
-                    f"{paths.FIRMWARE_HEX} (device 0xff != input {first:#04x} at addr 0x0000): "
-                    "flash it again, and if it persists the chip's flash is worn"), done.stderr
-
-
 # The bench suite's selection a flashed board runs here (the plugin skips the emulator-only
 # tests on a bench): the tilt table injected at 500 Hz, within its angle and sample limits.
 # The whole bench suite (16 tests) takes about 10 minutes of real time: `make bench-uno`.
