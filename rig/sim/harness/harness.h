@@ -54,10 +54,10 @@ extern unsigned g_watch_n;
 extern uint16_t g_watch_addr[MAX_WATCH];
 extern uint8_t g_watch_last[MAX_WATCH];
 void probes_changed(unsigned i);
-static inline void probes_watch(void)
+static inline __attribute__((always_inline)) void probes_watch(const avr_t *avr)
 {
 	for (unsigned i = 0; i < g_watch_n; i++)
-		if (g_avr->data[g_watch_addr[i]] != g_watch_last[i])
+		if (avr->data[g_watch_addr[i]] != g_watch_last[i])
 			probes_changed(i);
 }
 void probes_avr_reset(void);        /* after an AVR reset: re-arms the every:N timers */

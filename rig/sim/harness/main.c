@@ -206,7 +206,7 @@ static avr_io_t reset_io = { .kind = "rig-reset", .reset = on_reset };
  * 1 kHz. The timers are a list sorted by due cycle, so its head tells. A library hook that
  * replaced avr->run (the watchdog's reset) takes the step itself. A run's events, probes and
  * UART bytes are the same byte for byte as through avr_run(). */
-static inline int step(avr_t *avr)
+static inline __attribute__((always_inline)) int step(avr_t *avr)
 {
 	if (avr->run != avr_callback_run_raw)
 		return avr_run(avr);   /* the library's own step: the watchdog resets from there */
@@ -429,23 +429,33 @@ int main(int argc, char **argv)
 	event("reset 0 power-on");
 	mpu_start();
 
+	avr_t *avr = g_avr;
 	for (;;) {
-		/* a profile counts the cycles of each instruction (and of the interrupt entry it
-		 * may be followed by) at its address; sleeps are counted at the sleep */
-		avr_flashaddr_t pc = g_avr->pc;
-		avr_cycle_count_t c0 = g_avr->cycle;
-		int state = step(g_avr);   /* one instruction (or a sleep up to the next timer) */
-		probes_watch();
-		if (g_avr->pc == BOOT_START && g_uno)
-			boot_entered(g_avr, pc);
-		if (profile_cycles && pc / 2 < PROFILE_WORDS && c0 >= profile_from &&
-				c0 < profile_until)
-			profile_cycles[pc / 2] += g_avr->cycle - c0;
+		int state;
+		if (!profile_cycles && !g_uno) {
+			/* the common run: nothing to do per instruction but the step and the watches */
+			do {
+				state = step(avr);
+				probes_watch(avr);
+			} while (state < cpu_Done && !g_attention);
+		} else {
+			/* a profile counts the cycles of each instruction (and of the interrupt entry it
+			 * may be followed by) at its address; sleeps are counted at the sleep */
+			avr_flashaddr_t pc = avr->pc;
+			avr_cycle_count_t c0 = avr->cycle;
+			state = step(avr);   /* one instruction (or a sleep up to the next timer) */
+			probes_watch(avr);
+			if (avr->pc == BOOT_START && g_uno)
+				boot_entered(avr, pc);
+			if (profile_cycles && pc / 2 < PROFILE_WORDS && c0 >= profile_from &&
+					c0 < profile_until)
+				profile_cycles[pc / 2] += avr->cycle - c0;
+		}
 		if (state == cpu_Crashed || state == cpu_Done) {
 			fprintf(stderr, "rig-harness: the firmware %s at PC 0x%04x (cycle %llu)\n",
 					state == cpu_Crashed ? "crashed" : "halted (sleep with interrupts off)",
-					g_avr->pc, (unsigned long long)g_avr->cycle);
-			event("crash %llu 0x%04x", (unsigned long long)g_avr->cycle, g_avr->pc);
+					avr->pc, (unsigned long long)avr->cycle);
+			event("crash %llu 0x%04x", (unsigned long long)avr->cycle, avr->pc);
 			harness_exit(EXIT_CRASH);
 		}
 		if (!g_attention)
@@ -457,9 +467,9 @@ int main(int argc, char **argv)
 		faults_poll();
 		if (reset_button) { /* here, between instructions: never inside a cycle timer */
 			reset_button = 0;
-			uint8_t flags = g_avr->data[MCUSR_ADDR]; /* kept until software clears them */
-			avr_reset(g_avr);
-			g_avr->data[MCUSR_ADDR] |= flags | 0x02; /* EXTRF */
+			uint8_t flags = avr->data[MCUSR_ADDR]; /* kept until software clears them */
+			avr_reset(avr);
+			avr->data[MCUSR_ADDR] |= flags | 0x02; /* EXTRF */
 		}
 	}
 }

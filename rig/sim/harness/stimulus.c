@@ -18,7 +18,11 @@ static uint64_t consumed;  /* stream offset of buf[rd], for error messages */
 static uint64_t samples;   /* S records consumed */
 
 int stim_eof(void) { return eof; }
-int stim_wants_input(void) { return !eof && !(rd == 0 && wr == BUFSZ); }
+/* Room to read into: free space at the end, or a consumed half at the start to move over. The
+ * host is usually ahead, so the buffer is full most of the time: moving the unparsed bytes down
+ * for every few consumed would copy the whole buffer at each poll (it was 13 % of the
+ * harness's instructions at 1 kHz). */
+int stim_wants_input(void) { return !eof && (wr < BUFSZ || rd >= BUFSZ / 2); }
 int stim_ended(void) { return ended; }
 
 static void read_stdin(void)
