@@ -98,6 +98,8 @@ def read(path, probes: list[Probe]) -> list[np.ndarray]:
     if version != 1 or list(struct.unpack_from(f"<{count}H", data, 8)) != sizes:
         raise RigError(f"{path}: its probes are not the ones asked for (version {version}, "
                        f"{count} probes)")
+    if len(set(sizes)) == 1:   # records of one size (our firmware's one probe): no walk
+        return _read_fixed(data, head, probes)
     starts: list[list[int]] = [[] for _ in probes]
     pos, end = head, len(data)
     while pos + RECORD_HEAD <= end:
@@ -113,6 +115,16 @@ def read(path, probes: list[Probe]) -> list[np.ndarray]:
         buf = b"".join(data[i:i + n] for i in s)
         out.append(np.frombuffer(buf, dtype=p.dtype))
     return out
+
+
+def _read_fixed(data: bytes, head: int, probes: list[Probe]) -> list[np.ndarray]:
+    """read() where every record has the same size: the file as one array of records."""
+    size = RECORD_HEAD + probes[0].size
+    n = (len(data) - head) // size
+    rows = np.frombuffer(data, np.uint8, n * size, head).reshape(n, size)
+    ids = rows[:, 0]
+    return [np.ascontiguousarray(rows[ids == i, 1:]).view(p.dtype).reshape(-1)
+            for i, p in enumerate(probes)]
 
 
 class Elf:
