@@ -33,7 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rig import FixtureNotPerformed, RigError, analysis, dialect, motion, paths, runner, scale
+from rig import (FixtureNotPerformed, RigError, analysis, dialect, motion, observed, paths,
+                 runner, scale)
 from rig.mpu6050 import dlpf_coefficient
 from rig.target import INTERNAL_RATE_HZ, Capture, Plan, Unit, open_target
 
@@ -96,10 +97,14 @@ def noise_metrics(samples: dict, sel: np.ndarray, params: dict) -> dict:
     }
 
 
-def acceptance_plan(fixture: motion.Profile, store: bool) -> Plan:
-    """Calibrate on the fixture, then keep still for the verification window."""
+def acceptance_plan(fixture: motion.Profile, store: bool, thin: bool = False) -> Plan:
+    """Calibrate on the fixture, then keep still for the verification window. thin (probes read
+    every sample, nothing stored): the records thinned as in service."""
     cal_at = int(runner.BOOT_S * INTERNAL_RATE_HZ)
     messages = [(cal_at // 3, _request_params()), (cal_at, runner.calibrate_command())]
+    if thin:
+        messages.insert(1, (int(runner.THIN_AT_S * INTERNAL_RATE_HZ),
+                            runner.param_set("TLM_DIV", observed.SERVICE_TLM_DIV)))
     if store:
         messages.append((int((runner.BOOT_S + runner.CAL_S) * INTERNAL_RATE_HZ),
                          runner.store_command()))
@@ -181,7 +186,11 @@ def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
     tilt_table = turns(au.fixture)
     still = runner.still_profile(ACCEPT_STILL_S, au.fixture) if tilt_table \
         else runner.kept_still(au.fixture, ACCEPT_STILL_S)
-    capture = au.target.execute(acceptance_plan(still, store or tilt_table), au.unit)
+    stores = store or tilt_table
+    # a session that stores keeps a record per sample: the record holds every parameter
+    observe = {} if stores else observed.instrument(au.target)
+    capture = au.target.execute(acceptance_plan(still, stores, thin=bool(observe)), au.unit,
+                                **observe)
     runner.check_boot(capture)
     _check_calibration_answered(capture)
     params = runner.params_of(capture)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rig import FixtureNotPerformed, RigError, analysis, dialect, motion, paths, store
+from rig import FixtureNotPerformed, RigError, analysis, dialect, motion, observed, paths, store
 from rig.mpu6050 import ACCEL_LSB_PER_G, ACCEL_RANGE_G, GYRO_LSB_PER_DPS, GYRO_RANGE_DPS
 from rig.sim import faults
 from rig.target import CYCLES_PER_SAMPLE, INTERNAL_RATE_HZ, Capture, Plan, Unit
@@ -40,7 +40,11 @@ BENCH_VERIFY_S = 5.0  # a board's injected calibration re-measured over this (15
 FIRMWARE_SYSTEM, FIRMWARE_COMPONENT = 1, 1
 FILTERS = {"none": 0, "kalman": 1, "noise": 2, "sma": 3}
 RATES = (100, 200, 250, 500, 1000)
-SERVICE_TLM_DIV = 255  # a record every 255 samples: the firmware's load in service
+SERVICE_TLM_DIV = observed.SERVICE_TLM_DIV
+DEFAULT_TLM_DIV = 1  # the firmware's own (firmware/config.c): a record per sample
+THIN_AT_S = 0.2  # a session that thins the records sets TLM_DIV here: up, not yet calibrating
+STORE_BEFORE_END_S = 1.0  # a thinned session stores this long before its end: the save takes
+# ~0.7 s
 UNITS = paths.BUILD / "sim" / "units"
 
 
@@ -251,10 +255,20 @@ def check_params(capture: Capture, params: dict) -> None:
 
 
 def calibration_plan(extra_still_s: float = VERIFY_S, store: bool = True,
-                     cal_s: float = CAL_S) -> Plan:
+                     cal_s: float = CAL_S, thin: bool = False) -> Plan:
+    """Calibrate offsets on the still fixture, keep still extra_still_s, store the result.
+    thin (probes read every sample): the records thinned as in service, and TLM_DIV set back
+    to the firmware's default just before the store, moved to the session's end, so that the
+    record keeps a record per sample for the unit's later sessions on the link."""
     profile = still_profile(BOOT_S + cal_s + extra_still_s)
     messages = [(int(BOOT_S * INTERNAL_RATE_HZ), calibrate_command())]
-    if store:
+    if thin:
+        messages.insert(0, (int(THIN_AT_S * INTERNAL_RATE_HZ),
+                            param_set("TLM_DIV", SERVICE_TLM_DIV)))
+    if store and thin:
+        at = int((profile.duration - STORE_BEFORE_END_S) * INTERNAL_RATE_HZ)
+        messages += [(at, param_set("TLM_DIV", DEFAULT_TLM_DIV)), (at, store_command())]
+    elif store:
         messages.append((int((BOOT_S + cal_s) * INTERNAL_RATE_HZ), store_command()))
     return Plan(profile, messages)
 
@@ -323,7 +337,7 @@ def _unit_key(preset: str, seed: int) -> str:
     fw = paths.FIRMWARE_HASH.read_text().strip() if paths.FIRMWARE_HASH.exists() else "dev"
     procedure = zlib.crc32(Path(scale.__file__).read_bytes()
                            + (paths.PROFILES / f"{scale.FIXTURE}.toml").read_bytes()
-                           + f"{CAL_S} {VERIFY_S}".encode())
+                           + f"{CAL_S} {VERIFY_S} probes {STORE_BEFORE_END_S}".encode())
     return f"{fw}-{procedure:08x}-{Path(preset).stem}-{seed}"
 
 
@@ -366,7 +380,9 @@ def _calibrate_unit(target, preset: str, seed: int, eeprom: Path, record: Path) 
     from rig import scale
     with tempfile.TemporaryDirectory(prefix="rig-unit-", dir=UNITS) as tmp:
         work = Path(tmp) / "eeprom.bin"
-        capture = target.execute(calibration_plan(), Unit(preset, seed, work))
+        observe = observed.instrument(target)
+        capture = target.execute(calibration_plan(thin=bool(observe)), Unit(preset, seed, work),
+                                 **observe)
         check_boot(capture)
         cal = calibration_metrics(capture, BOOT_S + CAL_S)
         if not cal["converged"]:

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rig import FixtureNotPerformed, RigError, core, dialect, motion, runner
+from rig import FixtureNotPerformed, RigError, core, dialect, motion, observed, runner
 from rig.mpu6050 import ACCEL_LSB_PER_G, ACCEL_RANGE_G
 from rig.target import INTERNAL_RATE_HZ, Plan
 
@@ -354,12 +354,16 @@ def _check_contiguous(stim: np.ndarray, rate_hz: int, t: Turn) -> None:
 
 # ---- sessions ----------------------------------------------------------------------------
 
-def capture_plan(fixture: motion.Profile, still_acc_mg: float | None = None) -> Plan:
+def capture_plan(fixture: motion.Profile, still_acc_mg: float | None = None,
+                 target=None) -> Plan:
     """The fixture's profile at the capture rate (and the stillness threshold still_acc_mg, by
-    default the firmware's); nothing is stored (neither is kept)."""
+    default the firmware's); nothing is stored (neither is kept). On a target whose probes read
+    every sample (rig.observed), the records thinned as in service."""
     params = {"RATE_HZ": CAPTURE_RATE_HZ}
     if still_acc_mg is not None:
         params["ZUPT_ACC_MG"] = still_acc_mg
+    if target is not None:
+        params = observed.thinned(target, params)
     setup_s = runner.BOOT_S + runner.PARAM_AT_S + runner.PARAM_SPACING_S * len(params)
     return Plan(runner.prefixed(fixture, setup_s),
                 [(int((runner.PARAM_AT_S + runner.PARAM_SPACING_S * i) * INTERNAL_RATE_HZ),
@@ -408,8 +412,9 @@ def calibrate(target, unit, gyro_residual, fixture: str | motion.Profile = FIXTU
     """Scale-calibrate an offset-calibrated unit on the fixture: capture, fit, apply, store.
     gyro_residual: the offset calibration's (the gyro fit does not move it)."""
     profile = fixture if isinstance(fixture, motion.Profile) else motion.load(fixture)
-    plan = capture_plan(profile, CAPTURE_STILL_ACC_MG)
-    capture = runner.session(target, plan, unit, rate_hz=CAPTURE_RATE_HZ)
+    plan = capture_plan(profile, CAPTURE_STILL_ACC_MG, target)
+    capture = runner.session(target, plan, unit, rate_hz=CAPTURE_RATE_HZ,
+                             **observed.instrument(target))
     runner.check_boot(capture)
     result = fit_capture(capture, plan)
     apply = apply_plan(result, gyro_residual, profile)
@@ -422,8 +427,9 @@ def verify(target, unit, fixture: str | motion.Profile = FIXTURE) -> dict:
     the calibrated acceleration's error (mg) and the tilt error (deg) against the truth."""
     from rig import analysis
     profile = fixture if isinstance(fixture, motion.Profile) else motion.load(fixture)
-    plan = capture_plan(profile)
-    capture = runner.session(target, plan, unit, rate_hz=CAPTURE_RATE_HZ)
+    plan = capture_plan(profile, target=target)
+    capture = runner.session(target, plan, unit, rate_hz=CAPTURE_RATE_HZ,
+                             **observed.instrument(target))
     runner.check_boot(capture)
     s = runner.samples_of(capture)
     lsb, _ = runner.sensitivities(runner.params_of(capture))

@@ -229,8 +229,12 @@ def test_tlog_time_is_the_emulators_simulated_time(tmp_path, fault):
 class _LinkCutAt(SimTarget):
     """The emulated Uno whose link goes silent at a stimulus sample (a real drop-bytes fault)."""
 
-    def __init__(self, sample: int):
-        super().__init__()
+    def __init__(self, sample: int, tmp_path):
+        # our image under another name: its sessions read the samples through the link the
+        # fault cuts, as a board's are (probes of our firmware would not lose them)
+        elf = tmp_path / "ins.elf"
+        shutil.copy(paths.FIRMWARE_ELF, elf)
+        super().__init__(elf)
         self.sample = sample
 
     def execute(self, plan, unit, **kw):
@@ -244,7 +248,7 @@ def test_accept_never_passes_a_unit_whose_verification_was_not_measured(tmp_path
     from rig.target import Unit
     verify_from = int((runner.BOOT_S + runner.CAL_S) * 1000)
     record = accept.accept(accept.AcceptUnit(
-        _LinkCutAt(verify_from + 50), Unit("typical", 3, eeprom=tmp_path / "e.bin"),
+        _LinkCutAt(verify_from + 50, tmp_path), Unit("typical", 3, eeprom=tmp_path / "e.bin"),
         motion.load("still"), "cut"))
     assert not record["passed"]
     assert "calibration.residual_accel_mg (not measured: " in record["verdict"]
