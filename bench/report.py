@@ -62,18 +62,19 @@ def _cycles(r: dict) -> list[str]:
 def _speed(r: dict) -> list[str]:
     rows = [["idle test firmware", "-", "-", "-", "-", _f(r["idle"]["sim_s"]),
              _f(r["idle"]["wall_s"]),
-             _f(r["idle"]["rtf"]), _f(r["idle"]["child_cpu_s"] / r["idle"]["sim_s"]), "-", "-"]]
+             _f(r["idle"]["rtf"]), "-", _f(r["idle"]["child_cpu_s"] / r["idle"]["sim_s"]), "-",
+             "-"]]
     for key in (k for k in r if k.startswith("full_")):
         x = r[key]
         rows.append([f"firmware, `{speed.PROFILE}`", x["rate_hz"], x.get("instrument", "uart"),
                      _f(x.get("cpu_duty")), _f(x["samples_received"]),
-                     _f(x["sim_s"]), _f(x["wall_s"]), _f(x["rtf"]),
+                     _f(x["sim_s"]), _f(x["wall_s"]), _f(x["rtf"]), _f(x.get("rtf_cpu_bound")),
                      _f(x["harness_cpu_s"] / x["sim_s"]), _f(x["host_cpu_s"] / x["sim_s"]),
                      _f(x["load_average_1min"])])
     out = [f"Simulated s per wall s (target >= {_f(r['target_rtf'])}x at 1 kHz: "
            f"{'met' if r.get('full_1000hz', {}).get('meets_target') else 'NOT met'}):", "",
            *_table(["run", "rate Hz", "instrument", "cpu duty", "samples observed", "sim s",
-                    "wall s", "x real time",
+                    "wall s", "x real time", "x real time, CPU-bound",
                     "harness CPU s / sim s", "host CPU s / sim s", "load avg"], rows)]
     if "firmware" in r:
         out += ["", f"Full firmware: {r['firmware']}."]

@@ -98,6 +98,9 @@ def full(rate_hz: int, profile: bool = False, instrument: str | None = None) -> 
            "frames": res.metrics["link"]["frames"],
            "bytes": res.metrics["link"]["bytes_received"],
            "harness_cpu_s": t["child_cpu_s"], "host_cpu_s": t["host_cpu_s"],
+           # harness and host run side by side on the 2 cores: the busier one bounds the run
+           # when nothing else wants the cores
+           "rtf_cpu_bound": sim["sim_s"] / max(t["child_cpu_s"], t["host_cpu_s"]),
            "load_average_1min": os.getloadavg()[0],
            "thread_cpu_s": dict(threads["cpu"])}
     if profile:
