@@ -11,7 +11,7 @@ from datetime import UTC, datetime
 from rig import paths
 
 ROOT = paths.ROOT
-HERE = ROOT / "bench"
+HERE = ROOT / "benchmarks"
 SEEDS = tuple(range(1, 11))
 """The ten units every accuracy figure is judged on (issue 5's 'each of 10 seeds')."""
 SEED_FILTER = "kalman"

@@ -233,7 +233,9 @@ def _headline(sections: dict) -> list[list]:
         uart = sp.get("full_1000hz_uart")
         rows.append(["emulator, firmware at 1 kHz as in service, every sample observed by "
                      "probes, x real time (cpu duty)",
-                     f"{_f(full['rtf'])} ({_f(full.get('cpu_duty'))})" if full else "n/a",
+                     f"{_f(full['rtf'])} ({_f(full.get('cpu_duty'))}) at load "
+                     f"{_f(full['load_average_1min'])}; CPU-bound {_f(full.get('rtf_cpu_bound'))}"
+                     if full else "n/a",
                      f"target {_f(sp['target_rtf'])}x; a record per sample "
                      + (f"{_f(uart['rtf'])}x ({_f(uart['cpu_duty'])})" if uart else "n/a")
                      + f"; idle firmware {_f(sp['idle']['rtf'])}x"])
