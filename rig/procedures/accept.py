@@ -41,14 +41,16 @@ from rig.mavlink.messages import (
     FIRMWARE_COMPONENT,
     FIRMWARE_SYSTEM,
     calibrate_command,
+    param_set,
     store_command,
 )
 from rig.model import motion
 from rig.model.mpu6050 import INTERNAL_RATE_HZ
-from rig.procedures import scale
+from rig.procedures import observed, scale
 from rig.procedures.session import (
     BOOT_S,
     CAL_S,
+    THIN_AT_S,
     VERIFY_S,
     check_boot,
     kept_still,
@@ -71,10 +73,14 @@ counted in samples) and the limits are made for."""
 
 
 
-def acceptance_plan(fixture: motion.Profile, store: bool) -> Plan:
-    """Calibrate on the fixture, then keep still for the verification window."""
+def acceptance_plan(fixture: motion.Profile, store: bool, thin: bool = False) -> Plan:
+    """Calibrate on the fixture, then keep still for the verification window. thin (probes read
+    every sample, nothing stored): the records thinned as in service."""
     cal_at = int(BOOT_S * INTERNAL_RATE_HZ)
     messages = [(cal_at // 3, _request_params()), (cal_at, calibrate_command())]
+    if thin:
+        messages.insert(1, (int(THIN_AT_S * INTERNAL_RATE_HZ),
+                            param_set("TLM_DIV", observed.SERVICE_TLM_DIV)))
     if store:
         messages.append((int((BOOT_S + CAL_S) * INTERNAL_RATE_HZ),
                          store_command()))
@@ -155,7 +161,11 @@ def accept(candidate: AcceptUnit, *, unit_id: str | None = None, store: bool = F
     tilt_table = has_turns(candidate.fixture)
     still = still_profile(ACCEPT_STILL_S, candidate.fixture) if tilt_table \
         else kept_still(candidate.fixture, ACCEPT_STILL_S)
-    capture = candidate.target.execute(acceptance_plan(still, store or tilt_table), candidate.unit)
+    stores = store or tilt_table
+    # a session that stores keeps a record per sample: the record holds every parameter
+    observe = {} if stores else observed.instrument(candidate.target)
+    capture = candidate.target.execute(acceptance_plan(still, stores, thin=bool(observe)),
+                                       candidate.unit, **observe)
     check_boot(capture)
     _check_calibration_answered(capture)
     params = params_of(capture)
