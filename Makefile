@@ -6,7 +6,7 @@ VENV      := .venv
 PY        := $(VENV)/bin/python
 BUILD     := build
 DEB_PACKAGES := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev avrdude \
-                arduino-core-avr pkg-config gcc make python3-venv
+                arduino-core-avr ser2net pkg-config gcc make python3-venv
 SUDO      := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 # Generated MAVLink code: C headers for the firmware and a Python module for the host.
@@ -53,8 +53,9 @@ CORE_LIB := $(BUILD)/host/libinscore.so
 accept: setup
 	$(VENV)/bin/rig accept
 
+# --dist loadgroup: the tests of one labgrid farm (tests/labgrid, xdist_group) share a worker
 test: setup
-	$(VENV)/bin/pytest -n 2
+	$(VENV)/bin/pytest -n 2 --dist loadgroup
 
 # The bench suite on an emulated Uno through the path a real one takes (docs/uno-boot.md): a
 # blank board (Optiboot only) on a pty, flashed with `rig flash` (avrdude), reset at each open.

@@ -18,6 +18,7 @@ from rig.mavlink.messages import FIRMWARE_COMPONENT, FIRMWARE_SYSTEM
 from rig.model import description as describe
 from rig.procedures import foreign
 from rig.serve import looping_uno
+from rig.targets.labgrid import Place, cli_options
 
 WINDOW_S = 10.0  # seconds of history on screen
 
@@ -161,9 +162,13 @@ def _description(args):
 @contextmanager
 def _source(args, desc):
     """What to watch, (link, None) for ours and (None, a byte stream) for a described
-    firmware: the emulated Uno (at real time, the profile on a loop) or a port."""
-    port = args.rig.split(":", 1)[1] if args.rig != "sim" else None
+    firmware: the emulated Uno (at real time, the profile on a loop), a port or a labgrid
+    place (ours only)."""
+    port = args.rig.split(":", 1)[1] if args.rig.startswith("serial:") else None
     if desc is not None:
+        if args.rig.startswith("labgrid:"):
+            raise RigError(f"--rig {args.rig}: a described firmware is watched on the emulator "
+                           "or a serial port for now")
         if port is not None:
             with serial.Serial(port, desc.baud, timeout=0.1) as stream:
                 yield None, stream
@@ -171,6 +176,11 @@ def _source(args, desc):
         with looping_uno(args.profile, args.imu, args.seed, firmware=args.firmware) as harness, \
                 serial.serial_for_url(harness.url, timeout=0.1) as stream:
             yield None, stream
+        return
+    if args.rig.startswith("labgrid:"):
+        with Place(args.rig, **cli_options(args)) as place, \
+                Link(place.port, baud=args.baud) as link:
+            yield link, None
         return
     if port is not None:
         with Link(port, baud=args.baud) as link:

@@ -6,7 +6,7 @@ import numpy as np
 
 from rig import FixtureNotPerformed, RigError
 from rig.mavlink import dialect
-from rig.mavlink.messages import calibrate_command, store_command
+from rig.mavlink.messages import calibrate_command, param_set, store_command
 from rig.model import motion
 from rig.model.mpu6050 import INTERNAL_RATE_HZ
 from rig.sim import faults
@@ -26,6 +26,10 @@ BENCH_VERIFY_S = 5.0  # a board's injected calibration re-measured over this (15
 FILTERS = {"none": 0, "kalman": 1, "noise": 2, "sma": 3}
 RATES = (100, 200, 250, 500, 1000)
 SERVICE_TLM_DIV = 255  # a record every 255 samples: the firmware's load in service
+DEFAULT_TLM_DIV = 1  # the firmware's own (firmware/config.c): a record per sample
+THIN_AT_S = 0.2  # a session that thins the records sets TLM_DIV here: up, not yet calibrating
+STORE_BEFORE_END_S = 1.0  # a thinned session stores this long before its end: the save takes
+# ~0.7 s
 
 
 def still_profile(seconds: float, template: motion.Profile | None = None) -> motion.Profile:
@@ -109,10 +113,20 @@ def check_params(capture: Capture, params: dict) -> None:
 
 
 def calibration_plan(extra_still_s: float = VERIFY_S, store: bool = True,
-                     cal_s: float = CAL_S) -> Plan:
+                     cal_s: float = CAL_S, thin: bool = False) -> Plan:
+    """Calibrate offsets on the still fixture, keep still extra_still_s, store the result.
+    thin (probes read every sample): the records thinned as in service, and TLM_DIV set back
+    to the firmware's default just before the store, moved to the session's end, so that the
+    record keeps a record per sample for the unit's later sessions on the link."""
     profile = still_profile(BOOT_S + cal_s + extra_still_s)
     messages = [(int(BOOT_S * INTERNAL_RATE_HZ), calibrate_command())]
-    if store:
+    if thin:
+        messages.insert(0, (int(THIN_AT_S * INTERNAL_RATE_HZ),
+                            param_set("TLM_DIV", SERVICE_TLM_DIV)))
+    if store and thin:
+        at = int((profile.duration - STORE_BEFORE_END_S) * INTERNAL_RATE_HZ)
+        messages += [(at, param_set("TLM_DIV", DEFAULT_TLM_DIV)), (at, store_command())]
+    elif store:
         messages.append((int((BOOT_S + cal_s) * INTERNAL_RATE_HZ), store_command()))
     return Plan(profile, messages)
 

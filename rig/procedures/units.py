@@ -17,10 +17,11 @@ from rig.analysis.calibration import (
     calibration_metrics,
 )
 from rig.model import calibration_record
-from rig.procedures import scale
+from rig.procedures import observed, scale
 from rig.procedures.session import (
     BOOT_S,
     CAL_S,
+    STORE_BEFORE_END_S,
     VERIFY_S,
     calibration_plan,
     check_boot,
@@ -40,7 +41,7 @@ def _unit_key(preset: str, seed: int) -> str:
     fw = paths.FIRMWARE_HASH.read_text().strip() if paths.FIRMWARE_HASH.exists() else "dev"
     procedure = zlib.crc32(Path(scale.__file__).read_bytes()
                            + (paths.PROFILES / f"{scale.FIXTURE}.toml").read_bytes()
-                           + f"{CAL_S} {VERIFY_S}".encode())
+                           + f"{CAL_S} {VERIFY_S} probes {STORE_BEFORE_END_S}".encode())
     return f"{fw}-{procedure:08x}-{Path(preset).stem}-{seed}"
 
 
@@ -83,7 +84,9 @@ def _cache_fault(eeprom: Path, record: Path) -> str | None:
 def _calibrate_unit(target: Target, preset: str, seed: int, eeprom: Path, record: Path) -> None:
     with tempfile.TemporaryDirectory(prefix="rig-unit-", dir=UNITS) as tmp:
         work = Path(tmp) / "eeprom.bin"
-        capture = target.execute(calibration_plan(), Unit(preset, seed, work))
+        observe = observed.instrument(target)
+        capture = target.execute(calibration_plan(thin=bool(observe)), Unit(preset, seed, work),
+                                 **observe)
         check_boot(capture)
         cal = calibration_metrics(capture, BOOT_S + CAL_S)
         if not cal["converged"]:
