@@ -264,8 +264,8 @@ def readme(results: dict) -> str:
            "[benchmarks/results.md](benchmarks/results.md), raw in `benchmarks/results.json`.", "",
            *_table(["measure", "ours", "beside"], _headline(sections)), ""]
     acc = sections.get("accuracy", {})
-    if "result" in acc:
-        out += _accuracy_section(acc["result"]) + [""]
+    if "result" in acc:  # the table against the limits stays in results.md: the README is short
+        out += _accuracy(acc["result"]) + [""]
     failed = [n for n, e in sections.items() if "error" in e]
     if failed:
         out += [f"Not measured in this run: {', '.join(failed)} (see benchmarks/results.md).", ""]
