@@ -238,26 +238,20 @@ def position(values: dict, kind: str, desc: describe.Description) -> tuple | Non
     return None
 
 
+def _rows(outputs: list, desc: describe.Description, read, width: int) -> tuple[np.ndarray, list]:
+    """(N, width) of what `read` finds in each output, and the outputs it found it in."""
+    found = [(row, o) for o in outputs if (row := read(o.values, o.kind, desc)) is not None]
+    return np.array([r for r, _ in found], float).reshape(-1, width), [o for _, o in found]
+
+
 def positions(outputs: list, desc: describe.Description) -> tuple[np.ndarray, list]:
     """(N, 3) positions (m) and the outputs they came from."""
-    rows, used = [], []
-    for o in outputs:
-        p = position(o.values, o.kind, desc)
-        if p is not None:
-            rows.append(p)
-            used.append(o)
-    return np.array(rows, float).reshape(-1, 3), used
+    return _rows(outputs, desc, position, 3)
 
 
 def attitude(outputs: list, desc: describe.Description) -> tuple[np.ndarray, list]:
     """(N, 2) roll, pitch in radians and the outputs they came from."""
-    rows, used = [], []
-    for o in outputs:
-        rp = roll_pitch(o.values, o.kind, desc)
-        if rp is not None:
-            rows.append(rp)
-            used.append(o)
-    return np.array(rows, float).reshape(-1, 2), used
+    return _rows(outputs, desc, roll_pitch, 2)
 
 
 def up_of(roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:

@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import pytest
+from metrics_contract import METRIC_KEYS
 
 from rig import paths
 from rig.limits import judge, load_limits
@@ -14,17 +15,6 @@ from rig.model import description as describe
 from rig.procedures import foreign
 
 EXAMPLES = ("mpu_angles", "mpu_mavlink")
-CONTRACT_KEYS = {
-    "samples": {"sent", "received", "lost", "overruns"},
-    "calibration": {"converged", "iterations", "still_s", "residual_accel_mg",
-                    "residual_gyro_dps"},
-    "latency": {"compute_cycles_p50", "compute_cycles_p99", "compute_cycles_max", "p99_us",
-                "cpu_duty", "output_p50_us", "output_p99_us"},
-    "displacement": {"truth_m", "estimate_m", "error_m", "error_pct", "hold_drift_m"},
-    "angle": {"tilt_err_still_deg", "tilt_err_peak_deg", "tilt_err_steady_deg"},
-    "noise": {"accel_lsb_sigma", "gyro_lsb_sigma"},
-    "sim": {"sim_s", "wall_s", "rtf"},
-}
 
 
 @pytest.mark.parametrize("name", EXAMPLES)
@@ -36,7 +26,7 @@ def test_example_tilt(name, examples_built, tmp_path):
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     m = json.loads(out.read_text())
-    for section, keys in CONTRACT_KEYS.items():  # all of them, null where they do not apply
+    for section, keys in METRIC_KEYS.items():  # all of them, null where they do not apply
         assert keys <= set(m[section]), section
     limits = load_limits(paths.ROOT / "examples" / "limits.toml")
     items = judge(m, limits)
