@@ -43,6 +43,9 @@ TESTFW_ELF := $(patsubst firmware/testfw/%.c,$(BUILD)/testfw/%.elf,$(TESTFW_SRC)
 # bring gcc 5.4 back to 500 B; the recipe refuses an image that overruns the version word.
 OPTIBOOT_SRC := /usr/share/arduino/hardware/arduino/avr/bootloaders/optiboot
 OPTIBOOT     := $(BUILD)/optiboot/optiboot_atmega328.hex
+# The same source built for the ATmega328 (not P), whose signature it answers avrdude with
+# (1E 95 14): a Uno carrying another chip than the ATmega328P, for the tests.
+OPTIBOOT_NON_P := $(BUILD)/optiboot/optiboot_atmega328_non_p.hex
 
 # Host build of the portable estimation core, loaded by the unit tests through ctypes.
 CORE_SRC := $(wildcard firmware/core/*.c)
@@ -158,19 +161,27 @@ harness: $(HARNESS)
 $(HARNESS): $(HARNESS_SRC) $(HARNESS_HDR) firmware/mpu6050_regs.h rig/sim/build.py $(VENV)/.installed
 	$(PY) -c 'from rig.sim.build import main; main()' $@
 
-optiboot: $(OPTIBOOT)
+optiboot: $(OPTIBOOT) $(OPTIBOOT_NON_P)
 
-$(OPTIBOOT): $(OPTIBOOT_SRC)/optiboot.c
+# $(call optiboot,MCU): Optiboot for MCU at the Uno's 16 MHz and 115200 baud, its ELF beside $@
+define optiboot
 	@mkdir -p $(@D)
 	$(AVR_CC) -g -Wall -Os -fno-inline-small-functions -fno-split-wide-types -mrelax \
-	   -fno-tree-scev-cprop -fno-move-loop-invariants -mmcu=atmega328p -DF_CPU=16000000L \
+	   -fno-tree-scev-cprop -fno-move-loop-invariants -mmcu=$(1) -DF_CPU=16000000L \
 	   -DLED_START_FLASHES=3 -DBAUD_RATE=115200 -Wl,--section-start=.text=0x7e00 \
 	   -Wl,--section-start=.version=0x7ffe -Wl,--relax -Wl,--gc-sections -nostartfiles \
-	   -nostdlib $< -o $(@D)/optiboot_atmega328.elf
-	@size=$$(avr-size -A $(@D)/optiboot_atmega328.elf | awk '$$1 == ".text" {print $$2}'); \
+	   -nostdlib $< -o $(@:.hex=.elf)
+	@size=$$(avr-size -A $(@:.hex=.elf) | awk '$$1 == ".text" {print $$2}'); \
 	  [ "$$size" -le 510 ] || { echo "Optiboot is $$size B, past its 510 B before the version word"; exit 1; }
 	avr-objcopy -j .text -j .data -j .version --set-section-flags .version=alloc,load -O ihex \
-	   $(@D)/optiboot_atmega328.elf $@
+	   $(@:.hex=.elf) $@
+endef
+
+$(OPTIBOOT): $(OPTIBOOT_SRC)/optiboot.c
+	$(call optiboot,atmega328p)
+
+$(OPTIBOOT_NON_P): $(OPTIBOOT_SRC)/optiboot.c
+	$(call optiboot,atmega328)
 
 testfw: $(TESTFW_ELF)
 

@@ -163,6 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--flash", type=Path, default=None, metavar="FILE",
                    help="keep the board's flash in FILE (loaded when it exists), so that a "
                    "flashed board stays flashed")
+    s.add_argument("--bootloader", type=Path, default=None, metavar="HEX",
+                   help="the boot section's image (default Optiboot for the ATmega328P, built "
+                   "from Debian's arduino-core-avr)")
     s.add_argument("--firmware", type=Path, default=None,
                    help="firmware to serve: an ELF or an Intel HEX (default "
                    "build/firmware/ins.elf)")

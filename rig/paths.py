@@ -47,6 +47,8 @@ TESTFW = BUILD / "testfw"
 CORE_LIB = BUILD / "host" / "libinscore.so"
 OPTIBOOT_HEX = BUILD / "optiboot" / "optiboot_atmega328.hex"
 """The Uno's bootloader, Optiboot 4.4, built from Debian's arduino-core-avr source (Makefile)."""
+OPTIBOOT_NON_P_HEX = BUILD / "optiboot" / "optiboot_atmega328_non_p.hex"
+"""The same Optiboot built for the ATmega328 (not P): it tells avrdude that chip's signature."""
 
 
 def built(path: Path) -> Path:

@@ -258,14 +258,15 @@ def instrument_off() -> bytes:
 @contextmanager
 def looping_uno(profile_name: str, preset: str, seed: int, *, speed: float = 1.0,
                 records: bool = True, firmware=None, uart: str = "tcp", uno: bool = False,
-                blank: bool = False, flash: Path | None = None,
+                blank: bool = False, flash: Path | None = None, bootloader: Path | None = None,
                 reset_on_open: bool | None = None):
     """An emulated, calibrated Uno whose fixture loops the profile until the block ends: the
     harness, fed from a thread at `speed` times real time. Without `records` it runs without
     the instrument stream (MAV_CMD_RIG_STREAM 0 before its first sample). uno: it boots
     through Optiboot, and the port's open resets it (reset_on_open); blank: Optiboot only, as
     fresh from a bootloader burn; flash: the file its flash lives in (as the last session left
-    it when it exists, else burned now)."""
+    it when it exists, else burned now); bootloader: the boot section's image (Optiboot for the
+    ATmega328P by default)."""
 
     profile = looped(motion.load(profile_name))
     own = firmware is None or foreign.is_ours(Path(firmware))
@@ -289,7 +290,7 @@ def looping_uno(profile_name: str, preset: str, seed: int, *, speed: float = 1.0
     with workdir, private_copy(unit) as session_unit, \
             Harness(elf, eeprom=session_unit.eeprom, realtime=realtime, uart=uart,
                     accel_factory=sensor.chip.accel_factory_offsets, uno=uno, blank=blank,
-                    flash=flash, reset_on_open=reset_on_open) as harness:
+                    flash=flash, bootloader=bootloader, reset_on_open=reset_on_open) as harness:
         if not records and own:
             harness.send_uart(instrument_off())
 
@@ -337,7 +338,7 @@ def serve_pty(args) -> int:
     window."""
     what = f"an emulated Uno ({'blank' if args.blank else args.profile}, seed {args.seed})"
     with looping_uno(args.profile, args.imu, args.seed, uart="pty", uno=True,
-                     blank=args.blank, flash=args.flash,
+                     blank=args.blank, flash=args.flash, bootloader=args.bootloader,
                      firmware=args.firmware) as harness, \
             pty_link(args.pty, harness.url):
         print(f"rig: {what} is on {args.pty} ({harness.url}); each open of it resets the "
@@ -389,7 +390,8 @@ def serve(args) -> int:
         # and the unit stays in service: docs/uno-boot.md)
         with looping_uno(args.profile, args.imu, args.seed, speed=args.speed,
                          records=args.records, uno=True, blank=args.blank, flash=args.flash,
-                         reset_on_open=False, firmware=args.firmware) as harness:
+                         bootloader=args.bootloader, reset_on_open=False,
+                         firmware=args.firmware) as harness:
             up_host, up_port = harness.url.removeprefix("socket://").rsplit(":", 1)
             upstream = socket.create_connection((up_host, int(up_port)))
             where = [f"tcp:{a[0]}:{a[1]}" for a in (s.getsockname() for s in servers)]

@@ -29,7 +29,7 @@ import numpy as np
 import serial
 
 from rig import RigError
-from rig.paths import CHECKOUT, HARNESS, OPTIBOOT_HEX, ROOT, TESTFW
+from rig.paths import CHECKOUT, HARNESS, OPTIBOOT_HEX, OPTIBOOT_NON_P_HEX, ROOT, TESTFW
 from rig.sim import probes
 from rig.sim.build import REGISTERS, SOURCES, build_harness
 
@@ -180,7 +180,7 @@ def ensure_built(optiboot: bool = False) -> None:
         _sources_newer(fw_elf(src.stem), "firmware/testfw/*.[ch]")
         for src in (ROOT / "firmware" / "testfw").glob("*.c")
     )
-    optiboot = optiboot and not OPTIBOOT_HEX.exists()
+    optiboot = optiboot and not (OPTIBOOT_HEX.exists() and OPTIBOOT_NON_P_HEX.exists())
     if not (stale or optiboot):
         return
     HARNESS.parent.mkdir(parents=True, exist_ok=True)
@@ -216,7 +216,8 @@ class Harness:
     uno: boot as a Uno does, through Optiboot in the boot section (`bootloader`, Debian's by
     default), the port's open an external reset (reset_on_open, on by default with uno); flash:
     the file that keeps the whole flash across runs (loaded if it exists and elf is None);
-    blank: Optiboot and an empty application area, elf None.
+    blank: Optiboot and an empty application area, elf None. flash_worn: a flash address whose
+    page no longer takes a write (a worn chip: each write leaves a bit it should clear erased).
     """
 
     QUEUE_CHUNKS = 64
@@ -228,12 +229,14 @@ class Harness:
                  clock_ppm: float = 0.0, drain_ms: int = 20, extra_args=(),
                  start_timeout: float = 10.0, probes=(), uno: bool = False,
                  bootloader=None, flash=None, blank: bool = False,
-                 reset_on_open: bool | None = None, tx_bytes: bool = False):
+                 reset_on_open: bool | None = None, tx_bytes: bool = False,
+                 flash_worn: int | None = None):
         self.elf = Path(elf) if elf is not None else None
         self.uno, self.blank = uno or blank or flash is not None, blank
         self.bootloader = Path(bootloader) if bootloader else OPTIBOOT_HEX
         self.flash = Path(flash) if flash else None
         self.reset_on_open = self.uno if reset_on_open is None else reset_on_open
+        self.flash_worn = flash_worn
         self.uart = uart
         self.eeprom = Path(eeprom) if eeprom else None
         self.mpu_addr, self.who_am_i = mpu_addr, who_am_i
@@ -287,6 +290,8 @@ class Harness:
             cmd.append("--blank")
         if self.reset_on_open:
             cmd.append("--reset-on-open")
+        if self.flash_worn is not None:
+            cmd += ["--flash-worn", hex(self.flash_worn)]
         if self.tx_bytes:
             cmd.append("--tx-bytes")
         if self.accel_factory is not None:
@@ -305,7 +310,7 @@ class Harness:
 
     def start(self) -> None:
         """Start the harness and wait for its `uart ...` line; self.url is then set."""
-        ensure_built(optiboot=self.uno and self.bootloader == OPTIBOOT_HEX)
+        ensure_built(optiboot=self.uno and self.bootloader in (OPTIBOOT_HEX, OPTIBOOT_NON_P_HEX))
         self._tmp = tempfile.mkdtemp(prefix="rig-sim-")
         self._stderr_file = open(os.path.join(self._tmp, "stderr.txt"), "w+b")
         try:

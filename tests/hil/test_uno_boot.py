@@ -6,14 +6,17 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from contextlib import contextmanager
 
+import numpy as np
 import pytest
 from intelhex import IntelHex
 
 from rig import RigError, paths
 from rig.procedures.run import RunOptions, run_profile
+from rig.sim import Harness
 from rig.targets.avrdude import avrdude_failure
 from rig.targets.board import SerialTarget
 
@@ -41,6 +44,32 @@ def served(*args):
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+
+
+@contextmanager
+def powered(board: Harness):
+    """A started board's clock running: its (still) sensor fed from a thread until the block
+    ends, then the board switched off, its flash file saved."""
+    stop = threading.Event()
+    still = np.tile([0.0, 0.0, 9.80665, 0.0, 0.0, 0.0, 25.0], (100, 1))
+
+    def feed():
+        while not stop.is_set():
+            board.send_samples(still)
+
+    feeder = threading.Thread(target=feed, name="test-still", daemon=True)
+    feeder.start()
+    try:
+        yield board
+    finally:
+        stop.set()
+        board.power_off()
+        feeder.join(timeout=10)
+
+
+def rig_flash(port) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "rig", "flash", "--port", str(port)],
+                          capture_output=True, text=True, timeout=300)
 
 
 def build_hash() -> int:
@@ -119,6 +148,45 @@ def test_avrdude_without_a_bootloader_on_the_port_is_one_sentence(tmp_path):
     said = avrdude_failure(done.stderr, port, paths.FIRMWARE_HEX)
     assert said.startswith(f"no bootloader answered avrdude on {port}")
     assert "\n" not in said
+
+
+def test_rig_flash_on_a_uno_with_another_chip_is_the_signature_sentence_and_writes_nothing(
+        tmp_path):
+    """Optiboot built for the ATmega328 (not P) answers avrdude's STK_READ_SIGN with that
+    chip's 1E 95 14, as on a Uno-like board carrying it: avrdude stops before any write."""
+    link, flash = tmp_path / "uno", tmp_path / "flash.bin"
+    with served("--blank", "--pty", link, "--flash", flash,
+                "--bootloader", paths.OPTIBOOT_NON_P_HEX):
+        done = rig_flash(link)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr == (f"rig: the chip on {link} is not an ATmega328P (its signature is "
+                           "0x1e9514, an ATmega328P's 0x1e950f); flash it with its own board's "
+                           "image\n")
+    assert set(flash.read_bytes()[:0x7E00]) == {0xFF}
+
+
+def test_rig_flash_on_a_worn_flash_page_is_the_verify_sentence(tmp_path):
+    """A page that no longer takes a write (the harness's --flash-worn): avrdude writes the
+    whole image, reads it back and finds the bit that stayed erased."""
+    flash, worn = tmp_path / "flash.bin", 0x0100
+    with Harness(None, uart="pty", blank=True, flash=flash, realtime=True,
+                 flash_worn=worn) as board, powered(board):
+        done = rig_flash(board.url)
+    assert done.returncode == 2, done.stderr
+    said = re.fullmatch(rf"rig: the flash of the Uno on {board.url} does not read back as "
+                        rf"{paths.FIRMWARE_HEX} \(device (0x[0-9a-f]+) != input (0x[0-9a-f]+) "
+                        r"at addr (0x[0-9a-f]+)\): flash it again, and if it persists the "
+                        r"chip's flash is worn\n", done.stderr)
+    assert said, done.stderr
+    device, wanted, at = (int(v, 16) for v in said.groups())
+    assert worn <= at < worn + 128
+    assert device == wanted | (~wanted & -~wanted & 0xFF)  # its first bit to clear stayed 1
+    # the flash holds the image but for that one bit
+    image = IntelHex(str(paths.FIRMWARE_HEX)).tobinstr(start=0)
+    written = bytearray(flash.read_bytes()[:len(image)])
+    assert written != image
+    written[at] = wanted
+    assert written == image
 
 
 def test_a_hex_past_the_bootloader_is_refused_before_avrdude(tmp_path):

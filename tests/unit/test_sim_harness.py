@@ -498,7 +498,7 @@ def test_a_uno_starts_the_app_at_once_on_power_on_and_after_optiboots_wait_on_an
 
 
 def test_uno_options_are_checked(tmp_path):
-    with pytest.raises(RigError, match="--blank, --bootloader and --flash need --uno"):
+    with pytest.raises(RigError, match="--blank, --bootloader, --flash and --flash-worn need --uno"):
         Harness(None, extra_args=["--blank"]).start()
     with pytest.raises(RigError, match="--elf and --blank exclude each other"):
         Harness(fw_elf("idle"), blank=True).start()

@@ -8,7 +8,10 @@
  * - --reset-on-open: the host's open of the port is an external reset, as the Uno's 16U2
  *   pulses RESET through a capacitor when DTR is asserted. A pty carries no DTR (its modem
  *   control ioctls fail), so its opening is watched instead (inotify IN_OPEN on the slave);
- *   on TCP, the connection is the open and the run starts from that reset. */
+ *   on TCP, the connection is the open and the run starts from that reset.
+ * - --flash-worn ADDR: the page holding ADDR no longer takes a write, as a worn chip's: each
+ *   page write leaves the first bit it should program (clear) erased, so avrdude's verify
+ *   finds it. */
 #include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -27,6 +30,7 @@ const char *g_bootloader;
 const char *g_flash_path;
 int g_blank;
 int g_reset_on_open;
+long g_flash_worn = -1;
 static int watch_fd = -1;
 
 int boot_flash_file_exists(void)
@@ -112,7 +116,7 @@ static int load_hex(const char *path, uint8_t *flash, uint32_t lo, uint32_t hi, 
  * datasheet's 4.5 ms at most (avrdude's max_write_delay for the part too); RWWSRE clears RWWSB
  * once it is over. simavr 1.6 does the operation at once and clears SPMEN. */
 enum { SPMCSR_ADDR = 0x57, SPMEN = 0x01, PGERS = 0x02, PGWRT = 0x04, RWWSRE = 0x10,
-	RWWSB = 0x40 };
+	RWWSB = 0x40, PAGE_BYTES = 128 };
 #define SPM_CYCLES (CPU_HZ / 1000 * 45 / 10)
 static int (*spm_untimed)(struct avr_io_t *io, uint32_t ctl, void *param);
 
@@ -123,13 +127,28 @@ static avr_cycle_count_t spm_done(avr_t *avr, avr_cycle_count_t when, void *p)
 	return 0;
 }
 
+/* --flash-worn: the page write that just went to `page` left its first programmed bit erased */
+static void spm_worn(avr_t *avr, uint32_t page)
+{
+	for (uint32_t a = page; a < page + PAGE_BYTES; a++)
+		for (unsigned bit = 0; bit < 8; bit++)
+			if (!(avr->flash[a] & 1u << bit)) {
+				avr->flash[a] |= 1u << bit;
+				event("flash-worn %u %u", a, bit);
+				return;
+			}
+}
+
 static int spm_timed(struct avr_io_t *io, uint32_t ctl, void *param)
 {
 	avr_t *avr = io->avr;
 	uint8_t op = avr->data[SPMCSR_ADDR];
+	uint32_t page = (avr->data[R_ZL] | avr->data[R_ZH] << 8) & ~(PAGE_BYTES - 1u);
 	int r = spm_untimed(io, ctl, param);
 	if (ctl != AVR_IOCTL_FLASH_SPM || !(op & SPMEN))
 		return r;
+	if ((op & PGWRT) && g_flash_worn >= 0 && page == ((uint32_t)g_flash_worn & ~(PAGE_BYTES - 1u)))
+		spm_worn(avr, page);
 	if (op & (PGERS | PGWRT)) {
 		avr->data[SPMCSR_ADDR] |= SPMEN | RWWSB;
 		avr_cycle_timer_register(avr, SPM_CYCLES, spm_done, NULL);

@@ -93,6 +93,7 @@ void uart_avr_reset(void);         /* after an AVR reset: re-arm the RX feed tim
 #define FLASH_BYTES 32768u
 #define BOOT_START 0x7E00u /* Optiboot's 512 B boot section (BOOTSZ as the Uno's fuses set it) */
 extern int g_uno, g_blank, g_reset_on_open;
+extern long g_flash_worn; /* --flash-worn ADDR: the page holding it takes no write; -1 none */
 extern const char *g_bootloader, *g_flash_path;
 int boot_flash_file_exists(void);
 void boot_load_flash_file(avr_t *avr); /* the flash as the last run left it */

@@ -71,7 +71,8 @@ static void usage_error(const char *what)
 			"[--eeprom FILE] [--events FILE] [--mpu-addr 0x68|0x69] [--who-am-i 0x68] "
 			"[--accel-factory X,Y,Z] [--realtime] [--clock-ppm PPM] [--drain-ms N] "
 			"[--uart-flow] [--tx-bytes] [--probe MOMENT@ADDR+LEN,... --probe-out FILE] "
-			"[--uno [--bootloader HEX]] [--flash FILE] [--blank] [--reset-on-open]", what);
+			"[--uno [--bootloader HEX]] [--flash FILE] [--blank] [--reset-on-open] "
+			"[--flash-worn ADDR]", what);
 }
 
 /* --- EEPROM file -------------------------------------------------------------------------- */
@@ -313,6 +314,7 @@ int main(int argc, char **argv)
 		{ "uno", no_argument, 0, 'N' }, { "bootloader", required_argument, 0, 'L' },
 		{ "flash", required_argument, 0, 'x' }, { "blank", no_argument, 0, 'B' },
 		{ "reset-on-open", no_argument, 0, 'R' }, { "tx-bytes", no_argument, 0, 'T' },
+		{ "flash-worn", required_argument, 0, 'W' },
 		{ 0, 0, 0, 0 } };
 	opterr = 0;
 	int c;
@@ -333,6 +335,12 @@ int main(int argc, char **argv)
 		case 'x': g_flash_path = optarg; break;
 		case 'B': g_blank = 1; break;
 		case 'R': g_reset_on_open = 1; break;
+		case 'W':
+			g_flash_worn = strtol(optarg, &end, 0);
+			if (*end || g_flash_worn < 0 || g_flash_worn >= BOOT_START)
+				usage_error("--flash-worn must be a flash address below the bootloader, "
+						"e.g. 0x100");
+			break;
 		case 'c': {
 			/* the chip's sample clock, fast by ppm: its samples pace the AVR's milliseconds
 			 * (lockstep), so in real time the simulated clock runs that much faster */
@@ -398,8 +406,8 @@ int main(int argc, char **argv)
 	/* the application: the ELF, none (--blank), or what the --flash file holds */
 	if (elf && g_blank)
 		usage_error("--elf and --blank exclude each other");
-	if ((g_blank || g_bootloader || g_flash_path) && !g_uno)
-		usage_error("--blank, --bootloader and --flash need --uno");
+	if ((g_blank || g_bootloader || g_flash_path || g_flash_worn >= 0) && !g_uno)
+		usage_error("--blank, --bootloader, --flash and --flash-worn need --uno");
 	if (!elf && !g_blank && !boot_flash_file_exists())
 		usage_error("--elf FILE is required (or --uno with --blank or an existing --flash FILE)");
 	if (g_uno && !g_bootloader)
