@@ -259,14 +259,15 @@ def instrument_off() -> bytes:
 def looping_uno(profile_name: str, preset: str, seed: int, *, speed: float = 1.0,
                 records: bool = True, firmware=None, uart: str = "tcp", uno: bool = False,
                 blank: bool = False, flash: Path | None = None, bootloader: Path | None = None,
-                reset_on_open: bool | None = None):
+                reset_on_open: bool | None = None, usb_bridge: bool | None = None):
     """An emulated, calibrated Uno whose fixture loops the profile until the block ends: the
     harness, fed from a thread at `speed` times real time. Without `records` it runs without
     the instrument stream (MAV_CMD_RIG_STREAM 0 before its first sample). uno: it boots
     through Optiboot, and the port's open resets it (reset_on_open); blank: Optiboot only, as
     fresh from a bootloader burn; flash: the file its flash lives in (as the last session left
     it when it exists, else burned now); bootloader: the boot section's image (Optiboot for the
-    ATmega328P by default)."""
+    ATmega328P by default); usb_bridge: its bytes come up in the bursts of a Uno's 16U2 (by
+    default with uno)."""
 
     profile = looped(motion.load(profile_name))
     own = firmware is None or foreign.is_ours(Path(firmware))
@@ -290,7 +291,8 @@ def looping_uno(profile_name: str, preset: str, seed: int, *, speed: float = 1.0
     with workdir, private_copy(unit) as session_unit, \
             Harness(elf, eeprom=session_unit.eeprom, realtime=realtime, uart=uart,
                     accel_factory=sensor.chip.accel_factory_offsets, uno=uno, blank=blank,
-                    flash=flash, bootloader=bootloader, reset_on_open=reset_on_open) as harness:
+                    flash=flash, bootloader=bootloader, reset_on_open=reset_on_open,
+                    usb_bridge=uno if usb_bridge is None else usb_bridge) as harness:
         if not records and own:
             harness.send_uart(instrument_off())
 

@@ -100,13 +100,18 @@ class Events:
     """(cycle, register, value): every register write the firmware made to the chip."""
     tx_bytes: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
     """(UDR write cycle, cycle its stop bit ends) of each UART byte sent, with tx_bytes=True."""
+    usb: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    """(cycle, bytes) of each burst the USB bridge sent up to the host, with usb_bridge=True."""
+    opens: list[tuple[int, float]] = field(default_factory=list)
+    """(cycle, lag s) of each open of the pty that reset the board (reset_on_open): how far
+    simulated time was behind the wall clock then (realtime), forgiven from there on."""
     exit_cycle: int | None = None
     exit_status: int | None = None
 
     @classmethod
     def parse(cls, text: str) -> Events:
         ints, pins, tx, ev = [], [], [], cls()
-        latched, regs, txb = [], [], []
+        latched, regs, txb, usb = [], [], [], []
         lines = text.split("\n")[:-1]  # a killed harness may leave a cut last line
         for line in lines:
             kind, *f = line.split()
@@ -124,6 +129,10 @@ class Events:
                 regs.append((int(f[0]), int(f[1]), int(f[2])))
             elif kind == "txb":
                 txb.append((int(f[0]), int(f[1])))
+            elif kind == "usb":
+                usb.append((int(f[0]), int(f[1])))
+            elif kind == "open":
+                ev.opens.append((int(f[0]), float(f[1])))
             elif kind == "fault":
                 ev.faults.append((int(f[0]), int(f[1]), float(f[2])))
             elif kind == "rxlost":
@@ -138,6 +147,7 @@ class Events:
         ev.sample_cycles = np.array(latched, dtype=np.int64)
         ev.reg_writes = np.array(regs, dtype=np.int64).reshape(-1, 3)
         ev.tx_bytes = np.array(txb, dtype=np.int64).reshape(-1, 2)
+        ev.usb = np.array(usb, dtype=np.int64).reshape(-1, 2)
         pa = np.array(pins, dtype=np.int64).reshape(-1, 2)
         ev.pin_cycles, ev.pin_levels = pa[:, 0], pa[:, 1].astype(np.int8)
         return ev
@@ -218,6 +228,8 @@ class Harness:
     the file that keeps the whole flash across runs (loaded if it exists and elf is None);
     blank: Optiboot and an empty application area, elf None. flash_worn: a flash address whose
     page no longer takes a write (a worn chip: each write leaves a bit it should clear erased).
+    usb_bridge: the board's bytes reach the host as through a Uno's 16U2, in its bursts
+    (Events.usb).
     """
 
     QUEUE_CHUNKS = 64
@@ -230,13 +242,14 @@ class Harness:
                  start_timeout: float = 10.0, probes=(), uno: bool = False,
                  bootloader=None, flash=None, blank: bool = False,
                  reset_on_open: bool | None = None, tx_bytes: bool = False,
-                 flash_worn: int | None = None):
+                 flash_worn: int | None = None, usb_bridge: bool = False):
         self.elf = Path(elf) if elf is not None else None
         self.uno, self.blank = uno or blank or flash is not None, blank
         self.bootloader = Path(bootloader) if bootloader else OPTIBOOT_HEX
         self.flash = Path(flash) if flash else None
         self.reset_on_open = self.uno if reset_on_open is None else reset_on_open
         self.flash_worn = flash_worn
+        self.usb_bridge = usb_bridge
         self.uart = uart
         self.eeprom = Path(eeprom) if eeprom else None
         self.mpu_addr, self.who_am_i = mpu_addr, who_am_i
@@ -292,6 +305,8 @@ class Harness:
             cmd.append("--reset-on-open")
         if self.flash_worn is not None:
             cmd += ["--flash-worn", hex(self.flash_worn)]
+        if self.usb_bridge:
+            cmd.append("--usb-bridge")
         if self.tx_bytes:
             cmd.append("--tx-bytes")
         if self.accel_factory is not None:

@@ -137,8 +137,8 @@ def test_a_board_runs_the_suites_profiles_injected_within_their_limits(within_li
 
 
 def test_injection_behind_a_usb_bridge_loses_nothing_and_sends_each_frame_at_once():
-    """Behind the Uno's USB bridge the board's replies come up in bursts, at its 4 ms flush
-    timer. On a socket (an emulated board served on TCP, a ser2net port) Nagle's algorithm then
+    """Behind the Uno's USB bridge (the harness's model of its 16U2) the board's replies come
+    up in bursts, at its 4 ms flush timer. On a socket (an emulated board served on TCP, a ser2net port) Nagle's algorithm then
     held the host's injected samples until the next burst acknowledged them, and they went two
     or three together: the board took ~250 of its 500 samples a second, ~430 with each frame
     sent at once (`python -m benchmarks throughput`). That pace is a wall-clock figure, the
@@ -146,14 +146,12 @@ def test_injection_behind_a_usb_bridge_loses_nothing_and_sends_each_frame_at_onc
     with four busy processes beside the test), so the test holds the cause instead, the link's
     socket sending each frame at once, and what must hold at any pace: every sample taken,
     every record received."""
-    from usb_bridge import bridged
-
     from rig.model import motion
     from rig.serve import looping_uno
     still = motion.from_dict({"name": "still", "segments": [
         {"type": "still", "duration": 6.0}]}, source="<test>")
-    with looping_uno("still", "typical", 2) as harness, \
-            bridged(harness.url) as url, SerialTarget(url) as target:
+    with looping_uno("still", "typical", 2, usb_bridge=True) as harness, \
+            SerialTarget(harness.url) as target:
         with socket.fromfd(target.link.port.fileno(), socket.AF_INET,
                            socket.SOCK_STREAM) as sock:
             assert sock.getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY)

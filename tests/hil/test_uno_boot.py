@@ -9,14 +9,16 @@ import sys
 import threading
 import time
 from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 import pytest
+import serial
 from intelhex import IntelHex
 
 from rig import RigError, paths
 from rig.procedures.run import RunOptions, run_profile
-from rig.sim import Harness
+from rig.sim import Events, Harness
 from rig.targets.avrdude import avrdude_failure
 from rig.targets.board import SerialTarget
 
@@ -112,19 +114,17 @@ def test_rig_flash_makes_a_blank_uno_boot_the_build_and_it_stays_flashed(tmp_pat
 def test_the_bench_path_runs_on_a_uno_served_on_tcp_behind_its_usb_bridge(tmp_path):
     """The ground-station side of `rig sim serve`: a Uno booted through Optiboot, whose
     connections do not reset it (several stations share it); the injection path runs behind
-    the 16U2's bursts."""
-    from usb_bridge import bridged
-
+    the 16U2's bursts (the harness's USB bridge)."""
     from rig.model import motion
     still = motion.from_dict({"name": "still", "segments": [
         {"type": "still", "duration": 2.0}]}, source="<test>")
     with served("--tcp", "127.0.0.1:0", "--records") as line:
         url = "socket://" + re.search(r"tcp:(127\.0\.0\.1:\d+)", line).group(1)
-        with bridged(url) as through_usb, SerialTarget(through_usb) as target:
+        with SerialTarget(url) as target:
             assert target.boot.fw_hash == build_hash()
             result = run_profile(target, RunOptions(still, calibrate=False))
             booted = target.boot.boot_count  # the session's reboot counted too
-        with bridged(url) as through_usb, SerialTarget(through_usb) as again:
+        with SerialTarget(url) as again:
             assert again.boot.boot_count == booted  # the connection did not reset it
     assert result.error is None
     samples = result.metrics["samples"]
@@ -187,6 +187,43 @@ def test_rig_flash_on_a_worn_flash_page_is_the_verify_sentence(tmp_path):
     assert written != image
     written[at] = wanted
     assert written == image
+
+
+STK_GET_SYNC, STK_INSYNC_OK = b"\x30\x20", b"\x14\x10"
+
+
+def wait_cpu_s(pid: int, seconds: float, bound_s: float = 60.0) -> float:
+    """Waits until the process has used that much CPU time (bounded); returns it."""
+    deadline = time.monotonic() + bound_s
+    while True:
+        utime, stime = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[11:13]
+        used = (int(utime) + int(stime)) / os.sysconf("SC_CLK_TCK")
+        if used >= seconds or time.monotonic() > deadline:
+            return used
+        time.sleep(0.05)
+
+
+def test_an_open_gets_optiboots_whole_window_however_far_the_emulator_had_fallen_behind():
+    """A loaded host starves the emulator, which then catches up on the wall clock at several
+    times real time; carried into an open, that lag made Optiboot's 1.4 s window pass in a
+    fraction of it, before avrdude's first sync (~0.55 s after its open: its DTR pulse and two
+    drains): two farm places flashed at once lost sync so. The open anchors real time again,
+    so 1.2 s after it Optiboot still answers. (Not a race: simulated time never runs ahead of
+    the wall clock, so load can only leave more of the window.)"""
+    with Harness(None, uart="pty", blank=True, realtime=True) as board:
+        with powered(board):
+            running_s = wait_cpu_s(board._proc.pid, 0.3)  # its clock runs (it paces itself)
+            board._proc.send_signal(signal.SIGSTOP)  # starved, as on a loaded host
+            time.sleep(3.0)
+            board._proc.send_signal(signal.SIGCONT)
+            with serial.Serial(board.url, 115200, timeout=5) as port:
+                time.sleep(1.2)
+                port.write(STK_GET_SYNC)
+                answer = port.read(2)
+        events = Events.parse(Path(board.events_path).read_text())  # its events, saved
+    [(_, lag_s)] = events.opens
+    assert running_s >= 0.3 and lag_s > 1.0  # the open found it behind
+    assert answer == STK_INSYNC_OK
 
 
 def test_a_hex_past_the_bootloader_is_refused_before_avrdude(tmp_path):

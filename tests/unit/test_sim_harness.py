@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rig import RigError
+from rig import RigError, paths
 from rig.model.mpu6050 import ChipSettings, Quantiser
 from rig.sim import CYCLES_PER_SAMPLE, Harness, fw_elf
 
@@ -495,6 +495,33 @@ def test_a_uno_starts_the_app_at_once_on_power_on_and_after_optiboots_wait_on_an
     first_s = events.tx[0, 0] / 16e6
     assert 1.39 < first_s < 1.41, first_s  # 6 LED toggles of 62.5 ms, then 1.024 s
     assert got and all(f == ("R", b"\0") for f in got)
+
+
+def test_the_usb_bridge_sends_the_boards_bytes_up_in_the_16u2s_bursts():
+    """--usb-bridge: what the board sends reaches the host when more than 96 bytes wait in the
+    16U2, or else at its free-running 4.096 ms flush timer (65,536 cycles), in simulated time:
+    Optiboot's two-byte reply waits for the timer, our firmware's stream goes in both ways."""
+    # a blank Uno, reset by the connection: Optiboot answers STK_GET_SYNC once its LED is done
+    with Harness(None, blank=True, usb_bridge=True, tx_bytes=True, drain_ms=0) as h:
+        h.capture_uart()
+        h.send_samples(np.zeros((500, 7)))
+        h.send_uart(bytes([0x30, 0x20]))
+        h.send_samples(np.zeros((100, 7)))
+        h.end()
+        events = h.wait()
+    assert h.uart_bytes == bytes([0x14, 0x10])  # STK_INSYNC, STK_OK
+    [(flushed, n)] = events.usb
+    assert n == 2 and flushed % 65536 == 0
+    assert 0 < flushed - events.tx_bytes[-1, 0] <= 65536  # sent by Optiboot, held till then
+    with Harness(paths.FIRMWARE_ELF, usb_bridge=True, drain_ms=0) as h:
+        h.capture_uart()
+        h.send_samples(np.zeros((300, 7)))
+        h.end()
+        events = h.wait()
+    cycles, sizes = events.usb[:-1].T  # the last: what the 16U2 held at the end of the run
+    assert events.usb[:, 1].sum() == len(h.uart_bytes) > 0
+    nearly_full, on_timer = sizes == 97, cycles % 65536 == 0
+    assert (nearly_full | on_timer).all() and nearly_full.any() and on_timer.any()
 
 
 def test_uno_options_are_checked(tmp_path):

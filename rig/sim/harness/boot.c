@@ -229,6 +229,8 @@ void boot_service(void)
 			opened |= !!(((struct inotify_event *)p)->mask & IN_OPEN);
 	if (opened) {
 		uart_host_opened(); /* what the board sent to nobody is not in the host's port */
+		double lag = stim_realtime_reanchor();
+		event("open %llu %.6f", (unsigned long long)g_avr->cycle, lag);
 		harness_press_reset();
 	}
 }

@@ -73,6 +73,9 @@ void stim_poll(int timeout_ms);
 int stim_ended(void); /* `E` seen */
 int stim_eof(void);   /* stdin closed */
 int stim_wants_input(void); /* stdin open and room to read it */
+/* --realtime: simulated time anchored to the wall clock from now on; returns the seconds it was
+ * behind (negative: ahead) */
+double stim_realtime_reanchor(void);
 
 /* uart.c: UART0 <-> TCP client or pty. */
 void uart_open(const char *spec, FILE *announce); /* prints the `uart ...` line there */
@@ -82,6 +85,7 @@ void uart_queue_rx(const uint8_t *data, size_t n); /* host -> firmware, at line 
 uint64_t uart_rx_overruns(void);   /* queued bytes lost: the firmware did not read them in time */
 extern int g_uart_flow;            /* --uart-flow: bytes wait for room instead (polled readers) */
 extern int g_tx_bytes;             /* --tx-bytes: a `txb` event per byte sent */
+extern int g_usb_bridge;           /* --usb-bridge: the 16U2's bursts to the host (`usb` events) */
 int uart_fd(void);                 /* fd to poll for client input, -1 if none */
 int uart_want_write(void);         /* output pending */
 void uart_service(int readable, int writable); /* after poll() */

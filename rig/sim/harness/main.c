@@ -72,7 +72,7 @@ static void usage_error(const char *what)
 			"[--accel-factory X,Y,Z] [--realtime] [--clock-ppm PPM] [--drain-ms N] "
 			"[--uart-flow] [--tx-bytes] [--probe MOMENT@ADDR+LEN,... --probe-out FILE] "
 			"[--uno [--bootloader HEX]] [--flash FILE] [--blank] [--reset-on-open] "
-			"[--flash-worn ADDR]", what);
+			"[--flash-worn ADDR] [--usb-bridge]", what);
 }
 
 /* --- EEPROM file -------------------------------------------------------------------------- */
@@ -314,7 +314,7 @@ int main(int argc, char **argv)
 		{ "uno", no_argument, 0, 'N' }, { "bootloader", required_argument, 0, 'L' },
 		{ "flash", required_argument, 0, 'x' }, { "blank", no_argument, 0, 'B' },
 		{ "reset-on-open", no_argument, 0, 'R' }, { "tx-bytes", no_argument, 0, 'T' },
-		{ "flash-worn", required_argument, 0, 'W' },
+		{ "flash-worn", required_argument, 0, 'W' }, { "usb-bridge", no_argument, 0, 'S' },
 		{ 0, 0, 0, 0 } };
 	opterr = 0;
 	int c;
@@ -328,6 +328,7 @@ int main(int argc, char **argv)
 		case 'r': g_realtime = 1; break;
 		case 'l': g_uart_flow = 1; break;
 		case 'T': g_tx_bytes = 1; break;
+		case 'S': g_usb_bridge = 1; break;
 		case 'b': probes_add(optarg); break;
 		case 'o': probe_path = optarg; break;
 		case 'N': g_uno = 1; break;

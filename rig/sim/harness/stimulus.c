@@ -171,10 +171,13 @@ static int wall_tick(void)
 	return 1;
 }
 
-/* --realtime: sleeps, servicing the UART, while simulated time is ahead of wall time. */
+/* --realtime: sleeps, servicing the UART, while simulated time is ahead of wall time. Behind
+ * it (a loaded host starved the harness), it runs flat out until it has caught up, so that the
+ * board's clock keeps its rate over a session (the host measures it). */
+static double start = -1; /* wall time of cycle 0; -1: set at the next tick */
+
 static void pace_realtime(void)
 {
-	static double start = -1;
 	if (start < 0)
 		start = wall_now(CLOCK_MONOTONIC) - (double)g_avr->cycle / CPU_HZ / g_realtime_rate;
 	for (;;) {
@@ -188,6 +191,20 @@ static void pace_realtime(void)
 		uart_service(0, 1);
 		stim_poll((int)(ahead * 1000) + 1);
 	}
+}
+
+/* The host's open resets the board and starts the host's count of its time (Optiboot's window,
+ * avrdude's timeouts): simulated time is anchored to the wall clock again there. A lag carried
+ * over would be caught up at several times real time, and Optiboot's 1.4 s would pass in a
+ * fraction of it, before avrdude's first sync (it loses sync then). Returns the lag forgiven. */
+double stim_realtime_reanchor(void)
+{
+	if (!g_realtime || start < 0)
+		return 0;
+	double lag = wall_now(CLOCK_MONOTONIC) - (start + (double)g_avr->cycle / CPU_HZ /
+			g_realtime_rate);
+	start = -1;
+	return lag;
 }
 
 int stim_chip_input(void *param, avr_cycle_count_t at, mpu6050_input_t *in)

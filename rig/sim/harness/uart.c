@@ -196,6 +196,43 @@ static void out_push(const uint8_t *p, size_t n)
 
 int g_tx_bytes;
 
+/* --usb-bridge: the Uno's 16U2 (Arduino-usbserial) between UART0 and the host. Its loop sends
+ * what its UART gave it up to the host when more than 96 of its 128 bytes wait, or else at its
+ * flush timer, Timer0's overflow every 4.096 ms (256 x 256 cycles at 16 MHz), free running;
+ * a burst goes up in 64 B bulk packets at once (full-speed USB carries them within the frame,
+ * ten times faster than the UART fills them). So a reply may wait up to 4.1 ms and the host
+ * gets the board's bytes in bursts, as from a Uno; here in simulated time. */
+int g_usb_bridge;
+#define USB_FLUSH_CYCLES 65536u
+#define USB_NEARLY_FULL 96
+static bytebuf_t usb; /* the 16U2's buffer of the board's bytes, not yet sent up */
+
+static void usb_flush(avr_cycle_count_t at)
+{
+	if (!buf_size(&usb))
+		return;
+	event("usb %llu %zu", (unsigned long long)at, buf_size(&usb));
+	out_push(usb.d + usb.off, buf_size(&usb));
+	usb.off = usb.len = 0;
+	try_write(); /* the host has them now */
+}
+
+static avr_cycle_count_t usb_timer(avr_t *avr, avr_cycle_count_t when, void *p)
+{
+	(void)avr; (void)p;
+	usb_flush(when);
+	return when + USB_FLUSH_CYCLES;
+}
+
+/* The 16U2 runs on: its timer keeps its phase across the ATmega's resets (which delete the
+ * cycle timers). */
+static void usb_arm(void)
+{
+	if (g_usb_bridge)
+		avr_cycle_timer_register(g_avr, USB_FLUSH_CYCLES - g_avr->cycle % USB_FLUSH_CYCLES,
+				usb_timer, NULL);
+}
+
 /* simavr raises OUTPUT at the UDR write and holds UDRE for a byte time after it: the byte's
  * stop bit ends then, which `txb WRITE END` logs with --tx-bytes (the end of each output line or frame) */
 static void out_hook(avr_irq_t *irq, uint32_t value, void *param)
@@ -203,7 +240,13 @@ static void out_hook(avr_irq_t *irq, uint32_t value, void *param)
 	(void)irq; (void)param;
 	uint8_t b = value;
 	if (client_fd >= 0 && faults_tx(&b)) {
-		out_push(&b, 1);
+		if (!g_usb_bridge)
+			out_push(&b, 1);
+		else {
+			buf_push(&usb, &b, 1);
+			if (buf_size(&usb) > USB_NEARLY_FULL)
+				usb_flush(g_avr->cycle);
+		}
 		if (g_tx_bytes)
 			event("txb %llu %llu", (unsigned long long)g_avr->cycle,
 					(unsigned long long)(g_avr->cycle + uart->cycles_per_byte));
@@ -257,6 +300,7 @@ uint64_t uart_rx_overruns(void) { return rx_overruns; }
 
 void uart_avr_reset(void)
 {
+	usb_arm();
 	if (buf_size(&rx))
 		avr_cycle_timer_register(g_avr, FEED_CYCLES, feed_timer, NULL);
 }
@@ -301,6 +345,7 @@ void uart_attach(avr_t *avr)
 		store_self[i] = !avr->io[AVR_DATA_TO_IO(timing_regs[i])].w.c;
 		avr_register_io_write(avr, timing_regs[i], timing_write, (void *)i);
 	}
+	usb_arm();
 	rx_irq = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
 	avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
 			out_hook, NULL);
@@ -315,6 +360,7 @@ const char *uart_pty_name(void) { return mode == MODE_PTY ? pty_name : NULL; }
 void uart_host_opened(void)
 {
 	out.off = out.len = 0;
+	usb.off = usb.len = 0;
 	rx.off = rx.len = 0;
 	if (pty_slave >= 0)
 		tcflush(pty_slave, TCIFLUSH);
@@ -343,6 +389,7 @@ void uart_service(int readable, int writable)
 void uart_flush_all(int wait_client)
 {
 	int timeout_ms = mode == MODE_TCP && wait_client ? -1 : 1000;
+	usb_flush(g_avr->cycle); /* within its next 4 ms, the 16U2 would have */
 	while (client_fd >= 0 && buf_size(&out)) {
 		struct pollfd p = { client_fd, POLLOUT, 0 };
 		if (poll(&p, 1, timeout_ms) <= 0) /* no room in time, or a signal: stop */
