@@ -4,6 +4,7 @@ first, and every avrdude failure said in one sentence."""
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 from intelhex import IntelHex, IntelHexError
@@ -23,11 +24,18 @@ def flash(port: str, hex_file: Path | None = None) -> str:
         raise RigError("avrdude is not installed; `make setup` installs it")
     cmd = [avrdude, "-c", "arduino", "-p", "m328p", "-P", port, "-b", "115200", "-D",
            "-U", f"flash:w:{image}:i"]
-    try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=FLASH_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        raise RigError(f"avrdude did not finish flashing {port} within {FLASH_TIMEOUT_S:g} s; "
-                       "is another program holding the port?") from None
+    for opens in range(1, RESET_OPENS + 1):
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=FLASH_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            raise RigError(f"avrdude did not finish flashing {port} within {FLASH_TIMEOUT_S:g} "
+                           "s; is another program holding the port?") from None
+        if proc.returncode == 0 or not sync_lost_without_dtr(proc.stderr) \
+                or opens == RESET_OPENS:
+            break
+        print(f"rig: avrdude lost sync with the bootloader on {port}, a port without DTR to "
+              f"reset the board for its next attempt; opening it again resets it (open "
+              f"{opens + 1} of {RESET_OPENS})", file=sys.stderr, flush=True)
     if proc.returncode != 0:
         raise RigError(avrdude_failure(proc.stderr, port, image))
     written = re.search(r"(\d+) bytes of flash written", proc.stderr)
@@ -40,6 +48,23 @@ def flash(port: str, hex_file: Path | None = None) -> str:
 FLASH_TIMEOUT_S = 180
 """A whole 32 KB image takes about 10 s to write and as long to verify at 115200 baud."""
 
+RESET_OPENS = 3
+"""avrdude opens of a port without modem lines (a pty: the emulated Uno) when one loses sync
+before writing. On a Uno avrdude pulses DTR before each of its sync attempts, and the 16U2
+resets the board into Optiboot afresh; on a pty that pulse does nothing, and only an open
+resets the board (docs/uno-boot.md). An emulator slower than real time (a loaded host) answers
+avrdude's first syncs after avrdude stopped draining them, and avrdude, out of step, gives
+up; each further open is the reset its next attempt would have made."""
+
+
+def sync_lost_without_dtr(stderr: str) -> bool:
+    """avrdude lost the bootloader's sync before it wrote anything, on a port where it could
+    not pulse DTR (its TIOCMGET failed: a pty)."""
+    text = stderr.lower()
+    return ('ioctl("tiocmget")' in text and "writing" not in text
+            and any(s in text for s in ("not in sync", "protocol expects", "not responding",
+                                        "initialization failed")))
+
 
 def avrdude_failure(stderr: str, port: str, image: Path) -> str:
     """avrdude's complaint as one sentence: what went wrong and what to do."""
@@ -47,6 +72,10 @@ def avrdude_failure(stderr: str, port: str, image: Path) -> str:
     if "not in sync" in text or "not responding" in text:
         return (f"no bootloader answered avrdude on {port} (no STK500 sync): the wrong port, a "
                 "board without Optiboot, or a bootloader at another baud rate than 115200")
+    if "protocol expects" in text:
+        return (f"avrdude lost step with the bootloader on {port} (it read the answer to an "
+                "earlier command): another program may be reading the port, or an emulated "
+                "board runs slower than real time; close that and flash again")
     if "expected signature" in text or "double check chip" in text:
         found = re.search(r"device signature = (0x[0-9a-f]+)", text)
         return (f"the chip on {port} is not an ATmega328P (its signature is "

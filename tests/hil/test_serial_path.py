@@ -137,15 +137,15 @@ def test_a_board_runs_the_suites_profiles_injected_within_their_limits(within_li
 
 
 def test_injection_behind_a_usb_bridge_loses_nothing_and_sends_each_frame_at_once():
-    """Behind the Uno's USB bridge (the harness's model of its 16U2) the board's replies come
-    up in bursts, at its 4 ms flush timer. On a socket (an emulated board served on TCP, a ser2net port) Nagle's algorithm then
-    held the host's injected samples until the next burst acknowledged them, and they went two
-    or three together: the board took ~250 of its 500 samples a second, ~430 with each frame
-    sent at once (`python -m benchmarks throughput`). That pace is a wall-clock figure, the
-    benchmark's: on a loaded machine it falls as low without Nagle (measured: a median of 258
-    with four busy processes beside the test), so the test holds the cause instead, the link's
-    socket sending each frame at once, and what must hold at any pace: every sample taken,
-    every record received."""
+    """Behind the Uno's USB bridge (the harness's model of its 16U2) the board's replies come up
+    in bursts, at its 4 ms flush timer. On a socket (an emulated board served on TCP, a ser2net
+    port) Nagle's algorithm then held the host's injected samples until the next burst
+    acknowledged them, and they went two or three together: the board took ~250 of its 500
+    samples a second, ~430 with each frame sent at once (`python -m benchmarks throughput`).
+    That pace is a wall-clock figure, the benchmark's: on a loaded machine it falls as low
+    without Nagle (measured: a median of 258 with four busy processes beside the test), so the
+    test holds the cause instead, the link's socket sending each frame at once, and what must
+    hold at any pace: every sample taken, every record received."""
     from rig.model import motion
     from rig.serve import looping_uno
     still = motion.from_dict({"name": "still", "segments": [

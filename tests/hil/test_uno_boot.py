@@ -226,6 +226,32 @@ def test_an_open_gets_optiboots_whole_window_however_far_the_emulator_had_fallen
     assert answer == STK_INSYNC_OK
 
 
+def test_a_slow_emulator_sees_the_hosts_bytes_no_earlier_than_the_host_sent_them():
+    """An emulator slower than real time (a loaded host) read the host's bytes as soon as they
+    came, early in its own time: avrdude's first two syncs, 0.25 s apart, landed in Optiboot's
+    LED flashes (0.375 s), the USART's three bytes overran and Optiboot read a torn command, so
+    avrdude lost sync. A host byte now reaches the board no earlier than the simulated instant
+    the wall clock stood at when it was read: stopped through the first 0.6 s after the open
+    (as a starved process), the board still takes both syncs whole, after its LED flashes, and
+    answers each. (Not a race: a slower emulator can only receive them later.)"""
+    with Harness(None, uart="pty", blank=True, realtime=True) as board:
+        with powered(board):
+            wait_cpu_s(board._proc.pid, 0.3)
+            with serial.Serial(board.url, 115200, timeout=5) as port:
+                deadline = time.monotonic() + 60
+                while "open " not in Path(board.events_path).read_text():  # the reset is done
+                    assert time.monotonic() < deadline
+                    time.sleep(0.01)
+                board._proc.send_signal(signal.SIGSTOP)
+                port.write(STK_GET_SYNC)
+                time.sleep(0.25)
+                port.write(STK_GET_SYNC)
+                time.sleep(0.35)
+                board._proc.send_signal(signal.SIGCONT)
+                answers = port.read(4)
+    assert answers == STK_INSYNC_OK * 2
+
+
 def test_a_hex_past_the_bootloader_is_refused_before_avrdude(tmp_path):
     big = IntelHex()
     big[0x7E00] = 0x00  # Optiboot's first byte

@@ -525,7 +525,8 @@ def test_the_usb_bridge_sends_the_boards_bytes_up_in_the_16u2s_bursts():
 
 
 def test_uno_options_are_checked(tmp_path):
-    with pytest.raises(RigError, match="--blank, --bootloader, --flash and --flash-worn need --uno"):
+    with pytest.raises(RigError,
+                       match="--blank, --bootloader, --flash and --flash-worn need --uno"):
         Harness(None, extra_args=["--blank"]).start()
     with pytest.raises(RigError, match="--elf and --blank exclude each other"):
         Harness(fw_elf("idle"), blank=True).start()

@@ -231,6 +231,7 @@ void boot_service(void)
 		uart_host_opened(); /* what the board sent to nobody is not in the host's port */
 		double lag = stim_realtime_reanchor();
 		event("open %llu %.6f", (unsigned long long)g_avr->cycle, lag);
+		events_flush();
 		harness_press_reset();
 	}
 }

@@ -26,6 +26,13 @@ void event(const char *fmt, ...)
 	fputc('\n', ev);
 }
 
+/* What is logged so far on disk now: for the rare events a test waits for (an open). */
+void events_flush(void)
+{
+	if (ev)
+		fflush(ev);
+}
+
 void events_close(void)
 {
 	if (ev)

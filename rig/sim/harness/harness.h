@@ -36,6 +36,7 @@ void die_usage(const char *fmt, ...) __attribute__((noreturn, format(printf, 1, 
 /* events.c: the side channel file (--events); all calls are no-ops without one. */
 void events_open(const char *path);
 void event(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+void events_flush(void);
 void events_close(void);
 
 /* probes.c: copies of data memory at chosen moments (--probe, --probe-out). */

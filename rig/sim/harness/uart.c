@@ -15,6 +15,7 @@
 #include <sys/ioctl.h>
 #include <sys/socket.h>
 #include <termios.h>
+#include <time.h>
 #include <unistd.h>
 #include <simavr/avr_uart.h>
 #include <simavr/sim_core.h>
@@ -63,6 +64,38 @@ static bytebuf_t out, rx;
 static char pty_name[128];
 static avr_uart_t *uart;
 static avr_irq_t *rx_irq;
+
+/* In real time a client's bytes reach the board no sooner, in simulated time, than they came
+ * after the last thing the host had from it (the board's last write, or the open of the port),
+ * in wall time: a harness that runs slow (a loaded host) holds them until then, so the board
+ * sees the host's pauses as the host made them, and a reply's turnaround as it was. (Fed as soon
+ * as read, avrdude's syncs 0.25 s apart came within Optiboot's LED flashes, where the USART's
+ * three bytes overran and Optiboot read a torn command: avrdude lost sync. Held to the wall
+ * clock alone, the harness's lag went into every turnaround, past Optiboot's 1 s watchdog.)
+ * Stimulus `U` bytes are due at once: the stream places them. */
+static double anchor_wall;          /* wall time of the board's last write or the open */
+static avr_cycle_count_t anchor_at; /* its cycle */
+
+static double wall_s(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+static void anchor(void)
+{
+	anchor_wall = wall_s();
+	anchor_at = g_avr->cycle;
+}
+
+/* The cycle a client byte read now is due at (0: at once, not in real time). */
+static avr_cycle_count_t client_due(void)
+{
+	if (!g_realtime || !anchor_wall)
+		return 0;
+	return anchor_at + (avr_cycle_count_t)((wall_s() - anchor_wall) * g_realtime_rate * CPU_HZ);
+}
 
 static void set_nonblock(int fd) { fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) | O_NONBLOCK); }
 
@@ -157,6 +190,7 @@ static void try_write(void)
 			: write(client_fd, out.d + out.off, buf_size(&out));
 		if (n > 0) {
 			out.off += n;
+			anchor();
 			continue;
 		}
 		if (n < 0 && (errno == EAGAIN || errno == EINTR))
@@ -270,6 +304,38 @@ void uart_log_tx(avr_cycle_count_t at)
 
 #define FEED_CYCLES 4000 /* until the firmware has set the baud rate */
 
+/* Client reads queued for the board, each with the cycle its bytes are due at. */
+typedef struct rx_mark_t {
+	uint64_t end; /* rx bytes ever queued up to the end of this read */
+	avr_cycle_count_t due;
+} rx_mark_t;
+static rx_mark_t *marks;
+static size_t marks_head, marks_len, marks_cap;
+static uint64_t rx_queued, rx_taken; /* bytes ever queued, ever fed (or dropped) */
+
+static void mark_push(avr_cycle_count_t due)
+{
+	if (marks_head == marks_len)
+		marks_head = marks_len = 0;
+	if (marks_len == marks_cap) {
+		marks_cap = marks_cap ? marks_cap * 2 : 64;
+		marks = realloc(marks, marks_cap * sizeof(*marks));
+		if (!marks) {
+			fprintf(stderr, "rig-harness: out of memory for UART buffers\n");
+			exit(EXIT_CRASH);
+		}
+	}
+	marks[marks_len++] = (rx_mark_t){ rx_queued, due };
+}
+
+/* The cycle the next queued byte is due at (0: at once). */
+static avr_cycle_count_t rx_due(void)
+{
+	while (marks_head < marks_len && marks[marks_head].end <= rx_taken)
+		marks_head++;
+	return marks_head < marks_len ? marks[marks_head].due : 0;
+}
+
 static uint64_t rx_overruns; /* bytes the firmware did not read in time: lost as on the chip */
 int g_uart_flow;
 
@@ -285,9 +351,13 @@ static avr_cycle_count_t feed_timer(avr_t *avr, avr_cycle_count_t when, void *p)
 	(void)p;
 	if (!buf_size(&rx))
 		return 0;
+	avr_cycle_count_t due = rx_due();
+	if (due > when)
+		return due;
 	int room = uart_fifo_get_read_size(&uart->input) < 3;
 	if (avr_regbit_get(avr, uart->rxen) && (room || !g_uart_flow)) {
 		uint8_t b = rx.d[rx.off++];
+		rx_taken++;
 		if (room)
 			avr_raise_irq(rx_irq, b);
 		else
@@ -305,13 +375,18 @@ void uart_avr_reset(void)
 		avr_cycle_timer_register(g_avr, FEED_CYCLES, feed_timer, NULL);
 }
 
-void uart_queue_rx(const uint8_t *data, size_t n)
+static void queue_rx_due(const uint8_t *data, size_t n, avr_cycle_count_t due)
 {
 	int idle = !buf_size(&rx);
 	buf_push(&rx, data, n);
+	rx_queued += n;
+	if (due)
+		mark_push(due);
 	if (idle)
 		avr_cycle_timer_register(g_avr, 1, feed_timer, NULL);
 }
+
+void uart_queue_rx(const uint8_t *data, size_t n) { queue_rx_due(data, n, 0); }
 
 /* UART0 byte time, as the hardware has it: simavr 1.6 computes it only when UBRR is written
  * (missing a later U2X or frame format change) and always counts a parity bit (11 bits for
@@ -361,7 +436,9 @@ void uart_host_opened(void)
 {
 	out.off = out.len = 0;
 	usb.off = usb.len = 0;
+	rx_taken += buf_size(&rx);
 	rx.off = rx.len = 0;
+	anchor();
 	if (pty_slave >= 0)
 		tcflush(pty_slave, TCIFLUSH);
 }
@@ -373,7 +450,7 @@ void uart_service(int readable, int writable)
 		uint8_t tmp[4096];
 		ssize_t n = read(client_fd, tmp, sizeof(tmp));
 		if (n > 0)
-			uart_queue_rx(tmp, n);
+			queue_rx_due(tmp, n, client_due());
 		else if (mode == MODE_TCP && (n == 0 || (errno != EAGAIN && errno != EINTR)))
 			client_lost();
 	}
