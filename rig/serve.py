@@ -29,7 +29,7 @@ from rig.model import description as describe
 from rig.model import imu, motion
 from rig.procedures import foreign
 from rig.procedures.units import calibrated_unit, private_copy
-from rig.sim import CPU_HZ, CYCLES_PER_SAMPLE, Harness
+from rig.sim import CPU_HZ, CYCLES_PER_SAMPLE, Harness, realtime_priority
 from rig.targets.base import CHUNK, Unit
 from rig.targets.sim import SimTarget
 
@@ -294,6 +294,8 @@ def looping_uno(profile_name: str, preset: str, seed: int, *, speed: float = 1.0
             harness.send_uart(instrument_off())
 
         def produce():
+            if realtime:
+                realtime_priority()
             t0, sent = time.monotonic(), 0
             for _, inputs in sensor.stream(profile, chunk=CHUNK if realtime else PACE_SAMPLES):
                 wait = 0 if realtime else t0 + sent * sample_s / speed - time.monotonic()

@@ -36,6 +36,21 @@ from rig.sim.build import REGISTERS, SOURCES, build_harness
 CPU_HZ = 16_000_000
 CYCLES_PER_SAMPLE = 16_000  # one stimulus sample: 1 ms of simulated time
 
+REALTIME_NICE = -10
+"""A real-time harness stands in for a board, which never waits for the host's other work:
+where the system allows it (CAP_SYS_NICE, as root in CI), the harness and the threads that
+feed it run at this nice, ahead of the machine's other processes; elsewhere as the caller."""
+
+
+def realtime_priority(tid: int = 0) -> bool:
+    """Run the thread or process `tid` (0: the calling thread) at REALTIME_NICE, where allowed."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, tid, REALTIME_NICE)
+    except OSError:  # not permitted here: the real-time parts run as everything else
+        return False
+    return True
+
+
 HEADER = b"RIGS" + struct.pack("<HH", 1, 0)
 _SAMPLE = np.dtype([("type", "u1"), ("v", "<f8", (7,))])
 
@@ -314,6 +329,8 @@ class Harness:
                                           start_new_session=True)  # Ctrl-C is ours to handle
             # Even a Harness nobody closes is killed when it is collected or Python exits.
             self._finalizer = weakref.finalize(self, _kill, self._proc)
+            if self.realtime:
+                realtime_priority(self._proc.pid)
             ready, _, _ = select.select([self._proc.stdout], [], [], self.start_timeout)
             line = self._proc.stdout.readline().decode() if ready else ""
             if not line.startswith("uart "):
@@ -337,6 +354,8 @@ class Harness:
     def _feed(self) -> None:
         """Background writer: the harness reads stdin only as simulated time needs it."""
         stdin = self._proc.stdin
+        if self.realtime:
+            realtime_priority()
         try:
             while (chunk := self._q.get()) is not None:
                 stdin.write(chunk)

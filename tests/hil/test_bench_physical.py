@@ -22,7 +22,7 @@ from rig.model import imu, motion
 from rig.procedures.run import RunOptions, RunResult, run_profile
 from rig.procedures.session import BOOT_S, PARAM_AT_S, PARAM_SPACING_S
 from rig.procedures.units import calibrated_unit
-from rig.sim import Harness
+from rig.sim import Harness, realtime_priority
 from rig.targets import physical
 from rig.targets.board import SerialTarget
 from rig.targets.sim import SimTarget
@@ -59,6 +59,7 @@ class EmulatedFixture:
         """The stimulus, paced to the real-time emulator so that a move starts when asked. The
         chip's sample k is taken at physical (wall) time k / its sample rate: its clock error
         (the harness runs that much faster than real time, Harness clock_ppm)."""
+        realtime_priority()
         began, k, at, until = time.monotonic(), 0, 0.0, 0.0  # profile time now and move end
         period = 1 / self.sensor.sample_rate
         while not stop.is_set():

@@ -5,6 +5,8 @@ rig.model.mpu6050's quantiser, the other implementation of the same spec."""
 import os
 import socket
 import struct
+import subprocess
+import sys
 import threading
 import time
 
@@ -15,7 +17,7 @@ from hypothesis import strategies as st
 
 from rig import RigError
 from rig.model.mpu6050 import ChipSettings, Quantiser
-from rig.sim import CYCLES_PER_SAMPLE, Harness, fw_elf
+from rig.sim import CYCLES_PER_SAMPLE, REALTIME_NICE, Harness, fw_elf
 
 fixed = settings(derandomize=True, database=None, deadline=None, max_examples=100,
                  suppress_health_check=[HealthCheck.too_slow])
@@ -184,6 +186,31 @@ def test_realtime_paces_to_the_wall_clock():
     # paced: never faster than real time (free-running, this takes ~10 ms); the upper bound
     # only catches a pace far off, not a loaded machine
     assert 0.29 < wall < 10.0
+
+
+def _may_raise_priority() -> bool:
+    """Whether this process may lower a nice value (CAP_SYS_NICE), asked of a child."""
+    return subprocess.run([sys.executable, "-c", "from rig.sim import realtime_priority; "
+                           "raise SystemExit(0 if realtime_priority() else 1)"]).returncode == 0
+
+
+def test_a_realtime_harness_runs_ahead_of_the_machines_other_work():
+    # it stands in for a board, which never waits for the host's other processes; where the
+    # system allows no higher priority it runs as its caller does
+    ours = os.getpriority(os.PRIO_PROCESS, 0)
+    with Harness(fw_elf("idle"), realtime=True, drain_ms=0) as h:
+        nice = os.getpriority(os.PRIO_PROCESS, h._proc.pid)
+        h.capture_uart()
+        h.send_samples(np.zeros((5, 7)))
+        h.end()
+        h.wait()
+    assert nice == (REALTIME_NICE if _may_raise_priority() else ours)
+    with Harness(fw_elf("idle"), drain_ms=0) as h:  # simulated time: nothing to keep up with
+        assert os.getpriority(os.PRIO_PROCESS, h._proc.pid) == ours
+        h.capture_uart()
+        h.send_samples(np.zeros((5, 7)))
+        h.end()
+        h.wait()
 
 
 def test_fault_records_are_logged_at_their_sample():
