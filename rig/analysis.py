@@ -95,14 +95,32 @@ def noise(acc: np.ndarray, gyro: np.ndarray, still: slice) -> dict:
     }
 
 
+def level_from_sensor(up: np.ndarray) -> np.ndarray:
+    """The 3x3 rotation from sensor axes into the firmware's level frame, given the up
+    direction (unit specific force at rest) in sensor axes: z up, x the sensor's x projected
+    on the horizontal, y = z x x. It is R = Ry(pitch) Rx(roll) of Z-Y-X Euler angles with yaw
+    0, as firmware/core/ins.c levels a move (level_move). The heading is ill-conditioned as the
+    sensor's x nears vertical; exactly vertical, the roll step is skipped (as there)."""
+    gx, gy, gz = np.asarray(up, dtype=float) / np.linalg.norm(up)
+    h = np.hypot(gy, gz)
+    c, s = (gz / h, gy / h) if h > 0 else (1.0, 0.0)
+    roll = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    pitch = np.array([[h, 0.0, -gx], [0.0, 1.0, 0.0], [gx, 0.0, h]])
+    return pitch @ roll
+
+
 def displacement(pos_est: np.ndarray, pos_true: np.ndarray, w: Windows, rate_hz: float,
-                 settle_s: float = 0.5) -> dict:
+                 settle_s: float = 0.5, direction_known: bool = True) -> dict:
     """Rail metrics: the move's displacement `settle_s` after it ended, and drift after that.
 
     The estimate is read a little after the stop because drift control (stillness detection,
     zero-velocity update, velocity-drift removal) acts only once the unit is still again.
+    Both positions are in the firmware's level frame (`level_from_sensor`); the error is the
+    length of the difference vector, so a wrong direction counts as much as a wrong length.
+    Without `direction_known` (a bench, where the board's heading on the carriage is not
+    known) the error is the difference of the lengths, and `compared` says so.
     """
-    keys = ("truth_m", "estimate_m", "error_m", "error_pct", "hold_drift_m")
+    keys = ("truth_m", "estimate_m", "error_m", "error_pct", "hold_drift_m", "compared")
     settle = int(round(settle_s * rate_hz))
     if not w.has_motion or w.hold.stop - w.hold.start <= settle:
         return dict.fromkeys(keys)
@@ -112,14 +130,17 @@ def displacement(pos_est: np.ndarray, pos_true: np.ndarray, w: Windows, rate_hz:
     truth_m = float(np.linalg.norm(d_true))
     if truth_m < 1e-3:
         return dict.fromkeys(keys)
-    error_m = float(np.linalg.norm(d_est - d_true))
+    estimate_m = float(np.linalg.norm(d_est))
+    error_m = float(np.linalg.norm(d_est - d_true)) if direction_known \
+        else abs(estimate_m - truth_m)
     drift = np.linalg.norm(pos_est[end:w.hold.stop] - pos_est[end], axis=1)
     return {
         "truth_m": truth_m,
-        "estimate_m": float(np.linalg.norm(d_est)),
+        "estimate_m": estimate_m,
         "error_m": error_m,
         "error_pct": 100.0 * error_m / truth_m,
         "hold_drift_m": float(drift.max()),
+        "compared": "vector" if direction_known else "length",
     }
 
 

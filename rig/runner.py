@@ -475,6 +475,15 @@ def _progress(enabled: bool, total_s: float, what: str = "simulated"):
         yield tick
 
 
+def truth_in_level_frame(nav: np.ndarray, quat_at_alignment: np.ndarray) -> np.ndarray:
+    """Navigation-frame vectors (N, 3) in the firmware's level frame (docs/profiles.md,
+    "Frames"): z up, heading from the sensor's x at alignment projected on the horizontal. No
+    magnetometer, so the firmware cannot know the fixture's heading: truth goes to its frame."""
+    sensor = motion.quat_rotate(motion.quat_conjugate(quat_at_alignment), nav)
+    up = motion.quat_rotate(motion.quat_conjugate(quat_at_alignment), np.array([0.0, 0.0, 1.0]))
+    return sensor @ analysis.level_from_sensor(up).T
+
+
 def align(capture: Capture, start: int, rate_hz: int) -> Run | None:
     """Telemetry from stimulus sample `start` on, aligned with truth by sample index."""
     s = samples_of(capture)
@@ -496,7 +505,8 @@ def align(capture: Capture, start: int, rate_hz: int) -> Run | None:
         up=up, roll=roll, pitch=pitch,
         compute_cycles=s["compute_cycles"][sel], latency_cycles=s["latency_cycles"][sel],
         flags=s["flags"][sel],
-        truth_pos=truth.pos[k] - truth.pos[k[0]], truth_vel=truth.vel[k],
+        truth_pos=truth_in_level_frame(truth.pos[k] - truth.pos[k[0]], truth.quat[k[0]]),
+        truth_vel=truth.vel[k],
         truth_roll=truth.rpy[k, 0], truth_pitch=truth.rpy[k, 1], truth_up=truth.up()[k],
         moving=(speed > 1e-9) | rotating, rotating=rotating)
 
@@ -524,7 +534,7 @@ def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
         "latency": dict.fromkeys(("compute_cycles_p50", "compute_cycles_p99",
                                   "compute_cycles_max", "p99_us", "cpu_duty")),
         "displacement": dict.fromkeys(("truth_m", "estimate_m", "error_m", "error_pct",
-                                       "hold_drift_m")),
+                                       "hold_drift_m", "compared")),
         "angle": dict.fromkeys(("tilt_err_still_deg", "tilt_err_peak_deg",
                                 "tilt_err_steady_deg")),
         "noise": {"accel_lsb_sigma": None, "gyro_lsb_sigma": None},
@@ -548,7 +558,10 @@ def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
     metrics["noise"] = analysis.noise(run.acc, run.gyro, w.still)
     translating = np.linalg.norm(run.truth_vel, axis=1) > 1e-9
     if translating.any():
-        metrics["displacement"] = analysis.displacement(run.pos, run.truth_pos, w, rate_hz)
+        # a bench knows the rail's travel between its stops, not the board's heading on the
+        # carriage: there the lengths are compared (docs/profiles.md, "Frames")
+        metrics["displacement"] = analysis.displacement(
+            run.pos, run.truth_pos, w, rate_hz, direction_known=not capture.truth_at_rest_only)
     if run.rotating.any() or not w.has_motion:
         metrics["angle"] = analysis.angle(run.up, run.truth_up, w, run.rotating, rate_hz)
         if capture.truth_at_rest_only:  # the peak is during the turn, where no truth is
