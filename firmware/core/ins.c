@@ -365,17 +365,60 @@ static __attribute__((noinline)) uint8_t axis_step(ins_fix_t *f, ins_axis_t *a, 
 static void reanchor(ins_fix_t *f)
 {
     uint32_t age = f->n - f->snap_n;
-    int32_t m = age > 16000 ? 16000 : (int32_t)age;   /* a few hundred in use */
+    uint16_t m2 = age > 16000 ? 32000 : (uint16_t)(2 * age);   /* a few hundred in use */
     for (uint8_t i = 0; i < 3; i++) {
         ins_axis_t *a = &f->ax[i];
-        /* the velocity offset snap_v over m samples added 2 m snap_v to the trapezoid sums
-         * (a plain product: once per block, flash matters more) */
-        int32_t dv = (int32_t)(2 * m) * a->snap_v;
-        int32_t dp = f->psum_shift16 ? (dv + 32768L) >> 16 : (dv + 128) >> 8;
+        /* the velocity offset snap_v over m samples added 2 m snap_v to the trapezoid sums,
+         * which psum keeps >> 16 (>> 8 up to 500 Hz; snap_v, a drift while still, is far
+         * from overflowing there) */
+        int32_t v = a->snap_v;
+        if (!f->psum_shift16)
+            v <<= 8;
+        int32_t dp = ins_mulhi16x32(m2, v);
         a->psum = a->hold_p + (a->psum - a->snap_p) - dp;
         a->vsum -= a->snap_v;
         a->vsum_prev -= a->snap_v;
     }
+}
+
+/* (x m) >> 14 for a Q14 m, as ((x m) >> 16) << 2 (floor): ins_mulhi16x32 takes m unsigned,
+ * and m < 0 read so is m + 65536, x too many */
+static __attribute__((noinline)) int32_t level_mul_q14(int16_t m, int32_t x)
+{
+    int32_t r = ins_mulhi16x32((uint16_t)m, x);
+    return (m < 0 ? r - x : r) << 2;
+}
+
+/* (a, b) turned by the angle of cosine c and sine s (Q14) */
+static __attribute__((noinline)) void level_turn(int16_t c, int16_t s, int32_t *a, int32_t *b)
+{
+    int32_t a0 = *a, b0 = *b;
+    *a = level_mul_q14(c, a0) - level_mul_q14(s, b0);
+    *b = level_mul_q14(s, a0) + level_mul_q14(c, b0);
+}
+
+/* The move that just ended (psum less the held position) into the level frame
+ * (docs/profiles.md, "Frames": z up, x the sensor's x projected on the horizontal): turned by
+ * R = Ry(pitch) Rx(roll) of the gravity estimate g; roll by cos = gz / h, sin = gy / h, the
+ * unit vector along (gy, gz) (Newton steps from g itself: no division, no square root), then
+ * pitch by cos = h = hypot(gy, gz), sin = -gx. A move is integrated in sensor axes (turning
+ * the free acceleration every sample does not fit the cycle budget) and the attitude is
+ * steady through a push, so turning its sum once, at its zero-velocity update, is exact.
+ * The heading is the sensor's x at the move, which is its x at alignment until the unit turns
+ * (no heading is kept through turns). With the sensor's x within ~0.002 deg of vertical
+ * (h < 2^-15) (gy, gz) has no direction left and the move's y and z are lost. */
+static __attribute__((noinline, noclone)) void level_move(ins_axis_t *ax, const int32_t *g)
+{
+    int32_t v[3];
+    v[0] = 0;
+    v[1] = g[1];
+    v[2] = g[2];
+    ins_att_unit(v);
+    int16_t c = (int16_t)((v[2] + 32768L) >> 16), s = (int16_t)((v[1] + 32768L) >> 16);
+    int32_t h = level_mul_q14(c, g[2]) + level_mul_q14(s, g[1]);   /* Q30 */
+    level_turn(c, s, &ax[1].psum, &ax[2].psum);
+    level_turn((int16_t)((h + 32768L) >> 16), (int16_t)(-((g[0] + 32768L) >> 16)),
+               &ax[2].psum, &ax[0].psum);
 }
 
 static void snapshot(ins_fix_t *f)
@@ -438,17 +481,24 @@ void ins_integrate(ins_t *s)
                 /* ZUPT: still since the quiet run began (sample n - quiet_count + 1), so the
                  * velocity there is drift; taken as growing linearly over the move, its
                  * trapezoid integral over the N samples of the move is sum((2k-1)/N) * v =
-                 * N * v (once per move: 64-bit is fine). The samples since the quiet run
-                 * began are drift too: back to that position. */
-                int32_t nmove = (int32_t)(f->n - f->quiet_count + 1 - f->move_start);
-                uint8_t sh = f->psum_shift16 ? 16 : 8;
+                 * N * v, which psum keeps >> 16 (>> 8 up to 500 Hz: the 8 bits cut there are
+                 * 0.6 um); N saturates at 65,535 samples (a move of over 65 s at 1 kHz is
+                 * drift-bound anyway). The samples since the quiet run began are drift too:
+                 * back to that position. */
+                uint32_t nmove = f->n - f->quiet_count + 1 - f->move_start;
+                uint16_t nm = nmove > 65535u ? 65535u : (uint16_t)nmove;
                 for (uint8_t i = 0; i < 3; i++) {
                     ins_axis_t *a = &f->ax[i];
-                    int64_t drift = (int64_t)a->move_vsum * nmove;
-                    a->psum = a->move_psum - (int32_t)((drift + (1L << (sh - 1))) >> sh);
-                    a->hold_p = a->psum;
+                    int32_t drift = ins_mulhi16x32(nm, a->move_vsum);
+                    if (!f->psum_shift16)
+                        drift <<= 8;
+                    /* the move alone, from the held position, for level_move() */
+                    a->psum = a->move_psum - drift - a->hold_p;
                     a->vsum = a->vsum_prev = a->free_prev = 0;
                 }
+                level_move(f->ax, f->att.g);
+                for (uint8_t i = 0; i < 3; i++)
+                    f->ax[i].hold_p = f->ax[i].psum += f->ax[i].hold_p;
                 snapshot(f);
             }
         }

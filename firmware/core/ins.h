@@ -17,8 +17,12 @@
  *  - INS_PIPELINE_SEED: the thesis in float: its filters, TKJ Kalman on roll and pitch from
  *    its eq. 3.12-3.13 (both elevation angles), g*sin/cos gravity removal, trapezoid with its
  *    slow-pass drift removal, no ZUPT. ~41,000 cycles per sample: under 390 Hz on the Uno.
- * Frames: sensor axes as the MPU6050 prints them. Velocity/position are integrated in the
- * sensor frame (valid while the attitude does not change during a move, as on the rail).
+ * Frames: sensor axes as the MPU6050 prints them, for acceleration, rate, gravity and
+ * velocity. Position (default pipeline) is in the level frame of docs/profiles.md, "Frames":
+ * z up, x the sensor's x projected on the horizontal. A move is integrated in sensor axes and
+ * turned into that frame at its zero-velocity update (ins.c, level_move: exact while the
+ * attitude does not change during the move, as on the rail); until then the position is the
+ * held one plus the move so far in sensor axes. The seed pipeline's is in sensor axes.
  * Attitude convention of the default pipeline: unit gravity (specific force at rest) in
  * sensor axes
  *   g = (-sin(pitch) cos(roll), sin(roll), cos(pitch) cos(roll)),

@@ -113,12 +113,16 @@ static int16_t clamp16(int32_t v)
  * the tilt, is not affected. Returns the step's (1 - |g|^2) in Q15. */
 __attribute__((noinline)) static int16_t unit_step(int32_t g[3])
 {
-    int16_t gx = hi16(g[0]), gy = hi16(g[1]), gz = hi16(g[2]);
-    int32_t n2 = ins_mul16(gx, gx) + ins_mul16(gy, gy) + ins_mul16(gz, gz);
-    int16_t err = clamp16(((1L << 28) - n2) >> 13);
-    g[0] += ins_mul16(gx, err);
-    g[1] += ins_mul16(gy, err);
-    g[2] += ins_mul16(gz, err);
+    /* loops: once a block, flash matters more than the ~100 cycles they add */
+    int16_t q[3];
+    int32_t d = 1L << 28;
+    for (uint8_t i = 0; i < 3; i++) {
+        q[i] = hi16(g[i]);
+        d -= ins_mul16(q[i], q[i]);
+    }
+    int16_t err = clamp16(d >> 13);
+    for (uint8_t i = 0; i < 3; i++)
+        g[i] += ins_mul16(q[i], err);
     return err;
 }
 
@@ -137,9 +141,15 @@ void ins_att_align(ins_att_t *a, const int32_t acc[3])
         return;                            /* keep the previous estimate */
     for (uint8_t i = 0; i < 3; i++)
         a->g[i] = acc[i] << 10;
-    for (uint8_t k = 0; k < 10; k++) {
-        int16_t err = unit_step(a->g);
-        if (err >= -4 && err <= 4)   /* the Q14 parts' resolution: |g|^2 within 1.2e-4 */
+    ins_att_unit(a->g);
+}
+
+void ins_att_unit(int32_t v[3])
+{
+    /* |v| grows by at most half a step (the error clamped at 1): from 0.01 in ~15 steps */
+    for (uint8_t k = 0; k < 24; k++) {
+        int16_t err = unit_step(v);
+        if (err >= -4 && err <= 4)   /* the Q14 parts' resolution: |v|^2 within 1.2e-4 */
             break;
     }
 }

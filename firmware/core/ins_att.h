@@ -54,6 +54,9 @@ void ins_att_align(ins_att_t *a, const int32_t acc[3]);
  * sample may serve as a measurement of gravity. */
 void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uint8_t still,
                   int16_t w[3]);
+/* A Q30 vector (not 0) to unit length, by Newton steps: a few from near 1, ~15 from 0.01.
+ * Its direction does not change. */
+void ins_att_unit(int32_t v[3]);
 /* After the step of a sample that completes a block (count == block_n, which the caller
  * checks), before the next step: |g| renormalised, the correction from the still blocks, the
  * sums restarted. */

@@ -69,7 +69,7 @@ static float gyro_cpl(const ins_cal_t *c)
     return ins_gyro_lsb_per_dps(c->result.gyro_fs_dps) / 32.8f;
 }
 
-static int16_t roundi(float v)
+__attribute__((noinline)) static int16_t roundi(float v)
 {
     return (int16_t)(v < 0 ? v - 0.5f : v + 0.5f);
 }
