@@ -5,7 +5,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from rig import analysis
+from rig import analysis, motion
 
 angles = st.floats(-np.pi, np.pi, allow_nan=False)
 
@@ -128,3 +128,46 @@ def test_judge_applies_each_limit_to_its_metric():
 def test_judge_lower_bounds():
     items = analysis.judge({"temperature": {"die_c": -5.0}}, {"temperature": {"die_c_min": 0.0}})
     assert len(items) == 1 and not items[0]["passed"] and items[0]["margin"] == -5.0
+
+
+mount_angles = st.floats(-np.radians(80), np.radians(80))
+
+
+@given(angles, mount_angles, mount_angles)
+def test_level_frame_is_level_with_the_sensors_x_ahead(yaw, pitch, roll):
+    """The firmware's frame (docs/profiles.md, "Frames"): a rotation taking up to +z and the
+    sensor's x into the x-z plane, ahead (its heading zero), whatever the sensor's attitude."""
+    q = motion.quat_from_euler(roll, pitch, yaw)
+    up = motion.quat_rotate(motion.quat_conjugate(q), np.array([0.0, 0.0, 1.0]))
+    r = analysis.level_from_sensor(up)
+    assert np.allclose(r @ r.T, np.eye(3), atol=1e-9) and np.isclose(np.linalg.det(r), 1.0)
+    assert np.allclose(r @ up, [0.0, 0.0, 1.0], atol=1e-9)
+    x = r @ np.array([1.0, 0.0, 0.0])
+    assert abs(x[1]) < 1e-9 and x[0] > 0
+
+
+@given(angles, st.floats(-np.radians(10), np.radians(10)),
+       st.floats(-np.radians(10), np.radians(10)), st.floats(-np.radians(10), np.radians(10)))
+def test_truth_goes_to_the_firmwares_frame_at_any_heading_and_mount(yaw, m_roll, m_pitch, m_yaw):
+    """A push along the rail, the fixture turned `yaw` on the bench and the sensor mounted off:
+    in the firmware's frame it is as long, level, and at the heading of the rail seen from the
+    sensor's x (the sensor's x is Rz(yaw) Ry(pitch) x of the mount: its heading is the mount's
+    yaw exactly), whatever the fixture's heading."""
+    from rig import runner
+    q = motion.quat_multiply(motion.quat_from_euler(0.0, 0.0, yaw),
+                             motion.quat_from_euler(m_roll, m_pitch, m_yaw))
+    rail = motion.quat_rotate(motion.quat_from_euler(0.0, 0.0, yaw), [1.2, 0.0, 0.0])
+    d = runner.truth_in_level_frame(rail[None], q)[0]
+    assert np.isclose(np.linalg.norm(d), 1.2) and abs(d[2]) < 1e-9
+    heading = np.arctan2(d[1], d[0])
+    assert abs(heading + m_yaw) < 1e-9
+
+
+def test_a_wrong_direction_is_an_error_in_a_right_length():
+    pos, moving = _rail()
+    w = analysis.windows(moving)
+    turned = pos @ np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]).T
+    m = analysis.displacement(turned, pos, w, 1000)
+    assert np.isclose(m["error_pct"], 100 * np.sqrt(2)) and m["compared"] == "vector"
+    bench = analysis.displacement(turned, pos, w, 1000, direction_known=False)
+    assert np.isclose(bench["error_pct"], 0.0, atol=1e-9) and bench["compared"] == "length"

@@ -143,3 +143,34 @@ def test_tilt_90_degrees(core, axis, name, capsys):
               f"{seed_figs[:, 0].max():.3f}, steady max {seed_figs[:, 1].max():.3f} deg")
     assert np.all(figs[:, 0] < 0.5)
     assert np.all(figs[:, 1] < 0.05)
+
+
+def tilted_mount_push(core, seed, mount_deg):
+    """A level rail push along the fixture's x of 1.2 m, the sensor mounted `mount_deg` (roll,
+    pitch, yaw) off: its move in the level frame of docs/profiles.md ("Frames") against the
+    truth there, as a vector (error in % of the distance)."""
+    from rig import analysis, motion
+    rng = np.random.default_rng(3000 + seed)
+    q = motion.quat_from_euler(*np.radians(mount_deg))  # sensor -> fixture (= navigation)
+    pos, _, acc = ref.min_jerk(1.2, 2.5, 1000.0, 2.0, 4.0)
+    f_nav = np.zeros((len(pos), 3))
+    f_nav[:, 0] = acc
+    f_nav[:, 2] = ref.G
+    to_sensor = motion.quat_conjugate(q)
+    a, d = ref.counts(motion.quat_rotate(to_sensor, f_nav), np.zeros_like(f_nav), rng)
+    r = core.pipeline(core.config()).run(a, d)
+    up = motion.quat_rotate(to_sensor, np.array([0.0, 0.0, 1.0]))
+    truth = analysis.level_from_sensor(up) @ motion.quat_rotate(to_sensor, [1.2, 0.0, 0.0])
+    settle = int(5.0 * 1000)             # 2 s still, 2.5 s move, 0.5 s to the ZUPT and after
+    return np.linalg.norm(r["pos_m"][settle] - truth) / 1.2 * 100
+
+
+@pytest.mark.parametrize("mount_deg", [(3.0, -3.0, 0.0), (-5.0, 5.0, 4.0), (0.0, 0.0, 0.0)],
+                         ids=lambda m: "mount" + "_".join(f"{v:g}" for v in m))
+def test_rail_push_is_in_the_level_frame_on_any_mount(core, mount_deg):
+    """Mounted 3° off about x and y the position kept in sensor axes was 5 % off in direction
+    (the length right): the core now levels each move at its zero-velocity update. Ideal unit
+    (no scale or bias errors): what is left is the accelerometer's white noise, ~0.5 % at
+    most on these seeds level or not (docs: N T^1.5 / sqrt(3) ~ 6 mm)."""
+    errs = [tilted_mount_push(core, s, mount_deg) for s in range(3)]
+    assert max(errs) < 1.0, errs
