@@ -20,6 +20,7 @@
 /* Not still, yet no rotation for this long (longer than any rail push): the gravity estimate
  * must be off by more than the stillness threshold; let the accelerometer pull it back. */
 #define RECOVER_MS 4000
+
 /* Windows that were tuned in samples at 1 kHz, bounded in time so that they hold at every
  * rate (1 kHz and 500 Hz as they were). The stillness low-passes: tau 16 samples, at most
  * 40 ms (500 Hz 32 ms, 100 Hz 40 ms: 16 samples there lagged the end of a move by 0.3 s).
@@ -414,11 +415,11 @@ static __attribute__((noinline, noclone)) void level_move(ins_axis_t *ax, const 
     v[1] = g[1];
     v[2] = g[2];
     ins_att_unit(v);
-    int16_t c = (int16_t)((v[2] + 32768L) >> 16), s = (int16_t)((v[1] + 32768L) >> 16);
+    /* Q30 -> Q14 by the upper word (floor: 6e-5 at most, 0.07 mm of 1.2 m) */
+    int16_t c = (int16_t)(v[2] >> 16), s = (int16_t)(v[1] >> 16);
     int32_t h = level_mul_q14(c, g[2]) + level_mul_q14(s, g[1]);   /* Q30 */
     level_turn(c, s, &ax[1].psum, &ax[2].psum);
-    level_turn((int16_t)((h + 32768L) >> 16), (int16_t)(-((g[0] + 32768L) >> 16)),
-               &ax[2].psum, &ax[0].psum);
+    level_turn((int16_t)(h >> 16), (int16_t)-(g[0] >> 16), &ax[2].psum, &ax[0].psum);
 }
 
 static void snapshot(ins_fix_t *f)
@@ -428,6 +429,31 @@ static void snapshot(ins_fix_t *f)
         f->ax[i].snap_v = f->ax[i].vsum;
         f->ax[i].snap_p = f->ax[i].psum;
     }
+}
+
+/* A quiet run that began at speed is the steady middle of a slow push (1.2 m in 6 s: under
+ * 10 mg for ~1.2 s around its peak of 0.375 m/s), not rest: the accelerometer cannot tell the
+ * two apart, the velocity can. Faster than 0.15 m/s on an axis (above a push's velocity drift,
+ * 1 mg over 6 s: 0.06 m/s; below a slow push's middle) the run starts over. Not after a turn
+ * in the move (its velocity is no measure then: the tilt lagged through the turn), nor after
+ * RECOVER_MS without rotation (longer than any rail push: the velocity is drift). */
+static uint8_t gliding(ins_t *s)
+{
+    ins_fix_t *f = &s->u.fx;
+    uint16_t moving = (uint16_t)f->n - (uint16_t)f->move_start;   /* 16 bits: flash */
+    if (f->rate_quiet >= f->recover_n || moving > f->rate_quiet + f->att.block_n)
+        return 0;
+    /* the upper words of the sums: 0.15 m/s is 0.15 2^21 / g / 2^16 = 0.49 per Hz of the
+     * rate (the velocity unit is g / 2^20 dt / 2) */
+    uint16_t fast = s->cfg.rate_hz >> 1;
+    for (uint8_t i = 0; i < 3; i++) {
+        /* |v| > fast as one unsigned comparison */
+        if ((uint16_t)((uint16_t)(f->ax[i].move_vsum >> 16) + fast) > 2 * fast) {
+            f->quiet_count = 0;
+            return 1;
+        }
+    }
+    return 0;
 }
 
 void ins_integrate(ins_t *s)
@@ -475,7 +501,7 @@ void ins_integrate(ins_t *s)
                 f->ax[i].move_psum = f->ax[i].psum;
             }
         }
-        if (++f->quiet_count >= f->still_n) {
+        if (++f->quiet_count >= f->still_n && !gliding(s)) {
             s->still = 1;
             if (zupt) {
                 /* ZUPT: still since the quiet run began (sample n - quiet_count + 1), so the
@@ -552,28 +578,21 @@ void ins_zero_position(ins_t *s)
 
 void ins_output(ins_t *s, ins_output_t *out)
 {
-    if (!INS_SEED_BUILT || s->cfg.pipeline != INS_PIPELINE_SEED) {
-        const ins_fix_t *f = &s->u.fx;
-        for (uint8_t i = 0; i < 3; i++) {
-            s->vel[i] = sat16(ins_shr32(ins_mulhi16x32(f->vel_mul, f->ax[i].vsum), f->vel_shift));
-            s->pos[i] = ins_shr32(ins_mulhi16x32(f->pos_mul, f->ax[i].psum), f->pos_shift);
-        }
-    }
-    for (uint8_t i = 0; i < 3; i++) {
-        out->vel[i] = s->vel[i];
-        out->pos[i] = s->pos[i];
-    }
     out->still = s->still;
     if (INS_SEED_BUILT && s->cfg.pipeline == INS_PIPELINE_SEED) {
-        ins_seed_output(s, out);
+        ins_seed_output(s, out);   /* its velocity and position too, into s as well */
         return;
     }
     const ins_fix_t *f = &s->u.fx;
-    ins_gravity(s, out->grav);
     for (uint8_t i = 0; i < 3; i++) {
+        out->vel[i] = s->vel[i] =
+            sat16(ins_shr32(ins_mulhi16x32(f->vel_mul, f->ax[i].vsum), f->vel_shift));
+        out->pos[i] = s->pos[i] =
+            ins_shr32(ins_mulhi16x32(f->pos_mul, f->ax[i].psum), f->pos_shift);
         out->acc[i] = f->acc[i];
         out->acc_f[i] = sat16(ins_shr32(f->acc[i], f->acc_f_shift));
     }
+    ins_gravity(s, out->grav);
 }
 
 void ins_gravity(const ins_t *s, int32_t g[3])

@@ -111,7 +111,7 @@ static int16_t clamp16(int32_t v)
 /* One Newton step of |g| -> 1: g += g (1 - |g|^2) / 2, |g|^2 from the Q14 parts, (1 - |g|^2)
  * in Q15 (clamped at +-1): Q14 * Q15 = Q29, which is the half in Q30. The direction, which is
  * the tilt, is not affected. Returns the step's (1 - |g|^2) in Q15. */
-__attribute__((noinline)) static int16_t unit_step(int32_t g[3])
+__attribute__((noinline)) static int16_t ins_att_unit_step(int32_t g[3])
 {
     /* loops: once a block, flash matters more than the ~100 cycles they add */
     int16_t q[3];
@@ -148,7 +148,7 @@ void ins_att_unit(int32_t v[3])
 {
     /* |v| grows by at most half a step (the error clamped at 1): from 0.01 in ~15 steps */
     for (uint8_t k = 0; k < 24; k++) {
-        int16_t err = unit_step(v);
+        int16_t err = ins_att_unit_step(v);
         if (err >= -4 && err <= 4)   /* the Q14 parts' resolution: |v|^2 within 1.2e-4 */
             break;
     }
@@ -228,7 +228,7 @@ void ins_att_block(ins_att_t *a)
 {
     /* |g| -> 1 once a block: the first-order turn above lengthens g by |w|^2 a sample
      * (2.4e-3 over 128 samples at 250 deg/s), one Newton step takes that to ~1e-6 */
-    unit_step(a->g);
+    ins_att_unit_step(a->g);
     uint8_t bs = block_shift(a);
     if (a->blocks == 0) {
         /* the first block (the unit is at rest when the estimation starts, right after
