@@ -106,7 +106,7 @@ class Att(C.Structure):
 
 class Axis(C.Structure):
     _fields_ = [("free_prev", C.c_int32), ("vsum", C.c_int32), ("vsum_prev", C.c_int32),
-                ("psum", C.c_int32), ("move_vsum", C.c_int32),
+                ("psum", C.c_int32), ("move_vsum", C.c_int32), ("move_psum", C.c_int32),
                 ("hold_p", C.c_int32), ("snap_v", C.c_int32), ("snap_p", C.c_int32),
                 ("lp_free", C.c_int16), ("lp_rate", C.c_int16)]
 

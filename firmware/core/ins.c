@@ -496,29 +496,30 @@ void ins_integrate(ins_t *s)
         }
     } else if (quiet) {
         if (f->quiet_count == 0) {
-            for (uint8_t i = 0; i < 3; i++)
-                f->ax[i].move_vsum = f->ax[i].vsum;   /* for gliding() */
+            for (uint8_t i = 0; i < 3; i++) {
+                f->ax[i].move_vsum = f->ax[i].vsum;
+                f->ax[i].move_psum = f->ax[i].psum;
+            }
         }
         if (++f->quiet_count >= f->still_n && !gliding(s)) {
             s->still = 1;
             if (zupt) {
-                /* ZUPT: still for the quiet run, so the velocity now is drift; taken as
-                 * growing linearly over the move (to now), its trapezoid integral over the N
-                 * samples is sum((2k-1)/N) * v = N * v, which psum keeps >> 16 (>> 8 up to
-                 * 500 Hz: the 8 bits cut there are 0.6 um); N saturates at 65,535 samples (a
-                 * move of over 65 s at 1 kHz is drift-bound anyway). The velocity at the
-                 * start of the quiet run is not all drift: a slow push's last 10 mg of
-                 * deceleration is part of it (1.2 m in 4.9 s: 7.6 mm/s there, which taken
-                 * for drift made the push 2.2 % short). */
-                uint32_t nmove = f->n - f->move_start;
+                /* ZUPT: still since the quiet run began (sample n - quiet_count + 1), so the
+                 * velocity there is drift; taken as growing linearly over the move, its
+                 * trapezoid integral over the N samples of the move is sum((2k-1)/N) * v =
+                 * N * v, which psum keeps >> 16 (>> 8 up to 500 Hz: the 8 bits cut there are
+                 * 0.6 um); N saturates at 65,535 samples (a move of over 65 s at 1 kHz is
+                 * drift-bound anyway). The samples since the quiet run began are drift too:
+                 * back to that position. */
+                uint32_t nmove = f->n - f->quiet_count + 1 - f->move_start;
                 uint16_t nm = nmove > 65535u ? 65535u : (uint16_t)nmove;
                 for (uint8_t i = 0; i < 3; i++) {
                     ins_axis_t *a = &f->ax[i];
-                    int32_t drift = ins_mulhi16x32(nm, a->vsum);
+                    int32_t drift = ins_mulhi16x32(nm, a->move_vsum);
                     if (!f->psum_shift16)
                         drift <<= 8;
                     /* the move alone, from the held position, for level_move() */
-                    a->psum -= drift + a->hold_p;
+                    a->psum = a->move_psum - drift - a->hold_p;
                     a->vsum = a->vsum_prev = a->free_prev = 0;
                 }
                 level_move(f->ax, f->att.g);
@@ -564,7 +565,7 @@ void ins_zero_position(ins_t *s)
         for (uint8_t i = 0; i < 3; i++) {
             ins_axis_t *a = &f->ax[i];
             a->vsum = a->vsum_prev = a->free_prev = 0;
-            a->psum = a->move_vsum = a->hold_p = 0;
+            a->psum = a->move_vsum = a->move_psum = a->hold_p = 0;
         }
         f->move_start = f->n;
         snapshot(f);

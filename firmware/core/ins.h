@@ -106,7 +106,8 @@ typedef struct {
     int32_t vsum;            /* velocity: trapezoid sums of free acceleration */
     int32_t vsum_prev;
     int32_t psum;            /* position: trapezoid sums of vsum >> psum_shift, rounded */
-    int32_t move_vsum;       /* vsum at the first quiet sample of a quiet run */
+    int32_t move_vsum;       /* vsum and psum at the first quiet sample of a quiet run */
+    int32_t move_psum;
     int32_t hold_p;          /* psum held while still */
     int32_t snap_v;          /* vsum and psum at the last snapshot while still */
     int32_t snap_p;
