@@ -110,7 +110,8 @@ def level_from_sensor(up: np.ndarray) -> np.ndarray:
 
 
 def displacement(pos_est: np.ndarray, pos_true: np.ndarray, w: Windows, rate_hz: float,
-                 settle_s: float = 0.5, direction_known: bool = True) -> dict:
+                 settle_s: float = 0.5, direction_known: bool = True,
+                 moving: np.ndarray | None = None) -> dict:
     """Rail metrics: the move's displacement `settle_s` after it ended, and drift after that.
 
     The estimate is read a little after the stop because drift control (stillness detection,
@@ -119,29 +120,58 @@ def displacement(pos_est: np.ndarray, pos_true: np.ndarray, w: Windows, rate_hz:
     length of the difference vector, so a wrong direction counts as much as a wrong length.
     Without `direction_known` (a bench, where the board's heading on the carriage is not
     known) the error is the difference of the lengths, and `compared` says so.
+    `move_error_pct` is the worst of the moves (`moves` of `moving`; without it the whole
+    motion is one move) judged on their own, each read `settle_s` after its stop.
     """
-    keys = ("truth_m", "estimate_m", "error_m", "error_pct", "hold_drift_m", "compared")
+    keys = ("truth_m", "estimate_m", "error_m", "error_pct", "hold_drift_m", "compared",
+            "move_error_pct")
     settle = int(round(settle_s * rate_hz))
     if not w.has_motion or w.hold.stop - w.hold.start <= settle:
         return dict.fromkeys(keys)
-    start, end = w.move.start, w.hold.start + settle
-    d_true = pos_true[end] - pos_true[start]
-    d_est = pos_est[end] - pos_est[start]
-    truth_m = float(np.linalg.norm(d_true))
-    if truth_m < 1e-3:
-        return dict.fromkeys(keys)
-    estimate_m = float(np.linalg.norm(d_est))
-    error_m = float(np.linalg.norm(d_est - d_true)) if direction_known \
-        else abs(estimate_m - truth_m)
+
+    def error(start, end):
+        d_true = pos_true[end] - pos_true[start]
+        d_est = pos_est[end] - pos_est[start]
+        truth_m, estimate_m = float(np.linalg.norm(d_true)), float(np.linalg.norm(d_est))
+        if direction_known:
+            return truth_m, estimate_m, float(np.linalg.norm(d_est - d_true))
+        return truth_m, estimate_m, abs(estimate_m - truth_m)
+
+    # each move on its own, read `settle_s` after its stop: an out-and-back run ends where it
+    # began, and a push with a pause is two moves
+    move_pct = [100.0 * e / t for t, _, e in
+                (error(m.start, m.stop - 1 + settle) for m in
+                 (moves(moving, settle) if moving is not None else [w.move]))
+                if t >= MOVE_MIN_M]
+    out = dict.fromkeys(keys)
+    out["move_error_pct"] = max(move_pct) if move_pct else None
+    end = w.hold.start + settle
+    truth_m, estimate_m, error_m = error(w.move.start, end)
     drift = np.linalg.norm(pos_est[end:w.hold.stop] - pos_est[end], axis=1)
-    return {
-        "truth_m": truth_m,
-        "estimate_m": estimate_m,
-        "error_m": error_m,
-        "error_pct": 100.0 * error_m / truth_m,
-        "hold_drift_m": float(drift.max()),
-        "compared": "vector" if direction_known else "length",
-    }
+    out.update(hold_drift_m=float(drift.max()),
+               compared="vector" if direction_known else "length")
+    if truth_m >= 1e-3:
+        out.update(truth_m=truth_m, estimate_m=estimate_m, error_m=error_m,
+                   error_pct=100.0 * error_m / truth_m)
+    return out
+
+
+MOVE_MIN_M = 0.1
+"""Moves shorter than this are not judged on their own (`move_error_pct`): 1 % of them is
+below what the accelerometer's white noise leaves after a second's move (N T^1.5 / sqrt(3),
+~2 mm; docs/profiles.md)."""
+
+
+def moves(moving: np.ndarray, settle: int) -> list[slice]:
+    """The moves of a run: runs of moving samples apart by more than `settle` samples of rest
+    (a shorter rest is no stop the firmware could settle in and be read at)."""
+    idx = np.flatnonzero(moving)
+    if idx.size == 0:
+        return []
+    cut = np.flatnonzero(np.diff(idx) > settle + 1)
+    starts = np.concatenate([[idx[0]], idx[cut + 1]])
+    stops = np.concatenate([idx[cut], [idx[-1]]]) + 1
+    return [slice(int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
 
 
 def angle(up_est: np.ndarray, up_true: np.ndarray, w: Windows, rotating: np.ndarray,

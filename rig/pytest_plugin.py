@@ -48,6 +48,9 @@ def pytest_configure(config):
         "markers", "sim_only: needs emulator-only features (fault injection); skipped on a bench")
     config.addinivalue_line(
         "markers", "physical: a person performs the motion; runs only with --rig-mode physical")
+    config.addinivalue_line(
+        "markers", "real_fixtures: the real-fixture family (rig.fixture_family); `-m "
+        "real_fixtures --rig-seeds 10` is its 10-seed run")
     if _on_bench(config) and config.getoption("numprocesses", None):
         raise pytest.UsageError("--rig=serial:PORT is one board, which one session at a time "
                                 "talks to: run without -n (pytest-xdist)")
@@ -77,9 +80,24 @@ def seeds(config) -> list[int]:
     return config.getoption("--rig-seed") or [1, 2, 3]
 
 
+FAMILY_SEEDS = [1, 2]
+"""The real-fixture family's seeds in CI (tests/hil/test_real_fixtures.py: eight variations);
+--rig-seeds 10 (or --rig-seed N) runs it on those instead."""
+
+
+def family_seeds(config) -> list[int]:
+    """The seeds the real-fixture family runs on."""
+    if config.getoption("--rig-seeds") or config.getoption("--rig-seed"):
+        return seeds(config)
+    return FAMILY_SEEDS
+
+
 def pytest_generate_tests(metafunc):
     if "seed" in metafunc.fixturenames:
         metafunc.parametrize("seed", seeds(metafunc.config), ids=lambda s: f"seed{s}")
+    if "family_seed" in metafunc.fixturenames:
+        metafunc.parametrize("family_seed", family_seeds(metafunc.config),
+                             ids=lambda s: f"seed{s}")
 
 
 @pytest.fixture(scope="session")
@@ -180,7 +198,8 @@ def pytest_runtest_makereport(item, call):
 
 
 _SUMMARY_COLUMNS = ("calibration.iterations", "latency.compute_cycles_p99", "latency.cpu_duty",
-                    "displacement.error_pct", "displacement.hold_drift_m",
+                    "displacement.error_pct", "displacement.move_error_pct",
+                    "displacement.hold_drift_m",
                     "angle.tilt_err_peak_deg", "angle.tilt_err_steady_deg", "samples.lost")
 
 

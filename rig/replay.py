@@ -41,7 +41,7 @@ def displacement(run, calibration: dict | None, rate_hz: int = 1000, **config) -
     """The metrics JSON's `displacement` block for this configuration on the run's counts."""
     out = pipeline_outputs(run, calibration, rate_hz=rate_hz, **config)
     return analysis.displacement(out["pos_m"], run.truth_pos, analysis.windows(run.moving),
-                                 rate_hz)
+                                 rate_hz, moving=run.moving)
 
 
 def angle(run, calibration: dict | None, rate_hz: int = 1000, **config) -> dict:

@@ -534,7 +534,7 @@ def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
         "latency": dict.fromkeys(("compute_cycles_p50", "compute_cycles_p99",
                                   "compute_cycles_max", "p99_us", "cpu_duty")),
         "displacement": dict.fromkeys(("truth_m", "estimate_m", "error_m", "error_pct",
-                                       "hold_drift_m", "compared")),
+                                       "hold_drift_m", "compared", "move_error_pct")),
         "angle": dict.fromkeys(("tilt_err_still_deg", "tilt_err_peak_deg",
                                 "tilt_err_steady_deg")),
         "noise": {"accel_lsb_sigma": None, "gyro_lsb_sigma": None},
@@ -561,7 +561,8 @@ def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile,
         # a bench knows the rail's travel between its stops, not the board's heading on the
         # carriage: there the lengths are compared (docs/profiles.md, "Frames")
         metrics["displacement"] = analysis.displacement(
-            run.pos, run.truth_pos, w, rate_hz, direction_known=not capture.truth_at_rest_only)
+            run.pos, run.truth_pos, w, rate_hz, direction_known=not capture.truth_at_rest_only,
+            moving=run.moving)
     if run.rotating.any() or not w.has_motion:
         metrics["angle"] = analysis.angle(run.up, run.truth_up, w, run.rotating, rate_hz)
         if capture.truth_at_rest_only:  # the peak is during the turn, where no truth is

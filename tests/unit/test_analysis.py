@@ -171,3 +171,32 @@ def test_a_wrong_direction_is_an_error_in_a_right_length():
     assert np.isclose(m["error_pct"], 100 * np.sqrt(2)) and m["compared"] == "vector"
     bench = analysis.displacement(turned, pos, w, 1000, direction_known=False)
     assert np.isclose(bench["error_pct"], 0.0, atol=1e-9) and bench["compared"] == "length"
+
+
+@given(hnp.arrays(bool, st.integers(0, 300)), st.integers(0, 20))
+def test_moves_are_the_runs_of_motion_apart_by_more_than_the_settling(moving, settle):
+    ms = analysis.moves(moving, settle)
+    covered = np.zeros_like(moving)
+    for m in ms:
+        assert moving[m.start] and moving[m.stop - 1]
+        covered[m] = True
+    assert not (moving & ~covered).any()  # every moving sample is in a move
+    for a, b in zip(ms, ms[1:], strict=False):
+        assert b.start - a.stop > settle  # a shorter rest is no stop
+
+
+def test_out_and_back_is_judged_move_by_move():
+    """Out 0.8 m and back: the whole motion has no length (no error_pct), each leg is judged
+    on its own; a wrong return shows there though the way out was right."""
+    out, moving_out = _rail(n_hold=2000, distance=0.8)
+    back = out[-1] - out[1000:]
+    pos = np.vstack([out, back])
+    moving = np.concatenate([moving_out, moving_out[1000:]])
+    w = analysis.windows(moving)
+    m = analysis.displacement(pos, pos, w, 1000, moving=moving)
+    assert m["error_pct"] is None and m["move_error_pct"] == 0.0
+    est = pos.copy()
+    est[len(out):, 1] += np.linspace(0, 0.016, len(back))  # the return drifts 16 mm sideways
+    m = analysis.displacement(est, pos, w, 1000, moving=moving)
+    # read 0.5 s after the return stops, 2999 samples into it
+    assert np.isclose(m["move_error_pct"], 100 * 0.016 * 2999 / (len(back) - 1) / 0.8)
