@@ -287,14 +287,15 @@ static uint16_t sample_piece_at, sample_end_at;   /* clock_stamp() at the last p
 bool sample_piece_free(void)
 {
 	/* From 500 Hz one a millisecond: at 1 kHz one a sample period. (Below, the loop has time
-	 * for them back to back.) Nor before a block's end while samples come: that
-	 * sample's update and record leave no time to spare. After ~4 ms of neither, the 16-bit
-	 * stamps wrap and may hold a piece up for a millisecond. */
+	 * for them back to back.) Nor before a heavy sample (a block's end, a zero-velocity
+	 * update: ins_heavy_next) while samples come: its work and record leave no time to spare
+	 * (a piece beside a ZUPT made samples late). After ~4 ms of neither, the 16-bit stamps
+	 * wrap and may hold a piece up for a millisecond. */
 	uint16_t now = clock_stamp();
 	if (config_ins.rate_hz >= 500 && (uint16_t)(now - sample_piece_at) < CLOCK_CYCLES_PER_MS)
 		return false;
 	return !((uint16_t)(now - sample_end_at) < CLOCK_CYCLES_PER_MS &&
-		 ins_block_ends_next(&sample_ins));
+		 ins_heavy_next(&sample_ins));
 }
 
 void sample_piece_take(void)

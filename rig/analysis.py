@@ -95,15 +95,23 @@ def noise(acc: np.ndarray, gyro: np.ndarray, still: slice) -> dict:
     }
 
 
+LEVEL_NEAR_VERTICAL = 0.25
+"""With both |up_y| and |up_z| under this (the sensor's x within ~15-21 degrees of vertical)
+the firmware leaves a move in sensor axes: the projection of x has little direction left
+(firmware/core/ins.c, level_move)."""
+
+
 def level_from_sensor(up: np.ndarray) -> np.ndarray:
     """The 3x3 rotation from sensor axes into the firmware's level frame, given the up
     direction (unit specific force at rest) in sensor axes: z up, x the sensor's x projected
     on the horizontal, y = z x x. It is R = Ry(pitch) Rx(roll) of Z-Y-X Euler angles with yaw
-    0, as firmware/core/ins.c levels a move (level_move). The heading is ill-conditioned as the
-    sensor's x nears vertical; exactly vertical, the roll step is skipped (as there)."""
+    0, as firmware/core/ins.c levels a move (level_move); the identity, as there, with the
+    sensor's x near vertical (LEVEL_NEAR_VERTICAL)."""
     gx, gy, gz = np.asarray(up, dtype=float) / np.linalg.norm(up)
+    if abs(gy) < LEVEL_NEAR_VERTICAL and abs(gz) < LEVEL_NEAR_VERTICAL:
+        return np.eye(3)
     h = np.hypot(gy, gz)
-    c, s = (gz / h, gy / h) if h > 0 else (1.0, 0.0)
+    c, s = gz / h, gy / h
     roll = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
     pitch = np.array([[h, 0.0, -gx], [0.0, 1.0, 0.0], [gx, 0.0, h]])
     return pitch @ roll

@@ -10,6 +10,7 @@
  *             on becoming still: velocity to zero and the velocity drift of the move, taken
  *             as linear from the start of the move, removed from the position.
  * The seed pipeline (the thesis, float) is in ins_seed.c. */
+#include <stddef.h>
 #include "ins.h"
 #include "ins_math.h"
 #include "ins_mul.h"
@@ -406,10 +407,15 @@ static __attribute__((noinline)) void level_turn(int16_t c, int16_t s, int32_t *
  * the free acceleration every sample does not fit the cycle budget) and the attitude is
  * steady through a push, so turning its sum once, at its zero-velocity update, is exact.
  * The heading is the sensor's x at the move, which is its x at alignment until the unit turns
- * (no heading is kept through turns). With the sensor's x within ~0.002 deg of vertical
- * (h < 2^-15) (gy, gz) has no direction left and the move's y and z are lost. */
+ * (no heading is kept through turns). */
 static __attribute__((noinline, noclone)) void level_move(ins_axis_t *ax, const int32_t *g)
 {
+    /* the sensor's x within ~20° of vertical (|gy|, |gz| < 1/4): its projection has little
+     * direction left, and the Newton steps from there took ~10 (after a 90° turn: a sample
+     * late); the move stays in sensor axes */
+    int16_t gy = (int16_t)(g[1] >> 16), gz = (int16_t)(g[2] >> 16);
+    if (gy > -4096 && gy < 4096 && gz > -4096 && gz < 4096)
+        return;
     int32_t v[3];
     v[0] = 0;
     v[1] = g[1];
@@ -550,10 +556,12 @@ bool ins_update(ins_t *s)
     return true;
 }
 
-bool ins_block_ends_next(const ins_t *s)
+bool ins_heavy_next(const ins_t *s)
 {
+    const ins_fix_t *f = &s->u.fx;
     return (!INS_SEED_BUILT || s->cfg.pipeline != INS_PIPELINE_SEED) &&
-           s->u.fx.att.count + 1 >= s->u.fx.att.block_n;
+           (f->att.count + 1 >= f->att.block_n ||
+            (!s->still && f->quiet_count + 1 >= f->still_n));
 }
 
 void ins_zero_position(ins_t *s)
@@ -562,18 +570,18 @@ void ins_zero_position(ins_t *s)
         ins_seed_zero(s);
     } else {
         ins_fix_t *f = &s->u.fx;
+        /* the sums and what is kept of them, up to the snapshot (which follows), zeroed */
         for (uint8_t i = 0; i < 3; i++) {
-            ins_axis_t *a = &f->ax[i];
-            a->vsum = a->vsum_prev = a->free_prev = 0;
-            a->psum = a->move_vsum = a->move_psum = a->hold_p = 0;
+            uint8_t *b = (uint8_t *)&f->ax[i];
+            for (uint8_t k = 0; k < offsetof(ins_axis_t, snap_v); k++)
+                b[k] = 0;
         }
         f->move_start = f->n;
         snapshot(f);
     }
-    for (uint8_t i = 0; i < 3; i++) {
-        s->vel[i] = 0;
-        s->pos[i] = 0;
-    }
+    uint8_t *b = (uint8_t *)s->vel;   /* and the outputs, vel to the end of pos */
+    for (uint8_t k = 0; k < (uint8_t *)(s->pos + 3) - b; k++)
+        b[k] = 0;
 }
 
 void ins_output(ins_t *s, ins_output_t *out)

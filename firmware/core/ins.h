@@ -193,8 +193,10 @@ void ins_filter(ins_t *s, const ins_raw_t *raw);   /* calibration residual/scale
 void ins_fuse(ins_t *s, const ins_raw_t *raw);     /* attitude */
 void ins_integrate(ins_t *s);                      /* gravity removal, trapezoid, ZUPT / drift */
 bool ins_update(ins_t *s);   /* after the estimate: a block's end (true if it was one) */
-/* The next sample ends an attitude block: its ins_update() will have that work to do. */
-bool ins_block_ends_next(const ins_t *s);
+/* The next sample has more work than most: it ends an attitude block (its ins_update()), or
+ * it may be the zero-velocity update, which levels the move (~1,600 cycles more in
+ * ins_integrate()). The firmware keeps other work out of its period. */
+bool ins_heavy_next(const ins_t *s);
 void ins_zero_position(ins_t *s);                  /* velocity and position to zero */
 /* Fills all outputs (converting units) and refreshes s->vel, s->pos. */
 void ins_output(ins_t *s, ins_output_t *out);

@@ -140,6 +140,9 @@ def test_level_frame_is_level_with_the_sensors_x_ahead(yaw, pitch, roll):
     q = motion.quat_from_euler(roll, pitch, yaw)
     up = motion.quat_rotate(motion.quat_conjugate(q), np.array([0.0, 0.0, 1.0]))
     r = analysis.level_from_sensor(up)
+    if max(abs(up[1]), abs(up[2])) < analysis.LEVEL_NEAR_VERTICAL:  # x near vertical
+        assert np.array_equal(r, np.eye(3))
+        return
     assert np.allclose(r @ r.T, np.eye(3), atol=1e-9) and np.isclose(np.linalg.det(r), 1.0)
     assert np.allclose(r @ up, [0.0, 0.0, 1.0], atol=1e-9)
     x = r @ np.array([1.0, 0.0, 0.0])

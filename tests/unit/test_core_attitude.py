@@ -68,11 +68,13 @@ def test_pitch_beyond_90_and_upside_down():
 
 def test_a_wrong_start_is_pulled_back():
     """Start level, then the accelerometer reads a 30 deg tilt with no rotation (a gravity
-    estimate off by more than the stillness threshold): recovered, not stuck."""
+    estimate off by more than the stillness threshold): recovered, not stuck. The core lets
+    the accelerometer pull after RECOVER_MS (8 s: longer than a slow push, 6 s) without
+    rotation, so the tilt holds 13 s."""
     rng = np.random.default_rng(5)
     a0, d0 = static_counts([0, 0, 1], 1000, rng)
     up = ref.up_from_roll_pitch(np.radians(30), 0.0)
-    a1, d1 = static_counts(up, 9000, rng)
+    a1, d1 = static_counts(up, 13000, rng)
     r = core().pipeline(core().config()).run(np.vstack([a0, a1]), np.vstack([d0, d1]), every=10)
     assert ref.angle_deg(r["up"][-50:], up[None]).mean() < 0.05
     assert r["still"][-1] == 1
