@@ -350,8 +350,8 @@
       <field type="int16_t[3]" name="acc">Raw accelerometer counts x, y, z.</field>
       <field type="int16_t[3]" name="gyro">Raw gyroscope counts x, y, z.</field>
       <field type="int16_t[3]" name="acc_f">Filtered, calibrated acceleration in accel counts x, y, z.</field>
-      <field type="int16_t[3]" name="vel" units="dm/s">Velocity estimate, navigation frame, in 0.1 mm/s.</field>
-      <field type="int32_t[3]" name="pos" units="um">Position estimate, navigation frame.</field>
+      <field type="int16_t[3]" name="vel" units="dm/s">Velocity estimate in sensor axes, in 0.1 mm/s (zero once still).</field>
+      <field type="int32_t[3]" name="pos" units="um">Position estimate in the level frame: z up, x the sensor's x at alignment projected on the horizontal, y = z x x (no magnetometer: docs/profiles.md, "The firmware's frame"). A move joins it at its zero-velocity update; until then the move so far is in sensor axes.</field>
       <field type="int16_t[3]" name="up">Estimated gravity direction (the specific force at rest, "up") in sensor axes x, y, z: a unit vector in Q14 (16384 = 1). Roll and pitch follow from it (ATTITUDE carries them at 10 Hz); tilt errors are angles between such vectors.</field>
       <field type="uint16_t" name="compute_cycles">CPU cycles of the estimation pipeline for this sample (from the sample read to the estimate: calibration, filter, fusion, integration), excluding bus and UART waits; the UART's TX interrupt is held off meanwhile, so telemetry does not land in it. The work of the sample that ends an attitude block for the samples after it (the block's measurement update and re-anchoring, ~3,300 cycles every 128th sample at 1 kHz) runs after the sample is done and is not included; RIG_TIMING's duty is.</field>
       <field type="uint16_t" name="latency_cycles">Cycles from data-ready to estimate ready.</field>

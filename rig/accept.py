@@ -47,8 +47,9 @@ counted in samples) and the limits are made for."""
 
 
 def load_limits(path: Path = paths.LIMITS) -> dict:
-    """The limits file: tables of `<metric>_min` / `<metric>_max` numbers (analysis.judge);
-    anything else is named in one sentence here rather than failing in the middle of a run."""
+    """The limits file: tables of `<metric>_min` / `<metric>_max` numbers (analysis.judge), and
+    `real_fixtures.VARIATION` tables of such tables (a variation's own limits); anything else
+    is named in one sentence here rather than failing in the middle of a run."""
     try:
         with open(path, "rb") as f:
             limits = tomllib.load(f)
@@ -56,7 +57,7 @@ def load_limits(path: Path = paths.LIMITS) -> dict:
         raise RigError(f"limits file {path} does not exist") from None
     except tomllib.TOMLDecodeError as e:
         raise RigError(f"limits file {path} is not valid TOML: {e}") from None
-    for section, table in limits.items():
+    def check(section: str, table) -> None:
         if not isinstance(table, dict):
             raise RigError(f"limits file {path}: section `{section}` must be a table")
         for key, value in table.items():
@@ -66,6 +67,17 @@ def load_limits(path: Path = paths.LIMITS) -> dict:
                     or not math.isfinite(value):
                 raise RigError(f"limits file {path}: `{section}.{key}` must be a number, got "
                                f"{value!r}")
+
+    for section, table in limits.items():
+        if section == "real_fixtures" and isinstance(table, dict):
+            for variation, sections in table.items():
+                if not isinstance(sections, dict):
+                    raise RigError(f"limits file {path}: `real_fixtures.{variation}` must be a "
+                                   "table of sections")
+                for name, own in sections.items():
+                    check(f"real_fixtures.{variation}.{name}", own)
+        else:
+            check(section, table)
     return limits
 
 

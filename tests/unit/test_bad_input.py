@@ -228,6 +228,9 @@ def test_fuzzed_presets_load_or_fail_with_one_sentence(data):
      "_min or _max"),
     ("[noise]\naccel_density_ug_rthz_max = nan\n", "`noise.accel_density_ug_rthz_max` must be "
      "a number"),
+    ("[real_fixtures]\npause = 1.5\n", "`real_fixtures.pause` must be a table of sections"),
+    ("[real_fixtures.pause.displacement]\nmove_error_pct = 1.5\n",
+     "`real_fixtures.pause.displacement.move_error_pct` must end in _min or _max"),
 ])
 def test_bad_limits_file_is_one_sentence_naming_it(tmp_path, text, named):
     path = tmp_path / "limits.toml"
