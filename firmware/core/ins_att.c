@@ -146,10 +146,13 @@ void ins_att_align(ins_att_t *a, const int32_t acc[3])
 
 void ins_att_unit(int32_t v[3])
 {
-    /* |v| grows by at most half a step (the error clamped at 1): from 0.01 in ~15 steps */
+    /* |v| grows by at most half a step (the error clamped at 1): from 0.01 in ~15 steps. A
+     * step from an error e (the one it returns) leaves ~3/4 e^2: from |e| <= 2^-9 that is
+     * under the Q14 parts' resolution, and the step after it would change nothing (once per
+     * move at the ZUPT, ~250 cycles saved there) */
     for (uint8_t k = 0; k < 24; k++) {
         int16_t err = ins_att_unit_step(v);
-        if (err >= -4 && err <= 4)   /* the Q14 parts' resolution: |v|^2 within 1.2e-4 */
+        if (err >= -64 && err <= 64)
             break;
     }
 }

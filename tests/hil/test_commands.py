@@ -140,12 +140,17 @@ def test_bad_profile_file_is_named_with_its_segment(tmp_path):
 
 def test_judge_of_the_metrics_matches_the_limits_file():
     # the limits file parses and every section names a metrics block the runner writes, or one
-    # only `rig accept` measures (temperature, scale)
+    # only `rig accept` measures (temperature, scale); `real_fixtures` holds variations' own
+    # tables of such sections (tests/hil/test_real_fixtures.py puts them in place)
     from rig import accept
     limits = accept.load_limits()
     for section in limits:
-        assert section in METRIC_KEYS or section in ("temperature", "scale"), section
-    assert analysis.judge({}, limits) == []
+        assert section in METRIC_KEYS or section in ("temperature", "scale", "real_fixtures"), \
+            section
+    for own in limits.get("real_fixtures", {}).values():
+        assert set(own) <= set(METRIC_KEYS), own
+    metric_limits = {k: v for k, v in limits.items() if k != "real_fixtures"}
+    assert analysis.judge({}, metric_limits) == []
 
 
 def test_live_plots_a_running_emulated_uno(tmp_path):
