@@ -6,7 +6,7 @@ VENV      := .venv
 PY        := $(VENV)/bin/python
 BUILD     := build
 DEB_PACKAGES := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev avrdude \
-                pkg-config gcc make python3-venv
+                arduino-core-avr pkg-config gcc make python3-venv
 SUDO      := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 # Generated MAVLink code: C headers for the firmware and a Python module for the host.
@@ -36,17 +36,37 @@ HARNESS     := $(BUILD)/sim/rig-harness
 TESTFW_SRC := $(wildcard firmware/testfw/*.c)
 TESTFW_ELF := $(patsubst firmware/testfw/%.c,$(BUILD)/testfw/%.elf,$(TESTFW_SRC))
 
+# The Uno's bootloader, Optiboot 4.4, built from the source Debian's arduino-core-avr ships with
+# the flags of its Makefile for the Uno. The HEX beside that source was built by Debian's
+# avr-gcc 5.4 into 532 B: past the 512 B boot section, its last bytes beyond the end of flash
+# and its version word over its own code, so no Uno could run it. Two more optimisation flags
+# bring gcc 5.4 back to 500 B; the recipe refuses an image that overruns the version word.
+OPTIBOOT_SRC := /usr/share/arduino/hardware/arduino/avr/bootloaders/optiboot
+OPTIBOOT     := $(BUILD)/optiboot/optiboot_atmega328.hex
+
 # Host build of the portable estimation core, loaded by the unit tests through ctypes.
 CORE_SRC := $(wildcard firmware/core/*.c)
 CORE_LIB := $(BUILD)/host/libinscore.so
 
-.PHONY: setup system-deps python-deps build firmware harness testfw core accept test lint bench clean
+.PHONY: setup system-deps python-deps build firmware harness optiboot testfw core accept test lint bench bench-uno clean
 
 accept: setup
 	$(VENV)/bin/rig accept
 
 test: setup
 	$(VENV)/bin/pytest -n 2
+
+# The bench suite on an emulated Uno through the path a real one takes (docs/uno-boot.md): a
+# blank board (Optiboot only) on a pty, flashed with `rig flash` (avrdude), reset at each open.
+UNO_LINK := $(BUILD)/uno-pty
+bench-uno: setup
+	@rm -f $(UNO_LINK)
+	$(PY) -m rig sim serve --blank --pty $(UNO_LINK) > $(BUILD)/uno-serve.log 2>&1 & serve=$$!; \
+	  trap 'kill $$serve; wait $$serve' EXIT; \
+	  for i in $$(seq 120); do [ -L $(UNO_LINK) ] || ! kill -0 $$serve 2>/dev/null && break; \
+	    sleep 1; done; \
+	  [ -L $(UNO_LINK) ] || { cat $(BUILD)/uno-serve.log; exit 1; }; \
+	  $(VENV)/bin/pytest -m hil tests/hil --rig=serial:$(UNO_LINK) --rig-flash $(PYTEST_ARGS)
 
 setup: system-deps python-deps build
 
@@ -69,7 +89,7 @@ $(VENV)/.installed: requirements.txt pyproject.toml
 
 # Parts whose sources do not exist yet are skipped, so a partial tree still builds.
 build: $(DIALECT_PY) $(if $(FW_SRC),firmware) $(if $(HARNESS_SRC),harness) $(if $(TESTFW_SRC),testfw) \
-       $(if $(CORE_SRC),core)
+       $(if $(CORE_SRC),core) $(if $(wildcard $(OPTIBOOT_SRC)/optiboot.c),optiboot)
 
 $(DIALECT_H) $(DIALECT_PY) &: firmware/rig.xml $(VENV)/.installed
 	rm -rf $(MAVGEN_DIR) && mkdir -p $(MAVGEN_DIR)/xml $(MAVGEN_DIR)/c $(MAVGEN_DIR)/python
@@ -92,12 +112,19 @@ firmware: $(BUILD)/firmware/ins.hex
 # of those calls, is named to sort right after them (another 250 B). The thesis's float
 # pipeline (INS_NO_SEED) stays out of the Uno's image: at ~40,000 cycles a sample it cannot run
 # at 1 kHz and it does not fit beside ours; rig.replay runs it on the host build.
+# ins.debug.elf: the same build with DWARF, for its types only (rig.probes: struct members by
+# name; the data addresses are checked against ins.elf's symbols). Not the image itself: with
+# debug info -mrelax leaves an unreachable `ret` after each tail jump it shortens (18 B of flash
+# that other code may need); avr-gcc 5's plain -g is stabs, so -gdwarf-4.
+FW_BUILD = $(AVR_CC) $(AVR_FLAGS) -mrelax -mcall-prologues -mstrict-X -fno-move-loop-invariants \
+	   -DINS_NO_SEED -DRIG_FW_HASH=$(FW_HASH)UL -DRIG_DIALECT_HASH=$(DIALECT_CRC)UL \
+	   $(FW_SRC) $(AVR_LDFLAGS) -Wl,--sort-section=name
 $(BUILD)/firmware/ins.elf: $(FW_SRC) $(FW_HDR) firmware/rig.xml $(DIALECT_H)
 	@mkdir -p $(@D)
 	$(eval FW_HASH := 0x$(shell cat $(FW_SRC) $(FW_HDR) firmware/rig.xml | sha256sum | cut -c1-8))
 	$(eval DIALECT_CRC := $(shell $(PY) -c 'import zlib;print(hex(zlib.crc32(open("firmware/rig.xml","rb").read())))'))
-	$(AVR_CC) $(AVR_FLAGS) -mrelax -mcall-prologues -mstrict-X -fno-move-loop-invariants -DINS_NO_SEED -DRIG_FW_HASH=$(FW_HASH)UL -DRIG_DIALECT_HASH=$(DIALECT_CRC)UL \
-	   $(FW_SRC) $(AVR_LDFLAGS) -Wl,--sort-section=name -o $@
+	$(FW_BUILD) -o $@
+	$(FW_BUILD) -gdwarf-4 -o $(BUILD)/firmware/ins.debug.elf
 	echo $(FW_HASH) > $(BUILD)/firmware/ins.hash
 	avr-size $@
 
@@ -110,11 +137,25 @@ $(HARNESS): $(HARNESS_SRC) $(HARNESS_HDR)
 	@mkdir -p $(@D)
 	gcc -O2 -std=gnu11 -Wall -Wextra -ffp-contract=off -o $@ $(HARNESS_SRC) $$(pkg-config --cflags --libs simavr) -lelf -lm
 
+optiboot: $(OPTIBOOT)
+
+$(OPTIBOOT): $(OPTIBOOT_SRC)/optiboot.c
+	@mkdir -p $(@D)
+	$(AVR_CC) -g -Wall -Os -fno-inline-small-functions -fno-split-wide-types -mrelax \
+	   -fno-tree-scev-cprop -fno-move-loop-invariants -mmcu=atmega328p -DF_CPU=16000000L \
+	   -DLED_START_FLASHES=3 -DBAUD_RATE=115200 -Wl,--section-start=.text=0x7e00 \
+	   -Wl,--section-start=.version=0x7ffe -Wl,--relax -Wl,--gc-sections -nostartfiles \
+	   -nostdlib $< -o $(@D)/optiboot_atmega328.elf
+	@size=$$(avr-size -A $(@D)/optiboot_atmega328.elf | awk '$$1 == ".text" {print $$2}'); \
+	  [ "$$size" -le 510 ] || { echo "Optiboot is $$size B, past its 510 B before the version word"; exit 1; }
+	avr-objcopy -j .text -j .data -j .version --set-section-flags .version=alloc,load -O ihex \
+	   $(@D)/optiboot_atmega328.elf $@
+
 testfw: $(TESTFW_ELF)
 
 # Every test firmware depends on all of them: some include another (mpu_poll.c is mpu_raw.c,
-# mul.c the core's product routines).
-$(BUILD)/testfw/%.elf: firmware/testfw/%.c $(TESTFW_SRC) firmware/core/ins_mul.c firmware/core/ins_mul.h
+# mul.c the core's product routines), most testfw_io.h.
+$(BUILD)/testfw/%.elf: firmware/testfw/%.c $(TESTFW_SRC) $(wildcard firmware/testfw/*.h) firmware/core/ins_mul.c firmware/core/ins_mul.h
 	@mkdir -p $(@D)
 	$(AVR_CC) -mmcu=atmega328p -DF_CPU=16000000UL -Os -std=gnu11 -Wall -Werror $< -o $@
 

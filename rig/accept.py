@@ -206,8 +206,18 @@ def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
     metrics = {"calibration": cal,
                "noise": noise_metrics(s, sel, params) if sel.sum() >= 100 else {},
                "temperature": {"die_c": _die_temperature(capture)}}
-    judged = analysis.judge(metrics, {k: limits[k] for k in ACCEPT_SECTIONS if k in limits})
+    sections = {k: limits[k] for k in ACCEPT_SECTIONS if k in limits}
+    judged = analysis.judge(metrics, sections)
     judged.insert(0, _item("calibration.converged", cal["converged"]))
+    unmeasured = {}
+    if cal["converged"]:  # then every limited figure must have been measured: none passes unseen
+        seen = {i["item"] for i in judged}
+        for name in (f"{sec}.{key.rsplit('_', 1)[0]}" for sec, t in sections.items() for key in t):
+            if name not in seen:
+                seen.add(name)
+                judged.append(_item(name, False))
+                unmeasured[name] = (f"not measured: {int(sel.sum())} samples in the "
+                                    "verification window")
     fit, why_not_scaled = None, {}
     if tilt_table and cal["converged"]:
         fit, metrics["scale"], scale_items, why_not_scaled = _scale(au, offsets)
@@ -217,7 +227,7 @@ def accept(au: AcceptUnit, *, unit_id: str | None = None, store: bool = False,
         judged += _prove_store(au, capture, params, offsets, limits,
                                window_s=still.duration - runner.CAL_S)
     boot = capture.of_type("RIG_BOOT_INFO")[0]
-    reasons = {"calibration.converged": why_not, **why_not_scaled}
+    reasons = {"calibration.converged": why_not, **unmeasured, **why_not_scaled}
     failed = [i["item"] + (f" ({reasons[i['item']]})" if reasons.get(i["item"]) else "")
               for i in judged if not i["passed"]]
     verdict = (f"Unit {unit_id or au.unit_id} passes all {len(judged)} acceptance items."
@@ -312,11 +322,16 @@ def _prove_store(au: AcceptUnit, stored: Capture, params: dict, offsets: dict | 
     loaded = boot.eeprom_state == 0
     items.append(_item("store.loaded", loaded))
     sel = verify_window(capture, runner.BOOT_S)
-    if loaded and offsets is not None and sel.sum() >= 100:
+    if loaded and offsets is not None:
+        measured = sel.sum() >= 100
         res = runner.residuals(capture, sel, runner.params_of(capture) or params,
-                               offsets["gyro_residual"])
-        for item in analysis.judge({"calibration": res},
-                                   {"calibration": limits.get("calibration", {})}):
+                               offsets["gyro_residual"]) if measured else \
+            {"residual_accel_mg": None, "residual_gyro_dps": None}
+        judged = analysis.judge({"calibration": res},
+                                {"calibration": limits.get("calibration", {})})
+        if not measured:  # a record loaded but not re-measured is no pass
+            judged = [_item(f"calibration.{name}", False) for name in res]
+        for item in judged:
             item["item"] = "store." + item["item"].split(".", 1)[1]
             items.append(item)
     return items

@@ -4,6 +4,7 @@ or a person on the fixtures while the firmware reads its own sensor)."""
 import bisect
 import itertools
 import os
+import re
 import select
 import shutil
 import subprocess
@@ -15,11 +16,12 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from intelhex import IntelHex, IntelHexError
 from serial.tools import list_ports
 
 from rig import FixtureNotPerformed, RigError, motion, mpu6050, paths
 from rig.link import Link, LinkClosed
-from rig.target import INTERNAL_RATE_HZ, Capture, concat_truth
+from rig.target import INTERNAL_RATE_HZ, Capture, capabilities, concat_truth
 from rig.tlog import TlogWriter
 
 # USB bridges found on Unos and their clones: (VID, PID or None for any) -> description.
@@ -51,11 +53,11 @@ def describe_ports() -> list[str]:
     return lines or ["no serial ports found (is the Uno plugged in? `dmesg | tail` tells)"]
 
 
-def flash(port: str, hex_file: Path | None = None) -> None:
-    """Flash an image with avrdude through the Uno's Optiboot bootloader."""
+def flash(port: str, hex_file: Path | None = None) -> str:
+    """Flash an image with avrdude through the Uno's Optiboot bootloader; says what it did and
+    how long writing and verifying took."""
     image = Path(hex_file) if hex_file else paths.built(paths.FIRMWARE_HEX)
-    if not image.is_file():
-        raise RigError(f"--hex {image}: no such file; build it with `make firmware`")
+    check_image(image)
     if not Path(port).exists():
         raise RigError(f"--port {port}: no such port; `rig ports` lists the serial ports")
     avrdude = shutil.which("avrdude")
@@ -63,11 +65,70 @@ def flash(port: str, hex_file: Path | None = None) -> None:
         raise RigError("avrdude is not installed; `make setup` installs it")
     cmd = [avrdude, "-c", "arduino", "-p", "m328p", "-P", port, "-b", "115200", "-D",
            "-U", f"flash:w:{image}:i"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=FLASH_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        raise RigError(f"avrdude did not finish flashing {port} within {FLASH_TIMEOUT_S:g} s; "
+                       "is another program holding the port?") from None
     if proc.returncode != 0:
-        tail = "\n".join(proc.stderr.strip().splitlines()[-5:])
-        raise RigError(f"avrdude failed to flash {port}:\n{tail}\nhint: check the port, press "
-                       "reset just before flashing, or close any program holding the port")
+        raise RigError(avrdude_failure(proc.stderr, port, image))
+    written = re.search(r"(\d+) bytes of flash written", proc.stderr)
+    took = re.findall(r"(Writing|Reading) \|[ #]*\| 100% ([\d.]+)s", proc.stderr)
+    times = dict(took)
+    return (f"flashed {image} onto {port}: {written.group(1) if written else '?'} B written in "
+            f"{times.get('Writing', '?')} s, verified in {times.get('Reading', '?')} s")
+
+
+FLASH_TIMEOUT_S = 180
+"""A whole 32 KB image takes about 10 s to write and as long to verify at 115200 baud."""
+
+
+def avrdude_failure(stderr: str, port: str, image: Path) -> str:
+    """avrdude's complaint as one sentence: what went wrong and what to do."""
+    text = stderr.lower()
+    if "not in sync" in text or "not responding" in text:
+        return (f"no bootloader answered avrdude on {port} (no STK500 sync): the wrong port, a "
+                "board without Optiboot, or a bootloader at another baud rate than 115200")
+    if "expected signature" in text or "double check chip" in text:
+        found = re.search(r"device signature = (0x[0-9a-f]+)", text)
+        return (f"the chip on {port} is not an ATmega328P (its signature is "
+                f"{found.group(1) if found else 'another'}, an ATmega328P's 0x1e950f); "
+                "flash it with its own board's image")
+    if "verification" in text and ("mismatch" in text or "error" in text):
+        where = re.search(r"(first mismatch at byte 0x[0-9a-f]+|page addr 0x[0-9a-f]+)", text)
+        return (f"the flash of the Uno on {port} does not read back as {image} "
+                f"({where.group(1) if where else 'verification mismatch'}): flash it again, "
+                "and if it persists the chip's flash is worn")
+    if "out of range" in text:
+        return (f"{image} does not fit the ATmega328P's flash below the bootloader; rebuild it "
+                "within 32,256 B")
+    tail = stderr.strip().splitlines()[-1] if stderr.strip() else "no message"
+    return f"avrdude failed to flash {port} ({tail}); check the port and close any program " \
+           "holding it"
+
+
+APPLICATION_BYTES = 32_256
+"""The ATmega328P's flash below Optiboot (which has the top 512 B)."""
+
+
+def check_image(image: Path) -> None:
+    """An Intel HEX that avrdude can write below the bootloader, or RigError saying what it is
+    not (checked before avrdude, which takes a minute to fail on a wrong file)."""
+    if image.is_dir():
+        raise RigError(f"--hex {image}: is a directory; give the .hex file (build/firmware/"
+                       "ins.hex, or the Arduino IDE's \"Export compiled binary\")")
+    if not image.is_file():
+        raise RigError(f"--hex {image}: no such file; build it with `make firmware`")
+    try:
+        data = IntelHex(str(image))
+    except (IntelHexError, UnicodeDecodeError, OSError) as e:
+        raise RigError(f"--hex {image}: not a valid Intel HEX file ({e}); give the .hex "
+                       "the build made (avr-objcopy -O ihex)") from None
+    if not len(data):
+        raise RigError(f"--hex {image}: holds no data to flash")
+    if data.maxaddr() >= APPLICATION_BYTES:
+        raise RigError(f"--hex {image}: reaches address {data.maxaddr():#06x}, past the "
+                       f"{APPLICATION_BYTES} B below the Uno's bootloader")
 
 
 class SerialTarget:
@@ -86,7 +147,7 @@ class SerialTarget:
                  handshake_s: float = 5.0, prompt=None):
         self.name = f"serial:{port}"
         self.port, self.mode = port, mode
-        self.max_rate_hz = INJECT_MAX_HZ if mode == "inject" else 1000
+        self.max_rate_hz = capabilities(self.name, mode)["max_rate_hz"]
         self.prompt = prompt if prompt is not None else terminal_prompt
         self.link = Link(port, baud=baud)
         try:
@@ -96,15 +157,17 @@ class SerialTarget:
             raise
 
     def _handshake(self, timeout: float, firmware):
-        """Opening the port resets a Uno (DTR): Optiboot runs about a second, then the firmware
-        boots and announces itself. A port that does not reset the board (a pty, a board
-        without auto-reset) is asked for the boot info instead. The hashes must match."""
+        """Opening the port resets a Uno (DTR): Optiboot waits 1.4 s for avrdude (docs/uno-boot.md),
+        then the firmware boots and announces itself. A port that does not reset the board (a
+        board without auto-reset, the harness's plain pty) is asked for the boot info after
+        half the timeout, past Optiboot's window: bytes sent into it are STK500 commands to
+        the bootloader. The hashes must match."""
         from rig import dialect
         m = dialect.module()
         try:
             boot = self.link.wait_for("RIG_BOOT_INFO", timeout=timeout / 2)
         except RigError:
-            self.link.send(_command(REQUEST_MESSAGE, m.MAVLINK_MSG_ID_RIG_BOOT_INFO))
+            self.link.send(_command(m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_RIG_BOOT_INFO))
             boot = self.link.wait_for("RIG_BOOT_INFO", timeout=timeout / 2)
         if boot.dialect_hash != dialect.dialect_hash():
             raise RigError(f"the Uno on {self.port} speaks another MAVLink dialect "
@@ -428,13 +491,12 @@ class SerialTarget:
         return np.array(starts, dtype=np.int64)
 
 
-REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE of common.xml, which the firmware answers
 # A RIG_INJECT (30 bytes, ~90 cycles a byte to take in) and a record each sample are more than
 # the loop has in real time at 1 kHz: held to INJECT_WINDOW, the stream slows to ~430 samples a
 # second (against the emulator; unpaced, the receive ring overflowed and 7-10 % were lost), and
-# the duty is then not the rate's. At 500 Hz the loop keeps up (~72 % busy at the full rate), and
-# the window (two samples over a ~4.5 ms round trip) holds the stream to ~440 a second.
-INJECT_MAX_HZ = 500
+# the duty is then not the rate's. At 500 Hz (rig.target.INJECT_MAX_HZ) the loop keeps up (~72 %
+# busy at the full rate), and the window (two samples over a ~4.5 ms round trip) holds the
+# stream to ~440 a second.
 # Injected samples unanswered at most: the firmware's 64-byte receive ring holds two frames.
 # (Two frames back to back never lost one in 4,000 against the emulator; three lost 7, four
 # one in four.)

@@ -2,13 +2,16 @@
 
 import argparse
 import json
+import math
 import os
+import signal
 import sys
 from pathlib import Path
 
-from rig import RigError
+from rig import SEED_MAX, RigError
 
 EXIT_PASS, EXIT_FAIL, EXIT_ERROR = 0, 1, 2
+FLOAT32_MAX = 3.4028234663852886e38
 
 
 def _param(text: str) -> tuple[str, float]:
@@ -16,10 +19,27 @@ def _param(text: str) -> tuple[str, float]:
     if not sep or not name:
         raise argparse.ArgumentTypeError(f"--param {text!r} is not NAME=VALUE (e.g. ACC_FS=8)")
     try:
-        return name.strip().upper(), float(value)
+        number = float(value)
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"--param {name}: {value!r} is not a number") from None
+    # a MAVLink parameter travels as a float32
+    if not math.isfinite(number) or abs(number) > FLOAT32_MAX:
+        raise argparse.ArgumentTypeError(
+            f"--param {name}={value}: give a finite number (a parameter is a float32, up to "
+            f"{FLOAT32_MAX:.3g})")
+    return name.strip().upper(), number
+
+
+def seed_option(text: str) -> int:
+    try:
+        seed = int(text)
+    except ValueError:
+        seed = -1
+    if not 0 <= seed <= SEED_MAX:
+        raise argparse.ArgumentTypeError(
+            f"--seed {text}: give an integer from 0 to {SEED_MAX}")
+    return seed
 
 
 def _seconds(text: str) -> float:
@@ -52,8 +72,8 @@ def _add_target_options(p: argparse.ArgumentParser) -> None:
                    help="sim (emulated Uno, default) or serial:PORT (a real Uno)")
     p.add_argument("--baud", type=_baud, default=1_000_000,
                    help="serial baud rate of a board: 1000000 (default) or 115200")
-    p.add_argument("--seed", type=int, default=1,
-                   help="seed of the emulated unit and its noise (default 1)")
+    p.add_argument("--seed", type=seed_option, default=1,
+                   help=f"seed of the emulated unit and its noise, 0..{SEED_MAX} (default 1)")
     p.add_argument("--imu", default="typical",
                    help="sensor error preset of fixtures/imu (ideal, typical, worst)")
     p.add_argument("--firmware", type=Path, default=None,
@@ -96,19 +116,54 @@ def build_parser() -> argparse.ArgumentParser:
                    help="inject a fault (emulator only), e.g. nack@2.0")
     p.add_argument("--no-calibrate", action="store_true",
                    help="skip the unit's calibration (offsets and scale) before the run")
+    p.add_argument("--instrument", choices=("probes", "uart"), default=None,
+                   help="how each sample's outputs are read: probes (the emulator's default: "
+                   "from the firmware's memory, the firmware as in service) or uart (its "
+                   "RIG_SAMPLE records, one a sample; a board's only one)")
     p.add_argument("--json", type=Path, help="write the metrics JSON here")
     p.add_argument("--tlog", type=Path, help="record the MAVLink stream as a .tlog here")
     p.add_argument("--report", type=Path, help="write plots and the metrics into DIR")
 
     p = sub.add_parser("sim", help="the emulated Uno")
     simsub = p.add_subparsers(dest="sim_command", required=True, metavar="SIMCOMMAND")
-    s = simsub.add_parser("serve", help="serve an emulated Uno on TCP for ground stations")
-    s.add_argument("--tcp", default="127.0.0.1:5760",
-                   help="address to listen on (default 127.0.0.1:5760)")
+    s = simsub.add_parser("serve", help="serve an emulated Uno to ground stations (TCP, UDP), "
+                          "or on a pty for any serial tool",
+                          description="An emulated Uno that boots through Optiboot, as a Uno "
+                          "on USB does; on a pty each open of it resets it.")
+    s.add_argument("--tcp", action="append", default=None, metavar="HOST:PORT",
+                   help="address to listen on, several clients at a time (repeatable; default "
+                   "127.0.0.1:5760)")
+    s.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
+                   help="also send to a UDP station there, e.g. udp:127.0.0.1:14550 "
+                   "(QGroundControl's default; repeatable)")
+    s.add_argument("--pty", type=Path, default=None, metavar="LINK",
+                   help="serve on a pty instead, LINK a symbolic link to it (real time; each "
+                   "open resets the board)")
+    s.add_argument("--blank", action="store_true",
+                   help="Optiboot and an empty application area: flash it with `rig flash`")
+    s.add_argument("--flash", type=Path, default=None, metavar="FILE",
+                   help="keep the board's flash in FILE (loaded when it exists), so that a "
+                   "flashed board stays flashed")
     s.add_argument("--profile", default="still", help="profile streamed in a loop (default still)")
-    s.add_argument("--seed", type=int, default=1, help="seed of the emulated unit")
+    s.add_argument("--seed", type=seed_option, default=1,
+                   help=f"seed of the emulated unit, 0..{SEED_MAX} (default 1)")
     s.add_argument("--imu", default="typical", help="sensor error preset")
-    s.add_argument("--realtime", action="store_true", help="pace the emulator at real time")
+    s.add_argument("--expose", action="store_true",
+                   help="allow --tcp on an address beyond loopback (no authentication: anyone "
+                   "who reaches it can change parameters and calibrate)")
+    s.add_argument("--speed", type=float, default=1.0, metavar="X",
+                   help="run at X times real time (default 1; the emulator tops out near 2)")
+    s.add_argument("--records", action="store_true",
+                   help="keep the rig's instrument stream (a RIG_SAMPLE per sample, RIG_TIMING), "
+                   "which stock dialects count as lost frames")
+
+    p = sub.add_parser("dialect", help="the rig MAVLink dialect for stock tools",
+                       description="Print where the generated pymavlink dialect is, or install "
+                       "it into this environment's pymavlink as dialect `rig`, so that stock "
+                       "tools decode rig's own messages: MAVLINK20=1 mavlogdump.py --dialect rig "
+                       "FILE.tlog (also MAVExplorer, mavproxy.py --dialect rig).")
+    p.add_argument("--install", action="store_true",
+                   help="copy it into pymavlink/dialects/v20/rig.py (rerun after a rebuild)")
 
     p = sub.add_parser("flash", help="flash the firmware onto a Uno with avrdude")
     p.add_argument("--port", required=True, help="serial port of the Uno, e.g. /dev/ttyACM0")
@@ -128,8 +183,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that everything unwinds as on Ctrl-C: emulator
+    processes killed, temporary folders removed, what was received kept."""
+
+
+def _terminate(signum, frame):
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        return _command(args)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _command(args) -> int:
     try:
         if args.command == "ports":
             from rig import bench
@@ -138,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
             return EXIT_PASS
         if args.command == "flash":
             from rig import bench
-            bench.flash(args.port, args.hex)
+            print(f"rig: {bench.flash(args.port, args.hex)}")
             return EXIT_PASS
         if args.command == "run":
             return _run(args)
@@ -148,14 +220,18 @@ def main(argv: list[str] | None = None) -> int:
             from rig import live
             _check_outputs(args)
             return live.live(args)
+        if args.command == "dialect":
+            from rig import dialect
+            return dialect.command(args)
         if args.command == "sim":
             from rig import serve
             return serve.serve(args)
     except RigError as err:
         print(f"rig: {err}", file=sys.stderr)
         return EXIT_ERROR
-    except KeyboardInterrupt:
-        print("rig: interrupted", file=sys.stderr)
+    except (KeyboardInterrupt, Terminated) as stop:
+        print(f"rig: {'terminated' if isinstance(stop, Terminated) else 'interrupted'}",
+              file=sys.stderr)
         return EXIT_ERROR
     return EXIT_ERROR
 
@@ -192,14 +268,24 @@ def _write_outputs(args, record: dict, write_report, show) -> None:
 
 def _run(args) -> int:
     from rig import report, runner
-    from rig.target import open_target
+    from rig.target import capabilities, open_target
     _check_outputs(args)
     options = runner.RunOptions(
         profile=args.profile, seed=args.seed, imu=args.imu, rate_hz=args.rate,
         filter=args.filter, params=dict(args.param), faults=args.fault,
-        calibrate=not args.no_calibrate, tlog=args.tlog, firmware=args.firmware)
-    with open_target(args.rig, baud=args.baud, firmware=args.firmware) as target:
-        result = runner.run_profile(target, options, progress=sys.stdout.isatty())
+        calibrate=not args.no_calibrate, tlog=args.tlog, firmware=args.firmware,
+        instrument=args.instrument)
+    runner.prepare(options, **capabilities(args.rig))  # what cannot work, before opening
+    try:
+        with open_target(args.rig, baud=args.baud, firmware=args.firmware) as target:
+            result = runner.run_profile(target, options, progress=sys.stdout.isatty())
+    except (KeyboardInterrupt, Terminated):
+        # the .tlog holds what arrived; a --json there is an earlier run's, not this one's
+        if args.json is not None and args.json.is_file():
+            args.json.unlink()
+            print(f"rig: {args.json} (an earlier run's) removed: this run was not measured",
+                  file=sys.stderr)
+        raise
 
     def show():
         report.print_metrics(result.metrics)

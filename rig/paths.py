@@ -17,9 +17,12 @@ DIALECT_PY = BUILD / "mavlink" / "python" / "rig_dialect.py"
 FIRMWARE_ELF = BUILD / "firmware" / "ins.elf"
 FIRMWARE_HEX = BUILD / "firmware" / "ins.hex"
 FIRMWARE_HASH = BUILD / "firmware" / "ins.hash"
+FIRMWARE_DEBUG_ELF = BUILD / "firmware" / "ins.debug.elf"  # its DWARF types (rig.probes)
 HARNESS = BUILD / "sim" / "rig-harness"
 TESTFW = BUILD / "testfw"
 CORE_LIB = BUILD / "host" / "libinscore.so"
+OPTIBOOT_HEX = BUILD / "optiboot" / "optiboot_atmega328.hex"
+"""The Uno's bootloader, Optiboot 4.4, built from Debian's arduino-core-avr source (Makefile)."""
 
 
 def built(path: Path) -> Path:

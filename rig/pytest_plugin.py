@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from rig import paths
+from rig.cli import seed_option
 
 
 def pytest_addoption(parser):
@@ -25,7 +26,7 @@ def pytest_addoption(parser):
                     help="firmware ELF (default build/firmware/ins.elf)")
     group.addoption("--rig-flash", action="store_true",
                     help="flash the firmware onto the Uno with avrdude before the session")
-    group.addoption("--rig-seed", type=int, action="append", default=None, metavar="N",
+    group.addoption("--rig-seed", type=seed_option, action="append", default=None, metavar="N",
                     help="seed(s) of the emulated unit and its noise (repeatable; default 1 2 3)")
     group.addoption("--rig-seeds", type=int, default=None, metavar="COUNT",
                     help="run the seed-parametrised tests on seeds 1..COUNT")
@@ -38,6 +39,10 @@ def pytest_addoption(parser):
     group.addoption("--rig-mode", choices=("inject", "physical"), default="inject",
                     help="bench: inject the profile as raw counts, or a person moves the unit "
                     "on the fixtures, prompted on the terminal (compared at the fixtures' stops)")
+    group.addoption("--rig-instrument", choices=("probes", "uart"), default=None,
+                    help="how emulated runs read each sample's outputs: probes (default: from "
+                    "the firmware's memory, the firmware as in service) or uart (its "
+                    "RIG_SAMPLE records, one a sample); a board has only uart")
     group.addoption("--rig-report", type=Path, default=None, metavar="DIR",
                     help="write .tlog, metrics JSON and plots of every HIL test into DIR")
 
@@ -140,7 +145,10 @@ def within_limits(limits):
 
     def check(metrics: dict, *sections: str) -> None:
         items = analysis.judge(metrics, {s: limits[s] for s in sections})
-        assert items, f"no metric of {sections} applies to this run"
+        judged = {i["item"].split(".")[0] for i in items}
+        # a section asked for and not measured is no pass (a rail run with no displacement)
+        assert judged == set(sections), \
+            f"no metric of {sorted(set(sections) - judged)} was measured in this run"
         failed = [f"{i['item']} = {i['value']} (limit {i['bound']} {i['limit']})"
                   for i in items if not i["passed"]]
         assert not failed, "; ".join(failed)
@@ -153,7 +161,10 @@ def _safe(name: str) -> str:
 
 @pytest.fixture
 def run_profile(request, rig, record_property):
-    """Run a profile on the rig: `run_profile("rail", seed=2, params={...})` -> RunResult.
+    """Run a profile on the rig: `run_profile("rail", seed=2, params={...})` -> RunResult; a
+    run that ended with an error fails the test (unless it was given faults, whose errors the
+    test judges). `instrument="uart"` for a test of the records
+    themselves (default: --rig-instrument).
 
     Metrics go into the JUnit XML as properties; on failure, or always with --rig-report, the
     .tlog, the metrics JSON and plots are kept, named after the test."""
@@ -165,6 +176,7 @@ def run_profile(request, rig, record_property):
     def run(profile, **kwargs):
         kwargs.setdefault("imu", config.getoption("--rig-imu"))
         kwargs.setdefault("rate_hz", config.getoption("--rig-rate") or rig.max_rate_hz)
+        kwargs.setdefault("instrument", config.getoption("--rig-instrument"))
         if kwargs["rate_hz"] > rig.max_rate_hz:
             pytest.skip(f"{kwargs['rate_hz']} Hz: {rig.name} takes injected samples at up to "
                         f"{rig.max_rate_hz} Hz; --rig-mode physical runs the board's own sensor")
@@ -174,6 +186,8 @@ def run_profile(request, rig, record_property):
         results.append((tlog, result))
         for key, value in report.flatten(result.metrics).items():
             record_property(key, value)
+        if result.error and not kwargs.get("faults"):  # a faulted run's error is the test's
+            pytest.fail(f"the run did not complete: {result.error}", pytrace=False)
         return result
 
     yield run

@@ -428,7 +428,8 @@ static __attribute__((noinline, noclone)) void level_move(ins_axis_t *ax, const 
     level_turn((int16_t)(h >> 16), (int16_t)-(g[0] >> 16), &ax[2].psum, &ax[0].psum);
 }
 
-static void snapshot(ins_fix_t *f)
+/* Out of line: its two sites in the sample's path would be a copy each (~80 B of flash). */
+__attribute__((noinline)) static void snapshot(ins_fix_t *f)
 {
     f->snap_n = f->n;
     for (uint8_t i = 0; i < 3; i++) {

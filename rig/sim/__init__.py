@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from rig import RigError
-from rig.paths import HARNESS, ROOT, TESTFW
+from rig.paths import HARNESS, OPTIBOOT_HEX, ROOT, TESTFW
 
 CPU_HZ = 16_000_000
 CYCLES_PER_SAMPLE = 16_000  # one stimulus sample: 1 ms of simulated time
@@ -72,7 +72,8 @@ class Events:
     """The harness's side channel, parsed. Cycles are absolute simulated cycles (16 MHz)."""
 
     int_cycles: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    """Cycle at which the MPU6050 asserted data-ready, one per latched sample."""
+    """Cycle at which the MPU6050 asserted INT: at most one per latched sample, for the causes
+    INT_ENABLE selects (data-ready: every sample; FIFO overflow; a DMP packet)."""
     int_sleep: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     """Cycles the AVR had slept in total at each data-ready: CPU duty from outside."""
     pin_cycles: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
@@ -141,22 +142,25 @@ def _sources_newer(target: Path, *globs: str) -> bool:
     return any(p.stat().st_mtime > t for g in globs for p in ROOT.glob(g))
 
 
-def ensure_built() -> None:
-    """Build the harness and the test firmwares if they are missing or older than sources."""
+def ensure_built(optiboot: bool = False) -> None:
+    """Build the harness and the test firmwares if they are missing or older than sources, and
+    Optiboot if it is asked for and missing (only the Uno's boot path needs arduino-core-avr)."""
     stale = _sources_newer(HARNESS, "rig/sim/harness/*.[ch]") or any(
-        _sources_newer(fw_elf(src.stem), "firmware/testfw/*.c")
+        _sources_newer(fw_elf(src.stem), "firmware/testfw/*.[ch]")
         for src in (ROOT / "firmware" / "testfw").glob("*.c")
     )
-    if not stale:
+    optiboot = optiboot and not OPTIBOOT_HEX.exists()
+    if not (stale or optiboot):
         return
     HARNESS.parent.mkdir(parents=True, exist_ok=True)
     with open(HARNESS.parent / ".build.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # parallel test workers: one make at a time
-        r = subprocess.run(["make", "-s", "-C", str(ROOT), "harness", "testfw"],
+        r = subprocess.run(["make", "-s", "-C", str(ROOT), "harness", "testfw",
+                            *(["optiboot"] if optiboot else [])],
                            capture_output=True, text=True)
     if r.returncode != 0:
-        raise RigError(f"building the emulator harness failed; run `make harness testfw` in "
-                       f"{ROOT} and fix the errors:\n{r.stderr.strip()}")
+        raise RigError(f"building the emulator harness failed; run `make harness optiboot "
+                       f"testfw` in {ROOT} and fix the errors:\n{r.stderr.strip()}")
 
 
 class Harness:
@@ -170,7 +174,7 @@ class Harness:
             h.send_uart(b"...")           # reaches the firmware at the next sample, in order
             h.end()
             h.wait()                      # RigError on a non-zero exit
-        h.events.int_cycles, h.uart_bytes
+        h.events.int_cycles, h.uart_bytes, h.probe_records
 
     uart: "tcp" (127.0.0.1, a free port), "tcp:HOST:PORT" or "pty". eeprom: file the EEPROM is
     loaded from and saved to at exit (a power cycle keeps it). mpu_addr, who_am_i,
@@ -178,6 +182,10 @@ class Harness:
     realtime: pace simulated time to the wall clock; clock_ppm: the emulated chip's sample clock
     error, which in real time makes simulated time (the chip's samples pace the AVR) run that
     much faster than the wall clock. drain_ms: simulated time run after end().
+    uno: boot as a Uno does, through Optiboot in the boot section (`bootloader`, Debian's by
+    default), the port's open an external reset (reset_on_open, on by default with uno); flash:
+    the file that keeps the whole flash across runs (loaded if it exists and elf is None);
+    blank: Optiboot and an empty application area, elf None.
     """
 
     QUEUE_CHUNKS = 64
@@ -187,8 +195,14 @@ class Harness:
     def __init__(self, elf, *, uart: str = "tcp", eeprom=None, mpu_addr: int = 0x68,
                  who_am_i: int = 0x68, accel_factory=None, realtime: bool = False,
                  clock_ppm: float = 0.0, drain_ms: int = 20, extra_args=(),
-                 start_timeout: float = 10.0):
-        self.elf = Path(elf)
+                 start_timeout: float = 10.0, probes=(), uno: bool = False,
+                 bootloader=None, flash=None, blank: bool = False,
+                 reset_on_open: bool | None = None):
+        self.elf = Path(elf) if elf is not None else None
+        self.uno, self.blank = uno or blank or flash is not None, blank
+        self.bootloader = Path(bootloader) if bootloader else OPTIBOOT_HEX
+        self.flash = Path(flash) if flash else None
+        self.reset_on_open = self.uno if reset_on_open is None else reset_on_open
         self.uart = uart
         self.eeprom = Path(eeprom) if eeprom else None
         self.mpu_addr, self.who_am_i = mpu_addr, who_am_i
@@ -197,6 +211,10 @@ class Harness:
         self.clock_ppm = float(clock_ppm)
         self.extra_args = list(extra_args)
         self.start_timeout = start_timeout
+        self.probes = list(probes)
+        """rig.probes.Probe: variables copied from the AVR's memory at their moments."""
+        self.probe_records: list | None = None
+        """One structured array per probe (rig.probes.read), available after wait()."""
         self.url: str | None = None
         """The UART as a pyserial URL: socket://127.0.0.1:PORT, or a /dev/pts/N path."""
         self.events: Events | None = None
@@ -221,14 +239,26 @@ class Harness:
 
     def command(self) -> list[str]:
         """The harness command line this object runs."""
-        cmd = [str(HARNESS), "--elf", str(self.elf), "--events", self.events_path,
+        cmd = [str(HARNESS), *(["--elf", str(self.elf)] if self.elf else []),
+               "--events", self.events_path,
                "--drain-ms", str(self.drain_ms), "--mpu-addr", hex(self.mpu_addr),
                "--who-am-i", hex(self.who_am_i),
                "--uart", {"pty": "pty", "tcp": "tcp:127.0.0.1:0"}.get(self.uart, self.uart)]
         if self.eeprom:
             cmd += ["--eeprom", str(self.eeprom)]
+        if self.uno:
+            cmd += ["--uno", "--bootloader", str(self.bootloader)]
+        if self.flash:
+            cmd += ["--flash", str(self.flash)]
+        if self.blank:
+            cmd.append("--blank")
+        if self.reset_on_open:
+            cmd.append("--reset-on-open")
         if self.accel_factory is not None:
             cmd += ["--accel-factory", ",".join(str(int(v)) for v in self.accel_factory)]
+        if self.probes:
+            from rig import probes
+            cmd += probes.harness_args(self.probes, os.path.join(self._tmp, "probes.bin"))
         if self.realtime:
             cmd.append("--realtime")
             if self.clock_ppm:
@@ -241,7 +271,7 @@ class Harness:
 
     def start(self) -> None:
         """Start the harness and wait for its `uart ...` line; self.url is then set."""
-        ensure_built()
+        ensure_built(optiboot=self.uno and self.bootloader == OPTIBOOT_HEX)
         self._tmp = tempfile.mkdtemp(prefix="rig-sim-")
         self._stderr_file = open(os.path.join(self._tmp, "stderr.txt"), "w+b")
         try:
@@ -371,6 +401,10 @@ class Harness:
         if os.path.exists(self.events_path):
             with open(self.events_path) as f:
                 self.events = Events.parse(f.read())
+        probe_file = os.path.join(self._tmp, "probes.bin")
+        if self.probes and os.path.exists(probe_file):
+            from rig import probes
+            self.probe_records = probes.read(probe_file, self.probes)
         if self.returncode == 0:
             return
         what = EXIT_MESSAGES.get(self.returncode)
@@ -378,6 +412,16 @@ class Harness:
             what = f"rig-harness was killed by signal {signal.Signals(-self.returncode).name}"
         raise RigError(f"{what or f'rig-harness exited with {self.returncode}'}: "
                        f"{self.stderr or '(no message)'}")
+
+    def power_off(self, timeout: float = 10.0) -> None:
+        """Switch the board off: the harness ends on SIGTERM, saving its EEPROM and flash files
+        as at any end of a run (close() kills it, saving nothing)."""
+        if self._proc is not None and self._proc.poll() is None:
+            self._proc.terminate()
+            try:
+                self._proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                pass  # close() kills it
 
     def close(self) -> None:
         """Kill the harness if it still runs, reap it, release its port and files."""

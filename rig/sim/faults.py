@@ -60,8 +60,9 @@ KINDS = {k.name: k for k in (
 )}
 BY_ID = {k.id: k for k in KINDS.values()}
 
-_SPEC = re.compile(r"^(?P<name>[a-z-]+)(?:@(?P<start>[^:-]+)(?:-(?P<end>[^:]+))?)?"
-                   r"(?::(?P<value>.+))?$")
+_NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?inf|nan"
+_TIMES = re.compile(rf"(?P<start>{_NUMBER})(?:-(?P<end>{_NUMBER}))?", re.IGNORECASE)
+_NAME = re.compile(r"[a-z][a-z0-9-]*")
 
 
 @dataclass(frozen=True)
@@ -117,36 +118,51 @@ def _value(spec: str, kind: Kind, text: str) -> float:
     return v
 
 
+def _times(spec: str, text: str) -> tuple[str, str | None]:
+    """START[-END] as texts: numbers may carry a sign or an exponent (1e-3), so the dash
+    between the two is the one a number cannot hold."""
+    if not text:
+        raise _fail(spec, "is not NAME[@START[-END]][:VALUE], like nack@2.0-2.5")
+    m = _TIMES.fullmatch(text)
+    if m:
+        return m["start"], m["end"]
+    cut = re.search(r"(?<=[^eE+-])-", text)  # not a number: split where START can end
+    return (text, None) if cut is None else (text[:cut.start()], text[cut.end():])
+
+
 def parse(spec: str) -> Fault:
     """One SPEC as a Fault; RigError (one sentence naming the spec) if it is malformed."""
-    m = _SPEC.match(spec.strip())
-    if not m:
+    head, colon, value_text = spec.strip().partition(":")
+    name, at, times = head.partition("@")
+    name = name.strip().lower()
+    if not _NAME.fullmatch(name):
         raise _fail(spec, "is not NAME[@START[-END]][:VALUE], like nack@2.0-2.5")
-    kind = KINDS.get(m["name"])
+    kind = KINDS.get(name) or KINDS.get(name.removeprefix("i2c-"))  # "I2C-NACK" is a nack
     if kind is None:
-        raise _fail(spec, f"unknown fault {m['name']!r}; known: {', '.join(KINDS)}")
+        raise _fail(spec, f"unknown fault {name!r}; known: {', '.join(KINDS)}")
     start = end = None
     if kind.timing == PREBOOT:
-        if m["start"] is not None:
+        if at:
             raise _fail(spec, f"{kind.name} happens before boot and takes no @time")
     else:
-        if m["start"] is None:
+        if not at:
             raise _fail(spec, f"{kind.name} needs a start time, like {kind.name}@2.0")
-        start = _seconds(spec, m["start"], "start")
-        if m["end"] is not None:
+        start_text, end_text = _times(spec, times.strip())
+        start = _seconds(spec, start_text, "start")
+        if end_text is not None:
             if kind.timing != LASTING:
                 raise _fail(spec, f"{kind.name} is a one-shot fault and takes no end time")
-            end = _seconds(spec, m["end"], "end")
+            end = _seconds(spec, end_text, "end")
             if end <= start:
-                raise _fail(spec, f"end {m['end']} s is not after start {m['start']} s")
-    if m["value"] is None:
+                raise _fail(spec, f"end {end_text} s is not after start {start_text} s")
+    if not colon:
         if kind.default is None:
             raise _fail(spec, f"{kind.name} needs a value: {kind.unit}")
         value = float(kind.default)
     else:
         if kind.low == kind.high:
             raise _fail(spec, f"{kind.name} takes no value")
-        value = _value(spec, kind, m["value"])
+        value = _value(spec, kind, value_text.strip())
     return Fault(spec, kind, start, end, value)
 
 
@@ -203,32 +219,38 @@ def _applied(capture, fault: Fault, offset_s: float) -> int:
     return found[-1] if found else index * _CYCLES_PER_SAMPLE
 
 
-def _window(capture, start_cycle: int) -> list:
-    """Messages sent from start_cycle until the stimulus ended (after it, the chip has no
-    more samples and the firmware rightly reports that data-ready stopped)."""
+def _window(capture, start_cycle: int) -> list[tuple]:
+    """(message, cycle) of the messages sent from start_cycle until the stimulus ended (after
+    it, the chip has no more samples and the firmware rightly reports that data-ready
+    stopped)."""
     end = len(capture.truth) * _CYCLES_PER_SAMPLE
     cycles = message_cycles(capture.messages, capture.events.tx)
-    return [m for m, c in zip(capture.messages, cycles, strict=True) if start_cycle < c <= end]
+    return [(m, c) for m, c in zip(capture.messages, cycles, strict=True)
+            if start_cycle < c <= end]
 
 
-def _sensor_report(fault: Fault, after: list) -> str | None:
-    """What the firmware said about a sensor fault after it began, or None."""
+def _first(after: list[tuple], match) -> tuple | None:
+    return next(((m, c) for m, c in after if match(m)), None)
+
+
+def _sensor_report(fault: Fault, after: list[tuple]) -> tuple[str, int] | None:
+    """What the firmware said about a sensor fault after it began, and the cycle by which it
+    had said it; or None."""
     # (not "MPU6050 recovered": that ends an earlier fault)
-    texts = [m.text for m in after if m.get_type() == "STATUSTEXT"
-             and m.text.startswith(("MPU6050 fault", "MPU6050 WHO_AM_I"))]
-    flags = 0
-    for m in after:
-        if m.get_type() == "RIG_SAMPLE":
-            flags |= m.flags
+    text = _first(after, lambda m: m.get_type() == "STATUSTEXT"
+                  and m.text.startswith(("MPU6050 fault", "MPU6050 WHO_AM_I")))
+
+    def flagged(bit):
+        return _first(after, lambda m: m.get_type() == "RIG_SAMPLE" and m.flags & bit)
     if fault.name == "saturate":
-        return "saturated samples (RIG_SAMPLE flag)" if flags & _FLAG_SATURATED else None
-    if fault.name == "bus-slow" and not texts:   # a loop behind, not a sensor fault
-        return "samples read late (RIG_SAMPLE OVERRUN flag)" if flags & _FLAG_OVERRUN else None
-    if texts:
-        return repr(texts[0])
-    if flags & _FLAG_SENSOR_FAULT:
-        return "a sensor fault (RIG_SAMPLE flag)"
-    return None
+        said, what = flagged(_FLAG_SATURATED), "saturated samples (RIG_SAMPLE flag)"
+    elif fault.name == "bus-slow" and not text:   # a loop behind, not a sensor fault
+        said, what = flagged(_FLAG_OVERRUN), "samples read late (RIG_SAMPLE OVERRUN flag)"
+    elif text:
+        said, what = text, repr(text[0].text)
+    else:
+        said, what = flagged(_FLAG_SENSOR_FAULT), "a sensor fault (RIG_SAMPLE flag)"
+    return None if said is None else (what, said[1])
 
 
 def judge(capture, faults: list[Fault], offset_s: float) -> str | None:
@@ -238,9 +260,12 @@ def judge(capture, faults: list[Fault], offset_s: float) -> str | None:
     reasons = []
     for f in faults:
         if f.kind.group == "sensor" and f.name != "clone-whoami":
-            said = _sensor_report(f, _window(capture, _applied(capture, f, offset_s)))
-            reasons.append(f"fault {f.spec}: " + (f"the firmware reported {said}" if said else
-                           "the firmware did not report it"))
+            applied = _applied(capture, f, offset_s)
+            said = _sensor_report(f, _window(capture, applied))
+            reasons.append(f"fault {f.spec}: " + (
+                f"the firmware reported {said[0]}, "
+                f"{(said[1] - applied) / _CYCLES_PER_SAMPLE:.1f} ms after it began"
+                if said else "the firmware did not report it"))
         elif f.name == "clone-whoami":
             seen = [b.who_am_i for b in m_boots]
             texts = [m.text for m in capture.of_type("STATUSTEXT") if "WHO_AM_I" in m.text]

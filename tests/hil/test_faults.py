@@ -6,17 +6,19 @@ frame in simulated time, rig.sim.faults.message_cycles)."""
 
 import json
 import os
+import re
 import struct
 import subprocess
 import sys
 import threading
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from rig import dialect, paths, runner
+from rig import dialect, paths, runner, tlog
 from rig.link import HOST_COMPONENT, HOST_SYSTEM, Parser
 from rig.sim import CYCLES_PER_SAMPLE, Events, Harness, fw_elf
 from rig.sim import faults as F
@@ -284,10 +286,13 @@ def clean():
 def test_link_fault_frames_rejected_and_losses_counted_exactly(clean, fault):
     name, value = fault
     s = session([BOOT, (kind(name), value), 400])
-    sent = {bytes(m.get_msgbuf()) for m in clean.msgs}
+    sent = [bytes(m.get_msgbuf()) for m in clean.msgs]
     accepted = [bytes(m.get_msgbuf()) for m in s.msgs]
     assert all(b in sent for b in accepted), "a damaged frame was accepted"
-    assert s.stats["lost"] == clean.stats["frames"] - s.stats["frames"]
+    # sequence numbers count every frame lost before the last one received (one lost after
+    # it has no successor to show the gap)
+    last = sent.index(accepted[-1])
+    assert s.stats["lost"] == last + 1 - s.stats["frames"]
     if name == "garbage":  # between frames it damages none: all of it is discarded
         assert s.stats["bytes_discarded"] >= value
     else:
@@ -382,15 +387,9 @@ def test_a_sensor_fault_ends_the_run_with_an_error_naming_it(tmp_path):
     assert len(frames) == len(result.capture.messages)
 
 
-def _tlog_frames(path: Path) -> bytes:
-    """The raw frames of a .tlog (each record: 8-byte big-endian stamp, then the frame)."""
-    data, out, i = path.read_bytes(), bytearray(), 0
-    while i < len(data):
-        i += 8
-        n = data[i + 1] + 12 + (13 if data[i + 2] & 1 else 0)
-        out += data[i : i + n]
-        i += n
-    return bytes(out)
+def _tlog_frames(path) -> bytes:
+    """The raw frames of a .tlog, back to back."""
+    return b"".join(frame for _, frame in tlog.records(path.read_bytes()))
 
 
 @pytest.mark.parametrize("spec, says", [
@@ -400,7 +399,11 @@ def _tlog_frames(path: Path) -> bytes:
 ])
 def test_every_sensor_fault_ends_the_run_naming_it(spec, says):
     result = run([spec], seconds=0.8)
-    assert result.error == f"fault {spec}: {says}"
+    timed = re.fullmatch(rf"fault {re.escape(spec)}: {re.escape(says)}"
+                         r"(?:, (\d+\.\d) ms after it began)?", result.error)
+    assert timed, result.error
+    if spec != "clone-whoami:0x98":  # before boot: no time to tell
+        assert 0 < float(timed[1]) <= 10  # issue 10's bound, from the events file's cycles
 
 
 def test_a_corrupted_calibration_record_ends_the_run_naming_it():
@@ -414,7 +417,8 @@ def test_a_corrupted_calibration_record_ends_the_run_naming_it():
 def test_faults_combine_and_each_is_named():
     result = run(["stuck@0.3-0.5", "bit-errors@0:1e-5", "nack@0.6"])
     parts = result.error.split("; ")
-    assert parts[0] == "fault stuck@0.3-0.5: the firmware reported 'MPU6050 fault: stuck data'"
+    assert parts[0].startswith("fault stuck@0.3-0.5: the firmware reported 'MPU6050 fault: "
+                               "stuck data', ")
     # the chip is gone while the firmware may still be re-initialising it: NACK or no answer
     assert parts[1].startswith("fault nack@0.6: the firmware reported 'MPU6050 fault: ")
     assert len(parts) == 2  # the bit errors were tolerable: counted in `link`, no error
@@ -438,7 +442,9 @@ def test_tolerable_link_loss_completes_and_says_how_much():
     assert result.error is None
     link = result.metrics["link"]
     assert link["crc_errors"] > 0 and 0 < link["lost"] <= 0.05 * link["frames"]
-    assert result.metrics["samples"]["lost"] == link["lost"]
+    # the sample records among the frames lost, counted against those due
+    samples = result.metrics["samples"]
+    assert 0 < samples["lost"] == samples["due"] - samples["received"] <= link["lost"]
     said = result.metrics["faults"][0]
     assert said["frames_lost"] == link["lost"] and said["frames_rejected"] >= link["crc_errors"]
 
@@ -479,8 +485,13 @@ def test_a_closed_pty_mid_run_is_a_clear_error_and_the_log_is_complete(tmp_path)
 
         threading.Thread(target=feed, daemon=True).start()
         target = SerialTarget(h.url, firmware=ELF)
-        threading.Timer(1.5, h._proc.kill).start()
         tlog = tmp_path / "bench.tlog"
+
+        def unplug():  # once the run is well under way, whatever the machine's speed
+            while not (tlog.exists() and tlog.stat().st_size > 300 * 71):
+                time.sleep(0.01)
+            h._proc.kill()
+        threading.Thread(target=unplug, daemon=True).start()
         try:
             capture = target.execute(Plan(runner.still_profile(5.0)), Unit(), tlog=tlog)
         finally:

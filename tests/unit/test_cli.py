@@ -68,7 +68,7 @@ def test_live_without_a_display_asks_for_save_before_it_starts():
 
 def test_flash_names_a_missing_port(tmp_path):
     hex_file = tmp_path / "fw.hex"
-    hex_file.write_text(":00000001FF\n")
+    hex_file.write_text(":040000000C94340028\n:00000001FF\n")  # a jump at the reset vector
     proc = rig("flash", "--port", "/dev/ttyNOPE", "--hex", str(hex_file))
     assert proc.returncode == 2
     assert "--port /dev/ttyNOPE: no such port" in proc.stderr
@@ -81,10 +81,16 @@ def test_flash_names_a_missing_image():
     assert "--hex /nonexistent/fw.hex: no such file" in proc.stderr
 
 
-def test_ports_lists_or_says_none():
+def test_ports_lists_every_port_pyserial_sees_or_says_none():
+    from serial.tools import list_ports
     proc = rig("ports")
     assert proc.returncode == 0
-    assert proc.stdout.strip()
+    lines = proc.stdout.strip().splitlines()
+    devices = sorted(p.device for p in list_ports.comports())
+    if devices:
+        assert [line.split("\t")[0] for line in lines] == devices
+    else:
+        assert lines == ["no serial ports found (is the Uno plugged in? `dmesg | tail` tells)"]
 
 
 def test_uno_bridges_are_recognised():

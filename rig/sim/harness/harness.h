@@ -3,6 +3,7 @@
 #ifndef RIG_HARNESS_H
 #define RIG_HARNESS_H
 
+#include <signal.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <simavr/sim_avr.h>
@@ -25,6 +26,9 @@ typedef struct stim_sample_t {
 extern avr_t *g_avr;
 extern int g_exiting; /* harness_exit is running: errors no longer end the run */
 extern int g_realtime; /* --realtime */
+/* Set when the main loop has work between instructions (a signal, a reset, the drain's end):
+ * one test per instruction instead of one per cause. */
+extern volatile sig_atomic_t g_attention;
 extern double g_realtime_rate; /* --clock-ppm: simulated seconds per wall second */
 /* Ends the run if SIGINT/SIGTERM arrived (checked wherever the harness blocks). */
 void harness_check_signal(void);
@@ -39,6 +43,25 @@ void die_usage(const char *fmt, ...) __attribute__((noreturn, format(printf, 1, 
 void events_open(const char *path);
 void event(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
 void events_close(void);
+
+/* probes.c: copies of data memory at chosen moments (--probe, --probe-out). */
+void probes_add(const char *spec);  /* one --probe option; exit 2 if it is malformed */
+void probes_open(const char *path); /* after avr_init: hooks the pins, arms the timers */
+void probes_int(avr_cycle_count_t at); /* the chip asserts INT at its sample instant */
+/* change: probes, checked after every instruction: inline, as that is ~100 M times a second */
+#define MAX_WATCH 16
+extern unsigned g_watch_n;
+extern uint16_t g_watch_addr[MAX_WATCH];
+extern uint8_t g_watch_last[MAX_WATCH];
+void probes_changed(unsigned i);
+static inline void probes_watch(void)
+{
+	for (unsigned i = 0; i < g_watch_n; i++)
+		if (g_avr->data[g_watch_addr[i]] != g_watch_last[i])
+			probes_changed(i);
+}
+void probes_avr_reset(void);        /* after an AVR reset: re-arms the every:N timers */
+void probes_close(int clean);       /* clean: the exit probes read first */
 
 /* stimulus.c: the RIGS stream on stdin. */
 /* Consumes records up to and including the next sample, applying U/F records on the way at
@@ -64,6 +87,24 @@ void uart_service(int readable, int writable); /* after poll() */
 void uart_flush_all(int wait_client); /* at exit: 1 waits for a TCP client to read it all */
 void uart_close(void);
 void uart_avr_reset(void);         /* after an AVR reset: re-arm the RX feed timer */
+
+/* boot.c: the Uno's boot path (--uno, --bootloader, --flash, --blank, --reset-on-open). */
+#define FLASH_BYTES 32768u
+#define BOOT_START 0x7E00u /* Optiboot's 512 B boot section (BOOTSZ as the Uno's fuses set it) */
+extern int g_uno, g_blank, g_reset_on_open;
+extern const char *g_bootloader, *g_flash_path;
+int boot_flash_file_exists(void);
+void boot_load_flash_file(avr_t *avr); /* the flash as the last run left it */
+void boot_install(avr_t *avr);         /* Optiboot at BOOT_START, the reset vector there */
+void boot_save_flash(avr_t *avr);      /* at exit, with --flash */
+void boot_entered(avr_t *avr, avr_flashaddr_t from); /* the PC reached BOOT_START from `from` */
+void boot_watch_open(const char *pty); /* pty: the host's opens of the slave reset the board */
+int boot_fd(void);                     /* fd to poll for those opens, -1 if none */
+void boot_service(void);               /* after poll(): an open pulses the external reset */
+void boot_client_connected(avr_t *avr); /* TCP: the run starts from the reset of the open */
+void harness_press_reset(void);        /* main.c: external reset between instructions */
+void uart_host_opened(void);           /* uart.c: drops what nobody read before the open */
+const char *uart_pty_name(void);       /* uart.c: the pty slave's path, NULL on TCP */
 
 /* twi_fix.c: simavr 1.6 TWI master corrections (sticky TWINT, SLA+W status, bus time). */
 void twi_fix_attach(avr_t *avr);
