@@ -3,6 +3,7 @@
 #include "boot.h"
 #include "cal.h"
 #include "config.h"
+#include "flash.h"
 #include "param.h"
 #include "sample.h"
 #include "sensor.h"
@@ -63,7 +64,7 @@ void cmd_poll(void)
 				cmd_store_comp);
 }
 
-__attribute__((noinline))
+FLASH_LEAN __attribute__((noinline))
 void cmd_on_long(const mavlink_command_long_t *m, uint8_t sys, uint8_t comp)
 {
 	uint8_t result = MAV_RESULT_ACCEPTED;

@@ -3,6 +3,7 @@
 #include "cal.h"
 #include "cmd.h"
 #include "crc16.h"
+#include "flash.h"
 #include "param.h"
 #include "sample.h"
 
@@ -153,7 +154,7 @@ __attribute__((noinline)) static uint16_t mav_rx_step(uint8_t c)
 }
 
 __attribute__((noinline))
-void mav_poll(void)
+FLASH_LEAN void mav_poll(void)
 {
 	int16_t c;
 	/* One message per call, and at most MAV_RX_TURN bytes: the sample path gets its turn

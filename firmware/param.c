@@ -1,6 +1,7 @@
 #include "param.h"
 
 #include "config.h"
+#include "flash.h"
 #include "ins_seed.h"
 #include "mav.h"
 #include "cal.h"
@@ -332,7 +333,7 @@ void param_on_request_read(const char *id, int16_t index)
 }
 
 __attribute__((noinline))
-void param_on_set(const char *id, float value)
+FLASH_LEAN void param_on_set(const char *id, float value)
 {
 	int8_t i = param_find(id);
 	struct param_def d;

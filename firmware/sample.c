@@ -3,6 +3,7 @@
 #include "cal.h"
 #include "clock.h"
 #include "config.h"
+#include "flash.h"
 #include "ins.h"
 #include "ins_math.h"
 #include "sensor.h"
@@ -60,7 +61,7 @@ static struct {
 /* ins_init()'s float arithmetic, ~100 calls into avr-libc's float routines, inlined here: the
  * section's name sorts right after theirs (-Wl,--sort-section=name), so that the calls are
  * 2-byte rcalls (~250 B of flash less than where LTO put it). */
-__attribute__((section(".text.b_float_users")))
+FLASH_LEAN __attribute__((section(".text.b_float_users")))
 void sample_restart(void)
 {
 	/* ins_init() clears the state, the configuration in it included: it starts from a copy,
@@ -563,7 +564,7 @@ static bool sample_sensor_bad(void)
  * -1, -1). */
 #define SAMPLE_SENSORS (MAV_SYS_STATUS_SENSOR_3D_GYRO | MAV_SYS_STATUS_SENSOR_3D_ACCEL)
 __attribute__((noinline))
-static void sample_send_health(bool heartbeat)
+FLASH_LEAN static void sample_send_health(bool heartbeat)
 {
 	uint8_t p[MAVLINK_MSG_ID_SYS_STATUS_MIN_LEN];
 	_Static_assert(MAV_TYPE_GENERIC == 0 && MAV_AUTOPILOT_GENERIC == 0 &&

@@ -3,6 +3,7 @@
 #include "board.h"
 #include "clock.h"
 #include "config.h"
+#include "flash.h"
 #include "mav.h"
 #include "twi.h"
 
@@ -222,7 +223,7 @@ static void sensor_bus_take(void)
 }
 
 __attribute__((noinline))
-static uint8_t sensor_offsets_out(void)
+FLASH_LEAN static uint8_t sensor_offsets_out(void)
 {
 	sensor_bus_take();
 	return mpu_write_offsets(CONFIG_OFFS);

@@ -1,6 +1,7 @@
 #include "store.h"
 
 #include "config.h"
+#include "flash.h"
 #include "param.h"
 
 #include <avr/eeprom.h>
@@ -41,7 +42,7 @@ uint16_t store_count_boot(void)
 }
 
 /* Byte i of the record as it would be written from the live configuration (crc excluded). */
-static uint8_t store_byte(uint8_t i)
+FLASH_LEAN static uint8_t store_byte(uint8_t i)
 {
 	uint16_t layout = param_layout(), len = STORE_BODY_LEN;
 	if (i < STORE_HDR_LEN) {

@@ -85,20 +85,10 @@ static uint8_t log2_u16(uint16_t v)
     return n;
 }
 
-static int16_t round16(float v)
-{
-    return (int16_t)(v < 0 ? v - 0.5f : v + 0.5f);
-}
-
 /* ms at the configured rate, in samples (rounded down) */
 __attribute__((noinline)) static uint16_t ms_samples(const ins_config_t *cfg, uint16_t ms)
 {
     return (uint16_t)((uint32_t)ms * cfg->rate_hz / 1000u);
-}
-
-static int32_t round32(float v)
-{
-    return (int32_t)(v < 0 ? v - 0.5f : v + 0.5f);
 }
 
 /* The residual was measured at the calibration's ranges: counts scale with the range. */
@@ -159,10 +149,10 @@ static void fix_init(ins_t *s)
         float off = 0;
         for (uint8_t j = 0; j < 3; j++) {
             float m = cfg->cal.acc_matrix[i * 3 + j];
-            f->mat_a[i * 3 + j] = round16(m * ka * (float)(1U << q));
+            f->mat_a[i * 3 + j] = (int16_t)ins_round(m * ka * (float)(1U << q));
             off += m * cfg->cal.acc_residual[j] * ra;
         }
-        f->off_a[i] = round32(off * one / lsb_g);
+        f->off_a[i] = ins_round(off * one / lsb_g);
     }
     f->acc_f_shift = (uint8_t)(INS_ACC_ONE_SHIFT - log2_u16((uint16_t)lsb_g));
 
@@ -178,10 +168,10 @@ static void fix_init(ins_t *s)
         float off = 0;
         for (uint8_t j = 0; j < 3; j++) {
             float m = cfg->cal.gyro_matrix[i * 3 + j];
-            f->mat_w[i * 3 + j] = round16(m * kw * 32768.0f);
+            f->mat_w[i * 3 + j] = (int16_t)ins_round(m * kw * 32768.0f);
             off += m * cfg->cal.gyro_residual[j] * rw;
         }
-        f->off_w[i] = round16(off * kw);
+        f->off_w[i] = (int16_t)ins_round(off * kw);
     }
     /* att_r is per sample: below 500 Hz it is scaled down with the rate, so that the
      * accelerometer's pull keeps 500 Hz's time constant (~0.9 s; at 100 Hz it would be 1.8 s) */
@@ -194,11 +184,12 @@ static void fix_init(ins_t *s)
 
     /* the gyro integration turns g by each rate sample over the interval ending at it: it
      * leads by half a sample (at 100 Hz 5 ms, more than the DLPF delay) */
-    f->lead_q8 = round16(((float)cfg->lead_us * 1e-6f * rate - 0.5f) * 256.0f);
+    f->lead_q8 = (int16_t)ins_round(((float)cfg->lead_us * 1e-6f * rate - 0.5f) * 256.0f);
 
     /* stillness thresholds on the low-passed signals */
-    f->still_acc = round16(cfg->still_acc_mg * 0.001f * 4096.0f);
-    f->still_rate = round16(cfg->still_gyro_dps * PI_F / 180.0f / rate * (float)(1UL << k));
+    f->still_acc = (int16_t)ins_round(cfg->still_acc_mg * 0.001f * 4096.0f);
+    f->still_rate =
+        (int16_t)ins_round(cfg->still_gyro_dps * PI_F / 180.0f / rate * (float)(1UL << k));
     uint16_t still_n = ms_samples(cfg, cfg->still_ms);
     f->still_n = still_n ? still_n : 1;
     uint8_t ls = log2_u16(ms_samples(cfg, STILL_LP_MS));
@@ -225,7 +216,8 @@ void ins_init(ins_t *s, const ins_config_t *cfg)
     /* the thesis's filter constants are in LSB at +-8 g */
     float k8 = (float)ins_acc_lsb_per_g(cfg->acc_fs_g) / 4096.0f;
     ins_noise_init(&s->nf, cfg->filter, cfg->sma_n, cfg->kalman_q, cfg->kalman_r,
-                   round16(cfg->noise_big * k8), round16(cfg->noise_small * k8), cfg->noise_npl);
+                   (int16_t)ins_round(cfg->noise_big * k8),
+                   (int16_t)ins_round(cfg->noise_small * k8), cfg->noise_npl);
     if (!INS_SEED_BUILT)
         s->cfg.pipeline = INS_PIPELINE_DEFAULT;   /* not in this image: see ins_seed.h */
     if (INS_SEED_BUILT && s->cfg.pipeline == INS_PIPELINE_SEED)
@@ -553,7 +545,7 @@ bool ins_update(ins_t *s)
         reanchor(f);
         snapshot(f);
     }
-    ins_att_block(&f->att);
+    ins_att_block(&f->att, f->off_a);
     return true;
 }
 

@@ -159,9 +159,15 @@ void ins_att_unit(int32_t v[3])
 
 
 /* The correction from one still block (sums of accel in Q12 g and of rate). Once per block:
- * kept out of line and with plain products, for flash rather than cycles. */
+ * kept out of line and with plain products, for flash rather than cycles.
+ * At rest the accelerometer's mean less gravity along g is its own error (across g the tilt
+ * takes it up): the MPU6050's bias moves with its die's temperature, by several mg as the die
+ * warms after power-on (-6 mg on z over a 10 °C warm-up on seed 10's unit), which ate the
+ * stillness threshold (10 mg) until the noise crossed it, the attitude went uncorrected and
+ * the estimate ran away. Each still block takes 1/16 of it out of the accel offsets acc_off
+ * (units 2^-20 g): tau ~2 s at 1 kHz, 0.4 mg behind a warm-up's 0.2 mg/s. */
 __attribute__((noinline)) static void correct(ins_att_t *a, const int32_t *sm,
-                                               const int32_t *sw, uint8_t bs)
+                                               const int32_t *sw, uint8_t bs, int32_t *acc_off)
 {
     /* block mean, Q12 sums of 2^bs samples -> Q14 */
     int16_t g[3], m[3];
@@ -169,13 +175,16 @@ __attribute__((noinline)) static void correct(ins_att_t *a, const int32_t *sm,
         g[i] = hi16(a->g[i]);
         m[i] = clamp16(sm[i] >> (bs - 2));
     }
+    int32_t along = 0;   /* g . (m - g), Q28 */
     /* e = g x m (Q28), kept as Q20 (clamped at +-0.03 rad: larger disagreements move the
      * bias no faster); e_i = g_j m_k - g_k m_j with (i, j, k) cyclic */
     for (uint8_t i = 0; i < 3; i++) {
         uint8_t j = i == 2 ? 0 : i + 1, k = i == 0 ? 2 : i - 1;
         int16_t e = clamp16((ins_mul16(g[j], m[k]) - ins_mul16(g[k], m[j]) + 128) >> 8);
         /* angle: g += k0 (m - g): Q14 * Q15 = Q29 */
-        a->g[i] += ins_mul16(clamp16((int32_t)m[i] - g[i]), a->k0) << 1;
+        int16_t dm = clamp16((int32_t)m[i] - g[i]);
+        a->g[i] += ins_mul16(dm, a->k0) << 1;
+        along += ins_mul16(g[i], dm);
         /* bias: TKJ b += k1 y, y = -e, k1 < 0: b += |k1| e */
         int32_t db = ins_mul16(e, a->k1);
         db = a->k1_shift == 16 ? db >> 16 : a->k1_shift == 8 ? db >> 8 : db;
@@ -184,6 +193,9 @@ __attribute__((noinline)) static void correct(ins_att_t *a, const int32_t *sm,
         int32_t mean = (sw[i] << 8) << (8 - bs);   /* a byte shift first: AVR shifts loop */
         a->bias[i] += db + ((mean - a->bias[i]) >> 2);
     }
+    int16_t d = (int16_t)(along >> 10);   /* 2^-18 g (under ~0.02 g while still) */
+    for (uint8_t i = 0; i < 3; i++)       /* g d / 16 in 2^-20 g: Q14 x 2^-18 g >> 12, >> 4 */
+        acc_off[i] -= (ins_mul16(g[i], d) + 32768L) >> 16;
 }
 
 /* 16x16 products only (the AVR multiplies 8x8 in hardware; 16x32 costs twice 16x16) and
@@ -227,7 +239,7 @@ void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uin
     a->count++;
 }
 
-void ins_att_block(ins_att_t *a)
+void ins_att_block(ins_att_t *a, int32_t acc_off[3])
 {
     /* |g| -> 1 once a block: the first-order turn above lengthens g by |w|^2 a sample
      * (2.4e-3 over 128 samples at 250 deg/s), one Newton step takes that to ~1e-6 */
@@ -245,7 +257,7 @@ void ins_att_block(ins_att_t *a)
         a->blocks++;
     if (a->blk_still) {
         if (a->prev_ok)
-            correct(a, a->prev_m, a->prev_w, bs);
+            correct(a, a->prev_m, a->prev_w, bs, acc_off);
         for (uint8_t i = 0; i < 3; i++) {
             a->prev_m[i] = a->sum_m[i];
             a->prev_w[i] = a->sum_w[i];

@@ -58,8 +58,9 @@ void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uin
  * Its direction does not change. */
 void ins_att_unit(int32_t v[3]);
 /* After the step of a sample that completes a block (count == block_n, which the caller
- * checks), before the next step: |g| renormalised, the correction from the still blocks, the
- * sums restarted. */
-void ins_att_block(ins_att_t *a);
+ * checks), before the next step: |g| renormalised, the correction from the still blocks (of
+ * the tilt, the gyro bias and, along gravity, the accel offsets acc_off, 2^-20 g), the sums
+ * restarted. */
+void ins_att_block(ins_att_t *a, int32_t acc_off[3]);
 
 #endif

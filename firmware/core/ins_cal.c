@@ -69,9 +69,9 @@ static float gyro_cpl(const ins_cal_t *c)
     return ins_gyro_lsb_per_dps(c->result.gyro_fs_dps) / 32.8f;
 }
 
-__attribute__((noinline)) static int16_t roundi(float v)
+int32_t ins_round(float v)
 {
-    return (int16_t)(v < 0 ? v - 0.5f : v + 0.5f);
+    return (int32_t)(v < 0 ? v - 0.5f : v + 0.5f);
 }
 
 void ins_cal_start(ins_cal_t *c, ins_cal_mode_t mode, const int16_t acc_offset[3],
@@ -99,7 +99,7 @@ void ins_cal_start(ins_cal_t *c, ins_cal_mode_t mode, const int16_t acc_offset[3
     }
     uint16_t lsb_g = ins_acc_lsb_per_g(acc_fs_g);
     c->move_acc = (int16_t)((int32_t)lsb_g * MOVE_ACC_MG / 1000);
-    c->move_gyro = roundi(ins_gyro_lsb_per_dps(gyro_fs_dps) * MOVE_GYRO_DPS);
+    c->move_gyro = (int16_t)ins_round(ins_gyro_lsb_per_dps(gyro_fs_dps) * MOVE_GYRO_DPS);
 }
 
 static ins_cal_event_t finish(ins_cal_t *c, ins_cal_state_t st)
@@ -129,7 +129,7 @@ static ins_cal_event_t seed_iteration(ins_cal_t *c, const int32_t mean_a[3],
 {
     ins_cal_status_t *st = &c->status;
     int16_t acpl = (int16_t)acc_cpl(c);
-    int16_t gcpl = roundi(gyro_cpl(c));
+    int16_t gcpl = (int16_t)ins_round(gyro_cpl(c));
     st->ready = 0;
     for (uint8_t i = 0; i < 3; i++) {
         int32_t ma = mean_a[i], mg = mean_g[i];
@@ -169,9 +169,9 @@ static ins_cal_event_t default_iteration(ins_cal_t *c, const float mean_a[3],
     if (st->iteration == 1) {
         for (uint8_t i = 0; i < 3; i++) {
             int16_t na = with_reserved_bit(
-                (int16_t)(st->acc_offset[i] + 2 * roundi(-mean_a[i] / (2.0f * acpl))),
+                (int16_t)(st->acc_offset[i] + 2 * (int16_t)ins_round(-mean_a[i] / (2.0f * acpl))),
                 st->acc_offset[i]);
-            int16_t ng = (int16_t)(st->gyro_offset[i] + roundi(-mean_g[i] / gcpl));
+            int16_t ng = (int16_t)(st->gyro_offset[i] + (int16_t)ins_round(-mean_g[i] / gcpl));
             c->shift_a[i] = (float)((na & ~1) - (st->acc_offset[i] & ~1)) * acpl;
             c->shift_g[i] = (float)(ng - st->gyro_offset[i]) * gcpl;
             c->mean1_a[i] = mean_a[i];

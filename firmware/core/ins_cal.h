@@ -40,6 +40,9 @@ void ins_cal_result_default(ins_cal_result_t *r);
 float ins_cal_sample_rate(const ins_cal_result_t *r, uint16_t rate_hz);
 
 /* Sensitivities: counts per g for 2/4/8/16 g, counts per deg/s for 250..2000 deg/s. */
+/* The nearest integer, halves away from zero (the one copy for the core's set-up and the
+ * calibration). */
+int32_t ins_round(float v);
 uint16_t ins_acc_lsb_per_g(uint8_t fs_g);
 float ins_gyro_lsb_per_dps(uint16_t fs_dps);
 
