@@ -1,6 +1,7 @@
 #include "cal.h"
 
 #include "config.h"
+#include "flash.h"
 #include "ins.h"
 #include "mav.h"
 #include "sample.h"
@@ -62,7 +63,7 @@ void cal_cancel(void)
 	cal_offsets_to_chip(cal_prev);
 }
 
-void cal_feed(const ins_raw_t *raw)
+FLASH_LEAN void cal_feed(const ins_raw_t *raw)
 {
 	/* One event per sample at most; the main loop handles it before the next sample. */
 	ins_cal_event_t ev = ins_cal_feed(&cal, raw);

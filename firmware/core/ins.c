@@ -408,6 +408,14 @@ static __attribute__((noinline, noclone)) void level_move(ins_axis_t *ax, const 
     int16_t gy = (int16_t)(g[1] >> 16), gz = (int16_t)(g[2] >> 16);
     if (gy > -4096 && gy < 4096 && gz > -4096 && gz < 4096)
         return;
+    /* no move (the first quiet run after the core starts at rest, a still period's
+     * flicker): under 2^16 psum units on every axis (10 mm at 1 kHz, less below) the turn
+     * changes nothing that counts, and its ~3k cycles made the sample late at 96 % duty */
+    uint8_t moved = 0;
+    for (uint8_t i = 0; i < 3; i++)
+        moved |= (uint16_t)((uint16_t)(ax[i].psum >> 16) + 1) > 1;
+    if (!moved)
+        return;
     int32_t v[3];
     v[0] = 0;
     v[1] = g[1];

@@ -147,12 +147,14 @@ void ins_att_align(ins_att_t *a, const int32_t acc[3])
 void ins_att_unit(int32_t v[3])
 {
     /* |v| grows by at most half a step (the error clamped at 1): from 0.01 in ~15 steps. A
-     * step from an error e (the one it returns) leaves ~3/4 e^2: from |e| <= 2^-9 that is
-     * under the Q14 parts' resolution, and the step after it would change nothing (once per
-     * move at the ZUPT, ~250 cycles saved there) */
+     * step from an error e (the one it returns) leaves ~3/4 e^2: from |e| <= 2^-7 that is
+     * 4.6e-5, under the Q14 parts' resolution (6.1e-5), and the step after it would change
+     * nothing. At a ZUPT the error is the sensor's x off the horizontal (gx^2) and |g|'s
+     * own, which follows the accelerometer's mean through the still blocks: a 3 mg low
+     * reading and 2° of pitch made two steps, ~600 cycles, and a sample late at 96 % duty */
     for (uint8_t k = 0; k < 24; k++) {
         int16_t err = ins_att_unit_step(v);
-        if (err >= -64 && err <= 64)
+        if (err >= -256 && err <= 256)
             break;
     }
 }
