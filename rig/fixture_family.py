@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rig import RigError, motion, paths
+from rig import RigError, paths
+from rig.model import motion
 
 KEPT_DIR = paths.FIXTURES / "profiles" / "real"
 KEPT_SEEDS = range(1, 11)

@@ -7,7 +7,8 @@ reason, in fixtures/limits.toml [real_fixtures.VARIATION]. CI runs FAMILY_SEEDS
 
 import pytest
 
-from rig import analysis, fixture_family
+from rig import fixture_family
+from rig.limits import judge
 
 pytestmark = pytest.mark.real_fixtures
 
@@ -16,7 +17,7 @@ def judged(metrics: dict, limits: dict, variation: str, *sections: str) -> list[
     """The items outside their limits: each section's, with the variation's own in place."""
     own = limits.get("real_fixtures", {}).get(variation, {})
     table = {s: {**limits[s], **own.get(s, {})} for s in sections}
-    items = analysis.judge(metrics, table)
+    items = judge(metrics, table)
     assert items, f"no metric of {sections} applies to this run"
     return [f"{i['item']} = {i['value']} (limit {i['bound']} {i['limit']})"
             for i in items if not i["passed"]]

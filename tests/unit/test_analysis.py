@@ -5,7 +5,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from rig import analysis, motion
+from rig import analysis
+from rig.analysis.run_metrics import truth_in_level_frame
+from rig.limits import judge
+from rig.model import motion
 
 angles = st.floats(-np.pi, np.pi, allow_nan=False)
 
@@ -116,7 +119,7 @@ def test_judge_applies_each_limit_to_its_metric():
               "displacement": {"error_pct_max": 1.0},
               "noise": {"accel_density_ug_rthz_max": 600.0},
               "temperature": {"die_c_min": 0.0}}
-    items = {i["item"]: i for i in analysis.judge(metrics, limits)}
+    items = {i["item"]: i for i in judge(metrics, limits)}
     assert set(items) == {"calibration.iterations", "calibration.residual_accel_mg",
                           "noise.accel_density_ug_rthz"}
     assert items["calibration.iterations"]["passed"]
@@ -126,7 +129,7 @@ def test_judge_applies_each_limit_to_its_metric():
 
 
 def test_judge_lower_bounds():
-    items = analysis.judge({"temperature": {"die_c": -5.0}}, {"temperature": {"die_c_min": 0.0}})
+    items = judge({"temperature": {"die_c": -5.0}}, {"temperature": {"die_c_min": 0.0}})
     assert len(items) == 1 and not items[0]["passed"] and items[0]["margin"] == -5.0
 
 
@@ -156,11 +159,10 @@ def test_truth_goes_to_the_firmwares_frame_at_any_heading_and_mount(yaw, m_roll,
     in the firmware's frame it is as long, level, and at the heading of the rail seen from the
     sensor's x (the sensor's x is Rz(yaw) Ry(pitch) x of the mount: its heading is the mount's
     yaw exactly), whatever the fixture's heading."""
-    from rig import runner
     q = motion.quat_multiply(motion.quat_from_euler(0.0, 0.0, yaw),
                              motion.quat_from_euler(m_roll, m_pitch, m_yaw))
     rail = motion.quat_rotate(motion.quat_from_euler(0.0, 0.0, yaw), [1.2, 0.0, 0.0])
-    d = runner.truth_in_level_frame(rail[None], q)[0]
+    d = truth_in_level_frame(rail[None], q)[0]
     assert np.isclose(np.linalg.norm(d), 1.2) and abs(d[2]) < 1e-9
     heading = np.arctan2(d[1], d[0])
     assert abs(heading + m_yaw) < 1e-9

@@ -15,7 +15,9 @@ import ctypes as C  # noqa: E402
 
 import core_reference as ref  # noqa: E402
 
-from rig.core import CalResult, CalSix, CalTurn, Core, Raw, i16x3  # noqa: E402
+from rig import analysis
+from rig.analysis.core import CalResult, CalSix, CalTurn, Core, Raw, i16x3
+from rig.model import motion
 
 SEEDS = range(10)
 
@@ -153,7 +155,6 @@ def tilted_mount_push(core, seed, mount_deg):
     """A level rail push along the fixture's x of 1.2 m, the sensor mounted `mount_deg` (roll,
     pitch, yaw) off: its move in the level frame of docs/profiles.md ("Frames") against the
     truth there, as a vector (error in % of the distance)."""
-    from rig import analysis, motion
     rng = np.random.default_rng(3000 + seed)
     q = motion.quat_from_euler(*np.radians(mount_deg))  # sensor -> fixture (= navigation)
     pos, _, acc = ref.min_jerk(1.2, 2.5, 1000.0, 2.0, 4.0)

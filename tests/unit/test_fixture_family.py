@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rig import RigError, fixture_family, motion
+from rig import RigError, fixture_family
+from rig.model import motion
 
 seeds = st.integers(1, 10**6)
 
