@@ -15,6 +15,7 @@ from rig.mavlink import dialect
 from rig.mavlink.link import Link, LinkClosed
 from rig.mavlink.messages import FIRMWARE_COMPONENT, FIRMWARE_SYSTEM
 from rig.serve import looping_uno
+from rig.targets.labgrid import Place, cli_options
 
 WINDOW_S = 10.0  # seconds of history on screen
 
@@ -114,6 +115,11 @@ def sample_rate(link: Link) -> int:
 @contextmanager
 def _source(args):
     """The link to watch: the emulated Uno (at real time, the profile on a loop) or a port."""
+    if args.rig.startswith("labgrid:"):
+        with Place(args.rig, **cli_options(args)) as place, \
+                Link(place.port, baud=args.baud) as link:
+            yield link
+        return
     if args.rig != "sim":
         with Link(args.rig.split(":", 1)[1], baud=args.baud) as link:
             yield link

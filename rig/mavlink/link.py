@@ -30,7 +30,7 @@ import serial
 from serial.urlhandler import protocol_socket
 
 from rig import RigError
-from rig.mavlink import dialect
+from rig.mavlink import dialect, rfc2217
 from rig.mavlink.tlog import Clock, TlogWriter, wall_clock_us
 
 HOST_SYSTEM = 255
@@ -42,6 +42,7 @@ _HEADER = 10
 _CRC = 2
 _SIGNATURE = 13
 _READ_MAX = 1 << 16
+_POLL_S = 0.001  # a port without a file descriptor is polled this often: 115 bytes at 1 Mbaud
 _FIONREAD = struct.Struct("i")
 
 LOCK_DIR = Path("/run/lock") if os.access("/run/lock", os.W_OK) else Path("/tmp")
@@ -317,7 +318,10 @@ class Link:
             kwargs = {"baudrate": baud, "timeout": 0}  # never blocks: waits are done here
             if local:
                 kwargs["exclusive"] = True
-            self.port = serial.serial_for_url(url, **kwargs)
+            if url.startswith("rfc2217://"):  # a labgrid place's port, through ser2net
+                self.port = rfc2217.Serial(url, **kwargs)
+            else:
+                self.port = serial.serial_for_url(url, **kwargs)
         except serial.SerialException as e:
             self._release()
             raise _open_error(url, e) from e
@@ -463,11 +467,13 @@ class Link:
         if n:
             return port.read(min(n, _READ_MAX))
         if self._fd is None:
-            if port.timeout != timeout:
-                port.timeout = timeout
-            first = port.read(1)
-            n = self._available() if first else 0
-            return first + port.read(min(n, _READ_MAX)) if n else first
+            # Polled: pyserial's timeout setter reconfigures the port, which over RFC2217 is a
+            # round trip per setting and has ser2net reprogram the device, dropping its input.
+            deadline = time.monotonic() + timeout
+            while not n and time.monotonic() < deadline:
+                time.sleep(_POLL_S)
+                n = self._available()
+            return port.read(min(n, _READ_MAX)) if n else b""
         if not select.select([self._fd], [], [], timeout)[0]:
             return b""
         # Readable with nothing to read is the end of the stream: pyserial's read raises its

@@ -35,6 +35,7 @@ from rig.mavlink import dialect
 from rig.mavlink.messages import FIRMWARE_COMPONENT, FIRMWARE_SYSTEM, param_set, store_command
 from rig.model import motion
 from rig.model.mpu6050 import ACCEL_LSB_PER_G, ACCEL_RANGE_G, INTERNAL_RATE_HZ
+from rig.procedures import observed
 from rig.procedures.session import (
     BOOT_S,
     PARAM_AT_S,
@@ -368,12 +369,16 @@ def _check_contiguous(stim: np.ndarray, rate_hz: int, t: Turn) -> None:
 
 # ---- sessions ----------------------------------------------------------------------------
 
-def capture_plan(fixture: motion.Profile, still_acc_mg: float | None = None) -> Plan:
+def capture_plan(fixture: motion.Profile, still_acc_mg: float | None = None,
+                 target=None) -> Plan:
     """The fixture's profile at the capture rate (and the stillness threshold still_acc_mg, by
-    default the firmware's); nothing is stored (neither is kept)."""
+    default the firmware's); nothing is stored (neither is kept). On a target whose probes read
+    every sample (rig.procedures.observed), the records thinned as in service."""
     params = {"RATE_HZ": CAPTURE_RATE_HZ}
     if still_acc_mg is not None:
         params["ZUPT_ACC_MG"] = still_acc_mg
+    if target is not None:
+        params = observed.thinned(target, params)
     setup_s = BOOT_S + PARAM_AT_S + PARAM_SPACING_S * len(params)
     return Plan(with_still_lead(fixture, setup_s),
                 [(int((PARAM_AT_S + PARAM_SPACING_S * i) * INTERNAL_RATE_HZ),
@@ -423,8 +428,9 @@ def calibrate(target: Target, unit, gyro_residual,
     """Scale-calibrate an offset-calibrated unit on the fixture: capture, fit, apply, store.
     gyro_residual: the offset calibration's (the gyro fit does not move it)."""
     profile = fixture if isinstance(fixture, motion.Profile) else motion.load(fixture)
-    plan = capture_plan(profile, CAPTURE_STILL_ACC_MG)
-    capture = fresh_session(target, plan, unit, rate_hz=CAPTURE_RATE_HZ)
+    plan = capture_plan(profile, CAPTURE_STILL_ACC_MG, target)
+    capture = fresh_session(target, plan, unit, rate_hz=CAPTURE_RATE_HZ,
+                            **observed.instrument(target))
     check_boot(capture)
     result = fit_capture(capture, plan)
     apply = apply_plan(result, gyro_residual, profile)
@@ -436,8 +442,9 @@ def verify(target: Target, unit, fixture: str | motion.Profile = FIXTURE) -> dic
     """Run the fixture again on the (power-cycled) unit and measure, per static orientation,
     the calibrated acceleration's error (mg) and the tilt error (deg) against the truth."""
     profile = fixture if isinstance(fixture, motion.Profile) else motion.load(fixture)
-    plan = capture_plan(profile)
-    capture = fresh_session(target, plan, unit, rate_hz=CAPTURE_RATE_HZ)
+    plan = capture_plan(profile, target=target)
+    capture = fresh_session(target, plan, unit, rate_hz=CAPTURE_RATE_HZ,
+                            **observed.instrument(target))
     check_boot(capture)
     s = samples_of(capture)
     lsb, _ = sensitivities(params_of(capture))
