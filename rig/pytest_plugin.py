@@ -199,9 +199,12 @@ def run_profile(request, rig, record_property):
 
     def run_on_rig(profile, **kwargs):
         kwargs.setdefault("imu", config.getoption("--rig-imu"))
-        kwargs.setdefault("rate_hz", config.getoption("--rig-rate") or rig.max_rate_hz)
+        # no rate asked for: the run's own, as `rig run` chooses it (the firmware's 1000 Hz, a
+        # board's injection limit), so that `rig run` repeats the test's run: a RATE_HZ sent
+        # anyway starts the profile a PARAM_SET later, on other noise and another warm-up
+        kwargs.setdefault("rate_hz", config.getoption("--rig-rate"))
         kwargs.setdefault("instrument", config.getoption("--rig-instrument"))
-        if kwargs["rate_hz"] > rig.max_rate_hz:
+        if (kwargs["rate_hz"] or 0) > rig.max_rate_hz:
             pytest.skip(f"{kwargs['rate_hz']} Hz: {rig.name} takes injected samples at up to "
                         f"{rig.max_rate_hz} Hz; --rig-mode physical runs the board's own sensor")
         tlog = report_dir / f"{_safe(request.node.name)}-{len(results)}.tlog"
