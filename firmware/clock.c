@@ -25,7 +25,8 @@ void clock_init(void)
 
 ISR(TIMER1_OVF_vect)
 {
-	CLOCK_WAKE();
+	uint16_t t = TCNT1;   /* 26 cycles in: push 3, in, eor, push 9 */
+	CLOCK_WAKE_FROM(t, 26);
 	uint16_t f = clock_frac + CLOCK_OVF_FRAC;
 	uint32_t ms = clock_ms_ovf + 4;
 	if (f >= CLOCK_CYCLES_PER_MS) {
@@ -56,7 +57,8 @@ void clock_alarm_off(void)
 
 ISR(TIMER1_COMPA_vect)
 {
-	CLOCK_WAKE();
+	uint16_t t = TCNT1;   /* 14 cycles in: push 3, in, eor, push 3 */
+	CLOCK_WAKE_FROM(t, 14);
 	TIMSK1 &= ~_BV(OCIE1A);
 	clock_alarm_rang = 1;
 	clock_events |= CLOCK_EV_ALARM;

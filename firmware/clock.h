@@ -31,9 +31,8 @@ extern volatile uint8_t clock_alarm_rang;
  * the cycles since, which are CLOCK_WAKE_ENTRY (the sleep's own after its read, the wake-up,
  * the interrupt's response and vector, the stamp's test) and the handler's instructions
  * before it. The asm handlers count theirs (CLOCK_WAKE_ASM); the data-ready's and Timer1's,
- * in C, stamp after their prologue (CLOCK_WAKE, ~30 cycles late, about 1.5 times a sample at
- * 1 kHz: the duty then reads ~0.4 point under the emulator's count; an asm entry in front of
- * the data-ready's made it exact but delayed the bus read, and the 10 Hz messages lost their
+ * in C, read TCNT1 first and take their prologue's cycles off (CLOCK_WAKE_FROM; an asm entry
+ * in front of the data-ready's delayed the bus read, and the 10 Hz messages lost their
  * margin). Stamped at each handler's entry, the duty read ~4 points under. */
 #define clock_asleep GPIOR0   /* 0 or 1; an I/O register: the asm ISRs test it with sbis */
 extern volatile uint16_t clock_woke;
@@ -42,6 +41,14 @@ extern volatile uint16_t clock_woke;
  * figure may read up to a point low, never a wrapped difference. */
 #define CLOCK_WAKE_ENTRY 10
 #define CLOCK_WAKE() do { if (clock_asleep) { clock_woke = TCNT1; clock_asleep = 0; } } while (0)
+/* The same in a C handler from its first stamp t, read `m` cycles into it (its prologue's
+ * pushes, counted in the disassembly: `avr-objdump -d`; an asm handler's lds comes m = n + 2
+ * in, after the sbis): the cycle the sleep ended, as those count it. Stamped after the test
+ * instead, the data-ready's wake-up came ~37 cycles late at every sample: the duty read 0.3-0.5
+ * point under the emulator's count. A prologue that shrinks below m makes the stamp early, and
+ * a sleep served at once could wrap: count again after changing a handler. */
+#define CLOCK_WAKE_FROM(t, m) do { if (clock_asleep) {                      \
+	clock_woke = (t) - (CLOCK_WAKE_ENTRY - 2 + (m)); clock_asleep = 0; } } while (0)
 /* The stamp in an asm handler `n` cycles in (its operands: CLOCK_WAKE_OPERANDS(n)), in two
  * of r16-r31 that it has saved; SREG too. */
 #define CLOCK_WAKE_ASM(lo, hi)                    \

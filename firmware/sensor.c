@@ -58,8 +58,8 @@ static volatile uint32_t sensor_ovr_total;
 
 ISR(INT0_vect)
 {
-	uint16_t t = clock_stamp();
-	CLOCK_WAKE();   /* after the prologue (clock.h) */
+	uint16_t t = clock_stamp();   /* 22 cycles in: push 3, in, eor, push 7 */
+	CLOCK_WAKE_FROM(t, 22);
 	uint8_t n = sensor_drdy_n + 1;
 	sensor_drdy_n = n;
 	if (sensor_inproc) {
