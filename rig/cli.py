@@ -10,7 +10,8 @@ from pathlib import Path
 
 from rig import SEED_MAX, RigError, live, report, serve
 from rig.mavlink import dialect
-from rig.procedures import accept
+from rig.model import description as describe
+from rig.procedures import accept, foreign
 from rig.procedures.run import RunOptions, prepare, run_profile
 from rig.targets import capabilities, open_target
 from rig.targets.avrdude import flash
@@ -91,7 +92,11 @@ def _add_target_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--imu", default="typical",
                    help="sensor error preset of fixtures/imu (ideal, typical, worst)")
     p.add_argument("--firmware", type=Path, default=None,
-                   help="firmware ELF to run (default build/firmware/ins.elf)")
+                   help="firmware to run: an ELF or an Intel HEX (default "
+                   "build/firmware/ins.elf)")
+    p.add_argument("--describe", type=Path, default=None, metavar="FILE.toml",
+                   help="how to read the firmware: its output protocol, columns, probes "
+                   "(docs/any-firmware.md; ours, firmware/ins.toml, is the default for our ELF)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -158,6 +163,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--flash", type=Path, default=None, metavar="FILE",
                    help="keep the board's flash in FILE (loaded when it exists), so that a "
                    "flashed board stays flashed")
+    s.add_argument("--firmware", type=Path, default=None,
+                   help="firmware to serve: an ELF or an Intel HEX (default "
+                   "build/firmware/ins.elf)")
+    s.add_argument("--describe", type=Path, default=None, metavar="FILE.toml",
+                   help="how the firmware speaks (docs/any-firmware.md): a text firmware is "
+                   "served on --pty, a MAVLink one also on --tcp/--out")
     s.add_argument("--profile", default="still", help="profile streamed in a loop (default still)")
     s.add_argument("--seed", type=seed_option, default=1,
                    help=f"seed of the emulated unit, 0..{SEED_MAX} (default 1)")
@@ -283,6 +294,9 @@ def _run(args) -> int:
         calibrate=not args.no_calibrate, tlog=args.tlog, firmware=args.firmware,
         instrument=args.instrument)
     prepare(options, **capabilities(args.rig))  # what cannot work, before opening
+    foreign = _foreign_description(args)
+    if foreign is not None:
+        return _run_foreign(args, foreign)
     try:
         with open_target(args.rig, baud=args.baud, firmware=args.firmware,
                          **cli_options(args)) as target:
@@ -301,6 +315,41 @@ def _run(args) -> int:
             print(f"rig: {result.error}", file=sys.stderr)
     _write_outputs(args, result.metrics, lambda: report.write_run(args.report, result), show)
     return EXIT_FAIL if result.error else EXIT_PASS
+
+
+def _foreign_description(args):
+    """The description of a firmware other than ours (read by rig.procedures.foreign), or
+    None for ours (read through the rig protocol by rig.procedures.run)."""
+    desc = describe.load(args.describe) if args.describe else \
+        foreign.default_description(args.firmware)
+    if desc is not None and desc.protocol == "rig":
+        return None
+    if args.rig != "sim":
+        raise RigError(f"--rig {args.rig}: a firmware other than rig's runs on the emulator "
+                       "(--rig sim) for now")
+    if args.firmware is None:
+        raise RigError(f"--describe {args.describe} describes a firmware of another protocol "
+                       f"than rig's: give that firmware with --firmware FILE")
+    return desc or False
+
+
+def _run_foreign(args, desc) -> int:
+    unsupported = [o for o, v in (("--rate", args.rate), ("--filter", args.filter),
+                                  ("--param", args.param), ("--fault", args.fault),
+                                  ("--instrument", args.instrument), ("--tlog", args.tlog),
+                                  ("--report", args.report)) if v]
+    if unsupported:
+        raise RigError(f"{', '.join(unsupported)}: rig's own firmware only; a described "
+                       "firmware sets its own rate and filter")
+    metrics, error = foreign.run(args.firmware, desc or None, args.profile, seed=args.seed,
+                                 preset=args.imu)
+
+    def show():
+        report.print_metrics(metrics)
+        if error:
+            print(f"rig: {error}", file=sys.stderr)
+    _write_outputs(args, metrics, lambda: None, show)
+    return EXIT_FAIL if error else EXIT_PASS
 
 
 def _accept(args) -> int:

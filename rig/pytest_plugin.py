@@ -16,7 +16,8 @@ from rich.table import Table
 from rig import RigError, paths, report
 from rig.cli import seed_option
 from rig.limits import judge, load_limits
-from rig.procedures import run
+from rig.model import description as describe
+from rig.procedures import foreign, run
 from rig.targets import open_target
 from rig.targets.avrdude import flash
 
@@ -34,7 +35,10 @@ def pytest_addoption(parser):
                     metavar="BAUD", help="baud rate of the Uno's serial link: 1000000 "
                     "(default) or 115200, the firmware's two")
     group.addoption("--rig-firmware", type=Path, default=None, metavar="PATH",
-                    help="firmware ELF (default build/firmware/ins.elf)")
+                    help="firmware ELF or Intel HEX (default build/firmware/ins.elf)")
+    group.addoption("--rig-describe", type=Path, default=None, metavar="FILE.toml",
+                    help="how to read that firmware (docs/any-firmware.md); the fixture "
+                    "firmware_under_test runs it")
     group.addoption("--rig-flash", action="store_true",
                     help="flash the firmware onto the Uno with avrdude before the session")
     group.addoption("--rig-seed", type=seed_option, action="append", default=None, metavar="N",
@@ -269,3 +273,38 @@ def pytest_terminal_summary(terminalreporter, config):
     console.print(table)
     for line in console.file.getvalue().splitlines():
         terminalreporter.write_line(line.rstrip())
+
+
+class FirmwareUnderTest:
+    """A described firmware on the emulated Uno (rig.procedures.foreign): run(profile) gives
+    its metrics JSON, or fails the test with rig's one-sentence reason."""
+
+    def __init__(self, firmware: Path, description: Path | None, seed: int, preset: str):
+        self.firmware, self.description = firmware, description
+        self.seed, self.preset = seed, preset
+
+    def run(self, profile: str) -> dict:
+        try:
+            desc = describe.load(self.description) if self.description else None
+            metrics, error = foreign.run(self.firmware, desc, profile, seed=self.seed,
+                                         preset=self.preset)
+        except RigError as err:
+            pytest.fail(str(err), pytrace=False)
+        if error:
+            pytest.fail(error, pytrace=False)
+        return metrics
+
+
+@pytest.fixture(scope="session")
+def firmware_under_test(request) -> FirmwareUnderTest:
+    """The firmware of --rig-firmware read as --rig-describe says; skips without
+    --rig-firmware."""
+    config = request.config
+    firmware = config.getoption("--rig-firmware")
+    if firmware is None:
+        pytest.skip("no --rig-firmware given")
+    if _on_bench(config):
+        pytest.skip("a described firmware runs on the emulator (--rig sim)")
+    return FirmwareUnderTest(firmware, config.getoption("--rig-describe"),
+                             (config.getoption("--rig-seed") or [1])[0],
+                             config.getoption("--rig-imu"))

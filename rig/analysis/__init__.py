@@ -117,6 +117,11 @@ def level_from_sensor(up: np.ndarray) -> np.ndarray:
     return pitch @ roll
 
 
+DISPLACEMENT_KEYS = ("truth_m", "estimate_m", "error_m", "error_pct", "hold_drift_m",
+                     "compared", "move_error_pct")
+"""The keys of `displacement`'s answer, every one present (null where it does not apply)."""
+
+
 def displacement(pos_est: np.ndarray, pos_true: np.ndarray, w: Windows, rate_hz: float,
                  settle_s: float = 0.5, direction_known: bool = True,
                  moving: np.ndarray | None = None) -> dict:
@@ -131,8 +136,7 @@ def displacement(pos_est: np.ndarray, pos_true: np.ndarray, w: Windows, rate_hz:
     `move_error_pct` is the worst of the moves (`moves` of `moving`; without it the whole
     motion is one move) judged on their own, each read `settle_s` after its stop.
     """
-    keys = ("truth_m", "estimate_m", "error_m", "error_pct", "hold_drift_m", "compared",
-            "move_error_pct")
+    keys = DISPLACEMENT_KEYS
     settle = int(round(settle_s * rate_hz))
     if not w.has_motion or w.hold.stop - w.hold.start <= settle:
         return dict.fromkeys(keys)

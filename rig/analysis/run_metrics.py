@@ -6,6 +6,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rig.analysis import (
+    DISPLACEMENT_KEYS,
     UP_ONE,
     angle,
     displacement,
@@ -84,6 +85,11 @@ def align(capture: Capture, start: int, rate_hz: int) -> Run | None:
         moving=(speed > 1e-9) | rotating, rotating=rotating)
 
 
+NO_OUTPUT_LATENCY = {"output_p50_us": None, "output_p99_us": None}
+"""A described firmware's output latency (rig.procedures.foreign); ours is measured per
+sample instead (p99_us, from its data-ready to its record)."""
+
+
 def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile, rate_hz: int,
                cal: dict | None, run_start: int = 0, *, seed: int, imu: str, rig: str,
                filter: str) -> dict:
@@ -110,9 +116,8 @@ def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile, rate_
         "calibration": cal or {"converged": None, "iterations": None, "still_s": None,
                                "residual_accel_mg": None, "residual_gyro_dps": None},
         "latency": dict.fromkeys(("compute_cycles_p50", "compute_cycles_p99",
-                                  "compute_cycles_max", "p99_us", "cpu_duty")),
-        "displacement": dict.fromkeys(("truth_m", "estimate_m", "error_m", "error_pct",
-                                       "hold_drift_m", "compared", "move_error_pct")),
+                                  "compute_cycles_max", "p99_us", "cpu_duty")) | NO_OUTPUT_LATENCY,
+        "displacement": dict.fromkeys(DISPLACEMENT_KEYS),
         "angle": dict.fromkeys(("tilt_err_still_deg", "tilt_err_peak_deg",
                                 "tilt_err_steady_deg")),
         "noise": {"accel_lsb_sigma": None, "gyro_lsb_sigma": None},
@@ -131,7 +136,8 @@ def metrics_of(capture: Capture, run: Run | None, profile: motion.Profile, rate_
         duty = duty_from_sleep(ev.int_cycles[sel], ev.int_sleep[sel])
     elif timing:
         duty = timing[-1].duty_permille / 1000
-    metrics["latency"] = latency(run.compute_cycles, run.latency_cycles, duty=duty)
+    metrics["latency"] = latency(run.compute_cycles, run.latency_cycles,
+                                 duty=duty) | NO_OUTPUT_LATENCY
     w = windows(run.moving)
     metrics["noise"] = noise(run.acc, run.gyro, w.still)
     translating = np.linalg.norm(run.truth_vel, axis=1) > 1e-9

@@ -70,7 +70,7 @@ static void usage_error(const char *what)
 	die_usage("%s; usage: rig-harness --elf FILE [--uart tcp:127.0.0.1:PORT | --uart pty] "
 			"[--eeprom FILE] [--events FILE] [--mpu-addr 0x68|0x69] [--who-am-i 0x68] "
 			"[--accel-factory X,Y,Z] [--realtime] [--clock-ppm PPM] [--drain-ms N] "
-			"[--uart-flow] [--probe MOMENT@ADDR+LEN,... --probe-out FILE] "
+			"[--uart-flow] [--tx-bytes] [--probe MOMENT@ADDR+LEN,... --probe-out FILE] "
 			"[--uno [--bootloader HEX]] [--flash FILE] [--blank] [--reset-on-open]", what);
 }
 
@@ -180,6 +180,20 @@ static void mpu_int_asserted(void *param, avr_cycle_count_t at)
 	(void)param;
 	event("int %llu %llu", (unsigned long long)at, (unsigned long long)g_sleep_cycles);
 	probes_int(at);
+}
+
+/* Every sample the chip latched and every register write the firmware made: the host reads
+ * any firmware's output latency, configuration and offsets from these (rig.analysis.chip). */
+static void mpu_sampled(void *param, avr_cycle_count_t at)
+{
+	(void)param;
+	event("sample %llu", (unsigned long long)at);
+}
+
+static void mpu_register_written(void *param, avr_cycle_count_t at, uint8_t reg, uint8_t value)
+{
+	(void)param;
+	event("reg %llu %u %u", (unsigned long long)at, reg, value);
 }
 
 /* Logs the cause one cycle after the reset: the watchdog sets WDRF in its own reset hook,
@@ -298,7 +312,7 @@ int main(int argc, char **argv)
 		{ "probe", required_argument, 0, 'b' }, { "probe-out", required_argument, 0, 'o' },
 		{ "uno", no_argument, 0, 'N' }, { "bootloader", required_argument, 0, 'L' },
 		{ "flash", required_argument, 0, 'x' }, { "blank", no_argument, 0, 'B' },
-		{ "reset-on-open", no_argument, 0, 'R' },
+		{ "reset-on-open", no_argument, 0, 'R' }, { "tx-bytes", no_argument, 0, 'T' },
 		{ 0, 0, 0, 0 } };
 	opterr = 0;
 	int c;
@@ -311,6 +325,7 @@ int main(int argc, char **argv)
 		case 'v': events_path = optarg; break;
 		case 'r': g_realtime = 1; break;
 		case 'l': g_uart_flow = 1; break;
+		case 'T': g_tx_bytes = 1; break;
 		case 'b': probes_add(optarg); break;
 		case 'o': probe_path = optarg; break;
 		case 'N': g_uno = 1; break;
@@ -422,7 +437,8 @@ int main(int argc, char **argv)
 	avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ('B'), 0), pin_hook, NULL);
 	/* the Uno's wiring: the chip on TWI 0 (A4/A5), its INT on PD2 (INT0) */
 	mpu6050_init(g_avr, &mpu, &cfg, &(mpu6050_world_t){ .input = stim_chip_input,
-			.ticked = stim_chip_ticked, .int_asserted = mpu_int_asserted });
+			.ticked = stim_chip_ticked, .int_asserted = mpu_int_asserted,
+			.sampled = mpu_sampled, .register_written = mpu_register_written });
 	mpu6050_attach(g_avr, &mpu, AVR_IOCTL_TWI_GETIRQ(0),
 			avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ('D'), 2));
 	faults_attach(&mpu);

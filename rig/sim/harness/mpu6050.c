@@ -211,6 +211,7 @@ static uint8_t dmp_step(mpu6050_t *p)
  * INT_STATUS gets every cause, and INT is asserted once if INT_ENABLE enables any of them. */
 static void latch_sample(mpu6050_t *p, avr_cycle_count_t at)
 {
+	p->world.sampled(p->world.param, at);
 	if (!p->stuck)
 		update_outputs(p);
 	uint8_t cause = MPU6050_BIT_DATA_RDY_INT;
@@ -281,6 +282,7 @@ void mpu6050_avr_reset(mpu6050_t *p)
 
 static void write_reg(mpu6050_t *p, uint8_t r, uint8_t v)
 {
+	p->world.register_written(p->world.param, p->avr->cycle, r, v);
 	switch (r) {
 	case R(INT_STATUS):
 	case R(ACCEL_XOUT_H) ... R(GYRO_ZOUT_L):

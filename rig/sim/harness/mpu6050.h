@@ -3,7 +3,8 @@
  * mpu6050_attach(), so that a second chip, another address or another pin is a parameter. Its
  * registers are firmware/mpu6050_regs.h's. What the chip measures comes from outside, through
  * mpu6050_world_t: the chip asks for the physical input at each of its 1 kHz internal sample
- * instants and reports its clock's ticks and its INT assertions. */
+ * instants and reports its clock's ticks, its samples, its INT assertions and the register
+ * writes it takes. */
 #ifndef RIG_MPU6050_H
 #define RIG_MPU6050_H
 
@@ -29,6 +30,10 @@ typedef struct mpu6050_world_t {
 	void (*ticked)(void *param, avr_cycle_count_t at);
 	/* The chip asserted INT for its sample at cycle `at`. */
 	void (*int_asserted)(void *param, avr_cycle_count_t at);
+	/* The chip latched a sample at cycle `at` (its data-ready, whatever INT_ENABLE routes). */
+	void (*sampled)(void *param, avr_cycle_count_t at);
+	/* The firmware wrote `value` to register `reg` over the bus, at cycle `at`, as written. */
+	void (*register_written)(void *param, avr_cycle_count_t at, uint8_t reg, uint8_t value);
 	void *param;
 } mpu6050_world_t;
 
