@@ -30,7 +30,10 @@ def test_host_core_replays_the_firmware(rail):
     # restart stalls the loop ~0.2 s; the sample or two it leaves behind are processed without
     # records (the samples come first), so the host starts on a core that has not seen them,
     # and one in the phase of the calibration's cross-axis rows (one row a sample): counts
-    # apart in the filtered acceleration, half a millimetre after the 1.2 m push.
+    # apart in the filtered acceleration, half a millimetre after the 1.2 m push. Along
+    # gravity (z) the still blocks also correct the accel offsets, from blocks whose first
+    # samples the host did not see: a fraction of a count apart, so z rounds one count off on
+    # about a tenth of the samples, and more than that rarely.
     msgs = rail.capture.messages
     restart = max(i for i, m in enumerate(msgs) if m.get_type() == "PARAM_VALUE")
     recs = [m for m in msgs[restart:] if m.get_type() == "RIG_SAMPLE"]
@@ -39,7 +42,9 @@ def test_host_core_replays_the_firmware(rail):
                              gyro=np.array([m.gyro for m in recs]))
     out = replay.pipeline_outputs(counts, rail.metrics["calibration"], seed=False,
                                   rate_hz=RATE_HZ)
-    assert np.abs(out["acc_f"][3:] - [m.acc_f for m in recs[3:]]).max() <= 2
+    apart = np.abs(out["acc_f"][3:] - [m.acc_f for m in recs[3:]])
+    assert apart[:, :2].max() <= 2 and apart[:, 2].max() <= 3
+    assert np.mean(apart[:, 2] > 1) < 0.01
     np.testing.assert_allclose(out["pos_m"][-1], np.array(recs[-1].pos) * 1e-6, atol=5e-4)
 
 
