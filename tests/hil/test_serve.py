@@ -180,7 +180,7 @@ class Console:
         for line in self.proc.stdout:
             self.lines.put(line.rstrip("\n"))
 
-    def wait_for(self, pattern, timeout=30.0):
+    def wait_for(self, pattern, timeout=30.0, fail=True):
         deadline = time.monotonic() + timeout
         while (left := deadline - time.monotonic()) > 0:
             try:
@@ -190,7 +190,20 @@ class Console:
             self.seen.append(line)
             if (m := re.search(pattern, line)) is not None:
                 return m
-        pytest.fail(f"MAVProxy never printed /{pattern}/; it printed:\n" + "\n".join(self.seen))
+        if fail:
+            pytest.fail(f"MAVProxy never printed /{pattern}/; it printed:\n"
+                        + "\n".join(self.seen))
+        return None
+
+    def status(self, message, pattern, timeout=30.0):
+        """`status MESSAGE` until it shows the message: MAVProxy shows only what it has
+        received, and the message may still be on its way (a loaded machine)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.type(f"status {message}")
+            if (m := self.wait_for(pattern, timeout=1.0, fail=False)) is not None:
+                return m
+        return self.wait_for(pattern, timeout=0.0)
 
     def type(self, command):
         self.proc.stdin.write(command + "\n")
@@ -222,11 +235,10 @@ def test_stock_mavproxy_headless(served, tmp_path):
         con.wait_for(r"Got COMMAND_ACK: PREFLIGHT_CALIBRATION: UNSUPPORTED")
         con.type("version")
         con.wait_for(r"Got COMMAND_ACK: REQUEST_MESSAGE: ACCEPTED")
-        con.type("status AUTOPILOT_VERSION")
-        caps = int(con.wait_for(r"AUTOPILOT_VERSION \{capabilities : (\d+)").group(1))
+        caps = int(con.status("AUTOPILOT_VERSION",
+                              r"AUTOPILOT_VERSION \{capabilities : (\d+)").group(1))
         assert caps == CAPABILITIES
-        con.type("status SYS_STATUS")
-        present = con.wait_for(r"SYS_STATUS \{onboard_control_sensors_present : (\d+)")
+        present = con.status("SYS_STATUS", r"SYS_STATUS \{onboard_control_sensors_present : (\d+)")
         assert int(present.group(1)) == (common.MAV_SYS_STATUS_SENSOR_3D_GYRO
                                          | common.MAV_SYS_STATUS_SENSOR_3D_ACCEL)
         packets = 0
