@@ -111,14 +111,18 @@ static int16_t clamp16(int32_t v)
 /* One Newton step of |g| -> 1: g += g (1 - |g|^2) / 2, |g|^2 from the Q14 parts, (1 - |g|^2)
  * in Q15 (clamped at +-1): Q14 * Q15 = Q29, which is the half in Q30. The direction, which is
  * the tilt, is not affected. Returns the step's (1 - |g|^2) in Q15. */
-__attribute__((noinline)) static int16_t unit_step(int32_t g[3])
+__attribute__((noinline)) static int16_t ins_att_unit_step(int32_t g[3])
 {
-    int16_t gx = hi16(g[0]), gy = hi16(g[1]), gz = hi16(g[2]);
-    int32_t n2 = ins_mul16(gx, gx) + ins_mul16(gy, gy) + ins_mul16(gz, gz);
-    int16_t err = clamp16(((1L << 28) - n2) >> 13);
-    g[0] += ins_mul16(gx, err);
-    g[1] += ins_mul16(gy, err);
-    g[2] += ins_mul16(gz, err);
+    /* loops: once a block, flash matters more than the ~100 cycles they add */
+    int16_t q[3];
+    int32_t d = 1L << 28;
+    for (uint8_t i = 0; i < 3; i++) {
+        q[i] = hi16(g[i]);
+        d -= ins_mul16(q[i], q[i]);
+    }
+    int16_t err = clamp16(d >> 13);
+    for (uint8_t i = 0; i < 3; i++)
+        g[i] += ins_mul16(q[i], err);
     return err;
 }
 
@@ -137,18 +141,35 @@ void ins_att_align(ins_att_t *a, const int32_t acc[3])
         return;                            /* keep the previous estimate */
     for (uint8_t i = 0; i < 3; i++)
         a->g[i] = acc[i] << 10;
-    for (uint8_t k = 0; k < 10; k++) {
-        int16_t err = unit_step(a->g);
-        if (err >= -4 && err <= 4)   /* the Q14 parts' resolution: |g|^2 within 1.2e-4 */
+    ins_att_unit(a->g);
+}
+
+void ins_att_unit(int32_t v[3])
+{
+    /* |v| grows by at most half a step (the error clamped at 1): from 0.01 in ~15 steps. A
+     * step from an error e (the one it returns) leaves ~3/4 e^2: from |e| <= 2^-7 that is
+     * 4.6e-5, under the Q14 parts' resolution (6.1e-5), and the step after it would change
+     * nothing. At a ZUPT the error is the sensor's x off the horizontal (gx^2) and |g|'s
+     * own, which follows the accelerometer's mean through the still blocks: a 3 mg low
+     * reading and 2° of pitch made two steps, ~600 cycles, and a sample late at 96 % duty */
+    for (uint8_t k = 0; k < 24; k++) {
+        int16_t err = ins_att_unit_step(v);
+        if (err >= -256 && err <= 256)
             break;
     }
 }
 
 
 /* The correction from one still block (sums of accel in Q12 g and of rate). Once per block:
- * kept out of line and with plain products, for flash rather than cycles. */
+ * kept out of line and with plain products, for flash rather than cycles.
+ * At rest the accelerometer's mean less gravity along g is its own error (across g the tilt
+ * takes it up): the MPU6050's bias moves with its die's temperature, by several mg as the die
+ * warms after power-on (-6 mg on z over a 10 °C warm-up on seed 10's unit), which ate the
+ * stillness threshold (10 mg) until the noise crossed it, the attitude went uncorrected and
+ * the estimate ran away. Each still block takes 1/16 of it out of the accel offsets acc_off
+ * (units 2^-20 g): tau ~2 s at 1 kHz, 0.4 mg behind a warm-up's 0.2 mg/s. */
 __attribute__((noinline)) static void correct(ins_att_t *a, const int32_t *sm,
-                                               const int32_t *sw, uint8_t bs)
+                                               const int32_t *sw, uint8_t bs, int32_t *acc_off)
 {
     /* block mean, Q12 sums of 2^bs samples -> Q14 */
     int16_t g[3], m[3];
@@ -156,13 +177,16 @@ __attribute__((noinline)) static void correct(ins_att_t *a, const int32_t *sm,
         g[i] = hi16(a->g[i]);
         m[i] = clamp16(sm[i] >> (bs - 2));
     }
+    int32_t along = 0;   /* g . (m - g), Q28 */
     /* e = g x m (Q28), kept as Q20 (clamped at +-0.03 rad: larger disagreements move the
      * bias no faster); e_i = g_j m_k - g_k m_j with (i, j, k) cyclic */
     for (uint8_t i = 0; i < 3; i++) {
         uint8_t j = i == 2 ? 0 : i + 1, k = i == 0 ? 2 : i - 1;
         int16_t e = clamp16((ins_mul16(g[j], m[k]) - ins_mul16(g[k], m[j]) + 128) >> 8);
         /* angle: g += k0 (m - g): Q14 * Q15 = Q29 */
-        a->g[i] += ins_mul16(clamp16((int32_t)m[i] - g[i]), a->k0) << 1;
+        int16_t dm = clamp16((int32_t)m[i] - g[i]);
+        a->g[i] += ins_mul16(dm, a->k0) << 1;
+        along += ins_mul16(g[i], dm);
         /* bias: TKJ b += k1 y, y = -e, k1 < 0: b += |k1| e */
         int32_t db = ins_mul16(e, a->k1);
         db = a->k1_shift == 16 ? db >> 16 : a->k1_shift == 8 ? db >> 8 : db;
@@ -171,6 +195,9 @@ __attribute__((noinline)) static void correct(ins_att_t *a, const int32_t *sm,
         int32_t mean = (sw[i] << 8) << (8 - bs);   /* a byte shift first: AVR shifts loop */
         a->bias[i] += db + ((mean - a->bias[i]) >> 2);
     }
+    int16_t d = (int16_t)(along >> 10);   /* 2^-18 g (under ~0.02 g while still) */
+    for (uint8_t i = 0; i < 3; i++)       /* g d / 16 in 2^-20 g: Q14 x 2^-18 g >> 12, >> 4 */
+        acc_off[i] -= (ins_mul16(g[i], d) + 32768L) >> 16;
 }
 
 /* 16x16 products only (the AVR multiplies 8x8 in hardware; 16x32 costs twice 16x16) and
@@ -214,11 +241,11 @@ void ins_att_step(ins_att_t *a, const int16_t rate[3], const int32_t acc[3], uin
     a->count++;
 }
 
-void ins_att_block(ins_att_t *a)
+void ins_att_block(ins_att_t *a, int32_t acc_off[3])
 {
     /* |g| -> 1 once a block: the first-order turn above lengthens g by |w|^2 a sample
      * (2.4e-3 over 128 samples at 250 deg/s), one Newton step takes that to ~1e-6 */
-    unit_step(a->g);
+    ins_att_unit_step(a->g);
     uint8_t bs = block_shift(a);
     if (a->blocks == 0) {
         /* the first block (the unit is at rest when the estimation starts, right after
@@ -232,7 +259,7 @@ void ins_att_block(ins_att_t *a)
         a->blocks++;
     if (a->blk_still) {
         if (a->prev_ok)
-            correct(a, a->prev_m, a->prev_w, bs);
+            correct(a, a->prev_m, a->prev_w, bs, acc_off);
         for (uint8_t i = 0; i < 3; i++) {
             a->prev_m[i] = a->sum_m[i];
             a->prev_w[i] = a->sum_w[i];
