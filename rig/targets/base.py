@@ -58,8 +58,8 @@ class Capture:
     error: str | None = None
     """Why the session ended early, or None."""
     truth_at_rest_only: bool = False
-    """The truth is known only where the fixture rests (a person moved it, rig.bench physical
-    mode) and merely modelled in motion: metrics of the motion itself are null."""
+    """The truth is known only where the fixture rests (a person moved it, physical mode:
+    rig.targets.physical) and merely modelled in motion: metrics of the motion itself are null."""
     not_performed: bool = False
     """The error is that the fixture was not performed as prompted (rig.FixtureNotPerformed)."""
     samples: dict | None = None
