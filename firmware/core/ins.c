@@ -10,6 +10,7 @@
  *             on becoming still: velocity to zero and the velocity drift of the move, taken
  *             as linear from the start of the move, removed from the position.
  * The seed pipeline (the thesis, float) is in ins_seed.c. */
+#include <stddef.h>
 #include "ins.h"
 #include "ins_math.h"
 #include "ins_mul.h"
@@ -19,7 +20,8 @@
 #define G_MS2 9.80665f
 /* Not still, yet no rotation for this long (longer than any rail push): the gravity estimate
  * must be off by more than the stillness threshold; let the accelerometer pull it back. */
-#define RECOVER_MS 4000
+#define RECOVER_MS 8000
+
 /* Windows that were tuned in samples at 1 kHz, bounded in time so that they hold at every
  * rate (1 kHz and 500 Hz as they were). The stillness low-passes: tau 16 samples, at most
  * 40 ms (500 Hz 32 ms, 100 Hz 40 ms: 16 samples there lagged the end of a move by 0.3 s).
@@ -83,20 +85,10 @@ static uint8_t log2_u16(uint16_t v)
     return n;
 }
 
-static int16_t round16(float v)
-{
-    return (int16_t)(v < 0 ? v - 0.5f : v + 0.5f);
-}
-
 /* ms at the configured rate, in samples (rounded down) */
 __attribute__((noinline)) static uint16_t ms_samples(const ins_config_t *cfg, uint16_t ms)
 {
     return (uint16_t)((uint32_t)ms * cfg->rate_hz / 1000u);
-}
-
-static int32_t round32(float v)
-{
-    return (int32_t)(v < 0 ? v - 0.5f : v + 0.5f);
 }
 
 /* The residual was measured at the calibration's ranges: counts scale with the range. */
@@ -157,10 +149,10 @@ static void fix_init(ins_t *s)
         float off = 0;
         for (uint8_t j = 0; j < 3; j++) {
             float m = cfg->cal.acc_matrix[i * 3 + j];
-            f->mat_a[i * 3 + j] = round16(m * ka * (float)(1U << q));
+            f->mat_a[i * 3 + j] = (int16_t)ins_round(m * ka * (float)(1U << q));
             off += m * cfg->cal.acc_residual[j] * ra;
         }
-        f->off_a[i] = round32(off * one / lsb_g);
+        f->off_a[i] = ins_round(off * one / lsb_g);
     }
     f->acc_f_shift = (uint8_t)(INS_ACC_ONE_SHIFT - log2_u16((uint16_t)lsb_g));
 
@@ -176,10 +168,10 @@ static void fix_init(ins_t *s)
         float off = 0;
         for (uint8_t j = 0; j < 3; j++) {
             float m = cfg->cal.gyro_matrix[i * 3 + j];
-            f->mat_w[i * 3 + j] = round16(m * kw * 32768.0f);
+            f->mat_w[i * 3 + j] = (int16_t)ins_round(m * kw * 32768.0f);
             off += m * cfg->cal.gyro_residual[j] * rw;
         }
-        f->off_w[i] = round16(off * kw);
+        f->off_w[i] = (int16_t)ins_round(off * kw);
     }
     /* att_r is per sample: below 500 Hz it is scaled down with the rate, so that the
      * accelerometer's pull keeps 500 Hz's time constant (~0.9 s; at 100 Hz it would be 1.8 s) */
@@ -192,11 +184,12 @@ static void fix_init(ins_t *s)
 
     /* the gyro integration turns g by each rate sample over the interval ending at it: it
      * leads by half a sample (at 100 Hz 5 ms, more than the DLPF delay) */
-    f->lead_q8 = round16(((float)cfg->lead_us * 1e-6f * rate - 0.5f) * 256.0f);
+    f->lead_q8 = (int16_t)ins_round(((float)cfg->lead_us * 1e-6f * rate - 0.5f) * 256.0f);
 
     /* stillness thresholds on the low-passed signals */
-    f->still_acc = round16(cfg->still_acc_mg * 0.001f * 4096.0f);
-    f->still_rate = round16(cfg->still_gyro_dps * PI_F / 180.0f / rate * (float)(1UL << k));
+    f->still_acc = (int16_t)ins_round(cfg->still_acc_mg * 0.001f * 4096.0f);
+    f->still_rate =
+        (int16_t)ins_round(cfg->still_gyro_dps * PI_F / 180.0f / rate * (float)(1UL << k));
     uint16_t still_n = ms_samples(cfg, cfg->still_ms);
     f->still_n = still_n ? still_n : 1;
     uint8_t ls = log2_u16(ms_samples(cfg, STILL_LP_MS));
@@ -223,7 +216,8 @@ void ins_init(ins_t *s, const ins_config_t *cfg)
     /* the thesis's filter constants are in LSB at +-8 g */
     float k8 = (float)ins_acc_lsb_per_g(cfg->acc_fs_g) / 4096.0f;
     ins_noise_init(&s->nf, cfg->filter, cfg->sma_n, cfg->kalman_q, cfg->kalman_r,
-                   round16(cfg->noise_big * k8), round16(cfg->noise_small * k8), cfg->noise_npl);
+                   (int16_t)ins_round(cfg->noise_big * k8),
+                   (int16_t)ins_round(cfg->noise_small * k8), cfg->noise_npl);
     if (!INS_SEED_BUILT)
         s->cfg.pipeline = INS_PIPELINE_DEFAULT;   /* not in this image: see ins_seed.h */
     if (INS_SEED_BUILT && s->cfg.pipeline == INS_PIPELINE_SEED)
@@ -365,17 +359,73 @@ static __attribute__((noinline)) uint8_t axis_step(ins_fix_t *f, ins_axis_t *a, 
 static void reanchor(ins_fix_t *f)
 {
     uint32_t age = f->n - f->snap_n;
-    int32_t m = age > 16000 ? 16000 : (int32_t)age;   /* a few hundred in use */
+    uint16_t m2 = age > 16000 ? 32000 : (uint16_t)(2 * age);   /* a few hundred in use */
     for (uint8_t i = 0; i < 3; i++) {
         ins_axis_t *a = &f->ax[i];
-        /* the velocity offset snap_v over m samples added 2 m snap_v to the trapezoid sums
-         * (a plain product: once per block, flash matters more) */
-        int32_t dv = (int32_t)(2 * m) * a->snap_v;
-        int32_t dp = f->psum_shift16 ? (dv + 32768L) >> 16 : (dv + 128) >> 8;
+        /* the velocity offset snap_v over m samples added 2 m snap_v to the trapezoid sums,
+         * which psum keeps >> 16 (>> 8 up to 500 Hz; snap_v, a drift while still, is far
+         * from overflowing there) */
+        int32_t v = a->snap_v;
+        if (!f->psum_shift16)
+            v <<= 8;
+        int32_t dp = ins_mulhi16x32(m2, v);
         a->psum = a->hold_p + (a->psum - a->snap_p) - dp;
         a->vsum -= a->snap_v;
         a->vsum_prev -= a->snap_v;
     }
+}
+
+/* (x m) >> 14 for a Q14 m, as ((x m) >> 16) << 2 (floor): ins_mulhi16x32 takes m unsigned,
+ * and m < 0 read so is m + 65536, x too many */
+static __attribute__((noinline)) int32_t level_mul_q14(int16_t m, int32_t x)
+{
+    int32_t r = ins_mulhi16x32((uint16_t)m, x);
+    return (m < 0 ? r - x : r) << 2;
+}
+
+/* (a, b) turned by the angle of cosine c and sine s (Q14) */
+static __attribute__((noinline)) void level_turn(int16_t c, int16_t s, int32_t *a, int32_t *b)
+{
+    int32_t a0 = *a, b0 = *b;
+    *a = level_mul_q14(c, a0) - level_mul_q14(s, b0);
+    *b = level_mul_q14(s, a0) + level_mul_q14(c, b0);
+}
+
+/* The move that just ended (psum less the held position) into the level frame
+ * (docs/profiles.md, "Frames": z up, x the sensor's x projected on the horizontal): turned by
+ * R = Ry(pitch) Rx(roll) of the gravity estimate g; roll by cos = gz / h, sin = gy / h, the
+ * unit vector along (gy, gz) (Newton steps from g itself: no division, no square root), then
+ * pitch by cos = h = hypot(gy, gz), sin = -gx. A move is integrated in sensor axes (turning
+ * the free acceleration every sample does not fit the cycle budget) and the attitude is
+ * steady through a push, so turning its sum once, at its zero-velocity update, is exact.
+ * The heading is the sensor's x at the move, which is its x at alignment until the unit turns
+ * (no heading is kept through turns). */
+static __attribute__((noinline, noclone)) void level_move(ins_axis_t *ax, const int32_t *g)
+{
+    /* the sensor's x within ~20° of vertical (|gy|, |gz| < 1/4): its projection has little
+     * direction left, and the Newton steps from there took ~10 (after a 90° turn: a sample
+     * late); the move stays in sensor axes */
+    int16_t gy = (int16_t)(g[1] >> 16), gz = (int16_t)(g[2] >> 16);
+    if (gy > -4096 && gy < 4096 && gz > -4096 && gz < 4096)
+        return;
+    /* no move (the first quiet run after the core starts at rest, a still period's
+     * flicker): under 2^16 psum units on every axis (10 mm at 1 kHz, less below) the turn
+     * changes nothing that counts, and its ~3k cycles made the sample late at 96 % duty */
+    uint8_t moved = 0;
+    for (uint8_t i = 0; i < 3; i++)
+        moved |= (uint16_t)((uint16_t)(ax[i].psum >> 16) + 1) > 1;
+    if (!moved)
+        return;
+    int32_t v[3];
+    v[0] = 0;
+    v[1] = g[1];
+    v[2] = g[2];
+    ins_att_unit(v);
+    /* Q30 -> Q14 by the upper word (floor: 6e-5 at most, 0.07 mm of 1.2 m) */
+    int16_t c = (int16_t)(v[2] >> 16), s = (int16_t)(v[1] >> 16);
+    int32_t h = level_mul_q14(c, g[2]) + level_mul_q14(s, g[1]);   /* Q30 */
+    level_turn(c, s, &ax[1].psum, &ax[2].psum);
+    level_turn((int16_t)(h >> 16), (int16_t)-(g[0] >> 16), &ax[2].psum, &ax[0].psum);
 }
 
 /* Out of line: its two sites in the sample's path would be a copy each (~80 B of flash). */
@@ -386,6 +436,31 @@ __attribute__((noinline)) static void snapshot(ins_fix_t *f)
         f->ax[i].snap_v = f->ax[i].vsum;
         f->ax[i].snap_p = f->ax[i].psum;
     }
+}
+
+/* A quiet run that began at speed is the steady middle of a slow push (1.2 m in 6 s: under
+ * 10 mg for ~1.2 s around its peak of 0.375 m/s), not rest: the accelerometer cannot tell the
+ * two apart, the velocity can. Faster than 0.15 m/s on an axis (above a push's velocity drift,
+ * 1 mg over 6 s: 0.06 m/s; below a slow push's middle) the run starts over. Not after a turn
+ * in the move (its velocity is no measure then: the tilt lagged through the turn), nor after
+ * RECOVER_MS without rotation (longer than any rail push: the velocity is drift). */
+static uint8_t gliding(ins_t *s)
+{
+    ins_fix_t *f = &s->u.fx;
+    uint16_t moving = (uint16_t)f->n - (uint16_t)f->move_start;   /* 16 bits: flash */
+    if (f->rate_quiet >= f->recover_n || moving > f->rate_quiet + f->att.block_n)
+        return 0;
+    /* the upper words of the sums: 0.15 m/s is 0.15 2^21 / g / 2^16 = 0.49 per Hz of the
+     * rate (the velocity unit is g / 2^20 dt / 2) */
+    uint16_t fast = s->cfg.rate_hz >> 1;
+    for (uint8_t i = 0; i < 3; i++) {
+        /* |v| > fast as one unsigned comparison */
+        if ((uint16_t)((uint16_t)(f->ax[i].move_vsum >> 16) + fast) > 2 * fast) {
+            f->quiet_count = 0;
+            return 1;
+        }
+    }
+    return 0;
 }
 
 void ins_integrate(ins_t *s)
@@ -433,23 +508,30 @@ void ins_integrate(ins_t *s)
                 f->ax[i].move_psum = f->ax[i].psum;
             }
         }
-        if (++f->quiet_count >= f->still_n) {
+        if (++f->quiet_count >= f->still_n && !gliding(s)) {
             s->still = 1;
             if (zupt) {
                 /* ZUPT: still since the quiet run began (sample n - quiet_count + 1), so the
                  * velocity there is drift; taken as growing linearly over the move, its
                  * trapezoid integral over the N samples of the move is sum((2k-1)/N) * v =
-                 * N * v (once per move: 64-bit is fine). The samples since the quiet run
-                 * began are drift too: back to that position. */
-                int32_t nmove = (int32_t)(f->n - f->quiet_count + 1 - f->move_start);
-                uint8_t sh = f->psum_shift16 ? 16 : 8;
+                 * N * v, which psum keeps >> 16 (>> 8 up to 500 Hz: the 8 bits cut there are
+                 * 0.6 um); N saturates at 65,535 samples (a move of over 65 s at 1 kHz is
+                 * drift-bound anyway). The samples since the quiet run began are drift too:
+                 * back to that position. */
+                uint32_t nmove = f->n - f->quiet_count + 1 - f->move_start;
+                uint16_t nm = nmove > 65535u ? 65535u : (uint16_t)nmove;
                 for (uint8_t i = 0; i < 3; i++) {
                     ins_axis_t *a = &f->ax[i];
-                    int64_t drift = (int64_t)a->move_vsum * nmove;
-                    a->psum = a->move_psum - (int32_t)((drift + (1L << (sh - 1))) >> sh);
-                    a->hold_p = a->psum;
+                    int32_t drift = ins_mulhi16x32(nm, a->move_vsum);
+                    if (!f->psum_shift16)
+                        drift <<= 8;
+                    /* the move alone, from the held position, for level_move() */
+                    a->psum = a->move_psum - drift - a->hold_p;
                     a->vsum = a->vsum_prev = a->free_prev = 0;
                 }
+                level_move(f->ax, f->att.g);
+                for (uint8_t i = 0; i < 3; i++)
+                    f->ax[i].hold_p = f->ax[i].psum += f->ax[i].hold_p;
                 snapshot(f);
             }
         }
@@ -471,14 +553,16 @@ bool ins_update(ins_t *s)
         reanchor(f);
         snapshot(f);
     }
-    ins_att_block(&f->att);
+    ins_att_block(&f->att, f->off_a);
     return true;
 }
 
-bool ins_block_ends_next(const ins_t *s)
+bool ins_heavy_next(const ins_t *s)
 {
+    const ins_fix_t *f = &s->u.fx;
     return (!INS_SEED_BUILT || s->cfg.pipeline != INS_PIPELINE_SEED) &&
-           s->u.fx.att.count + 1 >= s->u.fx.att.block_n;
+           (f->att.count + 1 >= f->att.block_n ||
+            (!s->still && f->quiet_count + 1 >= f->still_n));
 }
 
 void ins_zero_position(ins_t *s)
@@ -487,44 +571,37 @@ void ins_zero_position(ins_t *s)
         ins_seed_zero(s);
     } else {
         ins_fix_t *f = &s->u.fx;
+        /* the sums and what is kept of them, up to the snapshot (which follows), zeroed */
         for (uint8_t i = 0; i < 3; i++) {
-            ins_axis_t *a = &f->ax[i];
-            a->vsum = a->vsum_prev = a->free_prev = 0;
-            a->psum = a->move_vsum = a->move_psum = a->hold_p = 0;
+            uint8_t *b = (uint8_t *)&f->ax[i];
+            for (uint8_t k = 0; k < offsetof(ins_axis_t, snap_v); k++)
+                b[k] = 0;
         }
         f->move_start = f->n;
         snapshot(f);
     }
-    for (uint8_t i = 0; i < 3; i++) {
-        s->vel[i] = 0;
-        s->pos[i] = 0;
-    }
+    uint8_t *b = (uint8_t *)s->vel;   /* and the outputs, vel to the end of pos */
+    for (uint8_t k = 0; k < (uint8_t *)(s->pos + 3) - b; k++)
+        b[k] = 0;
 }
 
 void ins_output(ins_t *s, ins_output_t *out)
 {
-    if (!INS_SEED_BUILT || s->cfg.pipeline != INS_PIPELINE_SEED) {
-        const ins_fix_t *f = &s->u.fx;
-        for (uint8_t i = 0; i < 3; i++) {
-            s->vel[i] = sat16(ins_shr32(ins_mulhi16x32(f->vel_mul, f->ax[i].vsum), f->vel_shift));
-            s->pos[i] = ins_shr32(ins_mulhi16x32(f->pos_mul, f->ax[i].psum), f->pos_shift);
-        }
-    }
-    for (uint8_t i = 0; i < 3; i++) {
-        out->vel[i] = s->vel[i];
-        out->pos[i] = s->pos[i];
-    }
     out->still = s->still;
     if (INS_SEED_BUILT && s->cfg.pipeline == INS_PIPELINE_SEED) {
-        ins_seed_output(s, out);
+        ins_seed_output(s, out);   /* its velocity and position too, into s as well */
         return;
     }
     const ins_fix_t *f = &s->u.fx;
-    ins_gravity(s, out->grav);
     for (uint8_t i = 0; i < 3; i++) {
+        out->vel[i] = s->vel[i] =
+            sat16(ins_shr32(ins_mulhi16x32(f->vel_mul, f->ax[i].vsum), f->vel_shift));
+        out->pos[i] = s->pos[i] =
+            ins_shr32(ins_mulhi16x32(f->pos_mul, f->ax[i].psum), f->pos_shift);
         out->acc[i] = f->acc[i];
         out->acc_f[i] = sat16(ins_shr32(f->acc[i], f->acc_f_shift));
     }
+    ins_gravity(s, out->grav);
 }
 
 void ins_gravity(const ins_t *s, int32_t g[3])

@@ -6,7 +6,9 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from rig import analysis
+from rig.analysis.run_metrics import truth_in_level_frame
 from rig.limits import judge
+from rig.model import motion
 
 angles = st.floats(-np.pi, np.pi, allow_nan=False)
 
@@ -129,3 +131,77 @@ def test_judge_applies_each_limit_to_its_metric():
 def test_judge_lower_bounds():
     items = judge({"temperature": {"die_c": -5.0}}, {"temperature": {"die_c_min": 0.0}})
     assert len(items) == 1 and not items[0]["passed"] and items[0]["margin"] == -5.0
+
+
+mount_angles = st.floats(-np.radians(80), np.radians(80))
+
+
+@given(angles, mount_angles, mount_angles)
+def test_level_frame_is_level_with_the_sensors_x_ahead(yaw, pitch, roll):
+    """The firmware's frame (docs/profiles.md, "Frames"): a rotation taking up to +z and the
+    sensor's x into the x-z plane, ahead (its heading zero), whatever the sensor's attitude."""
+    q = motion.quat_from_euler(roll, pitch, yaw)
+    up = motion.quat_rotate(motion.quat_conjugate(q), np.array([0.0, 0.0, 1.0]))
+    r = analysis.level_from_sensor(up)
+    if max(abs(up[1]), abs(up[2])) < analysis.LEVEL_NEAR_VERTICAL:  # x near vertical
+        assert np.array_equal(r, np.eye(3))
+        return
+    assert np.allclose(r @ r.T, np.eye(3), atol=1e-9) and np.isclose(np.linalg.det(r), 1.0)
+    assert np.allclose(r @ up, [0.0, 0.0, 1.0], atol=1e-9)
+    x = r @ np.array([1.0, 0.0, 0.0])
+    assert abs(x[1]) < 1e-9 and x[0] > 0
+
+
+@given(angles, st.floats(-np.radians(10), np.radians(10)),
+       st.floats(-np.radians(10), np.radians(10)), st.floats(-np.radians(10), np.radians(10)))
+def test_truth_goes_to_the_firmwares_frame_at_any_heading_and_mount(yaw, m_roll, m_pitch, m_yaw):
+    """A push along the rail, the fixture turned `yaw` on the bench and the sensor mounted off:
+    in the firmware's frame it is as long, level, and at the heading of the rail seen from the
+    sensor's x (the sensor's x is Rz(yaw) Ry(pitch) x of the mount: its heading is the mount's
+    yaw exactly), whatever the fixture's heading."""
+    q = motion.quat_multiply(motion.quat_from_euler(0.0, 0.0, yaw),
+                             motion.quat_from_euler(m_roll, m_pitch, m_yaw))
+    rail = motion.quat_rotate(motion.quat_from_euler(0.0, 0.0, yaw), [1.2, 0.0, 0.0])
+    d = truth_in_level_frame(rail[None], q)[0]
+    assert np.isclose(np.linalg.norm(d), 1.2) and abs(d[2]) < 1e-9
+    heading = np.arctan2(d[1], d[0])
+    assert abs(heading + m_yaw) < 1e-9
+
+
+def test_a_wrong_direction_is_an_error_in_a_right_length():
+    pos, moving = _rail()
+    w = analysis.windows(moving)
+    turned = pos @ np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]).T
+    m = analysis.displacement(turned, pos, w, 1000)
+    assert np.isclose(m["error_pct"], 100 * np.sqrt(2)) and m["compared"] == "vector"
+    bench = analysis.displacement(turned, pos, w, 1000, direction_known=False)
+    assert np.isclose(bench["error_pct"], 0.0, atol=1e-9) and bench["compared"] == "length"
+
+
+@given(hnp.arrays(bool, st.integers(0, 300)), st.integers(0, 20))
+def test_moves_are_the_runs_of_motion_apart_by_more_than_the_settling(moving, settle):
+    ms = analysis.moves(moving, settle)
+    covered = np.zeros_like(moving)
+    for m in ms:
+        assert moving[m.start] and moving[m.stop - 1]
+        covered[m] = True
+    assert not (moving & ~covered).any()  # every moving sample is in a move
+    for a, b in zip(ms, ms[1:], strict=False):
+        assert b.start - a.stop > settle  # a shorter rest is no stop
+
+
+def test_out_and_back_is_judged_move_by_move():
+    """Out 0.8 m and back: the whole motion has no length (no error_pct), each leg is judged
+    on its own; a wrong return shows there though the way out was right."""
+    out, moving_out = _rail(n_hold=2000, distance=0.8)
+    back = out[-1] - out[1000:]
+    pos = np.vstack([out, back])
+    moving = np.concatenate([moving_out, moving_out[1000:]])
+    w = analysis.windows(moving)
+    m = analysis.displacement(pos, pos, w, 1000, moving=moving)
+    assert m["error_pct"] is None and m["move_error_pct"] == 0.0
+    est = pos.copy()
+    est[len(out):, 1] += np.linspace(0, 0.016, len(back))  # the return drifts 16 mm sideways
+    m = analysis.displacement(est, pos, w, 1000, moving=moving)
+    # read 0.5 s after the return stops, 2999 samples into it
+    assert np.isclose(m["move_error_pct"], 100 * 0.016 * 2999 / (len(back) - 1) / 0.8)
