@@ -147,7 +147,8 @@ static int spm_timed(struct avr_io_t *io, uint32_t ctl, void *param)
 	int r = spm_untimed(io, ctl, param);
 	if (ctl != AVR_IOCTL_FLASH_SPM || !(op & SPMEN))
 		return r;
-	if ((op & PGWRT) && g_flash_worn >= 0 && page == ((uint32_t)g_flash_worn & ~(PAGE_BYTES - 1u)))
+	if ((op & PGWRT) && g_flash_worn >= 0 &&
+			page == ((uint32_t)g_flash_worn & ~(PAGE_BYTES - 1u)))
 		spm_worn(avr, page);
 	if (op & (PGERS | PGWRT)) {
 		avr->data[SPMCSR_ADDR] |= SPMEN | RWWSB;

@@ -68,11 +68,10 @@ static avr_irq_t *rx_irq;
 /* In real time a client's bytes reach the board no sooner, in simulated time, than they came
  * after the last thing the host had from it (the board's last write, or the open of the port),
  * in wall time: a harness that runs slow (a loaded host) holds them until then, so the board
- * sees the host's pauses as the host made them, and a reply's turnaround as it was. (Fed as soon
- * as read, avrdude's syncs 0.25 s apart came within Optiboot's LED flashes, where the USART's
- * three bytes overran and Optiboot read a torn command: avrdude lost sync. Held to the wall
- * clock alone, the harness's lag went into every turnaround, past Optiboot's 1 s watchdog.)
- * Stimulus `U` bytes are due at once: the stream places them. */
+ * sees the host's pauses as the host made them (avrdude's syncs 0.25 s apart must not both land
+ * in Optiboot's LED flashes, where the USART's three bytes overrun) and a reply's turnaround as
+ * it was (not the harness's lag, which would pass Optiboot's 1 s watchdog). Stimulus `U` bytes
+ * are due at once: the stream places them. */
 static double anchor_wall;          /* wall time of the board's last write or the open */
 static avr_cycle_count_t anchor_at; /* its cycle */
 
