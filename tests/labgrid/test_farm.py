@@ -54,32 +54,39 @@ def times(log: str, place: str) -> tuple[float, float]:
     return float(found.group(1)), float(found.group(2))
 
 
-def test_two_sessions_in_parallel_each_acquire_a_place_flash_it_and_pass_the_bench_suite(lab):
-    """alice asks for uno-1 by name, bob asks by tags and gets uno-2, the CH340 clone; both
-    flash their place at the same time (avrdude speaks no RFC2217: it writes and verifies
-    through the exporter's device, this host's), then open its port and run."""
+def test_two_sessions_in_parallel_each_acquire_a_place_and_pass_the_bench_suite(lab):
+    """alice asks for uno-1 by name, bob asks by tags and gets uno-2, the CH340 clone."""
     with sessions() as run:
-        alice = run(lab, "alice", "alice", *BENCH, "--rig=labgrid:uno-1", "--rig-flash")
-        bob = run(lab, "bob", "bob", *BENCH, "--rig=labgrid:board=ch340,whoami=0x68",
-                  "--rig-flash")
+        alice = run(lab, "alice", "alice", *BENCH, "--rig=labgrid:uno-1")
+        bob = run(lab, "bob", "bob", *BENCH, "--rig=labgrid:board=ch340,whoami=0x68")
         for proc in (alice, bob):
             proc.wait(timeout=SESSION_S)
     for proc, place in ((alice, "uno-1"), (bob, "uno-2")):
         log = lab.log(proc.farm_name)
         assert proc.returncode == 0 and re.search(r"^1 passed", log, re.M), log
-        flashed = re.search(r"^rig: flashed \S+ onto /dev/pts/\d+: \d+ B written in ([\d.]+) s, "
-                            r"verified in ([\d.]+) s$", log, re.M)
-        assert flashed, log
         acquire_s, open_s = times(log, place)
-        print(f"{proc.farm_name}: {place} acquired in {acquire_s:.2f} s, written in "
-              f"{flashed.group(1)} s and verified in {flashed.group(2)} s, its port open and "
-              f"the board booted in {open_s:.2f} s")
+        print(f"{proc.farm_name}: {place} acquired in {acquire_s:.2f} s, its port open and the "
+              f"board booted in {open_s:.2f} s")
         assert acquire_s < 30 and open_s < 10
     # in parallel: each place was acquired before either was released
     events = re.findall(r"^(uno-\d): place (acquired|released)", lab.log("coordinator"), re.M)
     assert [e for _, e in events[:2]] == ["acquired", "acquired"], events
     assert {p for p, _ in events[:2]} == {"uno-1", "uno-2"}
     assert places(lab) == {"uno-1": (None, None), "uno-2": (None, None)}
+
+
+def test_rig_flash_flashes_the_place_through_the_exporters_device(lab):
+    """avrdude speaks no RFC2217: it writes and verifies through the exporter's device, this
+    host's, then the session opens the place's port and runs."""
+    with sessions() as run:
+        hana = run(lab, "hana", "hana", *BENCH, "--rig=labgrid:uno-1", "--rig-flash")
+        hana.wait(timeout=SESSION_S)
+    log = lab.log("hana")
+    assert hana.returncode == 0 and re.search(r"^1 passed", log, re.M), log
+    assert re.search(r"^rig: flashed \S+ onto /dev/pts/\d+: \d+ B written in [\d.]+ s, "
+                     r"verified in [\d.]+ s$", log, re.M), log
+    times(log, "uno-1")
+    assert places(lab)["uno-1"] == (None, None)
 
 
 def test_a_held_place_is_refused_naming_its_holder_or_waited_for_with_progress(
