@@ -11,7 +11,7 @@ from pathlib import Path
 from rig import SEED_MAX, RigError, live, report, serve
 from rig.mavlink import dialect
 from rig.model import description as describe
-from rig.procedures import accept, foreign
+from rig.procedures import accept, foreign, foreign_bench
 from rig.procedures.run import RunOptions, prepare, run_profile
 from rig.targets import capabilities, open_target
 from rig.targets.avrdude import flash
@@ -133,6 +133,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="set a firmware parameter for this run (repeatable)")
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="inject a fault (emulator only), e.g. nack@2.0")
+    p.add_argument("--mode", choices=("inject", "physical"), default="inject",
+                   help="a board: inject the profile as raw counts (rig's firmware), or a "
+                   "person moves the unit on the fixtures, prompted on the terminal, while its "
+                   "firmware reads its own sensor (compared at the fixtures' stops)")
     p.add_argument("--no-calibrate", action="store_true",
                    help="skip the unit's calibration (offsets and scale) before the run")
     p.add_argument("--instrument", choices=("probes", "uart"), default=None,
@@ -293,12 +297,15 @@ def _run(args) -> int:
         filter=args.filter, params=dict(args.param), faults=args.fault,
         calibrate=not args.no_calibrate, tlog=args.tlog, firmware=args.firmware,
         instrument=args.instrument)
-    prepare(options, **capabilities(args.rig))  # what cannot work, before opening
+    if args.mode == "physical" and args.rig == "sim":
+        raise RigError("--mode physical: a person moves a board on the fixtures; give --rig "
+                       "serial:PORT")
+    prepare(options, **capabilities(args.rig, args.mode))  # what cannot work, before opening
     foreign = _foreign_description(args)
     if foreign is not None:
         return _run_foreign(args, foreign)
     try:
-        with open_target(args.rig, baud=args.baud, firmware=args.firmware,
+        with open_target(args.rig, baud=args.baud, firmware=args.firmware, mode=args.mode,
                          **cli_options(args)) as target:
             result = run_profile(target, options, progress=sys.stdout.isatty())
     except (KeyboardInterrupt, Terminated):
@@ -324,9 +331,18 @@ def _foreign_description(args):
         foreign.default_description(args.firmware)
     if desc is not None and desc.protocol == "rig":
         return None
-    if args.rig != "sim":
+    if args.rig.startswith("labgrid:"):
         raise RigError(f"--rig {args.rig}: a firmware other than rig's runs on the emulator "
-                       "(--rig sim) for now")
+                       "(--rig sim) or a board on its port (--rig serial:PORT --mode physical)")
+    if args.rig != "sim":
+        if args.mode != "physical":
+            raise RigError(f"--rig {args.rig}: a firmware other than rig's takes no injected "
+                           "samples; it reads its own sensor while you move the unit: add "
+                           "--mode physical")
+        if desc is None:
+            raise RigError(f"--rig {args.rig}: say how the board's firmware speaks with "
+                           "--describe FILE.toml (docs/any-firmware.md)")
+        return desc
     if args.firmware is None:
         raise RigError(f"--describe {args.describe} describes a firmware of another protocol "
                        f"than rig's: give that firmware with --firmware FILE")
@@ -341,8 +357,12 @@ def _run_foreign(args, desc) -> int:
     if unsupported:
         raise RigError(f"{', '.join(unsupported)}: rig's own firmware only; a described "
                        "firmware sets its own rate and filter")
-    metrics, error = foreign.run(args.firmware, desc or None, args.profile, seed=args.seed,
-                                 preset=args.imu)
+    if args.rig.startswith("serial:"):
+        metrics, error = foreign_bench.run(args.rig.split(":", 1)[1], desc, args.profile,
+                                           firmware=args.firmware)
+    else:
+        metrics, error = foreign.run(args.firmware, desc or None, args.profile,
+                                     seed=args.seed, preset=args.imu)
 
     def show():
         report.print_metrics(metrics)

@@ -17,7 +17,7 @@ from rig import RigError, paths, report
 from rig.cli import seed_option
 from rig.limits import judge, load_limits
 from rig.model import description as describe
-from rig.procedures import foreign, run
+from rig.procedures import foreign, foreign_bench, run
 from rig.targets import open_target
 from rig.targets.avrdude import flash
 
@@ -254,18 +254,24 @@ def pytest_terminal_summary(terminalreporter, config):
 
 
 class FirmwareUnderTest:
-    """A described firmware on the emulated Uno (rig.procedures.foreign): run(profile) gives
-    its metrics JSON, or fails the test with rig's one-sentence reason."""
+    """A described firmware on the emulated Uno (rig.procedures.foreign), or on a board in
+    physical mode (rig.procedures.foreign_bench: `port`, a person prompted on the terminal):
+    run(profile) gives its metrics JSON, or fails the test with rig's one-sentence reason."""
 
-    def __init__(self, firmware: Path, description: Path | None, seed: int, preset: str):
+    def __init__(self, firmware: Path | None, description: Path | None, seed: int, preset: str,
+                 port: str | None = None):
         self.firmware, self.description = firmware, description
-        self.seed, self.preset = seed, preset
+        self.seed, self.preset, self.port = seed, preset, port
 
     def run(self, profile: str) -> dict:
         try:
             desc = describe.load(self.description) if self.description else None
-            metrics, error = foreign.run(self.firmware, desc, profile, seed=self.seed,
-                                         preset=self.preset)
+            if self.port is not None:
+                metrics, error = foreign_bench.run(self.port, desc, profile,
+                                                   firmware=self.firmware)
+            else:
+                metrics, error = foreign.run(self.firmware, desc, profile, seed=self.seed,
+                                             preset=self.preset)
         except RigError as err:
             pytest.fail(str(err), pytrace=False)
         if error:
@@ -275,14 +281,20 @@ class FirmwareUnderTest:
 
 @pytest.fixture(scope="session")
 def firmware_under_test(request) -> FirmwareUnderTest:
-    """The firmware of --rig-firmware read as --rig-describe says; skips without
-    --rig-firmware."""
+    """The firmware of --rig-firmware read as --rig-describe says, on the emulator; on a
+    board (--rig=serial:PORT --rig-mode physical) the one it runs, read as --rig-describe
+    says. Skips without them."""
     config = request.config
-    firmware = config.getoption("--rig-firmware")
+    firmware, description = config.getoption("--rig-firmware"), config.getoption("--rig-describe")
+    seed, preset = (config.getoption("--rig-seed") or [1])[0], config.getoption("--rig-imu")
+    if _on_bench(config):
+        spec = config.getoption("--rig")
+        if not spec.startswith("serial:") or config.getoption("--rig-mode") != "physical":
+            pytest.skip("a described firmware runs on the emulator, or on a board in physical "
+                        "mode (--rig=serial:PORT --rig-mode physical)")
+        if description is None:
+            pytest.skip("no --rig-describe given for the board's firmware")
+        return FirmwareUnderTest(firmware, description, seed, preset, spec.split(":", 1)[1])
     if firmware is None:
         pytest.skip("no --rig-firmware given")
-    if _on_bench(config):
-        pytest.skip("a described firmware runs on the emulator (--rig sim)")
-    return FirmwareUnderTest(firmware, config.getoption("--rig-describe"),
-                             (config.getoption("--rig-seed") or [1])[0],
-                             config.getoption("--rig-imu"))
+    return FirmwareUnderTest(firmware, description, seed, preset)

@@ -1,7 +1,7 @@
 /* The sensor half of rig's example sketches: an MPU6050 at 0x68 on Wire, set up for 100 Hz
  * (DLPF 44 Hz, +-2 g, +-250 dps, gyro X clock), calibrated while still by writing its own
  * offset registers, and a complementary filter for roll (about x) and pitch (about y), Z-Y-X
- * Euler angles in degrees with z up when flat. Both examples include it (-I examples/common). */
+ * Euler angles in degrees with z up when flat; yaw (about z) from the gyro alone. Both examples include it (-I examples/common). */
 #ifndef MPU_TILT_H
 #define MPU_TILT_H
 
@@ -22,6 +22,7 @@ struct MpuSample {
 struct Tilt {
 	float roll_acc, pitch_acc; /* from gravity alone */
 	float roll, pitch;         /* fused */
+	float yaw;                 /* the gyro's alone, from 0 at the first sample: no magnetometer */
 	bool started;
 };
 
@@ -83,7 +84,7 @@ static void mpu_next(MpuSample *s)
 
 /* Averages n still samples and moves the chip's offset registers by the negated means, so
  * that it reads (0, 0, +1 g) and zero rate: accel offsets in +-16 g units (2048 LSB/g, bit 0
- * reserved) added to the factory values, gyro offsets in +-1000 dps units (32.8 LSB/dps). */
+ * reserved), gyro offsets in +-1000 dps units (32.8 LSB/dps). */
 static void mpu_calibrate(uint16_t n)
 {
 	int32_t sum[6] = { 0, 0, 0, 0, 0, 0 };
@@ -93,14 +94,17 @@ static void mpu_calibrate(uint16_t n)
 		sum[0] += s.ax, sum[1] += s.ay, sum[2] += s.az - (int16_t)MPU_ACCEL_LSB_G;
 		sum[3] += s.gx, sum[4] += s.gy, sum[5] += s.gz;
 	}
-	uint8_t f[6];
-	mpu_read(0x06, f, 6); /* XA_OFFS_H..ZA_OFFS_L: the factory trim */
+	/* Both moved from what the registers hold: the factory trim, or the offsets of an earlier
+	 * boot (a reset of the Uno does not reset the chip). */
+	uint8_t f[6], g[6];
+	mpu_read(0x06, f, 6); /* XA_OFFS_H..ZA_OFFS_L */
+	mpu_read(0x13, g, 6); /* XG_OFFS_USRH..ZG_OFFS_USRL */
 	for (uint8_t i = 0; i < 3; i++) {
 		float err_reg = sum[i] / (float)n * 2048.0f / MPU_ACCEL_LSB_G;
 		int16_t v = be16(f + 2 * i) - (int16_t)lround(err_reg);
 		mpu_write16(0x06 + 2 * i, (v & ~1) | (f[2 * i + 1] & 1));
 		float gyro_reg = sum[3 + i] / (float)n * 32.8f / MPU_GYRO_LSB_DPS;
-		mpu_write16(0x13 + 2 * i, -(int16_t)lround(gyro_reg));
+		mpu_write16(0x13 + 2 * i, be16(g + 2 * i) - (int16_t)lround(gyro_reg));
 	}
 }
 
@@ -119,8 +123,10 @@ static void tilt_update(Tilt *t, const MpuSample *s)
 	float sr = sinf(t->roll / deg), cr = cosf(t->roll / deg);
 	float roll_rate = p + tanf(t->pitch / deg) * (q * sr + r * cr);
 	float pitch_rate = q * cr - r * sr;
-	if (fabsf(t->pitch) > 80.0f) /* roll is undefined at pitch +-90 and tan() diverges there */
-		roll_rate = 0;
+	float yaw_rate = (q * sr + r * cr) / cosf(t->pitch / deg);
+	if (fabsf(t->pitch) > 80.0f) /* roll and yaw are undefined at pitch +-90: tan() diverges */
+		roll_rate = yaw_rate = 0;
+	t->yaw += yaw_rate * dt;
 	t->roll = TILT_GYRO_WEIGHT * (t->roll + roll_rate * dt) + (1 - TILT_GYRO_WEIGHT) * t->roll_acc;
 	t->pitch = TILT_GYRO_WEIGHT * (t->pitch + pitch_rate * dt) +
 		(1 - TILT_GYRO_WEIGHT) * t->pitch_acc;

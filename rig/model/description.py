@@ -57,13 +57,16 @@ class Description:
     roll: Field | None = None
     pitch: Field | None = None
     yaw: Field | None = None
+    """Judged only where declared (a MAVLink firmware names ATTITUDE's field too: without a
+    magnetometer many send a yaw of 0), relative to its first value."""
     quaternion: list[Field] | None = None
     """w, x, y, z (text columns); a MAVLink ATTITUDE_QUATERNION gives its own."""
     position: list[Field] | None = None
     """x, y, z in metres, the navigation frame (x along the rail, z up)."""
     radians: bool = False
     sample_pin: str | None = None
-    """The pin (e.g. "B0") the firmware raises per processed sample, if it has one."""
+    """The pin (e.g. "B5") the firmware toggles once per sample it has processed, if it has
+    one: the emulator times each edge against the sample's data-ready (compute latency)."""
     probes: dict[str, str] = field(default_factory=dict)
     """roll/pitch/yaw -> the symbol of a float variable, in the unit of `units`."""
     send: list[Send] = field(default_factory=list)
@@ -168,7 +171,6 @@ def from_dict(data: dict, source: str = "<description>") -> Description:
     if protocol == "mavlink":
         d.roll = d.roll or Field("roll")
         d.pitch = d.pitch or Field("pitch")
-        d.yaw = d.yaw or Field("yaw")
     if protocol == "text" and bool(d.roll) != bool(d.pitch):
         raise RigError(f"{where}: name both roll and pitch, or neither")
 

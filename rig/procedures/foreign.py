@@ -25,7 +25,7 @@ from rig.model import description as describe
 from rig.model import imu, motion
 from rig.model.mpu6050 import INTERNAL_RATE_HZ
 from rig.sim import Harness
-from rig.sim.probes import Elf, Probe
+from rig.sim.probes import Elf, Probe, Variable
 from rig.targets.base import CYCLES_PER_SAMPLE, concat_truth
 
 CPU_HZ = 16_000_000
@@ -36,6 +36,8 @@ AVR5 = 5  # e_flags architecture of the ATmega328P (avr5)
 DISCOVER_S = 5.0
 """Simulated seconds a firmware without a description runs so that rig can say what it sends."""
 LAG_MAX_MS = 500
+ANGLE_KEYS = ("tilt_err_still_deg", "tilt_err_peak_deg", "tilt_err_steady_deg",
+              "yaw_err_peak_deg", "yaw_err_steady_deg")
 STEADY_SKIP_S = 1.0
 
 
@@ -228,6 +230,17 @@ def roll_pitch(values: dict, kind: str, desc: describe.Description) -> tuple | N
     return roll, pitch
 
 
+def yaw_of(values: dict, kind: str, desc: describe.Description) -> float | None:
+    """Yaw (rad) of one output where the description declares it, else None: right-handed
+    about the sensor's z as roll and pitch are about x and y."""
+    if desc.yaw is None or kind not in ("line", "ATTITUDE"):
+        return None
+    yaw = _value(values, desc.yaw)
+    if yaw is None or desc.radians or desc.protocol == "mavlink":
+        return yaw
+    return float(np.radians(yaw))
+
+
 def position(values: dict, kind: str, desc: describe.Description) -> tuple | None:
     """Position (m) of one output in the navigation frame (x along the rail, z up), or None:
     text columns as named, LOCAL_POSITION_NED turned from north-east-down (x, -y, -z)."""
@@ -250,8 +263,15 @@ def positions(outputs: list, desc: describe.Description) -> tuple[np.ndarray, li
 
 
 def attitude(outputs: list, desc: describe.Description) -> tuple[np.ndarray, list]:
-    """(N, 2) roll, pitch in radians and the outputs they came from."""
-    return _rows(outputs, desc, roll_pitch, 2)
+    """(N, 3) roll, pitch and yaw in radians (yaw NaN where the description declares none)
+    and the outputs they came from."""
+    def read(values, kind, d):
+        rp = roll_pitch(values, kind, d)
+        if rp is None:
+            return None
+        yaw = yaw_of(values, kind, d)
+        return (*rp, np.nan if yaw is None else yaw)
+    return _rows(outputs, desc, read, 3)
 
 
 def up_of(roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:
@@ -323,16 +343,40 @@ def session(elf: Path, profile: motion.Profile, seed: int, preset: str, sends=()
                    time.monotonic() - started, error)
 
 
-def _probes(elf: Path, has_symbols: bool, desc: describe.Description):
-    """The description's [probes] as one probe every 10 ms of simulated time."""
-    if not desc.probes:
-        return []
-    if not has_symbols:
-        raise RigError(f"{elf} is an Intel HEX, which has no symbols for [probes]; give the "
-                       f"ELF the build made, or remove [probes] from {desc.source}")
-    image = Elf(elf)
-    return [Probe(f"every:{10 * CYCLES_PER_SAMPLE}",
-                  [image.variable(symbol) for symbol in desc.probes.values()])]
+PORT_ADDR = {"B": 0x25, "C": 0x28, "D": 0x2B}
+"""Data-space address of PORTB, PORTC, PORTD: what a sample pin's probe copies (any image, a
+HEX too: no symbol needed)."""
+
+
+def _probes(elf: Path, has_symbols: bool, desc: describe.Description) -> list:
+    """The description's [probes] as one probe every 10 ms of simulated time, and its
+    sample_pin's edges as another (last)."""
+    out = []
+    if desc.probes:
+        if not has_symbols:
+            raise RigError(f"{elf} is an Intel HEX, which has no symbols for [probes]; give "
+                           f"the ELF the build made, or remove [probes] from {desc.source}")
+        image = Elf(elf)
+        out.append(Probe(f"every:{10 * CYCLES_PER_SAMPLE}",
+                         [image.variable(symbol) for symbol in desc.probes.values()]))
+    if desc.sample_pin:
+        port = desc.sample_pin[0]
+        out.append(Probe(f"edge:{desc.sample_pin}",
+                         [Variable(f"PORT{port}", PORT_ADDR[port], np.dtype("u1"))]))
+    return out
+
+
+def compute_latency(edges: np.ndarray, latched: np.ndarray) -> dict:
+    """latency.compute_cycles_* and p99_us from a sample pin: each edge (the firmware toggles
+    the pin once per sample processed) against the data-ready of the newest sample latched
+    before it. Edges before the first sample (the firmware's setup) do not count."""
+    j = np.searchsorted(latched, edges, side="right") - 1
+    cycles = (edges[j >= 0] - latched[j[j >= 0]]).astype(np.int64)
+    p99 = analysis.percentile(cycles, 99)
+    return {"compute_cycles_p50": analysis.percentile(cycles, 50),
+            "compute_cycles_p99": p99,
+            "compute_cycles_max": float(cycles.max()) if cycles.size else None,
+            "p99_us": None if p99 is None else p99 * 1e6 / CPU_HZ}
 
 
 def discover(elf: Path, source: Path, seed: int, preset: str) -> str:
@@ -341,49 +385,48 @@ def discover(elf: Path, source: Path, seed: int, preset: str) -> str:
     still = motion.from_dict({"segments": [{"type": "still", "duration": DISCOVER_S}]},
                              name="discover")
     s = session(elf, still, seed, preset)
-    frames, _ = mavlink_outputs(s.data, s.events.tx_bytes if s.events else np.zeros((0, 2)))
-    lines = [ln for ln in s.data.split(b"\n") if ln.strip()]
-    if frames:
-        kinds = {}
-        for f in frames:
-            kinds[f.kind] = kinds.get(f.kind, 0) + 1
-        seen = ", ".join(f"{k} x{n}" for k, n in sorted(kinds.items()))
-        what = f"MAVLink ({seen})"
-        hint = 'protocol = "mavlink"'
-    elif lines:
-        what = f"{len(lines)} text lines, the last {lines[-1][:60].decode(errors='replace')!r}"
-        hint = 'protocol = "text", separator, columns = [...], roll and pitch'
-    else:
-        what = "no MAVLink and no text lines"
-        hint = 'protocol, and [[send]] if it waits for a key'
+    what, hint = seen(s.data, s.events.tx_bytes if s.events else np.zeros((0, 2)))
     return (f"{source} has no description: in {DISCOVER_S:g} s it sent {what}; "
             f"{len(s.data)} bytes from the UART; write a description ([output] {hint}, see "
             f"docs/any-firmware.md) and pass it with --describe FILE.toml")
 
 
-def metrics(s: Session, desc: describe.Description, profile: motion.Profile, *, seed: int,
-            preset: str, firmware: Path) -> dict:
-    """The metrics JSON of a foreign firmware's run: the contract's keys (null where they do
-    not apply) plus output.*, chip.* and latency.output_*."""
-    ev = s.events
-    empty = np.zeros((0, 2), np.int64)
-    tx = ev.tx_bytes if ev is not None else empty
-    if desc.protocol == "text":
-        outputs, unparsed = text_outputs(s.data, tx, desc)
-    else:
-        outputs, unparsed = mavlink_outputs(s.data, tx)
-    rp, used = attitude(outputs, desc)
-    pos, with_pos = positions(outputs, desc)
-    # rate and latency of the outputs that carry the estimate (not a HEARTBEAT beside them)
-    judged = sorted({id(o): o for o in used + with_pos}.values(), key=lambda o: o.first) \
-        or outputs
-    n_truth = len(s.truth)
-    latched = ev.sample_cycles if ev is not None else np.zeros(0, np.int64)
+def seen(data: bytes, tx: np.ndarray) -> tuple[str, str]:
+    """What a firmware sent, in words, and the [output] keys that would read it."""
+    frames, _ = mavlink_outputs(data, tx)
+    lines = [ln for ln in data.split(b"\n") if ln.strip()]
+    if frames:
+        kinds = {}
+        for f in frames:
+            kinds[f.kind] = kinds.get(f.kind, 0) + 1
+        listed = ", ".join(f"{k} x{n}" for k, n in sorted(kinds.items()))
+        return f"MAVLink ({listed})", 'protocol = "mavlink"'
+    if lines:
+        return (f"{len(lines)} text lines, the last {lines[-1][:60].decode(errors='replace')!r}",
+                'protocol = "text", separator, columns = [...], roll and pitch')
+    return "no MAVLink and no text lines", 'protocol, and [[send]] if it waits for a key'
 
+
+def read_outputs(data: bytes, tx: np.ndarray, desc: describe.Description) -> tuple[list, int]:
+    """The lines or frames of `data` as the description's protocol reads them, and how many
+    lines did not parse (text) or bytes were outside frames (MAVLink). tx: each byte's
+    (first, end) stamps, which the outputs carry."""
+    if desc.protocol == "text":
+        return text_outputs(data, tx, desc)
+    return mavlink_outputs(data, tx)
+
+
+def metrics_skeleton(desc: describe.Description, profile: motion.Profile, outputs: list,
+                     unparsed: int, used: list, judged: list, *, rig: str, seed, preset,
+                     firmware, hz: float = CPU_HZ) -> dict:
+    """The metrics JSON of a described firmware with what its outputs alone tell (output.*,
+    samples.received) and every other key of the contract null. hz: the unit of the outputs'
+    stamps per second (cycles on the emulator; a bench's host clock in ns)."""
     m = {
-        "profile": profile.name, "seed": seed, "rig": "sim", "rate_hz": None, "filter": None,
-        "imu": preset, "firmware": str(firmware), "description": desc.source,
-        "samples": {"sent": int(latched.size), "due": None, "record_every": None,
+        "profile": profile.name, "seed": seed, "rig": rig, "rate_hz": None, "filter": None,
+        "imu": preset, "firmware": None if firmware is None else str(firmware),
+        "description": desc.source,
+        "samples": {"sent": None, "due": None, "record_every": None,
                     "instrument": desc.protocol, "received": len(outputs), "lost": None,
                     "overruns": None},
         "calibration": {"converged": None, "iterations": None, "still_s": None,
@@ -393,25 +436,47 @@ def metrics(s: Session, desc: describe.Description, profile: motion.Profile, *, 
                                   "output_p99_us", "output_max_us", "estimate_lag_ms")),
         "displacement": dict.fromkeys(("truth_m", "estimate_m", "error_m", "error_pct",
                                        "hold_drift_m")),
-        "angle": dict.fromkeys(("tilt_err_still_deg", "tilt_err_peak_deg",
-                                "tilt_err_steady_deg")),
-        "probe_angle": dict.fromkeys(("tilt_err_still_deg", "tilt_err_peak_deg",
-                                      "tilt_err_steady_deg")),
+        "angle": dict.fromkeys(ANGLE_KEYS),
+        "probe_angle": dict.fromkeys(ANGLE_KEYS),
         "noise": {"accel_lsb_sigma": None, "gyro_lsb_sigma": None},
-        "output": {"protocol": desc.protocol, "bytes": len(s.data), "outputs": len(outputs),
+        "output": {"protocol": desc.protocol, "bytes": None, "outputs": len(outputs),
                    "unparsed": unparsed, "attitudes": len(used), "rate_hz": None,
                    "first_s": None, "kinds": {}},
         "chip": None,
         "link": None,
-        "sim": {"sim_s": n_truth / INTERNAL_RATE_HZ, "wall_s": s.wall_s,
-                "rtf": n_truth / INTERNAL_RATE_HZ / s.wall_s if s.wall_s else None},
+        "sim": {"sim_s": None, "wall_s": None, "rtf": None},
     }
     for o in outputs:
         m["output"]["kinds"][o.kind] = m["output"]["kinds"].get(o.kind, 0) + 1
     if len(judged) >= 2:
-        span = (judged[-1].end - judged[0].end) / CPU_HZ
+        span = (judged[-1].end - judged[0].end) / hz
         m["output"]["rate_hz"] = (len(judged) - 1) / span if span > 0 else None
-        m["output"]["first_s"] = judged[0].end / CPU_HZ
+        m["output"]["first_s"] = judged[0].end / hz
+    return m
+
+
+def metrics(s: Session, desc: describe.Description, profile: motion.Profile, *, seed: int,
+            preset: str, firmware: Path) -> dict:
+    """The metrics JSON of a foreign firmware's run: the contract's keys (null where they do
+    not apply) plus output.*, chip.* and latency.output_*."""
+    ev = s.events
+    empty = np.zeros((0, 2), np.int64)
+    tx = ev.tx_bytes if ev is not None else empty
+    outputs, unparsed = read_outputs(s.data, tx, desc)
+    rp, used = attitude(outputs, desc)
+    pos, with_pos = positions(outputs, desc)
+    # rate and latency of the outputs that carry the estimate (not a HEARTBEAT beside them)
+    judged = sorted({id(o): o for o in used + with_pos}.values(), key=lambda o: o.first) \
+        or outputs
+    n_truth = len(s.truth)
+    latched = ev.sample_cycles if ev is not None else np.zeros(0, np.int64)
+
+    m = metrics_skeleton(desc, profile, outputs, unparsed, used, judged, rig="sim", seed=seed,
+                         preset=preset, firmware=firmware)
+    m["samples"]["sent"] = int(latched.size)
+    m["output"]["bytes"] = len(s.data)
+    m["sim"] = {"sim_s": n_truth / INTERNAL_RATE_HZ, "wall_s": s.wall_s,
+                "rtf": n_truth / INTERNAL_RATE_HZ / s.wall_s if s.wall_s else None}
     if ev is not None:
         reg, changes = chip.replay(ev.reg_writes, s.accel_factory)
         m["chip"] = chip.configuration(reg, ev.reg_writes, changes)
@@ -433,21 +498,23 @@ def metrics(s: Session, desc: describe.Description, profile: motion.Profile, *, 
             m["latency"]["output_max_us"] = float(lat_us.max())
     if used and latched.size:
         k, sel = _based_on(used, latched, n_truth)
-        m["angle"], lag = _judge_attitude(s.truth, k[sel], rp[sel])
+        m["angle"], lag = judge_attitude(s.truth, k[sel], rp[sel])
         m["latency"]["estimate_lag_ms"] = lag
     if with_pos and latched.size:
         k, sel = _based_on(with_pos, latched, n_truth)
-        m["displacement"] = _judge_position(s.truth, k[sel], pos[sel])
-    if s.probe_records:
-        rec = s.probe_records[0]
-        names = list(desc.probes)
-        if "roll" in names and "pitch" in names and rec.size:
-            vals = [rec[rec.dtype.names[1 + names.index(n)]].astype(float) for n in ("roll",
-                                                                                      "pitch")]
-            prp = np.column_stack(vals if desc.radians else [np.radians(v) for v in vals])
+        m["displacement"] = judge_position(s.truth, k[sel], pos[sel])
+    records = list(s.probe_records or [])
+    if desc.sample_pin and records and latched.size:
+        m["latency"] |= compute_latency(records.pop()["cycle"].astype(np.int64), latched)
+    if desc.probes and records and records[0].size:
+        rec, names = records[0], list(desc.probes)
+        if "roll" in names and "pitch" in names:
+            vals = [rec[rec.dtype.names[1 + names.index(n)]].astype(float) if n in names
+                    else np.full(rec.size, np.nan) for n in ("roll", "pitch", "yaw")]
+            prpy = np.column_stack(vals if desc.radians else [np.radians(v) for v in vals])
             k = (rec["cycle"] // CYCLES_PER_SAMPLE).astype(np.int64)
             sel = k < n_truth
-            m["probe_angle"], _ = _judge_attitude(s.truth, k[sel], prp[sel])
+            m["probe_angle"], _ = judge_attitude(s.truth, k[sel], prpy[sel])
     return m
 
 
@@ -463,7 +530,7 @@ def _output_rate(k: np.ndarray) -> float:
     return len(k) / max((k[-1] - k[0]) / INTERNAL_RATE_HZ, 1e-9) if len(k) > 1 else 1.0
 
 
-def _judge_position(truth: motion.Truth, k: np.ndarray, pos: np.ndarray) -> dict:
+def judge_position(truth: motion.Truth, k: np.ndarray, pos: np.ndarray) -> dict:
     """displacement.* of positions taken from truth samples k (null without a translation)."""
     keys = ("truth_m", "estimate_m", "error_m", "error_pct", "hold_drift_m")
     translating = np.linalg.norm(truth.vel[k], axis=1) > 1e-9
@@ -477,17 +544,23 @@ def _moving(truth: motion.Truth) -> np.ndarray:
     return (np.linalg.norm(truth.vel, axis=1) > 1e-9) | (np.linalg.norm(truth.rate, axis=1) > 1e-9)
 
 
-def _judge_attitude(truth: motion.Truth, k: np.ndarray,
-                    rp: np.ndarray) -> tuple[dict, float | None]:
-    """angle.* of estimates rp (roll, pitch; rad) taken from truth samples k, and the lag (ms)
-    that best aligns them with truth while it turns (None without a turn)."""
+def judge_attitude(truth: motion.Truth, k: np.ndarray, rpy: np.ndarray, *,
+                   at_rest_only: bool = False) -> tuple[dict, float | None]:
+    """angle.* of estimates rpy (roll, pitch, yaw; rad; yaw NaN where none is declared) taken
+    from truth samples k, and the lag (ms) that best aligns them with truth while it turns
+    (None without a turn). at_rest_only: the truth is known at the fixtures' stops only (a
+    bench), so nothing is judged in motion (peaks and lag null)."""
     up_true = truth.up()
     rotating_all = np.linalg.norm(truth.rate, axis=1) > 1e-9
-    est = up_of(rp[:, 0], rp[:, 1])
+    est = up_of(rpy[:, 0], rpy[:, 1])
     moving = _moving(truth)[k]
     w = analysis.windows(moving)
     rate_hz = _output_rate(k)
     out = analysis.angle(est, up_true[k], w, rotating_all[k], rate_hz, STEADY_SKIP_S)
+    out |= _judge_yaw(truth, k, rpy[:, 2], w, rate_hz)
+    if at_rest_only:
+        out["tilt_err_peak_deg"] = out["yaw_err_peak_deg"] = None
+        return out, None
     lag = None
     if rotating_all[k].any():
         # the turn and the first second after it: where a lag shows
@@ -497,6 +570,33 @@ def _judge_attitude(truth: motion.Truth, k: np.ndarray,
                 for d in range(LAG_MAX_MS + 1)]
         lag = float(np.argmin(errs)) * 1000 / INTERNAL_RATE_HZ
     return out, lag
+
+
+def turning_about_z(truth: motion.Truth) -> np.ndarray:
+    """(N,) the samples where the sensor turns mostly about the vertical (a heading change)."""
+    rate = np.linalg.norm(truth.rate, axis=1)
+    vertical = np.abs(motion.quat_rotate(truth.quat, truth.rate)[:, 2])
+    return (rate > 1e-9) & (vertical > 0.5 * rate)
+
+
+def _judge_yaw(truth: motion.Truth, k: np.ndarray, yaw: np.ndarray, w: analysis.Windows,
+               rate_hz: float) -> dict:
+    """yaw_err_peak_deg (during the turns about z) and yaw_err_steady_deg (the hold from 1 s
+    after the last motion) of the estimate's heading change from its first output against
+    truth's: no magnetometer gives an absolute heading. Null without a declared yaw or a turn
+    about z."""
+    out = {"yaw_err_peak_deg": None, "yaw_err_steady_deg": None}
+    turning = turning_about_z(truth)[k] if len(k) else np.zeros(0, bool)
+    if not turning.any() or np.isnan(yaw).any():
+        return out
+    true, est = np.unwrap(truth.rpy[k, 2]), np.unwrap(yaw)
+    diff = (est - est[0]) - (true - true[0])
+    err = np.degrees(np.abs((diff + np.pi) % (2 * np.pi) - np.pi))
+    out["yaw_err_peak_deg"] = float(err[turning].max())
+    steady = err[w.hold.start + int(round(STEADY_SKIP_S * rate_hz)):w.hold.stop]
+    if steady.size:
+        out["yaw_err_steady_deg"] = float(steady.mean())
+    return out
 
 
 def run(firmware: Path, desc: describe.Description | None, profile_name: str, *, seed: int = 1,

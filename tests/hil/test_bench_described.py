@@ -1,0 +1,143 @@
+"""A described firmware on a bench, physical mode (rig.procedures.foreign_bench), for real: the
+example sketches on an emulated Uno on a pty (booting through Optiboot, reset when the port
+opens, as a Uno on USB), in real time on the emulated fixture of test_bench_physical, which
+performs each move when the scripted operator is asked for it. What a bench knows is judged:
+the estimate at the start pose and at the fixtures' stops."""
+
+import json
+import sys
+import threading
+from contextlib import contextmanager
+
+import pytest
+from test_bench_physical import EmulatedFixture, ScriptedOperator, _at_a_terminal
+
+from rig import RigError, paths
+from rig.limits import judge, load_limits
+from rig.model import description as describe
+from rig.model import imu, motion
+from rig.procedures import foreign_bench
+from rig.sim import Harness
+
+pytestmark = pytest.mark.sim_only
+EXAMPLES = paths.ROOT / "examples"
+BASE_TURN = {"segments": [  # the tilt table's base turned on the bench: a heading change
+    {"type": "still", "duration": 2.5},
+    {"type": "rotate", "axis": "z", "angle": 90.0, "duration": 1.0},
+    {"type": "hold", "duration": 3.0}]}
+
+
+@contextmanager
+def board_on_a_fixture(elf, profile, seed: int = 1, preset: str = "typical"):
+    """The sketch on an emulated Uno on a pty, in real time, on the emulated fixture of the
+    profile (a motion.Profile); yields the pty and the fixture."""
+    sensor = imu.Sensor(preset, seed)
+    fixture = EmulatedFixture(profile, sensor)
+    with Harness(elf, uart="pty", realtime=True, uno=True,
+                 accel_factory=sensor.chip.accel_factory_offsets,
+                 clock_ppm=sensor.chip.clock_ppm) as harness:
+        stop = threading.Event()
+        feeder = threading.Thread(target=fixture.feed, args=(harness, stop), daemon=True)
+        feeder.start()
+        try:
+            yield harness.url, fixture
+        finally:
+            stop.set()
+            feeder.join(timeout=5)
+
+
+def _bench_limits() -> dict:
+    """examples/limits.toml's angle limits for what a bench measures (no peak: no truth in
+    motion)."""
+    return {"angle": {k: v for k, v in load_limits(EXAMPLES / "limits.toml")["angle"].items()
+                      if "peak" not in k}}
+
+
+@pytest.mark.parametrize("name", ["mpu_angles", "mpu_mavlink"])
+def test_example_is_prompted_and_judged_at_the_stops(name, examples_built):
+    profile = motion.load("tilt")
+    with board_on_a_fixture(examples_built / f"{name}.elf", profile) as (port, fixture):
+        operator = ScriptedOperator(fixture)
+        m, error = foreign_bench.run(port, describe.load(EXAMPLES / f"{name}.toml"), "tilt",
+                                     prompt=operator)
+    assert error is None, error
+    assert [s.kind for s in operator.steps] == ["ready", "still", "move", "still"]
+    assert fixture.started == [3.0]  # the tilt happened, when the operator was asked for it
+    assert m["rig"] == f"serial:{port}" and m["output"]["protocol"] == m["samples"]["instrument"]
+    # judged at rest against the stops: flat, then x down (90° about y)
+    items = judge(m, _bench_limits())
+    assert {i["item"] for i in items} == {"angle.tilt_err_still_deg",
+                                          "angle.tilt_err_steady_deg"}
+    assert all(i["passed"] for i in items), items
+    # nothing judged where a bench has no truth, nor what only the emulator sees
+    assert m["angle"]["tilt_err_peak_deg"] is None and m["latency"]["estimate_lag_ms"] is None
+    assert m["chip"] is None and m["calibration"]["converged"] is None
+    assert m["latency"]["output_p99_us"] is None and m["latency"]["compute_cycles_p99"] is None
+    assert m["angle"]["yaw_err_steady_deg"] is None  # no turn about z
+    assert m["output"]["unparsed"] == (2 if name == "mpu_angles" else 0)  # its two # lines
+    assert m["output"]["attitudes"] > 300  # 100 Hz through a profile of 9 s, on a busy host
+    performed = m["sim"]["sim_s"]
+    assert 9.0 <= performed < 30.0, performed  # nominal 9 s; the move lasts until it settled
+
+
+def test_a_base_turn_judges_the_yaw_at_its_stop(examples_built):
+    profile = motion.from_dict(BASE_TURN, name="base-turn")
+    with board_on_a_fixture(examples_built / "mpu_mavlink.elf", profile) as (port, fixture):
+        operator = ScriptedOperator(fixture)
+        m, error = foreign_bench.run(port, describe.load(EXAMPLES / "mpu_mavlink.toml"),
+                                     profile, prompt=operator)
+    assert error is None, error
+    assert "turn the table's base on the bench 90° counterclockwise" in operator.steps[2].text
+    # the heading change from the start (the gyro's scale error), judged at the stop only
+    assert m["angle"]["yaw_err_steady_deg"] < 3.0, m["angle"]
+    assert m["angle"]["yaw_err_peak_deg"] is None
+    assert m["angle"]["tilt_err_steady_deg"] < 0.5  # still flat
+
+
+def test_a_description_of_another_protocol_says_what_the_port_sent(examples_built, tmp_path):
+    text = tmp_path / "text.toml"
+    text.write_text('[output]\nprotocol = "text"\ncolumns = ["roll", "pitch"]\n'
+                    'roll = "roll"\npitch = "pitch"\n')
+    with board_on_a_fixture(examples_built / "mpu_mavlink.elf", motion.load("tilt")) as \
+            (port, fixture):
+        operator = ScriptedOperator(fixture)
+        with pytest.raises(RigError) as refused:
+            foreign_bench.run(port, describe.load(text), "tilt", prompt=operator)
+    message = str(refused.value)
+    assert message.startswith(f"the board on {port} sent no text output that {text} reads in "
+                              "10 s: it sent MAVLink (ATTITUDE x"), message
+    assert 'does the description say protocol = "mavlink"?' in message and "\n" not in message
+    assert [s.kind for s in operator.steps] == ["ready"]  # nobody asked to move it
+
+
+def test_rig_run_and_the_plugin_on_a_bench_with_a_person_at_the_terminal(examples_built,
+                                                                         tmp_path):
+    # what a person at the bench runs: the command line, then a test of their own
+    out = tmp_path / "m.json"
+    with board_on_a_fixture(examples_built / "mpu_angles.elf", motion.load("tilt")) as \
+            (port, fixture):
+        shown, status = _at_a_terminal(
+            [sys.executable, "-m", "rig", "run", "tilt", f"--rig=serial:{port}", "--mode",
+             "physical", "--describe", str(EXAMPLES / "mpu_angles.toml"), "--json", str(out)],
+            fixture)
+    assert status == 0, shown
+    assert "rig: tilt the table about its y hinge to its 90° stop" in shown
+    m = json.loads(out.read_text())
+    assert m["angle"]["tilt_err_steady_deg"] < 0.5 and m["angle"]["tilt_err_peak_deg"] is None
+
+    test = tmp_path / "test_bench_tilt.py"
+    test.write_text("def test_tilt(firmware_under_test):\n"
+                    "    m = firmware_under_test.run('tilt')\n"
+                    "    assert m['angle']['tilt_err_steady_deg'] < 0.5\n")
+    (tmp_path / "pytest.ini").write_text("[pytest]\n")
+    with board_on_a_fixture(examples_built / "mpu_mavlink.elf", motion.load("tilt")) as \
+            (port, fixture):
+        shown, status = _at_a_terminal(
+            ["env", "PYTEST_DISABLE_PLUGIN_AUTOLOAD=1", sys.executable, "-m", "pytest", "-q",
+             "-p", "rig.pytest_plugin", "-p", "no:cacheprovider", "--rootdir", str(tmp_path),
+             "-c", str(tmp_path / "pytest.ini"), str(test), f"--rig=serial:{port}",
+             "--rig-mode", "physical", "--rig-describe", str(EXAMPLES / "mpu_mavlink.toml")],
+            fixture)
+    assert status == 0, shown
+    assert "1 passed" in shown, shown
+    assert "rig: keep the unit still at the stop: done" in shown
