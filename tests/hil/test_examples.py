@@ -43,6 +43,29 @@ def test_example_tilt(name, examples_built, tmp_path):
     assert m["output"]["unparsed"] == (2 if name == "mpu_angles" else 0)  # its two # lines
     # the byte time bounds the latency from below: the last byte's 10 bits at 115200 baud
     assert m["latency"]["output_p50_us"] > 1e6 * 10 / 115200
+    assert m["angle"]["yaw_err_steady_deg"] is None  # the tilt turns about y only
+    # the MAVLink example toggles its sample_pin: from data-ready past the 14-byte bus read
+    # (400 kHz: over 0.4 ms, 6,400 cycles) and its filter, within the 10 ms sample period
+    p99 = m["latency"]["compute_cycles_p99"]
+    assert (p99 is None) if name == "mpu_angles" else 6_400 < p99 < 160_000, m["latency"]
+
+
+def test_example_yaw_is_judged_where_the_profile_turns_about_z(examples_built, tmp_path):
+    """The MAVLink example declares its yaw (the gyro's alone): judged relative to its start
+    through the tilt table's base turned 90° about the vertical."""
+    turn = tmp_path / "base-turn.toml"
+    turn.write_text('[[segments]]\ntype = "still"\nduration = 2.5\n'
+                    '[[segments]]\ntype = "rotate"\naxis = "z"\nangle = 90.0\nduration = 1.0\n'
+                    '[[segments]]\ntype = "hold"\nduration = 3.0\n')
+    desc = describe.load(paths.ROOT / "examples" / "mpu_mavlink.toml")
+    m, error = foreign.run(examples_built / "mpu_mavlink.elf", desc, str(turn))
+    assert error is None, error
+    # the gyro's scale error (typical: up to 3 %) on 90°, once calibrated
+    assert m["angle"]["yaw_err_steady_deg"] < 3.0, m["angle"]
+    assert m["angle"]["yaw_err_peak_deg"] < 5.0, m["angle"]
+    negated = describe.from_dict({"output": {"protocol": "mavlink", "yaw": "-yaw"}})
+    wrong, _ = foreign.run(examples_built / "mpu_mavlink.elf", negated, str(turn))
+    assert wrong["angle"]["yaw_err_steady_deg"] > 170  # turned the other way: it is compared
 
 
 def test_example_hex_reads_as_its_elf(examples_built, tmp_path):

@@ -165,14 +165,14 @@ def test_displacement_of_a_described_firmware():
     from rig.model import motion
     truth = motion.load("rail").truth(1000)
     k = np.arange(0, len(truth), 10)
-    exact = foreign._judge_position(truth, k, truth.pos[k] - truth.pos[0])
+    exact = foreign.judge_position(truth, k, truth.pos[k] - truth.pos[0])
     assert exact["error_m"] == pytest.approx(0, abs=1e-12)
     assert exact["truth_m"] == pytest.approx(1.2, rel=1e-3)
-    scaled = foreign._judge_position(truth, k, 1.02 * (truth.pos[k] - truth.pos[0]))
+    scaled = foreign.judge_position(truth, k, 1.02 * (truth.pos[k] - truth.pos[0]))
     assert scaled["error_pct"] == pytest.approx(2.0, rel=1e-6)
     still = motion.load("still").truth(1000)
     ks = np.arange(0, len(still), 10)
-    assert foreign._judge_position(still, ks, still.pos[ks])["error_m"] is None
+    assert foreign.judge_position(still, ks, still.pos[ks])["error_m"] is None
 
 
 def test_local_position_ned_is_turned_into_the_rail_frame():
@@ -180,3 +180,65 @@ def test_local_position_ned_is_turned_into_the_rail_frame():
     assert foreign.position({"x": 1.0, "y": 2.0, "z": -3.0}, "LOCAL_POSITION_NED", d) == \
         (1.0, -2.0, 3.0)
     assert foreign.position({"roll": 0.1}, "ATTITUDE", d) is None
+
+
+def test_yaw_is_read_only_where_declared(tmp_path):
+    # without a magnetometer many MAVLink firmwares send a yaw of 0: not judged unless named
+    plain = describe.from_dict({"output": {"protocol": "mavlink"}})
+    named = describe.from_dict({"output": {"protocol": "mavlink", "yaw": "-yaw"}})
+    attitude = {"roll": 0.1, "pitch": 0.2, "yaw": 0.5}
+    assert plain.yaw is None and foreign.yaw_of(attitude, "ATTITUDE", plain) is None
+    assert foreign.yaw_of(attitude, "ATTITUDE", named) == -0.5
+    text = _load(tmp_path, TEXT.replace('columns = ["r", "p"]', 'columns = ["r", "p", "y"]')
+                 + 'yaw = "y"\n')
+    assert foreign.yaw_of({"r": 0.0, "p": 0.0, "y": 90.0}, "line", text) == \
+        pytest.approx(1.5707963)
+
+
+BASE_TURN = {"segments": [{"type": "still", "duration": 2.0},
+                          {"type": "rotate", "axis": "z", "angle": 90.0, "duration": 1.0},
+                          {"type": "hold", "duration": 3.0}]}
+
+
+def test_yaw_is_judged_relative_to_its_start_where_the_profile_turns_about_z():
+    import numpy as np
+
+    from rig.model import motion
+    truth = motion.from_dict(BASE_TURN, name="base-turn").truth(1000)
+    k = np.arange(0, len(truth), 10)
+    rp = np.zeros((len(k), 2))
+    heading = truth.rpy[k, 2]
+    exact, _ = foreign.judge_attitude(truth, k, np.column_stack([rp, heading + 1.0]))
+    assert exact["yaw_err_steady_deg"] == pytest.approx(0, abs=1e-9)  # an offset: relative
+    assert exact["yaw_err_peak_deg"] == pytest.approx(0, abs=1e-9)
+    scaled, _ = foreign.judge_attitude(truth, k, np.column_stack([rp, 1.02 * heading]))
+    assert scaled["yaw_err_steady_deg"] == pytest.approx(1.8, rel=1e-6)  # 2 % of 90°
+    wrong_way, _ = foreign.judge_attitude(truth, k, np.column_stack([rp, -heading]))
+    assert wrong_way["yaw_err_steady_deg"] == pytest.approx(180, abs=1e-6)
+    at_rest, lag = foreign.judge_attitude(truth, k, np.column_stack([rp, 1.02 * heading]),
+                                          at_rest_only=True)
+    assert at_rest["yaw_err_peak_deg"] is None and lag is None
+    assert at_rest["yaw_err_steady_deg"] == scaled["yaw_err_steady_deg"]
+    undeclared, _ = foreign.judge_attitude(truth, k, np.column_stack([rp, np.full(len(k),
+                                                                                 np.nan)]))
+    assert undeclared["yaw_err_steady_deg"] is None
+    tilt = motion.load("tilt").truth(1000)  # turns about y only: yaw is not judged
+    kt = np.arange(0, len(tilt), 10)
+    no_turn, _ = foreign.judge_attitude(tilt, kt, np.column_stack([tilt.rpy[kt, :2],
+                                                                   np.zeros(len(kt))]))
+    assert no_turn["yaw_err_steady_deg"] is None and no_turn["yaw_err_peak_deg"] is None
+
+
+@given(st.lists(st.integers(1, 15_999), min_size=1, max_size=50), st.integers(0, 3))
+def test_compute_latency_from_sample_pin_edges(delays, early):
+    """Each edge against the newest sample latched before it; edges before the first sample
+    (the firmware's setup) are not counted."""
+    import numpy as np
+    latched = 1_000_000 + 16_000 * np.arange(len(delays), dtype=np.int64)
+    edges = np.concatenate([np.arange(early, dtype=np.int64) * 1000,
+                            latched + np.array(delays, dtype=np.int64)])
+    lat = foreign.compute_latency(edges, latched)
+    assert lat["compute_cycles_max"] == max(delays)
+    assert lat["compute_cycles_p50"] in delays
+    assert lat["p99_us"] == lat["compute_cycles_p99"] / 16
+    assert foreign.compute_latency(np.zeros(0, np.int64), latched)["compute_cycles_p99"] is None
