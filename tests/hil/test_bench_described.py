@@ -10,7 +10,8 @@ import threading
 from contextlib import contextmanager
 
 import pytest
-from test_bench_physical import EmulatedFixture, ScriptedOperator, _at_a_terminal
+from test_bench_physical import EmulatedFixture, ScriptedOperator, uno_on_a_fixture
+from test_bench_physical import _at_a_terminal as at_a_terminal_with_fixture
 
 from rig import RigError, paths
 from rig.limits import judge, load_limits
@@ -47,10 +48,12 @@ def board_on_a_fixture(elf, profile, seed: int = 1, preset: str = "typical"):
 
 
 def _bench_limits() -> dict:
-    """examples/limits.toml's angle limits for what a bench measures (no peak: no truth in
-    motion)."""
-    return {"angle": {k: v for k, v in load_limits(EXAMPLES / "limits.toml")["angle"].items()
-                      if "peak" not in k}}
+    """examples/limits.toml's steady tilt limit: at the stop, 1 s on. (Its still limit is
+    for the emulator's run, a pure function of the seed: on a bench the sketch's filter starts
+    from the accel angles of whichever noisy sample came first, up to 0.3° off, and decays
+    from there through the first rest.)"""
+    angle = load_limits(EXAMPLES / "limits.toml")["angle"]
+    return {"angle": {"tilt_err_steady_deg_max": angle["tilt_err_steady_deg_max"]}}
 
 
 @pytest.mark.parametrize("name", ["mpu_angles", "mpu_mavlink"])
@@ -66,9 +69,9 @@ def test_example_is_prompted_and_judged_at_the_stops(name, examples_built):
     assert m["rig"] == f"serial:{port}" and m["output"]["protocol"] == m["samples"]["instrument"]
     # judged at rest against the stops: flat, then x down (90° about y)
     items = judge(m, _bench_limits())
-    assert {i["item"] for i in items} == {"angle.tilt_err_still_deg",
-                                          "angle.tilt_err_steady_deg"}
+    assert [i["item"] for i in items] == ["angle.tilt_err_steady_deg"]
     assert all(i["passed"] for i in items), items
+    assert m["angle"]["tilt_err_still_deg"] < 0.5, m["angle"]
     # nothing judged where a bench has no truth, nor what only the emulator sees
     assert m["angle"]["tilt_err_peak_deg"] is None and m["latency"]["estimate_lag_ms"] is None
     assert m["chip"] is None and m["calibration"]["converged"] is None
@@ -116,7 +119,7 @@ def test_rig_run_and_the_plugin_on_a_bench_with_a_person_at_the_terminal(example
     out = tmp_path / "m.json"
     with board_on_a_fixture(examples_built / "mpu_angles.elf", motion.load("tilt")) as \
             (port, fixture):
-        shown, status = _at_a_terminal(
+        shown, status = at_a_terminal_with_fixture(
             [sys.executable, "-m", "rig", "run", "tilt", f"--rig=serial:{port}", "--mode",
              "physical", "--describe", str(EXAMPLES / "mpu_angles.toml"), "--json", str(out)],
             fixture)
@@ -132,7 +135,7 @@ def test_rig_run_and_the_plugin_on_a_bench_with_a_person_at_the_terminal(example
     (tmp_path / "pytest.ini").write_text("[pytest]\n")
     with board_on_a_fixture(examples_built / "mpu_mavlink.elf", motion.load("tilt")) as \
             (port, fixture):
-        shown, status = _at_a_terminal(
+        shown, status = at_a_terminal_with_fixture(
             ["env", "PYTEST_DISABLE_PLUGIN_AUTOLOAD=1", sys.executable, "-m", "pytest", "-q",
              "-p", "rig.pytest_plugin", "-p", "no:cacheprovider", "--rootdir", str(tmp_path),
              "-c", str(tmp_path / "pytest.ini"), str(test), f"--rig=serial:{port}",
@@ -141,3 +144,17 @@ def test_rig_run_and_the_plugin_on_a_bench_with_a_person_at_the_terminal(example
     assert status == 0, shown
     assert "1 passed" in shown, shown
     assert "rig: keep the unit still at the stop: done" in shown
+
+
+def test_rig_run_takes_the_mode_for_our_firmware_too(tmp_path):
+    # one option for both: our firmware's physical mode from the command line, as pytest's
+    out = tmp_path / "m.json"
+    with uno_on_a_fixture("tilt", tmp_path) as (port, fixture):
+        shown, status = at_a_terminal_with_fixture(
+            [sys.executable, "-m", "rig", "run", "tilt", f"--rig=serial:{port}", "--mode",
+             "physical", "--rate", "500", "--json", str(out)], fixture)
+    assert status == 0, shown
+    assert fixture.started == [3.0]
+    m = json.loads(out.read_text())
+    assert m["rig"] == f"serial:{port}" and m["angle"]["tilt_err_peak_deg"] is None
+    assert m["angle"]["tilt_err_steady_deg"] is not None

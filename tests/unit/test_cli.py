@@ -98,3 +98,21 @@ def test_uno_bridges_are_recognised():
     assert "CH340" in guess_uno(0x1A86, 0x7523)
     assert guess_uno(0x046D, 0xC52B) is None
     assert guess_uno(None, None) is None
+
+
+@pytest.mark.parametrize("args, named", [
+    (["run", "tilt", "--mode", "physical"], "--mode physical: a person moves a board on the "
+                                            "fixtures; give --rig serial:PORT"),
+    (["run", "tilt", "--rig", "serial:/dev/null", "--describe", "examples/mpu_angles.toml"],
+     "takes no injected samples; it reads its own sensor while you move the unit: add --mode "
+     "physical"),
+    (["run", "tilt", "--rig", "labgrid:place", "--describe", "examples/mpu_angles.toml"],
+     "a board on its port (--rig serial:PORT --mode physical)"),
+    (["run", "tilt", "--rig", "serial:/dev/null", "--mode", "physical", "--firmware",
+      "build/examples/mpu_angles.elf"], "say how the board's firmware speaks with --describe"),
+])
+def test_a_described_firmware_on_a_bench_is_refused_before_the_port_opens(args, named):
+    proc = rig(*args)
+    assert proc.returncode == 2, proc.stderr
+    assert named in proc.stderr and "Traceback" not in proc.stderr
+    assert proc.stderr.count("\n") == 1
