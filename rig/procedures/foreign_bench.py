@@ -179,7 +179,7 @@ def _expected_change(profile: motion.Profile, segment: int) -> tuple[float, floa
     return tilt, heading, float(np.linalg.norm(a.pos[1] - a.pos[0]))
 
 
-def _moved(est: Estimates, before: int, change: tuple, desc: describe.Description):
+def _moved(est: Estimates, before: int, change: tuple):
     """A test for est: the newest output's estimate differs from the one at `before` by at
     least MOVED_SHARE of the move's change (its stamp then), else None; None too if nothing
     the firmware gives can show this move (then the person's answer says it)."""
@@ -231,8 +231,8 @@ def _settled(since: int):
     return test
 
 
-def perform(est: Estimates, profile: motion.Profile, steps: list, prompt, t0: int,
-            desc: describe.Description) -> list[float]:
+def perform(est: Estimates, profile: motion.Profile, steps: list, prompt,
+            t0: int) -> list[float]:
     """Prompt the person through the steps after the ready one, from the first estimate
     (stamp t0, ns); the seconds each profile segment lasted as performed."""
     durations, begin, segment = [], t0, 0
@@ -247,7 +247,7 @@ def perform(est: Estimates, profile: motion.Profile, steps: list, prompt, t0: in
             segment += len(nominal)
             begin = end
             continue
-        moved_test = _moved(est, begin, _expected_change(profile, segment), desc)
+        moved_test = _moved(est, begin, _expected_change(profile, segment))
         prompt(step)  # the person answers once the unit rests at the stop
         answered = time.monotonic_ns()
         since = answered
@@ -259,7 +259,7 @@ def perform(est: Estimates, profile: motion.Profile, steps: list, prompt, t0: in
         rest = est.wait_until(
             since, f"the firmware's estimate did not settle within {physical.MOVE_TIMEOUT_S:g} "
             f"s of '{step.text}'; let the fixture rest at its stop", _settled(since),
-            physical.MOVE_TIMEOUT_S + SETTLE_WINDOW_S, FixtureNotPerformed)
+            physical.MOVE_TIMEOUT_S, FixtureNotPerformed)
         durations.append((rest - begin) / NS)
         segment += 1
         begin = rest
@@ -288,7 +288,7 @@ def run(port: str, desc: describe.Description, profile, *, prompt=None,
         est = Estimates(rx, desc, where)
         t0 = est.wait_first(FIRST_OUTPUT_S)
         try:
-            durations = perform(est, profile, steps[1:], prompt, t0, desc)
+            durations = perform(est, profile, steps[1:], prompt, t0)
         except RigError as e:
             error = str(e)
         data, tx = rx.snapshot()
