@@ -19,6 +19,7 @@ from rig.model import description as describe
 from rig.model import imu, motion
 from rig.procedures import foreign_bench
 from rig.sim import Harness
+from rig.targets import physical
 
 pytestmark = pytest.mark.sim_only
 EXAMPLES = paths.ROOT / "examples"
@@ -111,6 +112,26 @@ def test_a_description_of_another_protocol_says_what_the_port_sent(examples_buil
                               "10 s: it sent MAVLink (ATTITUDE x"), message
     assert 'does the description say protocol = "mavlink"?' in message and "\n" not in message
     assert [s.kind for s in operator.steps] == ["ready"]  # nobody asked to move it
+
+
+class IdleOperator(ScriptedOperator):
+    """Answers every prompt and moves nothing."""
+
+    def __call__(self, step) -> None:
+        self.steps.append(step)
+
+
+def test_a_move_the_estimate_never_shows_fails_the_run_naming_the_step(examples_built,
+                                                                       monkeypatch):
+    monkeypatch.setattr(physical, "MOVE_TIMEOUT_S", 2.0)  # not 15 s: the test waits for it
+    with board_on_a_fixture(examples_built / "mpu_angles.elf", motion.load("tilt")) as (port, _):
+        m, error = foreign_bench.run(port, describe.load(EXAMPLES / "mpu_angles.toml"), "tilt",
+                                     prompt=IdleOperator())
+    assert error == ("the firmware's estimate showed no move within 3 s of 'tilt the table "
+                     "about its y hinge to its 90° stop in about 1 s, until the board's x axis "
+                     "points down'")
+    # nothing judged: the run was not performed
+    assert m["angle"]["tilt_err_steady_deg"] is None and m["output"]["attitudes"] > 0
 
 
 def test_rig_run_and_the_plugin_on_a_bench_with_a_person_at_the_terminal(examples_built,
