@@ -3,6 +3,7 @@
 #include "cal.h"
 #include "clock.h"
 #include "config.h"
+#include "flash.h"
 #include "ins.h"
 #include "ins_math.h"
 #include "sensor.h"
@@ -60,7 +61,7 @@ static struct {
 /* ins_init()'s float arithmetic, ~100 calls into avr-libc's float routines, inlined here: the
  * section's name sorts right after theirs (-Wl,--sort-section=name), so that the calls are
  * 2-byte rcalls (~250 B of flash less than where LTO put it). */
-__attribute__((section(".text.b_float_users")))
+FLASH_LEAN __attribute__((section(".text.b_float_users")))
 void sample_restart(void)
 {
 	/* ins_init() clears the state, the configuration in it included: it starts from a copy,
@@ -288,14 +289,15 @@ static uint16_t sample_piece_at, sample_end_at;   /* clock_stamp() at the last p
 bool sample_piece_free(void)
 {
 	/* From 500 Hz one a millisecond: at 1 kHz one a sample period. (Below, the loop has time
-	 * for them back to back.) Nor before a block's end while samples come: that
-	 * sample's update and record leave no time to spare. After ~4 ms of neither, the 16-bit
-	 * stamps wrap and may hold a piece up for a millisecond. */
+	 * for them back to back.) Nor before a heavy sample (a block's end, a zero-velocity
+	 * update: ins_heavy_next) while samples come: its work and record leave no time to spare
+	 * (a piece beside a ZUPT made samples late). After ~4 ms of neither, the 16-bit stamps
+	 * wrap and may hold a piece up for a millisecond. */
 	uint16_t now = clock_stamp();
 	if (config_ins.rate_hz >= 500 && (uint16_t)(now - sample_piece_at) < CLOCK_CYCLES_PER_MS)
 		return false;
 	return !((uint16_t)(now - sample_end_at) < CLOCK_CYCLES_PER_MS &&
-		 ins_block_ends_next(&sample_ins));
+		 ins_heavy_next(&sample_ins));
 }
 
 void sample_piece_take(void)
@@ -562,7 +564,7 @@ static bool sample_sensor_bad(void)
  * -1, -1). */
 #define SAMPLE_SENSORS (MAV_SYS_STATUS_SENSOR_3D_GYRO | MAV_SYS_STATUS_SENSOR_3D_ACCEL)
 __attribute__((noinline))
-static void sample_send_health(bool heartbeat)
+FLASH_LEAN static void sample_send_health(bool heartbeat)
 {
 	uint8_t p[MAVLINK_MSG_ID_SYS_STATUS_MIN_LEN];
 	_Static_assert(MAV_TYPE_GENERIC == 0 && MAV_AUTOPILOT_GENERIC == 0 &&

@@ -3,6 +3,7 @@
 #include "board.h"
 #include "clock.h"
 #include "config.h"
+#include "flash.h"
 #include "mav.h"
 #include "twi.h"
 
@@ -57,8 +58,8 @@ static volatile uint32_t sensor_ovr_total;
 
 ISR(INT0_vect)
 {
-	uint16_t t = clock_stamp();
-	CLOCK_WAKE();   /* after the prologue (clock.h) */
+	uint16_t t = clock_stamp();   /* 22 cycles in: push 3, in, eor, push 7 */
+	CLOCK_WAKE_FROM(t, 22);
 	uint8_t n = sensor_drdy_n + 1;
 	sensor_drdy_n = n;
 	if (sensor_inproc) {
@@ -222,7 +223,7 @@ static void sensor_bus_take(void)
 }
 
 __attribute__((noinline))
-static uint8_t sensor_offsets_out(void)
+FLASH_LEAN static uint8_t sensor_offsets_out(void)
 {
 	sensor_bus_take();
 	return mpu_write_offsets(CONFIG_OFFS);

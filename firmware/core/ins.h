@@ -17,8 +17,12 @@
  *  - INS_PIPELINE_SEED: the thesis in float: its filters, TKJ Kalman on roll and pitch from
  *    its eq. 3.12-3.13 (both elevation angles), g*sin/cos gravity removal, trapezoid with its
  *    slow-pass drift removal, no ZUPT. ~41,000 cycles per sample: under 390 Hz on the Uno.
- * Frames: sensor axes as the MPU6050 prints them. Velocity/position are integrated in the
- * sensor frame (valid while the attitude does not change during a move, as on the rail).
+ * Frames: sensor axes as the MPU6050 prints them, for acceleration, rate, gravity and
+ * velocity. Position (default pipeline) is in the level frame of docs/profiles.md, "Frames":
+ * z up, x the sensor's x projected on the horizontal. A move is integrated in sensor axes and
+ * turned into that frame at its zero-velocity update (ins.c, level_move: exact while the
+ * attitude does not change during the move, as on the rail); until then the position is the
+ * held one plus the move so far in sensor axes. The seed pipeline's is in sensor axes.
  * Attitude convention of the default pipeline: unit gravity (specific force at rest) in
  * sensor axes
  *   g = (-sin(pitch) cos(roll), sin(roll), cos(pitch) cos(roll)),
@@ -189,8 +193,10 @@ void ins_filter(ins_t *s, const ins_raw_t *raw);   /* calibration residual/scale
 void ins_fuse(ins_t *s, const ins_raw_t *raw);     /* attitude */
 void ins_integrate(ins_t *s);                      /* gravity removal, trapezoid, ZUPT / drift */
 bool ins_update(ins_t *s);   /* after the estimate: a block's end (true if it was one) */
-/* The next sample ends an attitude block: its ins_update() will have that work to do. */
-bool ins_block_ends_next(const ins_t *s);
+/* The next sample has more work than most: it ends an attitude block (its ins_update()), or
+ * it may be the zero-velocity update, which levels the move (~1,600 cycles more in
+ * ins_integrate()). The firmware keeps other work out of its period. */
+bool ins_heavy_next(const ins_t *s);
 void ins_zero_position(ins_t *s);                  /* velocity and position to zero */
 /* Fills all outputs (converting units) and refreshes s->vel, s->pos. */
 void ins_output(ins_t *s, ins_output_t *out);

@@ -434,8 +434,7 @@ def metrics_skeleton(desc: describe.Description, profile: motion.Profile, output
         "latency": dict.fromkeys(("compute_cycles_p50", "compute_cycles_p99",
                                   "compute_cycles_max", "p99_us", "cpu_duty", "output_p50_us",
                                   "output_p99_us", "output_max_us", "estimate_lag_ms")),
-        "displacement": dict.fromkeys(("truth_m", "estimate_m", "error_m", "error_pct",
-                                       "hold_drift_m")),
+        "displacement": dict.fromkeys(analysis.DISPLACEMENT_KEYS),
         "angle": dict.fromkeys(ANGLE_KEYS),
         "probe_angle": dict.fromkeys(ANGLE_KEYS),
         "noise": {"accel_lsb_sigma": None, "gyro_lsb_sigma": None},
@@ -532,10 +531,9 @@ def _output_rate(k: np.ndarray) -> float:
 
 def judge_position(truth: motion.Truth, k: np.ndarray, pos: np.ndarray) -> dict:
     """displacement.* of positions taken from truth samples k (null without a translation)."""
-    keys = ("truth_m", "estimate_m", "error_m", "error_pct", "hold_drift_m")
     translating = np.linalg.norm(truth.vel[k], axis=1) > 1e-9
     if not len(k) or not translating.any():
-        return dict.fromkeys(keys)
+        return dict.fromkeys(analysis.DISPLACEMENT_KEYS)
     w = analysis.windows(_moving(truth)[k])
     return analysis.displacement(pos, truth.pos[k] - truth.pos[k[0]], w, _output_rate(k))
 
