@@ -265,7 +265,7 @@ def test_a_hex_past_the_bootloader_is_refused_before_avrdude(tmp_path):
 
 # The bench suite's selection a flashed board runs here (the plugin skips the emulator-only
 # tests on a bench): the tilt table injected at 500 Hz, within its angle and sample limits.
-# The whole bench suite (16 tests) takes about 10 minutes of real time: `make bench-uno`.
+# The whole bench suite (35 tests) takes about 20 minutes of real time: `make bench-uno`.
 BENCH_SELECTION = "tests/hil/test_tilt.py::test_tilt_error[seed1-tilt]"
 
 

@@ -21,7 +21,7 @@ pytestmark = [pytest.mark.labgrid, pytest.mark.xdist_group("labgrid")]
 
 # The bench suite's selection a session runs (tests/hil, as on a board: the plugin skips the
 # emulator-only ones): the tilt table at 500 Hz injected, within the angle and sample limits.
-# The whole of it (16 tests, ~10 min a board in real time) is beyond two parallel sessions on
+# The whole of it (35 tests, ~20 min a board in real time) is beyond two parallel sessions on
 # this 2-core machine.
 BENCH = ["-m", "hil", "tests/hil/test_tilt.py::test_tilt_error[seed1-tilt]"]
 SESSION_S = 900  # bound for a loaded machine, not a rate
