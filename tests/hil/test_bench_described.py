@@ -6,11 +6,10 @@ the estimate at the start pose and at the fixtures' stops."""
 
 import json
 import sys
-import threading
 from contextlib import contextmanager
 
 import pytest
-from test_bench_physical import EmulatedFixture, ScriptedOperator, uno_on_a_fixture
+from test_bench_physical import ScriptedOperator, on_the_fixture, uno_on_a_fixture
 from test_bench_physical import _at_a_terminal as at_a_terminal_with_fixture
 
 from rig import RigError, paths
@@ -18,7 +17,6 @@ from rig.limits import judge, load_limits
 from rig.model import description as describe
 from rig.model import imu, motion
 from rig.procedures import foreign_bench
-from rig.sim import Harness
 from rig.targets import physical
 
 pytestmark = pytest.mark.sim_only
@@ -33,19 +31,8 @@ BASE_TURN = {"segments": [  # the tilt table's base turned on the bench: a headi
 def board_on_a_fixture(elf, profile, seed: int = 1, preset: str = "typical"):
     """The sketch on an emulated Uno on a pty, in real time, on the emulated fixture of the
     profile (a motion.Profile); yields the pty and the fixture."""
-    sensor = imu.Sensor(preset, seed)
-    fixture = EmulatedFixture(profile, sensor)
-    with Harness(elf, uart="pty", realtime=True, uno=True,
-                 accel_factory=sensor.chip.accel_factory_offsets,
-                 clock_ppm=sensor.chip.clock_ppm) as harness:
-        stop = threading.Event()
-        feeder = threading.Thread(target=fixture.feed, args=(harness, stop), daemon=True)
-        feeder.start()
-        try:
-            yield harness.url, fixture
-        finally:
-            stop.set()
-            feeder.join(timeout=5)
+    with on_the_fixture(elf, profile, imu.Sensor(preset, seed), uno=True) as (url, fixture):
+        yield url, fixture
 
 
 def _bench_limits() -> dict:

@@ -106,11 +106,19 @@ def uno_on_a_fixture(profile_name: str, tmp_path, seed: int = 1, calibrated: boo
     if calibrated:
         unit, _ = calibrated_unit(SimTarget(), preset, seed)
         shutil.copy(unit.eeprom, eeprom)  # every boot counts in the EEPROM: not the cached one
-    sensor = imu.Sensor(preset, seed)
-    fixture = EmulatedFixture(motion.load(profile_name), sensor)
-    with Harness(paths.FIRMWARE_ELF, uart="pty", realtime=True, eeprom=eeprom,
-                 accel_factory=sensor.chip.accel_factory_offsets,
-                 clock_ppm=sensor.chip.clock_ppm) as harness:
+    with on_the_fixture(paths.FIRMWARE_ELF, motion.load(profile_name), imu.Sensor(preset, seed),
+                        eeprom=eeprom) as (url, fixture):
+        yield url, fixture
+
+
+@contextmanager
+def on_the_fixture(elf, profile: motion.Profile, sensor: imu.Sensor, **harness_options):
+    """The firmware elf on an emulated board on a pty, in real time (its chip's sample clock
+    off by the sensor's error, as a board's), on the emulated fixture of the profile; yields
+    the pty and the fixture."""
+    fixture = EmulatedFixture(profile, sensor)
+    with Harness(elf, uart="pty", realtime=True, accel_factory=sensor.chip.accel_factory_offsets,
+                 clock_ppm=sensor.chip.clock_ppm, **harness_options) as harness:
         stop = threading.Event()
         feeder = threading.Thread(target=fixture.feed, args=(harness, stop), daemon=True)
         feeder.start()
