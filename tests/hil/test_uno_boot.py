@@ -208,8 +208,8 @@ def test_an_open_gets_optiboots_whole_window_however_far_the_emulator_had_fallen
     times real time; carried into an open, that lag made Optiboot's 1.4 s window pass in a
     fraction of it, before avrdude's first sync (~0.55 s after its open: its DTR pulse and two
     drains): two farm places flashed at once lost sync so. The open anchors real time again,
-    so 1.2 s after it Optiboot still answers. (Not a race: simulated time never runs ahead of
-    the wall clock, so load can only leave more of the window.)"""
+    so 0.8 s after it Optiboot still answers: 0.6 s of its window left for this process to be
+    late in (the harness runs ahead of it, rig.sim.REALTIME_NICE)."""
     with Harness(None, uart="pty", blank=True, realtime=True) as board:
         with powered(board):
             running_s = wait_cpu_s(board._proc.pid, 0.3)  # its clock runs (it paces itself)
@@ -217,7 +217,7 @@ def test_an_open_gets_optiboots_whole_window_however_far_the_emulator_had_fallen
             time.sleep(3.0)
             board._proc.send_signal(signal.SIGCONT)
             with serial.Serial(board.url, 115200, timeout=5) as port:
-                time.sleep(1.2)
+                time.sleep(0.8)
                 port.write(STK_GET_SYNC)
                 answer = port.read(2)
         events = Events.parse(Path(board.events_path).read_text())  # its events, saved
